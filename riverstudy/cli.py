@@ -1,0 +1,56 @@
+"""``riverstudy <stage> ...``: one subcommand per workflow stage, each called by one rule.
+
+Each stage module exposes ``configure(parser)`` and ``run(args)``; this file only lists
+them, so the command reads like the workflow's table of contents.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from riverstudy.config import ConfigError
+
+# (subcommand, module, one-line help) in data-flow order
+STAGES = [
+    ("terrain", "riverstudy.terrain.cli", "generate a base or deformed river terrain (+ mesh)"),
+    ("render-terrain", "riverstudy.viz.cli_terrain", "render a terrain off-screen to PNG"),
+]
+
+
+class StageError(RuntimeError):
+    """A stage failed for a reason the user can act on (bad input, unstable run)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="riverstudy", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
+    for name, module_name, help_text in STAGES:
+        module = importlib.import_module(module_name)
+        stage_parser = sub.add_parser(name, help=help_text, description=(module.__doc__ or help_text).strip())
+        module.configure(stage_parser)
+        stage_parser.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        args._run(args)
+    except (ConfigError, StageError, ValueError, FileNotFoundError, OSError) as err:
+        print(f"riverstudy {args.stage}: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,155 @@
+"""Study configuration: load YAML, validate against the JSON schema, fill defaults.
+
+The same schema (``workflows/schemas/config.schema.yaml``) serves the Snakefile and the
+``riverstudy`` CLI, so a stage run by hand accepts exactly what the workflow accepts.
+Every error names the key, the offending value and what is allowed, and is raised before
+any compute.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import yaml
+
+SCHEMA_PATH = Path(__file__).resolve().parent.parent / "workflows" / "schemas" / "config.schema.yaml"
+
+
+class ConfigError(ValueError):
+    """A study config is malformed or violates the schema."""
+
+
+@lru_cache(maxsize=1)
+def load_schema() -> dict:
+    # The project is installed in editable mode (README), so the schema beside the
+    # workflow is the single source for both the Snakefile and the CLI.
+    with open(SCHEMA_PATH) as handle:
+        return yaml.safe_load(handle)
+
+
+def _key_path(error: jsonschema.ValidationError) -> str:
+    parts = [str(part) for part in error.absolute_path]
+    return ".".join(parts) if parts else "<top level>"
+
+
+def _describe(error: jsonschema.ValidationError) -> str:
+    key = _key_path(error)
+    validator = error.validator
+    schema = error.schema if isinstance(error.schema, dict) else {}
+    value = error.instance
+    if validator == "additionalProperties":
+        allowed = sorted(schema.get("properties", {}))
+        extra = sorted(set(value) - set(allowed)) if isinstance(value, dict) else []
+        where = key if key != "<top level>" else "the top level"
+        return (
+            f"unknown key(s) {', '.join(repr(k) for k in extra)} in {where}; "
+            f"allowed keys: {', '.join(allowed)}"
+        )
+    if validator == "required":
+        return f"key '{key}': {error.message}"
+    if validator == "type":
+        return f"key '{key}': value {value!r} has the wrong type; expected {schema.get('type')}"
+    if validator in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
+        bound = {
+            "minimum": ">=",
+            "maximum": "<=",
+            "exclusiveMinimum": ">",
+            "exclusiveMaximum": "<",
+        }[validator]
+        return f"key '{key}': value {value!r} is out of range; allowed: {bound} {error.validator_value}"
+    if validator == "enum":
+        return f"key '{key}': value {value!r} is not allowed; allowed values: {error.validator_value}"
+    if validator in ("minItems", "maxItems", "minLength", "minProperties"):
+        return f"key '{key}': value {value!r} is invalid: {error.message}"
+    return f"key '{key}': value {value!r} is invalid: {error.message}"
+
+
+def _fill_defaults(instance: Any, schema: dict) -> None:
+    """Recursively set ``default`` values of missing properties (objects only)."""
+    if not isinstance(instance, dict) or schema.get("type") != "object":
+        return
+    properties = schema.get("properties", {})
+    for name, subschema in properties.items():
+        if name not in instance and "default" in subschema:
+            instance[name] = copy.deepcopy(subschema["default"])
+        if name in instance:
+            _fill_defaults(instance[name], subschema)
+    pattern_schemas = schema.get("patternProperties", {})
+    extra = schema.get("additionalProperties")
+    for name, value in instance.items():
+        if name in properties:
+            continue
+        for subschema in pattern_schemas.values():
+            _fill_defaults(value, subschema)
+        if isinstance(extra, dict):
+            _fill_defaults(value, extra)
+
+
+def validate_config(config: dict, source: str = "config") -> dict:
+    """Validate ``config`` (a parsed mapping) and return a copy with defaults filled in."""
+    if not isinstance(config, dict):
+        raise ConfigError(f"{source}: the top level must be a mapping of keys, got {type(config).__name__}")
+    schema = load_schema()
+    validator = jsonschema.Draft202012Validator(schema)
+    errors = sorted(validator.iter_errors(config), key=lambda e: (list(e.absolute_path), e.validator))
+    if errors:
+        lines = [_describe(error) for error in errors]
+        raise ConfigError(f"{source}: invalid config:\n  - " + "\n  - ".join(lines))
+    filled = copy.deepcopy(config)
+    _fill_defaults(filled, schema)
+    errors = list(validator.iter_errors(filled))
+    if errors:  # a default that violates the schema is a bug in the schema itself
+        raise ConfigError(f"{source}: defaults violate the schema: {_describe(errors[0])}")
+    _check_cross_fields(filled, source)
+    return filled
+
+
+def _check_cross_fields(config: dict, source: str) -> None:
+    """Constraints JSON schema cannot express (relations between keys)."""
+    sim = config["simulation"]
+    radii = sim["resolutions"]
+    if radii["low"] <= radii["high"]:
+        raise ConfigError(
+            f"{source}: key 'simulation.resolutions.low': value {radii['low']} must be larger than "
+            f"'simulation.resolutions.high' ({radii['high']}): low resolution means larger particles"
+        )
+    terrain = config["terrain"]
+    if terrain["channel_width"] >= terrain["width"]:
+        raise ConfigError(
+            f"{source}: key 'terrain.channel_width': value {terrain['channel_width']} must be smaller "
+            f"than the domain width 'terrain.width' ({terrain['width']})"
+        )
+    lattice = config["method_a"]["lattice_spacing"]
+    if lattice >= terrain["channel_width"]:
+        raise ConfigError(
+            f"{source}: key 'method_a.lattice_spacing': value {lattice} is too coarse to place a node "
+            f"inside the water; allowed: < channel width {terrain['channel_width']}"
+        )
+    correspondence_file = config["method_a"].get("correspondence_file")
+    if correspondence_file and not os.path.exists(correspondence_file):
+        raise ConfigError(
+            f"{source}: key 'method_a.correspondence_file': file {correspondence_file!r} does not exist"
+        )
+
+
+def load_config(path: str | os.PathLike) -> dict:
+    """Read a YAML study config and validate it; raise ConfigError naming what is wrong."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"config file {str(path)!r} does not exist")
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ConfigError(f"config file {str(path)!r} is unreadable: {err}") from err
+    try:
+        config = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"config file {str(path)!r} is not valid YAML: {err}") from err
+    if config is None:
+        config = {}
+    return validate_config(config, source=str(path))

@@ -1,0 +1,238 @@
+"""Particle sequences in the H5Part layout (ParaView's H5Part reader opens them).
+
+Layout: root attributes hold provenance (config YAML, seed, versions, particle radius,
+frame rate, ...); groups ``Step#0``, ``Step#1``, ... each hold the 1-D datasets
+``x, y, z, vx, vy, vz, density`` (float64) and ``id`` (int64) of equal length, with the
+attribute ``TimeValue``. Frames are streamed: the writer appends one step at a time and
+the reader loads one step at a time, so no sequence is ever held whole in memory.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import h5py
+import numpy as np
+
+from riverstudy.io.atomic import temporary_path
+
+FLOAT_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "density")
+FIELDS = FLOAT_FIELDS + ("id",)
+REQUIRED_ROOT_ATTRS = ("particle_radius", "frame_rate")
+STEP_PREFIX = "Step#"
+
+
+class ParticleFileError(ValueError):
+    """A particle sequence file is missing, truncated, corrupted or wrongly shaped."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    time: float
+    positions: np.ndarray  # (N, 3) float64
+    velocities: np.ndarray  # (N, 3) float64
+    density: np.ndarray  # (N,) float64
+    ids: np.ndarray  # (N,) int64
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def with_positions(self, positions: np.ndarray, velocities: np.ndarray | None = None) -> "Frame":
+        return Frame(
+            self.time,
+            positions,
+            self.velocities if velocities is None else velocities,
+            self.density,
+            self.ids,
+        )
+
+
+def _check_frame_arrays(positions, velocities, density, ids) -> tuple[np.ndarray, ...]:
+    positions = np.asarray(positions, dtype=np.float64)
+    velocities = np.asarray(velocities, dtype=np.float64)
+    density = np.asarray(density, dtype=np.float64)
+    ids = np.asarray(ids, dtype=np.int64)
+    n = len(ids)
+    if positions.shape != (n, 3) or velocities.shape != (n, 3) or density.shape != (n,):
+        raise ValueError(
+            "frame arrays disagree in shape: positions "
+            f"{positions.shape}, velocities {velocities.shape}, density {density.shape}, ids {ids.shape}; "
+            "expected (N, 3), (N, 3), (N,), (N,)"
+        )
+    return positions, velocities, density, ids
+
+
+class ParticleSequenceWriter:
+    """Stream frames into an H5Part file; the file appears under its final name only on close.
+
+    Use as a context manager. An exception inside the block removes the temporary file.
+    """
+
+    def __init__(self, path: str | os.PathLike, attrs: dict, particle_radius: float, frame_rate: float):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = temporary_path(self.path)
+        self._file = h5py.File(self._tmp, "w")
+        for key, value in attrs.items():
+            self._file.attrs[key] = value
+        self._file.attrs["particle_radius"] = float(particle_radius)
+        self._file.attrs["frame_rate"] = float(frame_rate)
+        self.n_frames = 0
+
+    def write_frame(self, time: float, positions, velocities, density, ids) -> None:
+        positions, velocities, density, ids = _check_frame_arrays(positions, velocities, density, ids)
+        group = self._file.create_group(f"{STEP_PREFIX}{self.n_frames}")
+        group.attrs["TimeValue"] = float(time)
+        for axis, name in enumerate(("x", "y", "z")):
+            group.create_dataset(name, data=np.ascontiguousarray(positions[:, axis]))
+            group.create_dataset("v" + name, data=np.ascontiguousarray(velocities[:, axis]))
+        group.create_dataset("density", data=density)
+        group.create_dataset("id", data=ids)
+        self.n_frames += 1
+
+    def write(self, frame: Frame) -> None:
+        self.write_frame(frame.time, frame.positions, frame.velocities, frame.density, frame.ids)
+
+    def set_attrs(self, **attrs) -> None:
+        """Attributes known only at the end (timings, diagnostics summaries)."""
+        for key, value in attrs.items():
+            self._file.attrs[key] = value
+
+    def close(self) -> None:
+        self._file.attrs["n_frames"] = self.n_frames
+        self._file.close()
+        os.replace(self._tmp, self.path)
+
+    def abort(self) -> None:
+        try:
+            self._file.close()
+        finally:
+            self._tmp.unlink(missing_ok=True)
+
+    def __enter__(self) -> "ParticleSequenceWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+class ParticleSequenceReader:
+    """Read an H5Part particle sequence frame by frame, validating its layout on open."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise ParticleFileError(f"{self.path}: particle file does not exist")
+        try:
+            self._file = h5py.File(self.path, "r")
+        except OSError as err:
+            raise ParticleFileError(
+                f"{self.path}: not a readable HDF5 file (truncated or corrupted): {err}"
+            ) from err
+        try:
+            self._validate()
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _validate(self) -> None:
+        try:
+            attrs = dict(self._file.attrs)
+            steps = [key for key in self._file.keys() if key.startswith(STEP_PREFIX)]
+        except (OSError, RuntimeError, KeyError) as err:
+            raise ParticleFileError(f"{self.path}: corrupted HDF5 structure: {err}") from err
+        for key in REQUIRED_ROOT_ATTRS:
+            if key not in attrs:
+                raise ParticleFileError(f"{self.path}: root attribute '{key}' is missing")
+        indices = sorted(int(key[len(STEP_PREFIX):]) for key in steps)
+        if indices != list(range(len(indices))):
+            raise ParticleFileError(f"{self.path}: steps are not numbered 0..{len(indices) - 1}: {indices[:10]}")
+        if not indices:
+            raise ParticleFileError(f"{self.path}: contains no frames (no '{STEP_PREFIX}N' groups)")
+        declared = attrs.get("n_frames")
+        if declared is not None and int(declared) != len(indices):
+            raise ParticleFileError(
+                f"{self.path}: declares {int(declared)} frames but holds {len(indices)} (truncated?)"
+            )
+        self.n_frames = len(indices)
+        self.attrs = attrs
+        self.particle_radius = float(attrs["particle_radius"])
+        self.frame_rate = float(attrs["frame_rate"])
+        for index in range(self.n_frames):
+            self._check_step(index)
+
+    def _check_step(self, index: int) -> int:
+        name = f"{STEP_PREFIX}{index}"
+        try:
+            group = self._file[name]
+            missing = [field for field in FIELDS if field not in group]
+            if missing:
+                raise ParticleFileError(f"{self.path}: {name} is missing dataset(s) {', '.join(missing)}")
+            if "TimeValue" not in group.attrs:
+                raise ParticleFileError(f"{self.path}: {name} has no 'TimeValue' attribute")
+            lengths = {field: group[field].shape for field in FIELDS}
+        except (OSError, RuntimeError) as err:
+            raise ParticleFileError(f"{self.path}: {name} is unreadable (corrupted?): {err}") from err
+        shapes = set(lengths.values())
+        if len(shapes) != 1 or len(next(iter(shapes))) != 1:
+            raise ParticleFileError(f"{self.path}: {name} datasets differ in shape: {lengths}")
+        return next(iter(shapes))[0]
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def frame_size(self, index: int) -> int:
+        return self._file[f"{STEP_PREFIX}{index}"]["id"].shape[0]
+
+    def time(self, index: int) -> float:
+        return float(self._file[f"{STEP_PREFIX}{index}"].attrs["TimeValue"])
+
+    def frame(self, index: int) -> Frame:
+        if not 0 <= index < self.n_frames:
+            raise IndexError(f"{self.path}: frame {index} out of range 0..{self.n_frames - 1}")
+        name = f"{STEP_PREFIX}{index}"
+        try:
+            group = self._file[name]
+            data = {field: group[field][()] for field in FIELDS}
+            time = float(group.attrs["TimeValue"])
+        except (OSError, RuntimeError) as err:
+            raise ParticleFileError(f"{self.path}: {name} is unreadable (corrupted?): {err}") from err
+        positions = np.column_stack([data["x"], data["y"], data["z"]]).astype(np.float64, copy=False)
+        velocities = np.column_stack([data["vx"], data["vy"], data["vz"]]).astype(np.float64, copy=False)
+        if not (np.isfinite(positions).all() and np.isfinite(velocities).all()):
+            raise ParticleFileError(f"{self.path}: {name} contains NaN or inf positions/velocities")
+        return Frame(time, positions, velocities, data["density"].astype(np.float64), data["id"].astype(np.int64))
+
+    def __iter__(self) -> Iterator[Frame]:
+        for index in range(self.n_frames):
+            yield self.frame(index)
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> "ParticleSequenceReader":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_sequence(path: str | os.PathLike) -> list[Frame]:
+    """All frames at once: for small sequences (tests, figures of a few frames) only."""
+    with ParticleSequenceReader(path) as reader:
+        return list(reader)
+
+
+def check_paired(reader: ParticleSequenceReader, other: ParticleSequenceReader) -> None:
+    """Sequences compared frame by frame must hold the same number of frames."""
+    if len(reader) != len(other):
+        raise ParticleFileError(
+            f"{reader.path} holds {len(reader)} frames but {other.path}, which it is paired with, "
+            f"holds {len(other)}"
+        )

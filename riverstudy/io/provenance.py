@@ -1,0 +1,46 @@
+"""Provenance recorded in every result file: config, seed, package versions."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import platform
+from importlib import metadata
+
+import yaml
+
+PACKAGES = ("riverstudy", "numpy", "scipy", "numba", "pandas", "h5py", "pyvista", "snakemake")
+
+
+def package_versions() -> dict[str, str]:
+    versions = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def provenance_attrs(config: dict | None, seed: int | None, **extra) -> dict[str, str | int | float]:
+    """Flat attributes for HDF5 roots and CSV side files.
+
+    The config is stored as YAML text so a result can be re-run from its own file.
+    """
+    attrs: dict[str, str | int | float] = {
+        "config": yaml.safe_dump(config or {}, sort_keys=True),
+        "seed": -1 if seed is None else int(seed),
+        "versions": json.dumps(package_versions(), sort_keys=True),
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    }
+    for key, value in extra.items():
+        attrs[key] = value if isinstance(value, (int, float, str)) else json.dumps(value)
+    return attrs
+
+
+def provenance_header(config: dict | None, seed: int | None, **extra) -> str:
+    """Comment lines (``# key: value``) for text outputs such as CSV tables."""
+    attrs = provenance_attrs(config, seed, **extra)
+    attrs.pop("config")
+    lines = [f"# {key}: {value}" for key, value in attrs.items()]
+    return "\n".join(lines) + "\n"

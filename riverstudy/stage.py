@@ -1,0 +1,41 @@
+"""What every stage CLI shares: the validated config, threads, named terrains."""
+
+from __future__ import annotations
+
+import argparse
+
+from riverstudy.config import ConfigError, load_config
+
+
+def add_config_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", required=True, help="study config YAML (validated against the schema)")
+    parser.add_argument("--threads", type=int, default=None, help="Numba threads (default: study.threads)")
+
+
+def load_stage_config(args: argparse.Namespace) -> dict:
+    """Load and validate the config, then set the Numba thread count from the caller."""
+    config = load_config(args.config)
+    threads = args.threads if getattr(args, "threads", None) else config["study"]["threads"]
+    set_threads(threads)
+    return config
+
+
+def set_threads(threads: int) -> None:
+    import numba
+
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+
+
+def terrain_params(config: dict, name: str) -> dict:
+    """Parameters of the terrain called ``name``: ``base`` or a deformation's name."""
+    from riverstudy.terrain.deform import deformed_params
+
+    if name == "base":
+        return config["terrain"]
+    deformations = config["deformations"]
+    if name not in deformations:
+        raise ConfigError(
+            f"terrain name {name!r} is neither 'base' nor a key of 'deformations' "
+            f"(allowed: base, {', '.join(sorted(deformations))})"
+        )
+    return deformed_params(config["terrain"], deformations[name])

@@ -1,0 +1,299 @@
+"""River height fields z = H(x, y) with a carved channel along a meandering centerline.
+
+The centerline is y = c(x): a sine meander plus optional Gaussian bends, so x grows
+monotonically along it and the floodplain slope along x makes every channel reach run
+downhill. Channel coordinates are s (arc length along the centerline, from the inflow end)
+and n (signed lateral offset, positive to the left of the flow). The carve depth and the
+roughness are functions of (s, n), so a deformed terrain carries its bed features along
+with the channel and the correspondence map through (s, n) is exact.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+from scipy.spatial import cKDTree
+
+from riverstudy.io.atomic import atomic_output
+from riverstudy.io.provenance import provenance_attrs
+
+ROUGHNESS_MODES = 8  # random plane waves summed for the seeded bed roughness
+PROJECTION_REFINEMENTS = 6
+
+
+@dataclass(frozen=True)
+class Emitter:
+    """Inflow cross-section: a rectangle perpendicular to the channel at arc length s."""
+
+    s: float
+    center: np.ndarray  # (3,) bed centre of the cross-section
+    tangent: np.ndarray  # (3,) unit flow direction (horizontal)
+    lateral: np.ndarray  # (3,) unit left normal (horizontal)
+    width: float
+    height: float
+
+
+def _smoothstep(t: np.ndarray) -> np.ndarray:
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+class RiverTerrain:
+    """An analytic river terrain built from the (validated) ``terrain`` config section."""
+
+    def __init__(self, params: dict):
+        self.params = json.loads(json.dumps(params))  # plain, detached copy
+        p = self.params
+        self.origin = np.asarray(p["offset"], dtype=np.float64)
+        self.x_range = (self.origin[0], self.origin[0] + p["length"])
+        self.y_range = (self.origin[1] - 0.5 * p["width"], self.origin[1] + 0.5 * p["width"])
+        self._build_centerline()
+        self._build_roughness()
+
+    # ----------------------------------------------------------------- centerline
+    def centerline_y(self, x: np.ndarray) -> np.ndarray:
+        p = self.params
+        local = np.asarray(x, dtype=np.float64) - self.origin[0]
+        y = p["meander_amplitude"] * np.sin(2.0 * np.pi * local / p["meander_wavelength"] + p["meander_phase"])
+        for bend in p["bends"]:
+            y = y + bend["amplitude"] * np.exp(-0.5 * ((local - bend["center"]) / bend["spread"]) ** 2)
+        return y + self.origin[1]
+
+    def _build_centerline(self) -> None:
+        p = self.params
+        # Dense enough that the polyline is exact to well below the grid spacing even in
+        # tight bends: a few hundred samples per metre and at least 8 per grid cell.
+        count = int(max(2000, 8 * p["length"] / p["grid_spacing"], 400 * p["length"]))
+        x = np.linspace(self.x_range[0], self.x_range[1], count)
+        points = np.column_stack([x, self.centerline_y(x)])
+        segments = np.diff(points, axis=0)
+        seg_length = np.linalg.norm(segments, axis=1)
+        self.cl_points = points
+        self.cl_s = np.concatenate([[0.0], np.cumsum(seg_length)])
+        self.length = float(self.cl_s[-1])
+        tangent = np.gradient(points, self.cl_s, axis=0)
+        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+        self.cl_tangent = tangent
+        self.cl_normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])  # left of the flow
+        self._seg_dir = segments / seg_length[:, None]
+        self._seg_length = seg_length
+        self._tree = cKDTree(points)
+
+    def halfwidth(self, s: np.ndarray) -> np.ndarray:
+        p = self.params
+        fraction = np.clip(np.asarray(s, dtype=np.float64) / self.length, 0.0, 1.0)
+        return 0.5 * p["channel_width"] * (1.0 + p["width_change"] * fraction)
+
+    def to_channel(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Channel coordinates (s, n) of points (x, y): foot point on the centerline polyline.
+
+        Points beyond the ends get s < 0 or s > L along the end tangents.
+        """
+        xy = np.column_stack([np.ravel(x), np.ravel(y)]).astype(np.float64)
+        _, nearest = self._tree.query(xy)
+        last_segment = len(self._seg_length) - 1
+        best_s = np.empty(len(xy))
+        best_d = np.full(len(xy), np.inf)
+        for segment in (np.clip(nearest - 1, 0, last_segment), np.clip(nearest, 0, last_segment)):
+            start = self.cl_points[segment]
+            direction = self._seg_dir[segment]
+            rel = xy - start
+            t = np.einsum("ij,ij->i", rel, direction)
+            lo = np.where(segment == 0, -np.inf, 0.0)
+            hi = np.where(segment == last_segment, np.inf, self._seg_length[segment])
+            t = np.clip(t, lo, hi)
+            foot = start + t[:, None] * direction
+            offset = xy - foot
+            dist = np.linalg.norm(offset, axis=1)
+            better = dist < best_d
+            best_d = np.where(better, dist, best_d)
+            best_s = np.where(better, self.cl_s[segment] + t, best_s)
+        # Refine against the smooth frame that from_channel uses, so the round trip
+        # point -> (s, n) -> point is exact to rounding: fixed-point iteration on
+        # (p - C(s)) . T(s) = 0, a contraction wherever |n| is below the bend radius.
+        s = best_s
+        for _ in range(PROJECTION_REFINEMENTS):
+            point, tangent, _ = self.centerline_frame(s)
+            s = s + np.einsum("ij,ij->i", xy - point, tangent)
+        point, _, normal = self.centerline_frame(s)
+        n = np.einsum("ij,ij->i", xy - point, normal)
+        shape = np.shape(x)
+        return s.reshape(shape), n.reshape(shape)
+
+    def centerline_frame(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Centerline point, unit tangent and unit left normal (all 2D) at arc lengths s."""
+        s = np.ravel(np.asarray(s, dtype=np.float64))
+        inside = np.clip(s, 0.0, self.length)
+        point = np.column_stack([np.interp(inside, self.cl_s, self.cl_points[:, k]) for k in range(2)])
+        tangent = np.column_stack([np.interp(inside, self.cl_s, self.cl_tangent[:, k]) for k in range(2)])
+        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+        # Beyond the ends the centerline continues straight along the end tangent.
+        point = point + (s - inside)[:, None] * tangent
+        normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+        return point, tangent, normal
+
+    def from_channel(self, s: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        shape = np.shape(s)
+        point, _, normal = self.centerline_frame(s)
+        xy = point + np.ravel(n)[:, None] * normal
+        return xy[:, 0].reshape(shape), xy[:, 1].reshape(shape)
+
+    # -------------------------------------------------------------------- heights
+    def _build_roughness(self) -> None:
+        rough = self.params["roughness"]
+        rng = np.random.default_rng(rough["seed"])
+        angle = rng.uniform(0.0, np.pi, ROUGHNESS_MODES)
+        wavenumber = 2.0 * np.pi / rough["wavelength"] * rng.uniform(0.7, 1.3, ROUGHNESS_MODES)
+        self._rough_k = np.column_stack([np.cos(angle), np.sin(angle)]) * wavenumber[:, None]
+        self._rough_phase = rng.uniform(0.0, 2.0 * np.pi, ROUGHNESS_MODES)
+        self._rough_amplitude = rough["amplitude"] / np.sqrt(ROUGHNESS_MODES / 2.0)
+
+    def carve(self, s: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Depth of the channel below the floodplain at channel coordinates (s, n)."""
+        p = self.params
+        u = np.abs(n) / self.halfwidth(s)
+        flat = p["flat_fraction"]
+        profile = 1.0 - _smoothstep((u - flat) / (1.0 - flat))
+        return p["channel_depth"] * profile
+
+    def roughness(self, s: np.ndarray, n: np.ndarray) -> np.ndarray:
+        if self._rough_amplitude == 0.0:
+            return np.zeros(np.shape(s))
+        phase = np.multiply.outer(s, self._rough_k[:, 0]) + np.multiply.outer(n, self._rough_k[:, 1])
+        return self._rough_amplitude * np.cos(phase + self._rough_phase).sum(axis=-1)
+
+    def plain(self, x: np.ndarray) -> np.ndarray:
+        p = self.params
+        return self.origin[2] + p["plain_height"] - p["slope"] * (np.asarray(x) - self.origin[0])
+
+    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Terrain height H(x, y), vectorised."""
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        s, n = self.to_channel(x, y)
+        return self.plain(x) - self.carve(s, n) + self.roughness(s, n)
+
+    def gradient(self, x: np.ndarray, y: np.ndarray, step: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(dH/dx, dH/dy) by central differences (the height field is smooth in the band)."""
+        h = step if step is not None else 0.25 * self.params["grid_spacing"]
+        dx = (self.height(x + h, y) - self.height(x - h, y)) / (2 * h)
+        dy = (self.height(x, y + h) - self.height(x, y - h)) / (2 * h)
+        return dx, dy
+
+    def surface_point(self, s: np.ndarray, n: np.ndarray) -> np.ndarray:
+        x, y = self.from_channel(s, n)
+        return np.stack([x, y, self.height(x, y)], axis=-1)
+
+    def bed_height(self, s: np.ndarray) -> np.ndarray:
+        x, y = self.from_channel(np.asarray(s, dtype=np.float64), np.zeros(np.shape(s)))
+        return self.height(x, y)
+
+    # ---------------------------------------------------------------- grid, ends
+    def grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Height-field samples: x (nx,), y (ny,), heights (ny, nx)."""
+        spacing = self.params["grid_spacing"]
+        nx = int(round((self.x_range[1] - self.x_range[0]) / spacing)) + 1
+        ny = int(round((self.y_range[1] - self.y_range[0]) / spacing)) + 1
+        xs = np.linspace(*self.x_range, nx)
+        ys = np.linspace(*self.y_range, ny)
+        gx, gy = np.meshgrid(xs, ys)
+        return xs, ys, self.height(gx, gy)
+
+    @property
+    def emitter(self) -> Emitter:
+        e = self.params["emitter"]
+        s = float(e["s"])
+        point, tangent, normal = self.centerline_frame(np.array([s]))
+        bed = float(self.bed_height(np.array([s]))[0])
+        halfwidth = float(self.halfwidth(np.array([s]))[0])
+        return Emitter(
+            s=s,
+            center=np.array([point[0, 0], point[0, 1], bed]),
+            tangent=np.array([tangent[0, 0], tangent[0, 1], 0.0]),
+            lateral=np.array([normal[0, 0], normal[0, 1], 0.0]),
+            width=2.0 * halfwidth * e["width_fraction"],
+            height=float(e["height"]),
+        )
+
+    @property
+    def outlet_s(self) -> float:
+        return self.length - self.params["outlet_margin"]
+
+    def bounds(self) -> np.ndarray:
+        """Axis-aligned box [[xmin, ymin, zmin], [xmax, ymax, zmax]] of the terrain surface."""
+        _, _, heights = self.grid()
+        return np.array(
+            [
+                [self.x_range[0], self.y_range[0], heights.min()],
+                [self.x_range[1], self.y_range[1], heights.max()],
+            ]
+        )
+
+    def band_mask(self, x: np.ndarray, y: np.ndarray, margin: float) -> np.ndarray:
+        """Points within the channel (bank to bank) plus ``margin``: where water can reach."""
+        s, n = self.to_channel(x, y)
+        return np.abs(n) <= self.halfwidth(s) + margin
+
+
+def save_terrain(terrain: RiverTerrain, path: str | os.PathLike, config: dict | None = None, seed: int | None = None,
+                 name: str = "") -> None:
+    """HDF5 terrain file: grid, spacing, origin, centerline, channel data, emitter, outlet."""
+    xs, ys, heights = terrain.grid()
+    s_grid, n_grid = terrain.to_channel(*np.meshgrid(xs, ys))
+    emitter = terrain.emitter
+    with atomic_output(path) as tmp, h5py.File(tmp, "w") as handle:
+        for key, value in provenance_attrs(config, seed, terrain_name=name).items():
+            handle.attrs[key] = value
+        handle.attrs["params"] = json.dumps(terrain.params, sort_keys=True)
+        handle.attrs["spacing"] = terrain.params["grid_spacing"]
+        handle.attrs["origin"] = np.array([xs[0], ys[0]])
+        handle.attrs["length"] = terrain.length
+        handle.attrs["outlet_s"] = terrain.outlet_s
+        handle.create_dataset("x", data=xs)
+        handle.create_dataset("y", data=ys)
+        handle.create_dataset("height", data=heights, compression="gzip")
+        handle.create_dataset("s", data=s_grid, compression="gzip")
+        handle.create_dataset("n", data=n_grid, compression="gzip")
+        cl = handle.create_group("centerline")
+        cl.create_dataset("xy", data=terrain.cl_points)
+        cl.create_dataset("s", data=terrain.cl_s)
+        cl.create_dataset("tangent", data=terrain.cl_tangent)
+        cl.create_dataset("halfwidth", data=terrain.halfwidth(terrain.cl_s))
+        em = handle.create_group("emitter")
+        for key in ("center", "tangent", "lateral"):
+            em.attrs[key] = getattr(emitter, key)
+        for key in ("s", "width", "height"):
+            em.attrs[key] = getattr(emitter, key)
+
+
+class TerrainFileError(ValueError):
+    """A terrain file is missing or unreadable."""
+
+
+def load_terrain(path: str | os.PathLike) -> RiverTerrain:
+    """Rebuild the analytic terrain from the parameters stored in its file."""
+    path = Path(path)
+    if not path.exists():
+        raise TerrainFileError(f"{path}: terrain file does not exist")
+    try:
+        with h5py.File(path, "r") as handle:
+            params = json.loads(handle.attrs["params"])
+    except (OSError, KeyError) as err:
+        raise TerrainFileError(f"{path}: not a riverstudy terrain file (truncated, corrupted or no 'params'): {err}") from err
+    return RiverTerrain(params)
+
+
+def terrain_mesh(terrain: RiverTerrain):
+    """The height field as a pyvista surface (for renders and the .vtp export)."""
+    import pyvista as pv
+
+    xs, ys, heights = terrain.grid()
+    gx, gy = np.meshgrid(xs, ys)
+    grid = pv.StructuredGrid(gx, gy, heights)
+    grid.point_data["height"] = heights.ravel(order="F")
+    return grid.extract_surface(algorithm="dataset_surface")

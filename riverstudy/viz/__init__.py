@@ -1,0 +1,1 @@
+"""Figures: particle surfaces, off-screen pyvista renders, matplotlib charts."""

@@ -1,0 +1,22 @@
+"""Render a terrain file off-screen (pyvista) to a PNG."""
+
+from __future__ import annotations
+
+import argparse
+
+from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.terrain.generate import load_terrain, terrain_mesh
+from riverstudy.viz.render import render_scene
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--terrain", required=True, help="terrain HDF5 file")
+    parser.add_argument("--title", default="")
+    parser.add_argument("--out", required=True, help="PNG file")
+
+
+def run(args: argparse.Namespace) -> None:
+    config = load_stage_config(args)
+    terrain = load_terrain(args.terrain)
+    render_scene(args.out, terrain_mesh(terrain), title=args.title, window_size=config["render"]["window_size"])

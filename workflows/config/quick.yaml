@@ -1,0 +1,29 @@
+# The default study: every method on two deformed terrains, on 2 cores in about 20 minutes.
+study:
+  name: quick
+  seed: 1
+  threads: 2
+terrain:
+  length: 3.0
+  width: 1.6
+  channel_width: 0.36
+  channel_depth: 0.16
+  meander_amplitude: 0.2
+  meander_wavelength: 2.4
+  slope: 0.03
+deformations:
+  bend:          # the paper's case: the same river with a changed meander and a new bend
+    strength: 1.0
+    change: {meander_amplitude: 0.12}
+    add_bends: [{center: 1.6, spread: 0.25, amplitude: 0.15}]
+  narrow:        # a width and slope change
+    strength: 1.0
+    change: {channel_width: -0.08, slope: 0.02}
+simulation:
+  resolutions: {low: 0.02, medium: 0.014, high: 0.01}
+  frames: 63
+  frame_rate: 30
+  spinup: 1.0
+sweeps:
+  table: workflows/config/sweeps/quick.tsv
+  stability_strengths: [0.0, 0.5, 1.0, 2.0, 3.0]
