@@ -23,7 +23,8 @@ from riverstudy.io.atomic import atomic_output
 from riverstudy.io.provenance import provenance_attrs
 
 ROUGHNESS_MODES = 8  # random plane waves summed for the seeded bed roughness
-PROJECTION_REFINEMENTS = 6
+PROJECTION_MAX_REFINEMENTS = 60
+PROJECTION_TOLERANCE = 1e-12  # metres
 
 
 @dataclass(frozen=True)
@@ -117,9 +118,15 @@ class RiverTerrain:
         # point -> (s, n) -> point is exact to rounding: fixed-point iteration on
         # (p - C(s)) . T(s) = 0, a contraction wherever |n| is below the bend radius.
         s = best_s
-        for _ in range(PROJECTION_REFINEMENTS):
+        for _ in range(PROJECTION_MAX_REFINEMENTS):
             point, tangent, _ = self.centerline_frame(s)
-            s = s + np.einsum("ij,ij->i", xy - point, tangent)
+            step = np.einsum("ij,ij->i", xy - point, tangent)
+            s = s + step
+            if np.abs(step).max(initial=0.0) < PROJECTION_TOLERANCE:
+                break
+        # Beyond the bend radius (far out on the floodplain) the iteration need not
+        # converge; there the polyline foot point is the answer.
+        s = np.where(np.abs(s - best_s) < 10.0 * self._seg_length.max(), s, best_s)
         point, _, normal = self.centerline_frame(s)
         n = np.einsum("ij,ij->i", xy - point, normal)
         shape = np.shape(x)

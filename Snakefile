@@ -1,0 +1,32 @@
+# riverstudy: deform stored high-resolution river SPH data to fit a changed terrain.
+# Table of contents; every stage is one rule file under workflows/rules/, every knob is
+# in the config (validated against workflows/schemas/config.schema.yaml).
+import os
+
+from snakemake.utils import min_version
+
+min_version("8.0")
+
+
+configfile: os.path.join(workflow.basedir, "workflows", "config", "quick.yaml")
+
+
+report: "workflows/report/workflow.rst"
+
+
+include: "workflows/rules/common.smk"
+
+
+wildcard_constraints:
+    terrain="[A-Za-z0-9_-]+",
+    deformation="[A-Za-z0-9_-]+",
+
+
+include: "workflows/rules/terrain.smk"
+
+
+rule all:
+    default_target: True
+    input:
+        expand(RESULTS / "terrain" / "{terrain}.h5", terrain=TERRAINS),
+        expand(RESULTS / "figures" / "terrain_{terrain}.png", terrain=TERRAINS),

@@ -1,0 +1,164 @@
+"""H5Part particle sequences: round trip, documented errors, atomic writes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import h5py
+import numpy as np
+import pytest
+
+from riverstudy.io.particles import (
+    ParticleFileError,
+    ParticleSequenceReader,
+    ParticleSequenceWriter,
+    check_paired,
+    read_sequence,
+)
+
+
+def _frames(count=4, seed=0):
+    rng = np.random.default_rng(seed)
+    frames = []
+    for index in range(count):
+        n = 10 + 7 * index  # particle counts change between frames, as in an emitting run
+        frames.append((0.1 * index, rng.normal(size=(n, 3)), rng.normal(size=(n, 3)),
+                       rng.uniform(990, 1010, n), rng.permutation(n).astype(np.int64)))
+    return frames
+
+
+def _write(path, frames, **attrs):
+    with ParticleSequenceWriter(path, attrs, particle_radius=0.01, frame_rate=30.0) as writer:
+        for frame in frames:
+            writer.write_frame(*frame)
+
+
+def test_round_trip_is_bit_exact(tmp_path):
+    path = tmp_path / "seq.h5"
+    frames = _frames()
+    _write(path, frames, seed=7, config="a: 1\n")
+    with ParticleSequenceReader(path) as reader:
+        assert len(reader) == len(frames)
+        assert reader.particle_radius == 0.01 and reader.frame_rate == 30.0
+        assert reader.attrs["seed"] == 7
+        for (time, pos, vel, rho, ids), frame in zip(frames, reader):
+            assert frame.time == time
+            np.testing.assert_array_equal(frame.positions, pos)
+            np.testing.assert_array_equal(frame.velocities, vel)
+            np.testing.assert_array_equal(frame.density, rho)
+            np.testing.assert_array_equal(frame.ids, ids)
+
+
+def test_layout_is_h5part(tmp_path):
+    path = tmp_path / "seq.h5"
+    _write(path, _frames(2))
+    with h5py.File(path) as handle:
+        assert sorted(handle.keys()) == ["Step#0", "Step#1"]
+        step = handle["Step#1"]
+        assert set(step.keys()) == {"x", "y", "z", "vx", "vy", "vz", "density", "id"}
+        assert step.attrs["TimeValue"] == pytest.approx(0.1)
+        assert step["x"].ndim == 1
+
+
+def test_truncated_file_raises_documented_error(tmp_path):
+    path = tmp_path / "seq.h5"
+    _write(path, _frames())
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ParticleFileError, match="truncated or corrupted"):
+        ParticleSequenceReader(path)
+
+
+def test_missing_dataset_raises_naming_it(tmp_path):
+    path = tmp_path / "seq.h5"
+    _write(path, _frames())
+    with h5py.File(path, "a") as handle:
+        del handle["Step#2"]["vz"]
+    with pytest.raises(ParticleFileError, match=r"Step#2 is missing dataset\(s\) vz"):
+        ParticleSequenceReader(path)
+
+
+def test_wrongly_shaped_step_raises(tmp_path):
+    path = tmp_path / "seq.h5"
+    _write(path, _frames())
+    with h5py.File(path, "a") as handle:
+        del handle["Step#1"]["density"]
+        handle["Step#1"].create_dataset("density", data=np.ones(3))
+    with pytest.raises(ParticleFileError, match="differ in shape"):
+        ParticleSequenceReader(path)
+
+
+def test_missing_frames_are_detected(tmp_path):
+    path = tmp_path / "seq.h5"
+    _write(path, _frames())
+    with h5py.File(path, "a") as handle:
+        del handle["Step#3"]
+    with pytest.raises(ParticleFileError, match="declares 4 frames but holds 3"):
+        ParticleSequenceReader(path)
+
+
+def test_nan_positions_are_rejected_on_read(tmp_path):
+    path = tmp_path / "seq.h5"
+    frames = _frames(2)
+    frames[1][1][3, 0] = np.nan
+    _write(path, frames)
+    with ParticleSequenceReader(path) as reader:
+        reader.frame(0)
+        with pytest.raises(ParticleFileError, match="NaN or inf"):
+            reader.frame(1)
+
+
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(ParticleFileError, match="does not exist"):
+        ParticleSequenceReader(tmp_path / "nope.h5")
+
+
+def test_exception_during_write_leaves_no_file(tmp_path):
+    path = tmp_path / "seq.h5"
+    with pytest.raises(RuntimeError):
+        with ParticleSequenceWriter(path, {}, 0.01, 30.0) as writer:
+            writer.write_frame(*_frames(1)[0])
+            raise RuntimeError("simulated failure")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_killed_write_leaves_no_file_under_final_name(tmp_path):
+    path = tmp_path / "seq.h5"
+    script = textwrap.dedent(f"""
+        import time, numpy as np
+        from riverstudy.io.particles import ParticleSequenceWriter
+        with ParticleSequenceWriter({str(path)!r}, {{}}, 0.01, 30.0) as writer:
+            writer.write_frame(0.0, np.zeros((5, 3)), np.zeros((5, 3)), np.ones(5), np.arange(5))
+            print("writing", flush=True)
+            time.sleep(60)
+    """)
+    process = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    assert process.stdout.readline().strip() == "writing"
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert not path.exists()
+    assert any(p.name.startswith("seq.tmp-") for p in tmp_path.iterdir())
+
+
+def test_paired_sequences_must_have_equal_frame_counts(tmp_path):
+    _write(tmp_path / "a.h5", _frames(3))
+    _write(tmp_path / "b.h5", _frames(4))
+    with ParticleSequenceReader(tmp_path / "a.h5") as a, ParticleSequenceReader(tmp_path / "b.h5") as b:
+        with pytest.raises(ParticleFileError, match="holds 3 frames but .* holds 4"):
+            check_paired(a, b)
+
+
+def test_writer_rejects_inconsistent_arrays(tmp_path):
+    with pytest.raises(ValueError, match="disagree in shape"):
+        with ParticleSequenceWriter(tmp_path / "x.h5", {}, 0.01, 30.0) as writer:
+            writer.write_frame(0.0, np.zeros((5, 3)), np.zeros((4, 3)), np.ones(5), np.arange(5))
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_read_sequence_returns_all_frames(tmp_path):
+    _write(tmp_path / "a.h5", _frames(3))
+    assert [len(f) for f in read_sequence(tmp_path / "a.h5")] == [10, 17, 24]

@@ -1,0 +1,132 @@
+"""River terrain generator and the exact correspondence map of its deformations."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from riverstudy.terrain.deform import correspondence_map, deformed_params, sample_correspondences
+from riverstudy.terrain.generate import RiverTerrain, load_terrain, save_terrain
+
+
+def test_bed_below_banks_along_whole_centerline(base_terrain):
+    s = np.linspace(0.0, base_terrain.length, 400)
+    bed = base_terrain.bed_height(s)
+    halfwidth = base_terrain.halfwidth(s)
+    for side in (-1.0, 1.0):
+        bank = base_terrain.surface_point(s, side * halfwidth)[:, 2]
+        depth = bank - bed
+        assert np.all(depth > 0.9 * base_terrain.params["channel_depth"])
+
+
+def test_bed_runs_downhill(base_terrain):
+    s = np.linspace(0.0, base_terrain.length, 400)
+    assert np.all(np.diff(base_terrain.bed_height(s)) < 0)
+
+
+def test_round_trip_point_to_channel_coordinates(base_terrain):
+    rng = np.random.default_rng(3)
+    s = rng.uniform(0.0, base_terrain.length, 2000)
+    n = rng.uniform(-1.0, 1.0, 2000) * (base_terrain.halfwidth(s) + 0.1)
+    x, y = base_terrain.from_channel(s, n)
+    s_back, n_back = base_terrain.to_channel(x, y)
+    np.testing.assert_allclose(s_back, s, atol=1e-7)
+    np.testing.assert_allclose(n_back, n, atol=1e-7)
+
+
+def test_channel_coordinates_of_straight_channel_are_cartesian(default_config):
+    params = copy.deepcopy(default_config["terrain"])
+    params["meander_amplitude"] = 0.0
+    terrain = RiverTerrain(params)
+    x = np.array([0.3, 1.0, 2.5])
+    y = np.array([-0.2, 0.0, 0.15])
+    s, n = terrain.to_channel(x, y)
+    np.testing.assert_allclose(s, x, atol=1e-9)
+    np.testing.assert_allclose(n, y, atol=1e-9)
+    assert terrain.length == pytest.approx(params["length"])
+
+
+def _grid_points(terrain, count=500, seed=0):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(terrain.x_range[0] + 0.2, terrain.x_range[1] - 0.2, count)
+    s = np.interp(x, terrain.cl_points[:, 0], terrain.cl_s)
+    n = rng.uniform(-1.0, 1.0, count) * (terrain.halfwidth(s) + 0.15)
+    return terrain.from_channel(s, n)
+
+
+def test_zero_strength_deformation_is_identity(default_config, base_terrain):
+    spec = {"strength": 0.0, "change": {"meander_amplitude": 0.3, "slope": 0.05},
+            "add_bends": [{"center": 1.0, "spread": 0.2, "amplitude": 0.4}]}
+    deformed = RiverTerrain(deformed_params(default_config["terrain"], spec))
+    x, y = _grid_points(base_terrain)
+    mapped = correspondence_map(base_terrain, deformed, x, y)
+    np.testing.assert_allclose(mapped[:, 0], x, atol=1e-9)
+    np.testing.assert_allclose(mapped[:, 1], y, atol=1e-9)
+    np.testing.assert_allclose(mapped[:, 2], base_terrain.height(x, y), atol=1e-9)
+
+
+def test_translation_maps_by_the_offset(default_config, base_terrain):
+    offset = [0.3, -0.1, 0.05]
+    deformed = RiverTerrain(deformed_params(default_config["terrain"], {"strength": 1.0, "change": {"offset": offset}}))
+    x, y = _grid_points(base_terrain)
+    mapped = correspondence_map(base_terrain, deformed, x, y)
+    expected = np.column_stack([x, y, base_terrain.height(x, y)]) + offset
+    np.testing.assert_allclose(mapped, expected, atol=1e-7)
+
+
+def test_slope_change_maps_vertically_by_the_analytic_drop(default_config, base_terrain):
+    delta = 0.02
+    deformed = RiverTerrain(deformed_params(default_config["terrain"], {"strength": 1.0, "change": {"slope": delta}}))
+    x, y = _grid_points(base_terrain)
+    mapped = correspondence_map(base_terrain, deformed, x, y)
+    np.testing.assert_allclose(mapped[:, :2], np.column_stack([x, y]), atol=1e-9)
+    np.testing.assert_allclose(mapped[:, 2], base_terrain.height(x, y) - delta * (x - base_terrain.x_range[0]), atol=1e-9)
+
+
+def test_width_change_maps_banks_to_banks(default_config, base_terrain):
+    deformed = RiverTerrain(deformed_params(default_config["terrain"], {"change": {"channel_width": 0.1}}))
+    s = np.linspace(0.2, base_terrain.length - 0.2, 50)
+    for side in (-1.0, 1.0):
+        x, y = base_terrain.from_channel(s, side * base_terrain.halfwidth(s))
+        mapped = correspondence_map(base_terrain, deformed, x, y)
+        s1, n1 = deformed.to_channel(mapped[:, 0], mapped[:, 1])
+        np.testing.assert_allclose(n1, side * deformed.halfwidth(s1), atol=1e-7)
+
+
+def test_strength_interpolates_parameters(default_config):
+    spec = {"strength": 0.5, "change": {"meander_amplitude": 0.2}, "add_bends": [{"center": 1, "spread": 0.2, "amplitude": 0.4}]}
+    params = deformed_params(default_config["terrain"], spec)
+    assert params["meander_amplitude"] == pytest.approx(default_config["terrain"]["meander_amplitude"] + 0.1)
+    assert params["bends"][-1]["amplitude"] == pytest.approx(0.2)
+    assert default_config["terrain"]["bends"] == []  # the base is not modified
+
+
+def test_sampler_pairs_lie_on_both_surfaces(default_config, base_terrain):
+    deformed = RiverTerrain(deformed_params(default_config["terrain"], default_config["deformations"]["bend"]))
+    p0, p1 = sample_correspondences(base_terrain, deformed, 300, 0.2, np.random.default_rng(1))
+    assert p0.shape == p1.shape == (300, 3)
+    np.testing.assert_allclose(p0[:, 2], base_terrain.height(p0[:, 0], p0[:, 1]), atol=1e-12)
+    np.testing.assert_allclose(p1[:, 2], deformed.height(p1[:, 0], p1[:, 1]), atol=1e-12)
+    again = sample_correspondences(base_terrain, deformed, 300, 0.2, np.random.default_rng(1))
+    np.testing.assert_array_equal(p0, again[0])
+
+
+def test_roughness_is_seeded_and_follows_the_channel(default_config):
+    params = copy.deepcopy(default_config["terrain"])
+    params["roughness"] = {"amplitude": 0.01, "wavelength": 0.2, "seed": 4}
+    one, two = RiverTerrain(params), RiverTerrain(params)
+    x, y = _grid_points(one)
+    np.testing.assert_array_equal(one.height(x, y), two.height(x, y))
+    params["roughness"]["seed"] = 5
+    assert np.abs(RiverTerrain(params).height(x, y) - one.height(x, y)).max() > 1e-4
+
+
+def test_terrain_file_round_trip(tmp_path, base_terrain):
+    path = tmp_path / "t.h5"
+    save_terrain(base_terrain, path, config={"a": 1}, seed=3, name="base")
+    loaded = load_terrain(path)
+    x, y = _grid_points(base_terrain)
+    np.testing.assert_array_equal(loaded.height(x, y), base_terrain.height(x, y))
+    assert loaded.emitter.s == base_terrain.emitter.s
