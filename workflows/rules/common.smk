@@ -51,3 +51,40 @@ def log_path(rule_name, pattern):
 
 def benchmark_path(rule_name, pattern):
     return str(RESULTS / "benchmarks" / rule_name / f"{pattern}.tsv")
+
+
+# ------------------------------------------------------------------ study structure
+SEEDS = config["simulation"]["seeds"]
+REFERENCE_SEED = SEEDS["reference"]
+TRUTH_SEED, FLOOR_SEED = SEEDS["ground_truth"]
+TARGET_SEED = SEEDS["target"]
+
+# method label -> file stem (labels appear in tables; stems are safe in paths)
+METHOD_STEMS = {"A": "A", "B": "B", "B-flow": "B-flow", "A+": "A-plus", "B+": "B-plus"}
+METHODS = config["study"]["methods"]
+BASELINES = config["study"]["baselines"]
+SIM_SECTIONS = ("simulation",)
+
+
+def sim_path(terrain, resolution, seed, ext="h5"):
+    return RESULTS / "sim" / terrain / f"{resolution}-seed{seed}.{ext}"
+
+
+def reference_run():
+    return sim_path("base", "high", REFERENCE_SEED)
+
+
+def truth_run(deformation, seed=None):
+    return sim_path(deformation, "high", TRUTH_SEED if seed is None else seed)
+
+
+def target_run(deformation):
+    return sim_path(deformation, "low", TARGET_SEED)
+
+
+def terrain_file(name):
+    return RESULTS / "terrain" / f"{name}.h5"
+
+
+def deform_path(deformation, stem, suffix=".h5"):
+    return RESULTS / "deform" / deformation / f"{stem}{suffix}"

@@ -1,0 +1,62 @@
+# Stage 3: deform the stored reference run onto each deformed terrain —
+# method A (vector field), method B and B-flow (PCA fit to the low-res target),
+# and the incompressibility-corrected variants A+ and B+.
+
+
+rule deform_field:
+    input:
+        reference=reference_run(),
+        base=terrain_file("base"),
+        deformed=RESULTS / "terrain" / "{deformation}.h5",
+    output:
+        run=RESULTS / "deform" / "{deformation}" / "A.h5",
+        field=RESULTS / "deform" / "{deformation}" / "A-field.h5",
+        diagnostics=RESULTS / "deform" / "{deformation}" / "A.json",
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("study", "method_a"),
+    log:
+        log_path("deform_field", "{deformation}"),
+    benchmark:
+        benchmark_path("deform_field", "{deformation}")
+    threads: THREADS
+    resources:
+        mem_mb=4000,
+    conda:
+        ENV
+    shell:
+        "riverstudy deform-field --config {params.config} --threads {threads} "
+        "--reference {input.reference} --base-terrain {input.base} --deformed-terrain {input.deformed} "
+        "--out {output.run} --field {output.field} --diagnostics {output.diagnostics} > {log} 2>&1"
+
+
+rule deform_pca:
+    input:
+        reference=reference_run(),
+        target=lambda wc: target_run(wc.deformation),
+        base=terrain_file("base"),
+        deformed=RESULTS / "terrain" / "{deformation}.h5",
+    output:
+        run=RESULTS / "deform" / "{deformation}" / "{variant}.h5",
+        groups=RESULTS / "deform" / "{deformation}" / "{variant}-groups.csv",
+        diagnostics=RESULTS / "deform" / "{deformation}" / "{variant}.json",
+    wildcard_constraints:
+        variant="B|B-flow",
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("study", "method_b"),
+        variant=lambda wc: {"B": "standard", "B-flow": "flow"}[wc.variant],
+    log:
+        log_path("deform_pca", "{deformation}/{variant}"),
+    benchmark:
+        benchmark_path("deform_pca", "{deformation}/{variant}")
+    threads: THREADS
+    resources:
+        mem_mb=4000,
+    conda:
+        ENV
+    shell:
+        "riverstudy deform-pca --config {params.config} --threads {threads} "
+        "--reference {input.reference} --target {input.target} "
+        "--base-terrain {input.base} --deformed-terrain {input.deformed} --variant {params.variant} "
+        "--out {output.run} --groups {output.groups} --diagnostics {output.diagnostics} > {log} 2>&1"
