@@ -1,0 +1,104 @@
+"""Build the study write-up: a Jinja2 Markdown template in ``paper/`` filled from results/.
+
+Nothing in the write-up is typed by hand: the template refers to tables (CSV files,
+rendered as Markdown tables), numbers (looked up in those tables) and figures (PNG files,
+embedded as data URIs so the HTML is one self-contained file).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import os
+from pathlib import Path
+
+import jinja2
+import pandas as pd
+from markdown_it import MarkdownIt
+
+from riverstudy.io.atomic import write_text_atomic
+from riverstudy.report.tables import to_markdown
+
+STYLE = """
+body { font-family: Georgia, 'Times New Roman', serif; max-width: 60rem; margin: 2rem auto; padding: 0 1rem;
+       line-height: 1.5; color: #222; }
+h1, h2, h3 { font-family: Helvetica, Arial, sans-serif; }
+table { border-collapse: collapse; margin: 1rem 0; font-size: 0.85rem; }
+th, td { border: 1px solid #bbb; padding: 0.25rem 0.5rem; text-align: right; }
+th { background: #f0f0f0; }
+td:first-child, th:first-child { text-align: left; }
+img { max-width: 100%; display: block; margin: 0.5rem auto; }
+figcaption { font-size: 0.9rem; color: #444; text-align: center; margin-bottom: 1.2rem; }
+code { background: #f5f5f5; padding: 0 0.2rem; }
+"""
+
+
+class ReportContext:
+    """What a template may use: ``table(name)``, ``figure(name, caption)``, ``value(...)``."""
+
+    def __init__(self, tables: dict[str, str | os.PathLike], figures: dict[str, str | os.PathLike],
+                 facts: dict | None = None):
+        self._tables = {name: Path(path) for name, path in tables.items()}
+        self._figures = {name: Path(path) for name, path in figures.items()}
+        self.facts = facts or {}
+        self._cache: dict[str, pd.DataFrame] = {}
+
+    def frame(self, name: str) -> pd.DataFrame:
+        if name not in self._tables:
+            raise KeyError(f"report template asks for table {name!r}; available: {sorted(self._tables)}")
+        if name not in self._cache:
+            self._cache[name] = pd.read_csv(self._tables[name], comment="#")
+        return self._cache[name]
+
+    def table(self, name: str, columns: list[str] | None = None, float_format: str = ".3g") -> str:
+        frame = self.frame(name)
+        if columns:
+            frame = frame[[c for c in columns if c in frame.columns]]
+        return to_markdown(frame, float_format=float_format)
+
+    def value(self, name: str, column: str, where: dict | None = None, fmt: str = ".3g") -> str:
+        """One number from a table: the row matching ``where`` (column -> value)."""
+        frame = self.frame(name)
+        for key, wanted in (where or {}).items():
+            frame = frame[frame[key] == wanted]
+        if len(frame) != 1:
+            raise KeyError(f"report: table {name!r} has {len(frame)} rows matching {where}, expected 1")
+        number = frame[column].iloc[0]
+        return format(number, fmt) if isinstance(number, (int, float)) else str(number)
+
+    def figure(self, name: str, caption: str = "") -> str:
+        if name not in self._figures:
+            raise KeyError(f"report template asks for figure {name!r}; available: {sorted(self._figures)}")
+        data = base64.b64encode(self._figures[name].read_bytes()).decode()
+        return (f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{data}"/>'
+                f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+    def has_figure(self, name: str) -> bool:
+        return name in self._figures
+
+    def has_table(self, name: str) -> bool:
+        return name in self._tables
+
+
+def render_markdown(template_path: str | os.PathLike, context: ReportContext) -> str:
+    template_path = Path(template_path)
+    environment = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(template_path.parent),
+        undefined=jinja2.StrictUndefined,  # a missing result is an error, never a blank
+        keep_trailing_newline=True,
+    )
+    template = environment.get_template(template_path.name)
+    return template.render(table=context.table, figure=context.figure, value=context.value,
+                           has_figure=context.has_figure, has_table=context.has_table, facts=context.facts)
+
+
+def markdown_to_html(markdown: str, title: str) -> str:
+    body = MarkdownIt("commonmark", {"html": True}).enable("table").render(markdown)
+    return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"/>"
+            f"<title>{html.escape(title)}</title><style>{STYLE}</style></head>\n<body>\n{body}</body></html>\n")
+
+
+def build_report(template_path, context: ReportContext, out_markdown, out_html, title: str) -> None:
+    markdown = render_markdown(template_path, context)
+    write_text_atomic(out_markdown, markdown)
+    write_text_atomic(out_html, markdown_to_html(markdown, title))

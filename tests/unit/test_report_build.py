@@ -1,0 +1,54 @@
+"""The report builder fills every number and figure from result files, never from the template."""
+
+from __future__ import annotations
+
+import base64
+
+import jinja2
+import pandas as pd
+import pytest
+
+from riverstudy.report.build import ReportContext, build_report, markdown_to_html, render_markdown
+
+PNG = base64.b64decode(
+    "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8BQDwAEhQGAhKmMIQAAAABJRU5ErkJggg=="
+)
+
+
+def _context(tmp_path):
+    pd.DataFrame({"label": ["A", "B"], "time_s": [3.0, 34.0]}).to_csv(tmp_path / "t.csv", index=False)
+    (tmp_path / "f.png").write_bytes(PNG)
+    return ReportContext({"timing": tmp_path / "t.csv"}, {"fig": tmp_path / "f.png"})
+
+
+def test_values_tables_and_figures_come_from_files(tmp_path):
+    template = tmp_path / "study.md.j2"
+    template.write_text("# Study\n\nB took {{ value('timing', 'time_s', {'label': 'B'}) }} s.\n\n"
+                        "{{ table('timing') }}\n{{ figure('fig', 'a caption') }}\n")
+    markdown = render_markdown(template, _context(tmp_path))
+    assert "B took 34 s." in markdown
+    assert "| A " in markdown and "data:image/png;base64," in markdown
+    build_report(template, _context(tmp_path), tmp_path / "s.md", tmp_path / "s.html", "t")
+    page = (tmp_path / "s.html").read_text()
+    assert "<table>" in page and "<img" in page and "a caption" in page
+
+
+def test_missing_result_is_an_error_not_a_blank(tmp_path):
+    template = tmp_path / "study.md.j2"
+    template.write_text("{{ figure('nope') }}")
+    with pytest.raises(KeyError, match="figure 'nope'"):
+        render_markdown(template, _context(tmp_path))
+    template.write_text("{{ undefined_name }}")
+    with pytest.raises(jinja2.UndefinedError):
+        render_markdown(template, _context(tmp_path))
+
+
+def test_ambiguous_value_lookup_is_an_error(tmp_path):
+    context = _context(tmp_path)
+    with pytest.raises(KeyError, match="2 rows"):
+        context.value("timing", "time_s")
+
+
+def test_html_is_self_contained():
+    page = markdown_to_html("| a |\n|---|\n| 1 |\n", "t")
+    assert "<table>" in page and "http" not in page
