@@ -38,3 +38,9 @@ def test_tiny_study_runs_end_to_end(tmp_path):
         assert (results / "figures" / f"terrain_{terrain}.png").stat().st_size > 10_000
     assert (results / "logs" / "terrain" / "base.log").exists()
     assert (results / "benchmarks" / "terrain" / "base.tsv").exists()
+
+
+def test_slurm_profile_dry_run(tmp_path):
+    result = run_snakemake_cli("--workflow-profile", str(ROOT / "workflows" / "profiles" / "slurm"),
+                               "--configfile", str(CONFIGS / "quick.yaml"), "-n", "--directory", str(tmp_path))
+    assert "This was a dry-run" in result.stdout + result.stderr
