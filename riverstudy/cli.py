@@ -17,6 +17,7 @@ from riverstudy.config import ConfigError
 STAGES = [
     ("terrain", "riverstudy.terrain.cli", "generate a base or deformed river terrain (+ mesh)"),
     ("render-terrain", "riverstudy.viz.cli_terrain", "render a terrain off-screen to PNG"),
+    ("deform-pca", "riverstudy.deform.cli_pca", "method B: fit the reference to a low-res target by per-group PCA"),
 ]
 
 

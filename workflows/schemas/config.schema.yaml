@@ -184,12 +184,17 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      groups: {type: integer, minimum: 1, default: 16}
-      binning: {enum: ["equal_width", "equal_count"], default: "equal_width"}
-      grouping: {enum: ["all_frames", "per_frame"], default: "all_frames"}
-      smoothing_window: {type: integer, minimum: 1, default: 1, description: "per_frame only: frames averaged when smoothing transforms"}
-      tangent_scale: {enum: ["unit", "spacing_ratio"], default: "unit"}
-      min_group_particles: {type: integer, minimum: 3, default: 10}
+      groups: {type: integer, minimum: 1, default: 16, description: "number G of groups along the flow, the same for reference and target"}
+      binning: {enum: ["equal_width", "equal_count"], default: "equal_width", description: "group borders equally spaced in the grouping coordinate, or holding equal particle counts"}
+      grouping: {enum: ["all_frames", "per_frame"], default: "all_frames", description: "all_frames: all frames superimposed, one transform set (paper Fig. 3(b)); per_frame: transforms per frame"}
+      smoothing_window: {type: integer, minimum: 1, default: 1, description: "per_frame only: group statistics pooled over this many frames (centred window) before fitting"}
+      tangent_scale: {enum: ["unit", "spacing_ratio"], default: "unit", description: "scale along the flow tangent: 1, or target/reference ratio of group spacings"}
+      min_group_particles: {type: integer, minimum: 3, default: 10, description: "a group with fewer particles in either set is not fitted; its transform is interpolated from its neighbours"}
+      bin_quantum: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.125, description: "fine-bin width of the streamed grouping, in particle radii of the set; group borders are exact to this"}
+      min_std_dev: {type: number, minimum: 0, default: 0.01, description: "a principal std dev at or below this (in reference particle radii) counts as zero variance: scale 1 along that axis"}
+      scale_limit: {type: number, minimum: 1, default: 10.0, description: "per-axis scales are clamped to [1/scale_limit, scale_limit] (reported)"}
+      isotropy_tolerance: {type: number, minimum: 0, maximum: 1, default: 0.05, description: "cross-sections whose two principal std devs differ by less than this fraction use the plane frame (lateral, up) as axes"}
+      range_tolerance: {type: number, minimum: 0, default: 0.1, description: "reference and target grouping ranges differing by more than this fraction of the reference range are reported as a mismatch"}
 
   correction:
     type: object

@@ -1,0 +1,119 @@
+"""Method B: deform a stored high-res reference to fit a low-res target simulated on the new terrain.
+
+Groups both sets along the flow (straight-line distance from the emitter, or channel arc length
+with ``--variant flow``), fits per-group PCA transforms (paper equation 2), blends them and
+writes the deformed sequence, a per-group table (CSV) and diagnostics (JSON: timings,
+degenerate cases, provenance). The target simulation time is measured by the workflow.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+
+from riverstudy.deform.pca_sequence import (
+    VARIANTS,
+    Correspondence,
+    apply_sequence,
+    degenerate_reports,
+    fit_sequence,
+    groups_table,
+)
+from riverstudy.io.atomic import atomic_output, write_text_atomic
+from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
+from riverstudy.io.provenance import provenance_attrs, provenance_header
+from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.terrain.generate import load_terrain
+
+log = logging.getLogger(__name__)
+
+STAGE = "deform-pca"
+# Reference attributes this stage's own provenance replaces; kept as reference_<key>.
+OWN_ATTRS = ("config", "seed", "versions", "created", "stage", "method")
+WRITER_ATTRS = ("particle_radius", "frame_rate", "n_frames")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--reference", required=True, help="high-res particle sequence on the base terrain (H5Part)")
+    parser.add_argument("--target", required=True, help="low-res particle sequence on the deformed terrain (H5Part)")
+    parser.add_argument("--base-terrain", required=True, help="terrain file the reference was simulated on")
+    parser.add_argument("--deformed-terrain", required=True, help="terrain file the target was simulated on")
+    parser.add_argument("--variant", choices=sorted(VARIANTS), default="standard",
+                        help="standard: group by distance from the emitter (B); flow: by channel arc length (B-flow)")
+    parser.add_argument("--out", required=True, help="deformed particle sequence (H5Part)")
+    parser.add_argument("--groups", required=True, help="per-group table (CSV)")
+    parser.add_argument("--diagnostics", required=True, help="timings, degenerate cases, provenance (JSON)")
+
+
+def output_attrs(reference_attrs: dict, provenance: dict) -> dict:
+    attrs = {}
+    for key, value in reference_attrs.items():
+        if key in WRITER_ATTRS:
+            continue
+        attrs[f"reference_{key}" if key in OWN_ATTRS else key] = value
+    attrs.update(provenance)
+    return attrs
+
+
+def run(args: argparse.Namespace) -> None:
+    config = load_stage_config(args)
+    method_b = config["method_b"]
+    method = VARIANTS[args.variant]
+    start = time.perf_counter()
+    base, deformed = load_terrain(args.base_terrain), load_terrain(args.deformed_terrain)
+    ref_corr = Correspondence(args.variant, base)
+    tgt_corr = Correspondence(args.variant, deformed)
+    inputs = {"reference": args.reference, "target": args.target,
+              "base_terrain": args.base_terrain, "deformed_terrain": args.deformed_terrain}
+    seed = config["study"]["seed"]
+    with ParticleSequenceReader(args.reference) as reference, ParticleSequenceReader(args.target) as target:
+        fitted = fit_sequence(reference, target, ref_corr, tgt_corr, method_b)
+        fit_seconds = time.perf_counter() - start
+        log.info("%s fit: %d fit(s) of %d groups in %.2f s", method, len(fitted.fits), method_b["groups"], fit_seconds)
+        table = groups_table(fitted)
+        provenance = provenance_attrs(config, seed, stage=STAGE, method=method, variant=args.variant, inputs=inputs)
+        apply_start = time.perf_counter()
+        with ParticleSequenceWriter(args.out, output_attrs(reference.attrs, provenance),
+                                    reference.particle_radius, reference.frame_rate) as writer:
+            apply_sequence(reference, writer, ref_corr, fitted)
+            apply_seconds = time.perf_counter() - apply_start
+            timings = {"fit_s": fit_seconds, "apply_s": apply_seconds,
+                       "total_s": time.perf_counter() - start}
+            writer.set_attrs(timings=json.dumps(timings))
+        frames = {"reference": len(reference), "target": len(target)}
+        radii = {"reference": reference.particle_radius, "target": target.particle_radius}
+    log.info("%s applied to %d frames in %.2f s -> %s", method, frames["reference"], apply_seconds, args.out)
+
+    header = provenance_header(config, seed, stage=STAGE, method=method, variant=args.variant)
+    with atomic_output(args.groups) as tmp:
+        with open(tmp, "w") as handle:
+            handle.write(header)
+            table.to_csv(handle, index=False)
+    diagnostics = {
+        "stage": STAGE,
+        "method": method,
+        "variant": args.variant,
+        "method_b": method_b,
+        "timings": timings,
+        "frames": frames,
+        "particle_radius": radii,
+        "particles": {"reference": fitted.ref_particles, "target": fitted.tgt_particles},
+        "fits": len(fitted.fits),
+        "det_S": {str(frame): fit.det_s.tolist() for frame, fit in zip(fitted.frame_labels, fitted.fits)},
+        "degenerate": degenerate_reports(fitted),
+        "provenance": {key: (json.loads(value) if key in ("versions", "inputs") else value)
+                       for key, value in provenance.items() if key != "config"},
+    }
+    write_text_atomic(args.diagnostics, json.dumps(diagnostics, indent=2, sort_keys=True, default=_plain) + "\n")
+
+
+def _plain(value):
+    """JSON for numpy scalars."""
+    if hasattr(value, "item"):
+        return value.item()
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
