@@ -37,31 +37,33 @@ Steps (the paper's numbering, section 4)
    by the blended linear part (the gradient of the weights is neglected).
 
 Degenerate cases (flags in ``GroupFit.flags`` and in the stage's diagnostics; never NaN)
----------------------------------------------------------------------------------------
-===================  =============================================  =========================================
-case                 detected when                                  behaviour
-===================  =============================================  =========================================
-``empty``            a group holds no particle (reference or        no node for this group: its transform is
-                     target)                                        interpolated in q from the neighbouring
-                                                                    valid groups (end groups: copied)
-``too_few``          0 < count < ``min_group_particles``             same as ``empty``
-``zero_variance``    a principal std dev <= ``min_std`` (reference  scale 1 along that axis
-                     or target)
-``scale_clamped``    a scale outside [1/limit, limit]               clamped to the limit
-``isotropic``        the two principal std devs differ by less      axes = the plane frame (lateral, up'),
-                     than ``isotropy_tolerance`` (relative)         std devs measured along them
-``diagonal_axes``    axis 1 is more than 40 degrees from lateral    reported only (order may be ambiguous)
-``fold_back``        the two segments at a centroid point in        reported; tangent replaced by the chord
-                     opposite directions (negative dot product)     over a widening window of centroids
-``vertical_tangent`` the tangent is (nearly) vertical               lateral taken from the previous group
-``no_spacing``       ``spacing_ratio`` with a single valid group    tangent scale 1
-``non_monotone``     a group's mean q is not above the previous     not a node (as ``too_few``); only possible
-                     valid group's (pooled per-frame statistics)    when frames are pooled for smoothing
-range mismatch       reference and target q ranges differ by more   each set binned over its own range
-                     than ``range_tolerance`` of the reference      (reported by ``range_report``)
-                     range
-no valid group       every group is empty or too small              ``ValueError`` (nothing is written)
-===================  =============================================  =========================================
+------------------------------------------------------------------------------------------
+====================  =============================================  =========================================
+case                  detected when                                  behaviour
+====================  =============================================  =========================================
+``empty``             a group holds no particle (reference or        no node for this group: its transform is
+                      target)                                        interpolated in q from the neighbouring
+                                                                     valid groups (end groups: copied)
+``too_few``           0 < count < ``min_group_particles``            same as ``empty``
+``zero_variance``     a principal std dev <= ``min_std`` (reference  scale 1 along that axis
+                      or target)
+``scale_clamped``     a scale outside [1/limit, limit]               clamped to the limit
+``isotropic``         the two principal std devs differ by less      axes = the plane frame (lateral, up'),
+                      than ``isotropy_tolerance`` (relative)         std devs measured along them
+``diagonal_axes``     axis 1 is more than 40 degrees from lateral    reported only (order may be ambiguous)
+``fold_back``         the two segments at a centroid point in        reported; tangent replaced by the chord
+                      opposite directions (negative dot product)     over a widening window of centroids
+``vertical_tangent``  the tangent is (nearly) vertical               lateral taken from the previous group
+``no_spacing``        ``spacing_ratio`` with a single valid group    tangent scale 1
+``non_monotone``      a group's mean q is not above the previous     not a node (as ``too_few``); only possible
+                      valid group's (pooled per-frame statistics)    when frames are pooled for smoothing
+range mismatch        reference and target q ranges differ by more   each set binned over its own range
+                      than ``range_tolerance`` of the reference      (reported by ``range_report``)
+                      range
+zero-width range      every particle of a set at one q (within one   all in the first group, the others empty
+                      fine bin)
+no valid group        every group is empty or too small              ``ValueError`` (nothing is written)
+====================  =============================================  =========================================
 
 A single group (G = 1) has no polyline: its tangent is the dominant principal axis of the
 3D covariance, oriented away from the statistics' origin (the emitter), which makes G = 1
@@ -81,22 +83,11 @@ DIRECTION_EPS = 1e-9
 # Axis 1 further than this from the lateral direction makes the axis order ambiguous.
 DIAGONAL_AXES_DEGREES = 40.0
 
-FLAG_NAMES = (
-    "empty",
-    "too_few",
-    "zero_variance",
-    "scale_clamped",
-    "isotropic",
-    "diagonal_axes",
-    "fold_back",
-    "vertical_tangent",
-    "no_spacing",
-    "non_monotone",
-)
 # What the fit did about each flag (the module docstring's table, for diagnostics files).
 FLAG_ACTIONS = {
     "empty": "group has no particle in one set: transform interpolated in q from the neighbouring valid groups",
-    "too_few": "group has fewer than min_group_particles in one set: transform interpolated from neighbouring valid groups",
+    "too_few": "group has fewer than min_group_particles in one set: transform interpolated from neighbouring "
+               "valid groups",
     "zero_variance": "a principal std dev is <= min_std: scale 1 along that axis",
     "scale_clamped": "a scale was outside [1/scale_limit, scale_limit]: clamped",
     "isotropic": "cross-section nearly round: axes taken from the plane frame (lateral, up')",
@@ -301,7 +292,13 @@ class BinnedSums:
         coordinate = np.asarray(coordinate, dtype=np.float64)
         if len(coordinate) == 0:
             return
-        keys, labels = np.unique(np.floor(coordinate / self.quantum).astype(np.int64), return_inverse=True)
+        scaled = np.floor(coordinate / self.quantum)
+        if not np.all(np.abs(scaled) < 2.0**62):
+            raise ValueError(
+                f"grouping coordinates up to {np.abs(coordinate).max():.3g} m are not finite or too large for "
+                f"fine bins of {self.quantum:.3g} m (method_b.bin_quantum)"
+            )
+        keys, labels = np.unique(scaled.astype(np.int64), return_inverse=True)
         new = group_sums(points, coordinate, labels.ravel(), len(keys), self.origin)
         all_keys = np.union1d(self.keys, keys)
         merged = GroupSums.zeros(len(all_keys), self.origin)
@@ -316,8 +313,13 @@ class BinnedSums:
         if self.total == 0:
             raise ValueError("cannot group an empty particle set")
         if binning == "equal_width":
-            centres = np.clip((self.keys + 0.5) * self.quantum, self.q_min, self.q_max)
-            labels = group_indices(centres, equal_width_edges(self.q_min, self.q_max, n_groups))
+            if self.q_max - self.q_min < self.quantum:
+                # Zero-width range (every particle at one q): all in the first group, the rest
+                # empty, the same way for reference and target.
+                labels = np.zeros(len(self.keys), dtype=np.int64)
+            else:
+                centres = np.clip((self.keys + 0.5) * self.quantum, self.q_min, self.q_max)
+                labels = group_indices(centres, equal_width_edges(self.q_min, self.q_max, n_groups))
         elif binning == "equal_count":
             # A fine bin goes to the group its middle rank falls in, so counts are equal up to
             # one fine bin's population and groups stay contiguous in q.
@@ -348,7 +350,8 @@ def set_statistics(points: np.ndarray, coordinate: np.ndarray, n_groups: int, bi
     coordinate = np.asarray(coordinate, dtype=np.float64)
     if quantum is None:
         span = float(np.ptp(coordinate)) if len(coordinate) else 0.0
-        quantum = span / (n_groups * 1e4) if span > 0 else 1.0
+        magnitude = float(np.abs(coordinate).max()) if len(coordinate) else 0.0
+        quantum = max(span / (n_groups * 1e4), 1e-9 * magnitude, 1e-12)
     sums = BinnedSums(quantum, np.zeros(3) if origin is None else origin)
     sums.add(points, coordinate)
     return sums.groups(n_groups, binning)

@@ -92,6 +92,8 @@ def superimposed_statistics(reader: ParticleSequenceReader, correspondence: Corr
     for frame in _progress(reader, len(reader), f"B statistics {label}"):
         sums.add(frame.positions, correspondence.coordinate(frame.positions))
     log.info("%s: %d particles over %d frames in %d fine bins", label, sums.total, len(reader), len(sums.keys))
+    if sums.total == 0:
+        raise ValueError(f"{reader.path}: the {label} holds no particle in any frame; method B has nothing to fit")
     return sums.groups(n_groups, binning), sums.total
 
 
@@ -99,9 +101,14 @@ def per_frame_statistics(reader: ParticleSequenceReader, correspondence: Corresp
                          n_groups: int, binning: str, label: str) -> tuple[list[GroupStatistics], int]:
     stats = []
     total = 0
-    for frame in _progress(reader, len(reader), f"B statistics {label}"):
+    for index, frame in enumerate(_progress(reader, len(reader), f"B statistics {label}")):
         sums = BinnedSums(quantum, correspondence.origin)
         sums.add(frame.positions, correspondence.coordinate(frame.positions))
+        if sums.total == 0:
+            raise ValueError(
+                f"{reader.path}: frame {index} of the {label} holds no particle; method_b.grouping = per_frame "
+                "needs particles in every frame (use all_frames)"
+            )
         stats.append(sums.groups(n_groups, binning))
         total += sums.total
     return stats, total
@@ -130,9 +137,13 @@ def fit_sequence(ref_reader: ParticleSequenceReader, tgt_reader: ParticleSequenc
     terrains = (ref_corr.frame_terrain, tgt_corr.frame_terrain)
     tolerance = method_b["range_tolerance"]
     if method_b["grouping"] == "all_frames":
-        ref_stats, ref_total = superimposed_statistics(ref_reader, ref_corr, ref_quantum, n_groups, binning, "reference")
+        ref_stats, ref_total = superimposed_statistics(ref_reader, ref_corr, ref_quantum, n_groups, binning,
+                                                       "reference")
         tgt_stats, tgt_total = superimposed_statistics(tgt_reader, tgt_corr, tgt_quantum, n_groups, binning, "target")
-        fit = fit_transforms(ref_stats, tgt_stats, options, *terrains)
+        try:
+            fit = fit_transforms(ref_stats, tgt_stats, options, *terrains)
+        except ValueError as err:
+            raise ValueError(f"{ref_reader.path} / {tgt_reader.path}: {err}") from err
         ranges = [range_report(ref_stats.coordinate_range, tgt_stats.coordinate_range, tolerance)]
         return SequenceFit([fit], [-1], ranges, ref_total, tgt_total)
     if method_b["grouping"] != "per_frame":
@@ -150,7 +161,7 @@ def fit_sequence(ref_reader: ParticleSequenceReader, tgt_reader: ParticleSequenc
         try:
             fits.append(fit_transforms(ref_stats, tgt_stats, options, *terrains))
         except ValueError as err:
-            raise ValueError(f"frame {index}: {err}") from err
+            raise ValueError(f"{ref_reader.path} / {tgt_reader.path}, frame {index}: {err}") from err
         ranges.append(range_report(ref_frames[index].coordinate_range, tgt_frames[index].coordinate_range, tolerance))
     return SequenceFit(fits, list(range(len(fits))), ranges, ref_total, tgt_total)
 

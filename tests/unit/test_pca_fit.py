@@ -280,7 +280,8 @@ def test_empty_group_interpolated_from_neighbours():
     for g in empty:
         below = max(k for k in np.flatnonzero(fit.valid) if k < g)
         above = min(k for k in np.flatnonzero(fit.valid) if k > g)
-        w = (fit.ref_coordinate[g] - fit.ref_coordinate[below]) / (fit.ref_coordinate[above] - fit.ref_coordinate[below])
+        q = fit.ref_coordinate
+        w = (q[g] - q[below]) / (q[above] - q[below])
         np.testing.assert_allclose(fit.matrices[g], (1 - w) * fit.matrices[below] + w * fit.matrices[above], atol=1e-12)
     _finite(fit, ref, emitter)
 
@@ -386,6 +387,16 @@ def test_isotropic_cross_section_uses_plane_frame():
     assert all("isotropic" in flags for flags in fit.flags)
     np.testing.assert_allclose(np.abs(fit.ref_frames[:, 1, 1]), 1.0, atol=1e-9)  # axis 1 = lateral (y)
     np.testing.assert_allclose(fit.scales[:, 1], 1.5, rtol=0.05)
+
+
+def test_all_particles_at_one_distance():
+    rng = np.random.default_rng(23)
+    directions = rng.normal(size=(500, 3))
+    shell = directions / np.linalg.norm(directions, axis=1, keepdims=True) * [1.0, 0.5, 0.2]
+    shell /= np.linalg.norm(shell, axis=1, keepdims=True)  # every point at distance 1 from the origin
+    fit = fit_sets(shell, shell * 1.2, np.zeros(3), np.zeros(3), 5)
+    assert fit.valid.sum() == 1 and sum("empty" in flags for flags in fit.flags) == 4
+    _finite(fit, shell, np.zeros(3))
 
 
 def test_no_valid_group_is_an_error():
