@@ -60,3 +60,30 @@ rule deform_pca:
         "--reference {input.reference} --target {input.target} "
         "--base-terrain {input.base} --deformed-terrain {input.deformed} --variant {params.variant} "
         "--out {output.run} --groups {output.groups} --diagnostics {output.diagnostics} > {log} 2>&1"
+
+
+rule correct:
+    input:
+        run=RESULTS / "deform" / "{deformation}" / "{method}.h5",
+        deformed=RESULTS / "terrain" / "{deformation}.h5",
+    output:
+        run=RESULTS / "deform" / "{deformation}" / "{method}-plus.h5",
+        diagnostics=RESULTS / "deform" / "{deformation}" / "{method}-plus.json",
+    wildcard_constraints:
+        method="A|B",
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("study", "simulation", "correction", "metrics"),
+    log:
+        log_path("correct", "{deformation}/{method}"),
+    benchmark:
+        benchmark_path("correct", "{deformation}/{method}")
+    threads: THREADS
+    resources:
+        mem_mb=4000,
+    conda:
+        ENV
+    shell:
+        "riverstudy correct --config {params.config} --threads {threads} "
+        "--input {input.run} --terrain {input.deformed} "
+        "--out {output.run} --diagnostics {output.diagnostics} > {log} 2>&1"
