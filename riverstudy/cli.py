@@ -17,6 +17,8 @@ from riverstudy.config import ConfigError
 STAGES = [
     ("terrain", "riverstudy.terrain.cli", "generate a base or deformed river terrain (+ mesh)"),
     ("render-terrain", "riverstudy.viz.cli_terrain", "render a terrain off-screen to PNG"),
+    ("metrics", "riverstudy.metrics.cli", "compare a particle sequence with the ground truth (tidy CSV)"),
+    ("summarize", "riverstudy.metrics.cli_summarize", "summarise comparisons, noise floors and costs of a study"),
 ]
 
 

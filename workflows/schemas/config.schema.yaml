@@ -218,6 +218,9 @@ properties:
       hausdorff_percentile: {type: number, minimum: 50, maximum: 100, default: 95}
       interior_min_neighbours: {type: integer, minimum: 1, default: 25, description: "particles with fewer fluid+boundary neighbours count as free surface"}
       breakdown_multiple: {type: number, exclusiveMinimum: 1, default: 4.0, description: "a method breaks down where its error exceeds this multiple of the noise floor"}
+      occupancy_support_voxels: {type: number, minimum: 1, default: 2.0, description: "support radius of the kernel that deposits particle volume onto the voxel grid, in voxels; the particles' own support radius 4r is used where larger"}
+      width_min_particles: {type: integer, minimum: 1, default: 20, description: "an s-bin with fewer particles of either set has no width/depth (NaN)"}
+      density_excess: {type: number, exclusiveMinimum: 0, default: 0.01, description: "relative density error above which an interior particle counts as compressed (or expanded) in the fraction statistics"}
 
   render:
     type: object

@@ -1,0 +1,91 @@
+"""Compare a candidate particle sequence with the ground truth on the same terrain, frame by frame.
+
+Writes a tidy comparison table (``--out``; columns label, terrain, frame, time, metric, value,
+unit; sequence-level rows have frame -1) and the frame-averaged width/depth profile per s-bin
+(``--profile``, default ``<out stem>_profile.csv`` beside ``--out``). Both CSVs start with
+``# key: value`` provenance lines (read with ``pandas.read_csv(path, comment="#")``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+import h5py
+
+from riverstudy.cli import StageError
+from riverstudy.io.particles import ParticleSequenceReader
+from riverstudy.metrics.compare import MetricSettings, compare_sequences, volume_change_stats
+from riverstudy.metrics.tables import check_name, write_table
+from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.terrain.generate import load_terrain
+
+log = logging.getLogger(__name__)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--candidate", required=True, help="candidate particle sequence (H5Part)")
+    parser.add_argument("--truth", required=True, help="ground-truth particle sequence on the same terrain (H5Part)")
+    parser.add_argument("--terrain", required=True, help="terrain HDF5 file both sequences live on")
+    parser.add_argument("--label", required=True, help="name of the candidate in the tables (unique per study, e.g. bend/A)")
+    parser.add_argument("--terrain-name", help="terrain name in the tables (default: the terrain file's terrain_name)")
+    parser.add_argument("--out", required=True, help="comparison table (CSV)")
+    parser.add_argument("--profile", help="width profile table (CSV); default <out stem>_profile.csv")
+    parser.add_argument("--method-diagnostics", help="the method's diagnostics JSON; its 'volume_change' entry is reported")
+    parser.add_argument("--no-density", action="store_true", help="skip the SPH density statistics")
+
+
+def _terrain_name(path: str) -> str:
+    try:
+        with h5py.File(path, "r") as handle:
+            name = handle.attrs.get("terrain_name", "")
+    except OSError:
+        name = ""  # load_terrain reports unreadable files
+    name = name.decode() if isinstance(name, bytes) else str(name)
+    return name or Path(path).stem
+
+
+def _volume_change(path: str | None) -> dict[str, float] | None:
+    if not path:
+        return None
+    try:
+        diagnostics = json.loads(Path(path).read_text())
+    except FileNotFoundError as err:
+        raise FileNotFoundError(f"method diagnostics {path} does not exist") from err
+    except json.JSONDecodeError as err:
+        raise StageError(f"method diagnostics {path} is not valid JSON: {err}") from err
+    if not isinstance(diagnostics, dict):
+        raise StageError(f"method diagnostics {path} must hold a JSON object, got {type(diagnostics).__name__}")
+    return volume_change_stats(diagnostics, source=path)
+
+
+def default_profile_path(out: str) -> Path:
+    out = Path(out)
+    return out.with_name(f"{out.stem}_profile.csv")
+
+
+def run(args: argparse.Namespace) -> None:
+    config = load_stage_config(args)
+    label = check_name("--label", args.label)
+    terrain = load_terrain(args.terrain)
+    terrain_name = check_name("--terrain-name", args.terrain_name or _terrain_name(args.terrain))
+    volume_change = _volume_change(args.method_diagnostics)
+    settings = MetricSettings.from_config(config, workers=config["study"]["threads"] if not args.threads else args.threads)
+    profile_path = Path(args.profile) if args.profile else default_profile_path(args.out)
+    with ParticleSequenceReader(args.candidate) as candidate, ParticleSequenceReader(args.truth) as truth:
+        density = None
+        if not args.no_density:
+            from riverstudy.metrics.density import CandidateDensity
+
+            density = CandidateDensity.from_config(terrain, candidate.particle_radius, config)
+        comparison = compare_sequences(candidate, truth, terrain, settings, label, terrain_name,
+                                       density=density, volume_change=volume_change)
+    provenance = dict(stage="metrics", label=label, terrain_name=terrain_name, candidate=str(args.candidate),
+                      truth=str(args.truth), terrain=str(args.terrain), config_file=str(args.config),
+                      method_diagnostics=str(args.method_diagnostics or ""), spacing_m=settings.spacing)
+    write_table(args.out, comparison.table, config, table="comparison", **provenance)
+    write_table(profile_path, comparison.profile, config, table="width_profile", **provenance)
+    log.info("%s: %d rows -> %s, profile -> %s", label, len(comparison.table), args.out, profile_path)

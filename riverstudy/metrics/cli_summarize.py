@@ -1,0 +1,110 @@
+"""Summarise a study: one row per compared label with key metrics, noise-floor multiples and cost.
+
+Cost arguments name stages by ``--benchmarks NAME=PATH`` entries or directly by benchmark TSV
+paths, joined with ``+`` (wall times add up, the memory peak is the largest):
+``--cost bend/B=target_bend+fit_bend`` or ``--cost bend/A=bench/a.tsv``. ``--truth-cost``
+gives the ground-truth re-simulation cost, per terrain (``bend=gt_bend``) or for all terrains
+(``gt_bend``), for the speed-ups.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from riverstudy.cli import StageError
+from riverstudy.io.atomic import write_text_atomic
+from riverstudy.metrics.compare import COMPARISON_COLUMNS
+from riverstudy.metrics.summary import MARKDOWN_COLUMNS, stage_timings, summarize
+from riverstudy.metrics.tables import check_name, markdown_table, read_table, write_table
+from riverstudy.metrics.timing import StageCost, combined_cost, read_benchmark
+from riverstudy.stage import add_config_argument, load_stage_config
+
+log = logging.getLogger(__name__)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--comparisons", nargs="+", required=True, help="comparison tables from 'riverstudy metrics'")
+    parser.add_argument("--noise-floor", nargs="+", default=[],
+                        help="comparison table(s) of the two ground-truth runs, one per terrain")
+    parser.add_argument("--benchmarks", nargs="*", default=[], metavar="NAME=PATH",
+                        help="named Snakemake benchmark TSV files (every stage's cost is listed in --timings)")
+    parser.add_argument("--cost", nargs="*", default=[], metavar="LABEL=STAGE[+STAGE...]",
+                        help="cost of a label: benchmark names or TSV paths joined with '+'")
+    parser.add_argument("--truth-cost", nargs="*", default=[], metavar="[TERRAIN=]STAGE[+STAGE...]",
+                        help="cost of the ground-truth re-simulation (per terrain, or for all)")
+    parser.add_argument("--out", required=True, help="summary table (CSV)")
+    parser.add_argument("--markdown", help="also write a Markdown rendering of the key columns")
+    parser.add_argument("--timings", help="also write every --benchmarks stage's wall time and memory (CSV)")
+
+
+def _split_assignment(option: str, text: str, key_required: bool = True) -> tuple[str, str]:
+    key, sep, value = text.partition("=")
+    if not sep:
+        if key_required:
+            raise StageError(f"{option} {text!r}: expected KEY=VALUE")
+        return "", text
+    if not key or not value:
+        raise StageError(f"{option} {text!r}: expected KEY=VALUE with both parts non-empty")
+    return key, value
+
+
+def _resolve_cost(option: str, spec: str, named: dict[str, StageCost]) -> tuple[StageCost, str]:
+    """A cost from 'a+b+...' items (benchmark names or paths) and its readable description."""
+    items = [item for item in spec.split("+")]
+    if any(not item for item in items):
+        raise StageError(f"{option} {spec!r}: empty stage between '+' signs")
+    total, names = None, []
+    for item in items:
+        if item in named:
+            cost, name = named[item], item
+        elif Path(item).suffix.lower() in (".tsv", ".txt") or Path(item).exists():
+            cost, name = read_benchmark(item), Path(item).stem
+        else:
+            raise StageError(f"{option} {spec!r}: {item!r} is neither a --benchmarks name "
+                             f"({', '.join(sorted(named)) or 'none given'}) nor a benchmark file")
+        total = cost if total is None else total + cost
+        names.append(name.replace("#", "_"))
+    return total, "+".join(names)
+
+
+def run(args: argparse.Namespace) -> None:
+    config = load_stage_config(args)
+    named: dict[str, StageCost] = {}
+    for text in args.benchmarks:
+        name, path = _split_assignment("--benchmarks", text)
+        check_name("--benchmarks name", name)
+        if name in named:
+            raise StageError(f"--benchmarks: name {name!r} given twice")
+        named[name] = read_benchmark(path)
+    costs, cost_names = {}, {}
+    for text in args.cost:
+        label, spec = _split_assignment("--cost", text)
+        if label in costs:
+            raise StageError(f"--cost: label {label!r} given twice")
+        costs[label], cost_names[label] = _resolve_cost("--cost", spec, named)
+    truth_costs = {}
+    for text in args.truth_cost:
+        terrain, spec = _split_assignment("--truth-cost", text, key_required=False)
+        if terrain in truth_costs:
+            raise StageError(f"--truth-cost: terrain {terrain or '(all)'!r} given twice")
+        truth_costs[terrain], _ = _resolve_cost("--truth-cost", spec, named)
+
+    comparisons = [read_table(path, COMPARISON_COLUMNS) for path in args.comparisons]
+    floors = [read_table(path, COMPARISON_COLUMNS) for path in args.noise_floor]
+    summary = summarize(comparisons, floors, config["metrics"]["breakdown_multiple"], costs, truth_costs)
+    summary.insert(summary.columns.get_loc("wall_time_s"), "cost_stages",
+                   summary["label"].map(cost_names).fillna(""))
+
+    provenance = dict(stage="summarize", config_file=str(args.config), comparisons=" ".join(args.comparisons),
+                      noise_floor=" ".join(args.noise_floor), benchmarks=" ".join(args.benchmarks),
+                      cost=" ".join(args.cost), truth_cost=" ".join(args.truth_cost))
+    write_table(args.out, summary, config, table="summary", **provenance)
+    if args.timings:
+        write_table(args.timings, stage_timings(named), config, table="stage_timings", **provenance)
+    if args.markdown:
+        columns = [c for c in MARKDOWN_COLUMNS if c in summary.columns]
+        write_text_atomic(args.markdown, markdown_table(summary[columns]))
+    log.info("summary of %d labels -> %s", len(summary), args.out)

@@ -1,0 +1,223 @@
+"""Shape distances between two particle sets: Chamfer, percentile Hausdorff, occupancy IoU.
+
+The point-set distances work on particle centres (they do not depend on particle counts as long
+as both sets fill their water). Occupancy compares water *volumes*: each particle deposits its
+volume (2r)^3 onto a voxel grid with a compact kernel normalised per particle, so the grid holds a
+volume-fraction field (1 in the bulk, falling to 0 across the free surface, 0.5 at the surface of
+the union of particle cells) whatever the particle radius. Thresholding that field at 0.5 gives the
+same shape for a low- and a high-resolution sampling of the same water.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from scipy.spatial import cKDTree
+
+# SPlisHSPlasH convention (design.md): particle spacing 2r, kernel support radius 4r.
+SPACING_PER_RADIUS = 2.0
+SUPPORT_PER_RADIUS = 4.0
+
+
+def particle_volume(particle_radius: float) -> float:
+    """Volume one particle stands for at rest spacing: a cube of side 2r."""
+    return (SPACING_PER_RADIUS * particle_radius) ** 3
+
+
+# ------------------------------------------------------------------ point-set distances
+@dataclass(frozen=True)
+class ShapeDistances:
+    chamfer: float  # mean of the two directed means
+    candidate_to_truth: float  # mean distance of candidate particles to the nearest truth particle
+    truth_to_candidate: float
+    hausdorff: float  # max of the two directed distance percentiles
+
+
+def nearest_distances(points: np.ndarray, other: np.ndarray, workers: int = 1) -> np.ndarray:
+    """Distance from each of ``points`` to its nearest neighbour in ``other``."""
+    if len(points) == 0 or len(other) == 0:
+        raise ValueError(f"nearest_distances: empty point set ({len(points)} and {len(other)} points)")
+    distances, _ = cKDTree(other).query(points, k=1, workers=workers)
+    return distances
+
+
+def shape_distances(candidate: np.ndarray, truth: np.ndarray, percentile: float, workers: int = 1) -> ShapeDistances:
+    """Symmetric Chamfer distance and percentile Hausdorff distance between two (N, 3) sets.
+
+    The percentile Hausdorff distance is the larger of the two directed ``percentile``-th
+    percentiles of nearest-neighbour distances (HD95 for percentile 95; the classic Hausdorff
+    distance for 100), so a few splash particles do not dominate it.
+    """
+    forward = nearest_distances(candidate, truth, workers)
+    backward = nearest_distances(truth, candidate, workers)
+    forward_mean = float(forward.mean())
+    backward_mean = float(backward.mean())
+    hausdorff = max(float(np.percentile(forward, percentile)), float(np.percentile(backward, percentile)))
+    return ShapeDistances(0.5 * (forward_mean + backward_mean), forward_mean, backward_mean, hausdorff)
+
+
+# ------------------------------------------------------------------------ voxel occupancy
+@dataclass(frozen=True)
+class VoxelGrid:
+    """Axis-aligned grid of cubic voxels; voxel (i, j, k) is centred at origin + (ijk + 0.5) * voxel_size."""
+
+    origin: np.ndarray  # (3,)
+    voxel_size: float
+    shape: tuple[int, int, int]
+
+    @classmethod
+    def spanning(cls, lower: np.ndarray, upper: np.ndarray, voxel_size: float, padding: float) -> "VoxelGrid":
+        """The grid covering the box [lower, upper] grown by ``padding`` on every side."""
+        if voxel_size <= 0:
+            raise ValueError(f"voxel_size must be positive, got {voxel_size}")
+        lower = np.asarray(lower, dtype=np.float64) - padding
+        upper = np.asarray(upper, dtype=np.float64) + padding
+        if not np.all(upper > lower):
+            raise ValueError(f"VoxelGrid.spanning: empty box {lower} .. {upper}")
+        shape = tuple(int(c) for c in np.maximum(np.ceil((upper - lower) / voxel_size), 1).astype(np.int64))
+        return cls(lower, float(voxel_size), shape)
+
+    @classmethod
+    def for_points(cls, point_sets, voxel_size: float, padding: float) -> "VoxelGrid":
+        """The grid covering every non-empty (N, 3) array in ``point_sets``, grown by ``padding``."""
+        filled = [np.asarray(points) for points in point_sets if len(points)]
+        if not filled:
+            raise ValueError("VoxelGrid.for_points: every point set is empty")
+        lower = np.min([points.min(axis=0) for points in filled], axis=0)
+        upper = np.max([points.max(axis=0) for points in filled], axis=0)
+        return cls.spanning(lower, upper, voxel_size, padding)
+
+    @property
+    def cell_volume(self) -> float:
+        return self.voxel_size**3
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+
+def occupancy_support_radius(particle_radii, voxel_size: float, support_voxels: float) -> float:
+    """Deposit kernel reach shared by the sets compared: the coarsest set's SPH support 4r, but at
+    least ``support_voxels`` voxels.
+
+    Both sets of a comparison are smoothed alike, so a coarse set is not penalised for its wider
+    kernel (which rounds edges and corners) and a fine set is not rewarded for a sharper one. At
+    least one voxel keeps every particle's deposit on some voxel centre; a couple of voxels keep
+    the field smooth when particles are smaller than voxels.
+    """
+    if support_voxels < 1.0:
+        raise ValueError(f"support_voxels must be >= 1 (every particle must reach a voxel centre), got {support_voxels}")
+    radii = np.atleast_1d(np.asarray(particle_radii, dtype=np.float64))
+    if radii.size == 0 or not np.all(radii > 0):
+        raise ValueError(f"particle radii must be positive, got {radii}")
+    return max(SUPPORT_PER_RADIUS * float(radii.max()), support_voxels * voxel_size)
+
+
+@njit(cache=True)
+def _stencil_weight(dx, dy, dz, inv_support_sq):
+    q2 = (dx * dx + dy * dy + dz * dz) * inv_support_sq
+    if q2 >= 1.0:
+        return 0.0
+    t = 1.0 - q2
+    return t * t * t
+
+
+@njit(cache=True)
+def _deposit_volume(positions, volume_per_cell, support_radius, origin, voxel_size, field):
+    # Serial on purpose: a parallel scatter into one grid would race; one frame is ~10^7 cheap
+    # stencil evaluations. Weights are normalised over the particle's whole stencil, including
+    # voxels outside the grid, so what leaves the grid is lost rather than piled onto the edge.
+    nx, ny, nz = field.shape
+    reach = support_radius / voxel_size
+    inv_support_sq = 1.0 / (support_radius * support_radius)
+    for p in range(positions.shape[0]):
+        cx = (positions[p, 0] - origin[0]) / voxel_size - 0.5
+        cy = (positions[p, 1] - origin[1]) / voxel_size - 0.5
+        cz = (positions[p, 2] - origin[2]) / voxel_size - 0.5
+        i0 = int(np.ceil(cx - reach))
+        i1 = int(np.floor(cx + reach))
+        j0 = int(np.ceil(cy - reach))
+        j1 = int(np.floor(cy + reach))
+        k0 = int(np.ceil(cz - reach))
+        k1 = int(np.floor(cz + reach))
+        total = 0.0
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                for k in range(k0, k1 + 1):
+                    total += _stencil_weight((i - cx) * voxel_size, (j - cy) * voxel_size, (k - cz) * voxel_size,
+                                             inv_support_sq)
+        if total <= 0.0:
+            continue
+        scale = volume_per_cell / total
+        for i in range(max(i0, 0), min(i1, nx - 1) + 1):
+            for j in range(max(j0, 0), min(j1, ny - 1) + 1):
+                for k in range(max(k0, 0), min(k1, nz - 1) + 1):
+                    w = _stencil_weight((i - cx) * voxel_size, (j - cy) * voxel_size, (k - cz) * voxel_size,
+                                        inv_support_sq)
+                    if w > 0.0:
+                        field[i, j, k] += scale * w
+
+
+def volume_fraction(grid: VoxelGrid, positions: np.ndarray, particle_radius: float, support_radius: float) -> np.ndarray:
+    """Water volume fraction per voxel: each particle's volume (2r)^3 spread over its kernel stencil.
+
+    Volume is conserved exactly (up to what falls outside the grid): ``field.sum() * cell_volume``
+    equals ``len(positions) * (2r)^3``.
+    """
+    positions = np.ascontiguousarray(positions, dtype=np.float64)
+    if positions.ndim != 2 or positions.shape[1] != 3:
+        raise ValueError(f"positions must be (N, 3), got {positions.shape}")
+    if support_radius < 0.5 * np.sqrt(3.0) * grid.voxel_size:
+        raise ValueError(
+            f"support_radius {support_radius} cannot reach a voxel centre from every point of voxels of "
+            f"size {grid.voxel_size}; use at least one voxel (see occupancy_support_radius)"
+        )
+    field = np.zeros(grid.shape, dtype=np.float64)
+    _deposit_volume(positions, particle_volume(particle_radius) / grid.cell_volume, float(support_radius),
+                    np.asarray(grid.origin, dtype=np.float64), float(grid.voxel_size), field)
+    return field
+
+
+def volume_outside(grid: VoxelGrid, field: np.ndarray, particle_count: int, particle_radius: float) -> float:
+    """Fraction of the particles' volume that fell outside the grid (0 when the grid covers the water)."""
+    total = particle_count * particle_volume(particle_radius)
+    if total == 0:
+        return 0.0
+    return float(max(0.0, 1.0 - field.sum() * grid.cell_volume / total))
+
+
+def occupancy(field: np.ndarray, threshold: float) -> np.ndarray:
+    """Voxels inside the water: volume fraction at or above ``threshold`` (0.5 = the water surface)."""
+    return field >= threshold
+
+
+def iou(occupied: np.ndarray, other: np.ndarray) -> float:
+    """Intersection over union of two boolean grids; NaN when both are empty."""
+    if occupied.shape != other.shape:
+        raise ValueError(f"iou: grids differ in shape {occupied.shape} vs {other.shape}")
+    union = np.count_nonzero(occupied | other)
+    if union == 0:
+        return float("nan")
+    return np.count_nonzero(occupied & other) / union
+
+
+class TimeAveragedField:
+    """Running mean of per-frame volume-fraction fields (the mean flow shape), one frame at a time."""
+
+    def __init__(self, grid: VoxelGrid):
+        self.grid = grid
+        self._sum = np.zeros(grid.shape, dtype=np.float64)
+        self.frames = 0
+
+    def add(self, field: np.ndarray | None) -> None:
+        """Add one frame's field; ``None`` is a frame without water (it still counts)."""
+        if field is not None:
+            self._sum += field
+        self.frames += 1
+
+    def mean(self) -> np.ndarray:
+        if self.frames == 0:
+            raise ValueError("TimeAveragedField.mean: no frames added")
+        return self._sum / self.frames

@@ -1,0 +1,160 @@
+"""Study summary: one row per compared label (methods, baselines, the noise floor itself).
+
+Per-frame metrics are averaged over the frames where both sets have water (maxima for the
+``*_max`` columns); sequence-level metrics are taken as they are. Shape and width errors are
+also given as multiples of the noise floor of the same terrain (the comparison of the two
+ground-truth runs that differ only by emitter seed): 1 means "as good as re-simulating".
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pandas as pd
+
+from riverstudy.metrics.compare import COMPARISON_COLUMNS
+from riverstudy.metrics.timing import StageCost, speedup
+
+log = logging.getLogger(__name__)
+
+# (summary column, metric, unit, aggregation over frames)
+FRAME_COLUMNS = [
+    ("chamfer_m", "chamfer", "m", "mean"),
+    ("chamfer_spacing", "chamfer", "spacing", "mean"),
+    ("hausdorff_m", "hausdorff", "m", "mean"),
+    ("hausdorff_spacing", "hausdorff", "spacing", "mean"),
+    ("iou", "iou", "1", "mean"),
+    ("volume_ratio", "volume_ratio", "1", "mean"),
+    ("width_ratio_mad_per_frame", "width_ratio_mad", "1", "mean"),
+    ("compression_mean", "compression_mean", "1", "mean"),
+    ("compression_max", "compression_max", "1", "max"),
+    ("compression_fraction", "compression_fraction", "1", "mean"),
+    ("expansion_mean", "expansion_mean", "1", "mean"),
+    ("expansion_max", "expansion_max", "1", "max"),
+    ("expansion_fraction", "expansion_fraction", "1", "mean"),
+    ("interior_fraction", "interior_fraction", "1", "mean"),
+]
+# (summary column, metric, unit) of frame = -1 rows
+SEQUENCE_COLUMNS = [
+    ("iou_time_averaged", "iou_time_averaged", "1"),
+    ("volume_ratio_time_averaged", "volume_ratio_time_averaged", "1"),
+    ("width_ratio_mad", "width_ratio_mad", "1"),
+    ("depth_ratio_mad", "depth_ratio_mad", "1"),
+    ("empty_frames", "empty_frames", "count"),
+]
+# (multiple column, summary column, kind): "distance" errors divide directly; for an IoU the
+# error is 1 - IoU.
+FLOOR_COLUMNS = [
+    ("chamfer_x_floor", "chamfer_m", "distance"),
+    ("hausdorff_x_floor", "hausdorff_m", "distance"),
+    ("iou_error_x_floor", "iou", "one_minus"),
+    ("iou_time_averaged_error_x_floor", "iou_time_averaged", "one_minus"),
+    ("width_ratio_mad_x_floor", "width_ratio_mad", "distance"),
+    ("depth_ratio_mad_x_floor", "depth_ratio_mad", "distance"),
+]
+VOLUME_CHANGE_PREFIX = "volume_change_"
+
+
+def _single(table: pd.DataFrame, column: str) -> str:
+    values = table[column].dropna().unique()
+    if len(values) != 1:
+        raise ValueError(f"a comparison table must hold exactly one {column}, found {list(values)}")
+    return str(values[0])
+
+
+def label_metrics(table: pd.DataFrame) -> dict:
+    """The summary values of one comparison table (one label)."""
+    missing = [c for c in COMPARISON_COLUMNS if c not in table.columns]
+    if missing:
+        raise ValueError(f"comparison table lacks column(s) {missing}")
+    terrain = table["terrain"].fillna("").astype(str)
+    row: dict = {"terrain": _single(table.assign(terrain=terrain), "terrain"), "label": _single(table, "label")}
+    per_frame = table[table["frame"] >= 0]
+    if "empty_frame" in set(per_frame["metric"]):
+        empty = per_frame[per_frame["metric"] == "empty_frame"].set_index("frame")["value"]
+        per_frame = per_frame[~per_frame["frame"].map(empty).fillna(0).astype(bool)]
+    row["frames"] = int(per_frame["frame"].nunique())
+    for column, metric, unit, aggregation in FRAME_COLUMNS:
+        values = per_frame[(per_frame["metric"] == metric) & (per_frame["unit"] == unit)]["value"].dropna()
+        row[column] = float(getattr(values, aggregation)()) if len(values) else float("nan")
+    sequence = table[table["frame"] < 0]
+    for column, metric, unit in SEQUENCE_COLUMNS:
+        values = sequence[(sequence["metric"] == metric) & (sequence["unit"] == unit)]["value"]
+        row[column] = float(values.iloc[0]) if len(values) else float("nan")
+    for metric, value in sequence[sequence["metric"].str.startswith(VOLUME_CHANGE_PREFIX)][["metric", "value"]].values:
+        row[metric] = float(value)
+    return row
+
+
+def floor_multiple(error: float, floor: float, kind: str) -> float:
+    """Error as a multiple of the noise floor's; NaN when either is unknown or the floor is zero."""
+    if kind == "one_minus":
+        error, floor = 1.0 - error, 1.0 - floor
+    if not (np.isfinite(error) and np.isfinite(floor)) or floor <= 0:
+        return float("nan")
+    return float(error / floor)
+
+
+def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame], breakdown_multiple: float,
+              costs: dict[str, StageCost] | None = None,
+              truth_costs: dict[str, StageCost] | None = None) -> pd.DataFrame:
+    """One row per label of ``comparisons`` and ``noise_floors``.
+
+    ``costs`` maps labels to their cost; ``truth_costs`` maps terrain names to the cost of the
+    ground-truth re-simulation there (key ``""``: every terrain without its own entry).
+    """
+    costs = dict(costs or {})
+    truth_costs = dict(truth_costs or {})
+    floors: dict[str, dict] = {}
+    for table in noise_floors:
+        floor = label_metrics(table)
+        if floor["terrain"] in floors:
+            raise ValueError(f"two noise floors for terrain {floor['terrain']!r}: {floors[floor['terrain']]['label']!r} "
+                             f"and {floor['label']!r}")
+        floor["is_noise_floor"] = True
+        floors[floor["terrain"]] = floor
+    rows = [label_metrics(table) | {"is_noise_floor": False} for table in comparisons] + list(floors.values())
+    labels = [row["label"] for row in rows]
+    duplicates = sorted({label for label in labels if labels.count(label) > 1})
+    if duplicates:
+        raise ValueError(f"labels must be unique across the summary (e.g. prefix the terrain: 'bend/A'); "
+                         f"repeated: {duplicates}")
+    unknown = sorted(set(costs) - set(labels))
+    if unknown:
+        raise ValueError(f"costs given for label(s) {unknown} that no comparison holds (labels: {labels})")
+
+    for row in rows:
+        floor = floors.get(row["terrain"])
+        if floor is None:
+            log.warning("no noise floor for terrain %r: %s has no floor multiples", row["terrain"], row["label"])
+        for column, source, kind in FLOOR_COLUMNS:
+            row[column] = floor_multiple(row[source], floor[source], kind) if floor else float("nan")
+        multiples = np.array([row[column] for column, _, _ in FLOOR_COLUMNS], dtype=np.float64)
+        finite = multiples[np.isfinite(multiples)]
+        row["worst_x_floor"] = float(finite.max()) if len(finite) else float("nan")
+        row["breaks_down"] = bool(len(finite) and finite.max() > breakdown_multiple)
+
+        cost = costs.get(row["label"])
+        truth_cost = truth_costs.get(row["terrain"], truth_costs.get(""))
+        row["wall_time_s"] = cost.wall_time if cost else float("nan")
+        row["max_rss_mb"] = cost.max_rss if cost else float("nan")
+        row["truth_wall_time_s"] = truth_cost.wall_time if truth_cost else float("nan")
+        row["speedup"] = speedup(truth_cost.wall_time, cost.wall_time) if (cost and truth_cost) else float("nan")
+
+    table = pd.DataFrame(rows)
+    leading = ["terrain", "label", "is_noise_floor", "frames"]
+    return table[leading + [c for c in table.columns if c not in leading]]
+
+
+def stage_timings(benchmarks: dict[str, StageCost]) -> pd.DataFrame:
+    """Every named stage's wall time and peak memory."""
+    return pd.DataFrame(
+        [(name, cost.wall_time, cost.max_rss) for name, cost in benchmarks.items()],
+        columns=["stage", "wall_time_s", "max_rss_mb"],
+    )
+
+
+MARKDOWN_COLUMNS = ["terrain", "label", "chamfer_spacing", "hausdorff_spacing", "iou", "iou_time_averaged",
+                    "width_ratio_mad", "compression_mean", "compression_max", "chamfer_x_floor",
+                    "width_ratio_mad_x_floor", "breaks_down", "wall_time_s", "speedup"]
