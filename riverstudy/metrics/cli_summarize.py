@@ -101,9 +101,9 @@ def run(args: argparse.Namespace) -> None:
     provenance = dict(stage="summarize", config_file=str(args.config), comparisons=" ".join(args.comparisons),
                       noise_floor=" ".join(args.noise_floor), benchmarks=" ".join(args.benchmarks),
                       cost=" ".join(args.cost), truth_cost=" ".join(args.truth_cost))
-    write_table(args.out, summary, config, table="summary", **provenance)
+    write_table(args.out, summary, config, table_kind="summary", **provenance)
     if args.timings:
-        write_table(args.timings, stage_timings(named), config, table="stage_timings", **provenance)
+        write_table(args.timings, stage_timings(named), config, table_kind="stage_timings", **provenance)
     if args.markdown:
         columns = [c for c in MARKDOWN_COLUMNS if c in summary.columns]
         write_text_atomic(args.markdown, markdown_table(summary[columns]))

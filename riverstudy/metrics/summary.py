@@ -88,11 +88,14 @@ def label_metrics(table: pd.DataFrame) -> dict:
 
 
 def floor_multiple(error: float, floor: float, kind: str) -> float:
-    """Error as a multiple of the noise floor's; NaN when either is unknown or the floor is zero."""
+    """Error as a multiple of the noise floor's: NaN when either is unknown or both are zero, inf
+    for a non-zero error over a zero floor."""
     if kind == "one_minus":
         error, floor = 1.0 - error, 1.0 - floor
-    if not (np.isfinite(error) and np.isfinite(floor)) or floor <= 0:
+    if not (np.isfinite(error) and np.isfinite(floor)):
         return float("nan")
+    if floor <= 0:
+        return float("inf") if error > 0 else float("nan")
     return float(error / floor)
 
 
@@ -131,9 +134,9 @@ def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame],
         for column, source, kind in FLOOR_COLUMNS:
             row[column] = floor_multiple(row[source], floor[source], kind) if floor else float("nan")
         multiples = np.array([row[column] for column, _, _ in FLOOR_COLUMNS], dtype=np.float64)
-        finite = multiples[np.isfinite(multiples)]
-        row["worst_x_floor"] = float(finite.max()) if len(finite) else float("nan")
-        row["breaks_down"] = bool(len(finite) and finite.max() > breakdown_multiple)
+        known = multiples[~np.isnan(multiples)]
+        row["worst_x_floor"] = float(known.max()) if len(known) else float("nan")
+        row["breaks_down"] = bool(len(known) and known.max() > breakdown_multiple)
 
         cost = costs.get(row["label"])
         truth_cost = truth_costs.get(row["terrain"], truth_costs.get(""))
