@@ -1,0 +1,161 @@
+"""Neighbour search: a uniform cell grid filled by a counting sort, and compact (CSR) lists.
+
+The grid has cells of one support radius, so a point's neighbours lie in the 27 cells
+around its own. ``sort_into_cells`` is a counting sort (cell histogram, prefix sum,
+stable scatter): ``cell_start[c]:cell_start[c + 1]`` indexes ``order``, which lists the
+points of cell c in input order. ``neighbour_lists`` builds CSR lists in two parallel
+passes (count, then fill) so no capacity has to be guessed; within a list, neighbours
+appear in a fixed cell order, which keeps every sum over them bit-for-bit reproducible
+for any thread count. Points outside the grid are clamped into its border cells, which
+keeps the search exact (clamping never separates two points by more than one cell).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+
+@dataclass(frozen=True)
+class CellGrid:
+    origin: np.ndarray  # (3,) lower corner
+    cell_size: float
+    dims: np.ndarray  # (3,) int64 cells per axis
+
+    @property
+    def n_cells(self) -> int:
+        return int(np.prod(self.dims))
+
+
+def make_grid(lower, upper, cell_size: float) -> CellGrid:
+    """Grid covering the box [lower, upper] (padded by one cell) with cells of ``cell_size``."""
+    lower = np.asarray(lower, dtype=np.float64) - cell_size
+    upper = np.asarray(upper, dtype=np.float64) + cell_size
+    dims = np.maximum(np.ceil((upper - lower) / cell_size).astype(np.int64), 1)
+    if np.prod(dims) > 2**31 - 2:
+        raise ValueError(f"neighbour grid of {dims.tolist()} cells is too large; domain or cell size wrong?")
+    return CellGrid(lower, float(cell_size), dims)
+
+
+def grid_for_points(*point_sets: np.ndarray, cell_size: float) -> CellGrid:
+    """Grid over the bounding box of all given (N, 3) point sets."""
+    stacked = [p for p in point_sets if len(p)]
+    if not stacked:
+        return make_grid(np.zeros(3), np.zeros(3), cell_size)
+    lower = np.min([p.min(axis=0) for p in stacked], axis=0)
+    upper = np.max([p.max(axis=0) for p in stacked], axis=0)
+    return make_grid(lower, upper, cell_size)
+
+
+@njit(cache=True, inline="always")
+def _cell_coordinate(value, origin, cell_size, count):
+    c = int(np.floor((value - origin) / cell_size))
+    if c < 0:
+        return 0
+    if c >= count:
+        return count - 1
+    return c
+
+
+@njit(cache=True, parallel=True)
+def _cell_indices(positions, origin, cell_size, dims):
+    n = positions.shape[0]
+    cells = np.empty(n, dtype=np.int64)
+    for i in prange(n):
+        cx = _cell_coordinate(positions[i, 0], origin[0], cell_size, dims[0])
+        cy = _cell_coordinate(positions[i, 1], origin[1], cell_size, dims[1])
+        cz = _cell_coordinate(positions[i, 2], origin[2], cell_size, dims[2])
+        cells[i] = (cz * dims[1] + cy) * dims[0] + cx
+    return cells
+
+
+@njit(cache=True)
+def _counting_sort(cells, n_cells):
+    cell_start = np.zeros(n_cells + 1, dtype=np.int64)
+    for i in range(cells.shape[0]):
+        cell_start[cells[i] + 1] += 1
+    for c in range(n_cells):
+        cell_start[c + 1] += cell_start[c]
+    cursor = cell_start[:-1].copy()
+    order = np.empty(cells.shape[0], dtype=np.int64)
+    for i in range(cells.shape[0]):
+        c = cells[i]
+        order[cursor[c]] = i
+        cursor[c] += 1
+    return cell_start, order
+
+
+def sort_into_cells(positions: np.ndarray, grid: CellGrid) -> tuple[np.ndarray, np.ndarray]:
+    """Counting sort of points into the grid's cells -> (cell_start (n_cells + 1,), order (N,))."""
+    cells = _cell_indices(positions, grid.origin, grid.cell_size, grid.dims)
+    return _counting_sort(cells, grid.n_cells)
+
+
+@njit(cache=True, parallel=True)
+def _scan_neighbours(query, source, cell_start, order, origin, cell_size, dims, radius, same_set,
+                     offsets, indices, fill):
+    # One kernel serves both passes: fill=False writes counts to offsets[i + 1],
+    # fill=True writes source indices into indices[offsets[i]:offsets[i + 1]].
+    radius2 = radius * radius
+    for i in prange(query.shape[0]):
+        xi = query[i, 0]
+        yi = query[i, 1]
+        zi = query[i, 2]
+        cx = _cell_coordinate(xi, origin[0], cell_size, dims[0])
+        cy = _cell_coordinate(yi, origin[1], cell_size, dims[1])
+        cz = _cell_coordinate(zi, origin[2], cell_size, dims[2])
+        cursor = offsets[i] if fill else 0
+        for z in range(max(cz - 1, 0), min(cz + 2, dims[2])):
+            for y in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+                row = (z * dims[1] + y) * dims[0]
+                first = cell_start[row + max(cx - 1, 0)]
+                last = cell_start[row + min(cx + 2, dims[0])]
+                for k in range(first, last):
+                    j = order[k]
+                    if same_set and j == i:
+                        continue
+                    dx = xi - source[j, 0]
+                    dy = yi - source[j, 1]
+                    dz = zi - source[j, 2]
+                    if dx * dx + dy * dy + dz * dz < radius2:
+                        if fill:
+                            indices[cursor] = j
+                        cursor += 1
+        if not fill:
+            offsets[i + 1] = cursor
+
+
+def neighbour_lists(query: np.ndarray, source: np.ndarray, grid: CellGrid, cell_start: np.ndarray,
+                    order: np.ndarray, radius: float, same_set: bool) -> tuple[np.ndarray, np.ndarray]:
+    """CSR lists of the ``source`` points strictly closer than ``radius`` to each ``query`` point.
+
+    ``cell_start``/``order`` come from ``sort_into_cells(source, grid)`` and ``radius`` must not
+    exceed ``grid.cell_size``. With ``same_set`` (query is source) a point is not its own
+    neighbour. Returns ``offsets`` (Nq + 1,) int64 and ``indices`` (offsets[-1],) int64.
+    """
+    if radius > grid.cell_size * (1 + 1e-12):
+        raise ValueError(f"search radius {radius} exceeds the grid cell size {grid.cell_size}")
+    offsets = np.zeros(len(query) + 1, dtype=np.int64)
+    indices = np.empty(0, dtype=np.int64)
+    if len(query) == 0:
+        return offsets, indices
+    _scan_neighbours(query, source, cell_start, order, grid.origin, grid.cell_size, grid.dims,
+                     radius, same_set, offsets, indices, False)
+    np.cumsum(offsets, out=offsets)
+    indices = np.empty(offsets[-1], dtype=np.int64)
+    _scan_neighbours(query, source, cell_start, order, grid.origin, grid.cell_size, grid.dims,
+                     radius, same_set, offsets, indices, True)
+    return offsets, indices
+
+
+def find_neighbours(query: np.ndarray, source: np.ndarray, radius: float, same_set: bool = False,
+                    grid: CellGrid | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Convenience: grid, counting sort and CSR lists in one call (for one-off queries)."""
+    query = np.ascontiguousarray(query, dtype=np.float64)
+    source = np.ascontiguousarray(source, dtype=np.float64)
+    if grid is None:
+        grid = grid_for_points(query, source, cell_size=radius)
+    cell_start, order = sort_into_cells(source, grid)
+    return neighbour_lists(query, source, grid, cell_start, order, radius, same_set)

@@ -1,0 +1,103 @@
+"""Cubic kernel properties and the cell-grid neighbour search against brute force."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_derivative, cubic_kernel_gradient
+from riverstudy.sph.neighbors import find_neighbours, make_grid, sort_into_cells
+
+SUPPORT = 0.04
+
+
+def test_kernel_integrates_to_one():
+    value, _ = integrate.quad(lambda r: 4 * math.pi * r * r * cubic_kernel(r, SUPPORT), 0, SUPPORT, points=[SUPPORT / 2])
+    assert value == pytest.approx(1.0, rel=1e-9)
+
+
+def test_kernel_is_compact_and_continuous():
+    assert cubic_kernel(SUPPORT, SUPPORT) == pytest.approx(0.0, abs=1e-12)
+    assert cubic_kernel(1.01 * SUPPORT, SUPPORT) == 0.0
+    below = cubic_kernel(0.5 * SUPPORT * (1 - 1e-9), SUPPORT)
+    above = cubic_kernel(0.5 * SUPPORT * (1 + 1e-9), SUPPORT)
+    assert below == pytest.approx(above, rel=1e-6)
+
+
+def test_derivative_matches_finite_difference():
+    for r in np.linspace(0.01, 0.99, 23) * SUPPORT:
+        step = 1e-7 * SUPPORT
+        numeric = (cubic_kernel(r + step, SUPPORT) - cubic_kernel(r - step, SUPPORT)) / (2 * step)
+        assert cubic_kernel_derivative(r, SUPPORT) == pytest.approx(numeric, rel=1e-5, abs=1e-3)
+
+
+def test_gradient_is_odd_and_points_towards_the_neighbour():
+    rng = np.random.default_rng(3)
+    for r in rng.uniform(-0.6, 0.6, (50, 3)) * SUPPORT:
+        g = np.array(cubic_kernel_gradient(*r, SUPPORT))
+        g_back = np.array(cubic_kernel_gradient(*(-r), SUPPORT))
+        np.testing.assert_allclose(g, -g_back, rtol=0, atol=1e-12 * np.abs(g).max())
+        if np.linalg.norm(r) < SUPPORT:
+            assert np.dot(g, r) < 0  # W decreases away from the neighbour
+    assert cubic_kernel_gradient(0.0, 0.0, 0.0, SUPPORT) == (0.0, 0.0, 0.0)
+
+
+def test_gradient_sums_to_zero_on_a_lattice():
+    # Symmetric neighbourhoods: the SPH gradient of a constant vanishes.
+    spacing = SUPPORT / 2
+    offsets = np.arange(-3, 4) * spacing
+    total = np.zeros(3)
+    for x in offsets:
+        for y in offsets:
+            for z in offsets:
+                total += cubic_kernel_gradient(x, y, z, SUPPORT)
+    assert np.abs(total).max() < 1e-9
+
+
+def _brute(query, source, radius, same_set):
+    d2 = ((query[:, None, :] - source[None, :, :]) ** 2).sum(-1)
+    hits = d2 < radius * radius
+    if same_set:
+        np.fill_diagonal(hits, False)
+    return [set(np.flatnonzero(row)) for row in hits]
+
+
+def _lists(offsets, indices):
+    return [set(indices[offsets[i]:offsets[i + 1]].tolist()) for i in range(len(offsets) - 1)]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_neighbours_equal_brute_force_random(seed):
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(-0.1, 0.15, (700, 3))
+    offsets, indices = find_neighbours(points, points, SUPPORT, same_set=True)
+    assert _lists(offsets, indices) == _brute(points, points, SUPPORT, True)
+    other = rng.uniform(-0.12, 0.1, (300, 3))
+    offsets, indices = find_neighbours(points, other, SUPPORT)
+    assert _lists(offsets, indices) == _brute(points, other, SUPPORT, False)
+
+
+def test_neighbours_on_cell_boundaries_and_outside_the_grid():
+    # Points exactly on cell faces, at exactly the search radius, and outside the grid box.
+    spacing = SUPPORT / 2
+    lattice = np.stack(np.meshgrid(*[np.arange(-4, 5) * spacing] * 3), -1).reshape(-1, 3)
+    outside = np.array([[1.0, 0.0, 0.0], [1.0 + 0.5 * SUPPORT, 0.0, 0.0], [-0.5, -0.5, 0.3], [-0.5, -0.5, 0.31]])
+    points = np.concatenate([lattice, outside])
+    grid = make_grid(lattice.min(0), lattice.max(0), SUPPORT)  # excludes the `outside` points
+    offsets, indices = find_neighbours(points, points, SUPPORT, same_set=True, grid=grid)
+    assert _lists(offsets, indices) == _brute(points, points, SUPPORT, True)
+
+
+def test_counting_sort_groups_points_by_cell():
+    rng = np.random.default_rng(5)
+    points = rng.uniform(0, 0.2, (500, 3))
+    grid = make_grid(np.zeros(3), np.full(3, 0.2), SUPPORT)
+    cell_start, order = sort_into_cells(points, grid)
+    assert sorted(order.tolist()) == list(range(500))
+    cells = np.floor((points - grid.origin) / grid.cell_size).astype(int)
+    flat = (cells[:, 2] * grid.dims[1] + cells[:, 1]) * grid.dims[0] + cells[:, 0]
+    for c in np.unique(flat):
+        members = order[cell_start[c]:cell_start[c + 1]]
+        assert set(members.tolist()) == set(np.flatnonzero(flat == c).tolist())
+        assert np.all(np.diff(members) > 0)  # stable
