@@ -2,10 +2,12 @@
 
 The point-set distances work on particle centres (they do not depend on particle counts as long
 as both sets fill their water). Occupancy compares water *volumes*: each particle deposits its
-volume (2r)^3 onto a voxel grid with a compact kernel normalised per particle, so the grid holds a
-volume-fraction field (1 in the bulk, falling to 0 across the free surface, 0.5 at the surface of
-the union of particle cells) whatever the particle radius. Thresholding that field at 0.5 gives the
-same shape for a low- and a high-resolution sampling of the same water.
+SPH volume V = 0.8 (2r)^3 (``riverstudy.sph.kernels.fluid_volume_of``: the volume a particle
+fills at rest density) onto a voxel grid with a compact kernel normalised per particle, so the
+grid holds a volume-fraction field (1 in water at rest density, falling to 0 across the free
+surface, 0.5 at the surface of the union of particle cells) whatever the particle radius.
+Thresholding that field at 0.5 gives the same shape for a low- and a high-resolution sampling of
+the same water.
 """
 
 from __future__ import annotations
@@ -16,14 +18,20 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
-# SPlisHSPlasH convention (design.md): particle spacing 2r, kernel support radius 4r.
+from riverstudy.sph.kernels import SUPPORT_PER_RADIUS, fluid_volume_of
+
+# design.md: the nominal particle spacing 2r is the length unit of the "spacing" columns.
 SPACING_PER_RADIUS = 2.0
-SUPPORT_PER_RADIUS = 4.0
 
 
 def particle_volume(particle_radius: float) -> float:
-    """Volume one particle stands for at rest spacing: a cube of side 2r."""
-    return (SPACING_PER_RADIUS * particle_radius) ** 3
+    """Volume of water one particle stands for at rest density (the SPH fluid volume)."""
+    return fluid_volume_of(particle_radius)
+
+
+def rest_spacing(particle_radius: float) -> float:
+    """Mean distance between particles of water at rest density: the side of a particle's cell."""
+    return particle_volume(particle_radius) ** (1.0 / 3.0)
 
 
 # ------------------------------------------------------------------ point-set distances

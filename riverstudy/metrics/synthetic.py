@@ -1,15 +1,23 @@
-"""Particle sets of known shape for metric tests and benchmarks: boxes and channel slabs."""
+"""Particle sets of known shape for metric tests and benchmarks: boxes and channel slabs.
+
+Particles sit on cubic lattices at the rest spacing a = V^(1/3) (``shape.rest_spacing``), where
+the SPH density is the rest density: each particle's cell of side a tiles the shape exactly.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+from riverstudy.metrics.shape import rest_spacing
 from riverstudy.terrain.generate import RiverTerrain
 
 
-def box_lattice(lower, upper, particle_radius: float) -> np.ndarray:
-    """Cubic lattice at rest spacing 2r whose particle cells tile the box [lower, upper]."""
-    spacing = 2.0 * particle_radius
+def box_lattice(lower, upper, particle_radius: float, spacing: float | None = None) -> np.ndarray:
+    """Cubic lattice (default: at the rest spacing) whose particle cells tile the box [lower, upper].
+
+    Box sides are rounded to whole cells.
+    """
+    spacing = rest_spacing(particle_radius) if spacing is None else float(spacing)
     axes = []
     for low, high in zip(np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)):
         count = int(round((high - low) / spacing))
@@ -23,16 +31,17 @@ def channel_slab(terrain: RiverTerrain, particle_radius: float, width: float, de
                  s_range: tuple[float, float], n_centre: float = 0.0, lattice: str = "xy") -> np.ndarray:
     """Water slab following the channel: |n - n_centre| <= width/2, from the centreline bed up to ``depth``.
 
-    ``lattice="xy"``: particles on a Cartesian lattice in (x, y) (uniform in area, as simulated
-    water would be), kept where their channel coordinates fall in the slab; its edges are as
-    jagged as the lattice. ``lattice="channel"``: rows at spacing 2r in s and n, tiling the slab
-    exactly, so samplings at different radii hold the same water (denser on the inside of bends).
-    Vertically ``depth / 2r`` layers (rounded) start at the centreline bed height of each particle's s.
+    ``lattice="xy"``: particles on a Cartesian lattice in (x, y) at the rest spacing a (uniform in
+    area, as simulated water would be), kept where their channel coordinates fall in the slab; its
+    edges are as jagged as the lattice. ``lattice="channel"``: rows at spacing a in s and n, tiling
+    the slab exactly (``width`` rounded to whole rows), so samplings at different radii hold the
+    same water (denser on the inside of bends). Vertically ``depth / a`` layers (rounded) start at
+    the centreline bed height of each particle's s.
     """
-    spacing = 2.0 * particle_radius
+    spacing = rest_spacing(particle_radius)
     if lattice == "xy":
-        xs = np.arange(terrain.x_range[0], terrain.x_range[1], spacing) + particle_radius
-        ys = np.arange(terrain.y_range[0], terrain.y_range[1], spacing) + particle_radius
+        xs = np.arange(terrain.x_range[0], terrain.x_range[1], spacing) + 0.5 * spacing
+        ys = np.arange(terrain.y_range[0], terrain.y_range[1], spacing) + 0.5 * spacing
         x, y = (grid.ravel() for grid in np.meshgrid(xs, ys))
         s, n = terrain.to_channel(x, y)
         keep = (np.abs(n - n_centre) <= 0.5 * width) & (s >= s_range[0]) & (s <= s_range[1])
@@ -40,7 +49,7 @@ def channel_slab(terrain: RiverTerrain, particle_radius: float, width: float, de
     elif lattice == "channel":
         rows = max(int(round(width / spacing)), 1)
         n = n_centre - 0.5 * rows * spacing + spacing * (np.arange(rows) + 0.5)
-        s = np.arange(s_range[0], s_range[1], spacing) + particle_radius
+        s = np.arange(s_range[0], s_range[1], spacing) + 0.5 * spacing
         s, n = (grid.ravel() for grid in np.meshgrid(s, n))
         x, y = terrain.from_channel(s, n)
     else:

@@ -1,9 +1,10 @@
 """Flow width and depth along the channel, per s-bin, in the terrain's channel coordinates.
 
-Each particle stands for a cube of side 2r, so across the channel it covers [n - r, n + r] and
-vertically [z - r, z + r]. Percentiles are taken of that *mixture of intervals* rather than of
-the particle centres: centres of a lattice filling a slab of width W span only W - 2r, which
-would make a coarse set look narrower than a fine one of the same water.
+Each particle stands for a cube of water of side a = V^(1/3) (its SPH volume at rest density,
+``shape.rest_spacing``), so across the channel it covers [n - a/2, n + a/2] and vertically
+[z - a/2, z + a/2]. Percentiles are taken of that *mixture of intervals* rather than of the
+particle centres: centres of a lattice filling a slab of width W span only W - a, which would
+make a coarse set look narrower than a fine one of the same water.
 
 The width of a bin is the extent of the uniform distribution with the same lower and upper
 percentiles (``width_percentiles``, default 5th and 95th): exact for a slab of constant
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from riverstudy.metrics.shape import rest_spacing
 from riverstudy.terrain.generate import RiverTerrain
 
 BED_SAMPLES_PER_GRID_CELL = 4
@@ -108,6 +110,7 @@ def width_profile(s: np.ndarray, n: np.ndarray, height: np.ndarray, particle_rad
                   percentiles, min_particles: int) -> WidthProfile:
     """Wetted width and depth per s-bin from channel coordinates of one particle set."""
     lower, upper = percentiles
+    half_cell = 0.5 * rest_spacing(particle_radius)
     bins = len(s_edges) - 1
     index = np.searchsorted(s_edges, s, side="right") - 1
     inside = (index >= 0) & (index < bins)
@@ -122,9 +125,9 @@ def width_profile(s: np.ndarray, n: np.ndarray, height: np.ndarray, particle_rad
         if count[b] < min_particles:
             continue
         part = slice(bounds[b], bounds[b + 1])
-        left, right = equivalent_extent(n[part], particle_radius, lower, upper)
+        left, right = equivalent_extent(n[part], half_cell, lower, upper)
         width[b] = right - left
-        depth[b] = equivalent_extent(height[part], particle_radius, lower, upper)[1]
+        depth[b] = equivalent_extent(height[part], half_cell, lower, upper)[1]
     return WidthProfile(np.asarray(s_edges, dtype=np.float64), width, depth, count)
 
 

@@ -11,6 +11,7 @@ from riverstudy.cli import main
 from riverstudy.config import load_config
 from riverstudy.io.particles import ParticleFileError, ParticleSequenceReader, ParticleSequenceWriter
 from riverstudy.metrics.compare import COMPARISON_COLUMNS, METRICS, PROFILE_COLUMNS, MetricSettings, compare_sequences
+from riverstudy.metrics.shape import rest_spacing
 from riverstudy.metrics.synthetic import channel_slab
 from riverstudy.metrics.tables import read_table
 from riverstudy.stage import terrain_params
@@ -81,11 +82,15 @@ def test_low_res_of_the_same_water_scores_like_the_truth(setup):
     config, terrain, folder, _ = setup
     high, low = config["simulation"]["resolutions"]["high"], config["simulation"]["resolutions"]["low"]
     settings = MetricSettings.from_config(config)
-    # Rows along the channel, so both radii tile exactly the same slab. Its depth is two low-res
-    # layers: the occupancy does not resolve water thinner than about half the deposit reach 4r.
-    truth_path = _write(folder / "truth_hr.h5", [_slab(terrain, high, depth=0.064, lattice="channel")] * FRAMES, high)
-    low_path = _write(folder / "low.h5", [_slab(terrain, low, depth=0.064, lattice="channel")] * FRAMES, low)
-    narrow_path = _write(folder / "narrow.h5", [_slab(terrain, high, slab_width=0.12)] * FRAMES, high)
+    # Rows along the channel in whole low-res cells, so both radii tile exactly the same slab. Its
+    # depth is two low-res layers: the occupancy does not resolve water thinner than about half the
+    # deposit reach 4r.
+    cell = rest_spacing(low)
+    slab = dict(slab_width=5 * cell, depth=2 * cell, lattice="channel")
+    truth_path = _write(folder / "truth_hr.h5", [_slab(terrain, high, **slab)] * FRAMES, high)
+    low_path = _write(folder / "low.h5", [_slab(terrain, low, **slab)] * FRAMES, low)
+    narrow = dict(slab, slab_width=4 * cell)
+    narrow_path = _write(folder / "narrow.h5", [_slab(terrain, high, **narrow)] * FRAMES, high)
     with ParticleSequenceReader(low_path) as cand, ParticleSequenceReader(truth_path) as truth:
         result = compare_sequences(cand, truth, terrain, settings, "low", "bend")
     assert _values(result.table, "iou", "1").min() > 0.95
@@ -94,12 +99,12 @@ def test_low_res_of_the_same_water_scores_like_the_truth(setup):
     assert _values(result.table, "occupancy_support_radius", "m")[0] == pytest.approx(4 * low)
     with ParticleSequenceReader(narrow_path) as cand, ParticleSequenceReader(truth_path) as truth:
         result = compare_sequences(cand, truth, terrain, settings, "narrow", "bend")
-    assert _values(result.table, "width_ratio_mad", "1", frame=-1)[0] == pytest.approx(0.25, abs=0.02)
+    assert _values(result.table, "width_ratio_mad", "1", frame=-1)[0] == pytest.approx(0.2, abs=1e-3)
     profile = result.profile
     assert list(profile.columns) == PROFILE_COLUMNS
     ratio = profile[profile.metric == "width_ratio"]
     assert len(ratio) == config["metrics"]["s_bins"]
-    np.testing.assert_allclose(ratio.value, 0.75, atol=0.03)
+    np.testing.assert_allclose(ratio.value, 0.8, atol=1e-3)
     assert (profile[profile.metric == "frames"].value == FRAMES).all()
 
 
@@ -154,10 +159,10 @@ def test_cli_metrics_then_summarize(setup, tmp_path):
     method = _write(tmp_path / "b.h5", [_slab(terrain, radius, slab_width=0.12)] * FRAMES, radius)
     diagnostics = tmp_path / "diag.json"
     diagnostics.write_text(json.dumps({"volume_change": {"mean": 0.01, "std": 0.002, "note": "text"}}))
-    common = ["--config", CONFIG_PATH, "--truth", str(truth), "--terrain", str(terrain_path), "--no-density"]
+    common = ["--config", CONFIG_PATH, "--truth", str(truth), "--terrain", str(terrain_path)]
     assert main(["metrics", *common, "--candidate", str(method), "--label", "bend/B", "--out",
                  str(tmp_path / "b.csv"), "--method-diagnostics", str(diagnostics)]) == 0
-    assert main(["metrics", *common, "--candidate", str(truth2), "--label", "bend/floor", "--out",
+    assert main(["metrics", *common, "--no-density", "--candidate", str(truth2), "--label", "bend/floor", "--out",
                  str(tmp_path / "floor.csv"), "--profile", str(tmp_path / "floor_profile.csv")]) == 0
     text = (tmp_path / "b.csv").read_text()
     assert text.startswith("# ") and "config_sha256" in text
@@ -165,6 +170,9 @@ def test_cli_metrics_then_summarize(setup, tmp_path):
     assert set(table.terrain) == {"bend"}
     assert _values(table, "volume_change_mean", "1")[0] == pytest.approx(0.01)
     assert "volume_change_note" not in set(table.metric)
+    compression = _values(table, "compression_mean", "1")
+    assert len(compression) == FRAMES and np.isfinite(compression).all()
+    assert (_values(table, "interior_fraction", "1") > 0).all()
     assert (tmp_path / "b_profile.csv").exists() and (tmp_path / "floor_profile.csv").exists()
 
     benches = [f"target={_bench(tmp_path / 'target.tsv', 30.0, 400)}",
@@ -190,6 +198,7 @@ def test_cli_metrics_then_summarize(setup, tmp_path):
     assert b.cost_stages == "target+fit"
     assert floor.speedup == pytest.approx(1.0)
     assert b.volume_change_mean == pytest.approx(0.01)
+    assert np.isfinite(b.compression_mean) and np.isnan(floor.compression_mean)  # floor run with --no-density
     assert "bend/B" in (tmp_path / "summary.md").read_text()
     assert len(pd.read_csv(tmp_path / "timings.csv", comment="#")) == 3
 

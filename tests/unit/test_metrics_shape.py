@@ -56,26 +56,33 @@ def test_empty_set_is_an_error():
         shape.shape_distances(np.zeros((0, 3)), np.zeros((4, 3)), 95.0)
 
 
-@pytest.mark.parametrize("radius", [0.004, 0.01])
-def test_iou_of_two_boxes_matches_analytic_value(radius):
+def _extent(points, radius):
+    half = 0.5 * shape.rest_spacing(radius)
+    return points.min(axis=0) - half, points.max(axis=0) + half
+
+
+@pytest.mark.parametrize("radius, voxel, tolerance", [(0.004, VOXEL, 0.02), (0.01, VOXEL, 0.02), (0.01, 0.01, 0.01)])
+def test_iou_of_two_boxes_matches_analytic_value(radius, voxel, tolerance):
     # Box faces deliberately off the voxel centres.
-    a_lo = np.array([0.003, 0.007, 0.011])
-    a_hi = a_lo + [0.4, 0.32, 0.24]
+    a = box_lattice([0.003, 0.007, 0.011], [0.403, 0.327, 0.251], radius)
+    a_lo, a_hi = _extent(a, radius)
     shift = np.array([0.1, 0.06, 0.04])
-    a = box_lattice(a_lo, a_hi, radius)
-    b = box_lattice(a_lo + shift, a_hi + shift, radius)
-    grid = shape.VoxelGrid.for_points([a, b], VOXEL, 0.1)
-    support = shape.occupancy_support_radius([radius], VOXEL, 2.0)
+    b = a + shift
+    grid = shape.VoxelGrid.for_points([a, b], voxel, 0.1)
+    support = shape.occupancy_support_radius([radius], voxel, 2.0)
     intersection = np.prod(np.clip(a_hi - (a_lo + shift), 0, None))
     volume = np.prod(a_hi - a_lo)
     expected = intersection / (2 * volume - intersection)
+    # faces are placed to within half a voxel: the error shrinks with the voxel size
     assert shape.iou(_occupied(grid, a, radius, support), _occupied(grid, b, radius, support)) == pytest.approx(
-        expected, abs=0.01)
+        expected, abs=tolerance)
 
 
 def test_occupancy_does_not_depend_on_particle_count():
-    lower, upper = np.array([0.003, 0.007, 0.011]), np.array([0.403, 0.327, 0.251])
     fine, coarse = 0.004, 0.02
+    # sides in whole coarse cells, so both samplings tile the very same box
+    lower = np.array([0.003, 0.007, 0.011])
+    upper = lower + shape.rest_spacing(coarse) * np.array([11, 9, 7])
     support = shape.occupancy_support_radius([fine, coarse], VOXEL, 2.0)
     grid = shape.VoxelGrid.spanning(lower, upper, VOXEL, 0.2)
     fine_points, coarse_points = box_lattice(lower, upper, fine), box_lattice(lower, upper, coarse)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from riverstudy.config import validate_config
-from riverstudy.metrics import width
+from riverstudy.metrics import shape, width
 from riverstudy.metrics.synthetic import channel_slab
 from riverstudy.terrain.generate import RiverTerrain
 
@@ -47,34 +47,52 @@ def test_equivalent_extent_recovers_uniform_bounds():
 @pytest.mark.parametrize("meander_amplitude", [0.0, 0.08])
 @pytest.mark.parametrize("radius", [0.004, 0.01])
 def test_slab_width_and_depth(meander_amplitude, radius):
+    # Rows along the channel at the rest spacing a: the slab is exactly rows * a wide.
     terrain = _terrain(meander_amplitude)
-    slab_width, depth = 0.16, 0.04
-    points = channel_slab(terrain, radius, slab_width, depth, (0.05, terrain.length - 0.05))
+    spacing = shape.rest_spacing(radius)
+    rows, layers = round(0.16 / spacing), round(0.04 / spacing)
+    points = channel_slab(terrain, radius, rows * spacing, layers * spacing, (0.05, terrain.length - 0.05),
+                          lattice="channel")
     profile = _profile(terrain, points, radius)
     assert np.all(profile.count >= 20)
-    # curvature changes the areal density across a bend by (1 - kappa n): a sub-percent effect
-    np.testing.assert_allclose(profile.width, slab_width, rtol=0.01)
-    np.testing.assert_allclose(profile.depth, depth, rtol=0.01)
+    np.testing.assert_allclose(profile.width, rows * spacing, rtol=1e-3)
+    np.testing.assert_allclose(profile.depth, layers * spacing, rtol=1e-3)
+
+
+def test_slab_of_uniform_areal_density_in_a_bend():
+    # Water uniform in area (a Cartesian lattice) in a bend: the area element (1 - curvature n)
+    # and the lattice's jagged edges move the width by at most a few percent.
+    terrain = _terrain(0.08)
+    radius = 0.004
+    spacing = shape.rest_spacing(radius)
+    layers = round(0.04 / spacing)
+    points = channel_slab(terrain, radius, 0.2, layers * spacing, (0.05, terrain.length - 0.05), lattice="xy")
+    profile = _profile(terrain, points, radius)
+    np.testing.assert_allclose(profile.width, 0.2, rtol=0.01)
+    np.testing.assert_allclose(profile.depth, layers * spacing, rtol=1e-3)
 
 
 def test_offset_narrow_slab_ratio_profile():
     terrain = _terrain(0.08)
     radius = 0.005
     s_range = (0.05, terrain.length - 0.05)
-    truth = _profile(terrain, channel_slab(terrain, radius, 0.2, 0.04, s_range), radius)
-    narrow = _profile(terrain, channel_slab(terrain, radius, 0.16, 0.04, s_range, n_centre=0.02), radius)
+    spacing = shape.rest_spacing(radius)
+    truth = _profile(terrain, channel_slab(terrain, radius, 25 * spacing, 0.04, s_range, lattice="channel"), radius)
+    narrow = _profile(terrain, channel_slab(terrain, radius, 20 * spacing, 0.04, s_range, n_centre=0.02,
+                                            lattice="channel"), radius)
     ratio = width.ratio_profile(narrow.width, truth.width)
-    np.testing.assert_allclose(ratio, 0.8, rtol=0.015)
-    assert width.mean_abs_deviation_from_one(ratio) == pytest.approx(0.2, abs=0.01)
+    np.testing.assert_allclose(ratio, 0.8, rtol=1e-3)
+    assert width.mean_abs_deviation_from_one(ratio) == pytest.approx(0.2, abs=1e-3)
 
 
 def test_sparse_bins_are_nan_and_excluded():
     terrain = _terrain(0.0)
     radius = 0.01
-    points = channel_slab(terrain, radius, 0.16, 0.04, (0.1, 0.5))  # upper half of the reach is dry
+    slab_width = 8 * shape.rest_spacing(radius)
+    points = channel_slab(terrain, radius, slab_width, 0.04, (0.1, 0.5), lattice="channel")  # lower reach is dry
     profile = _profile(terrain, points, radius)
     assert np.isnan(profile.width[-1]) and np.isfinite(profile.width[0])
-    ratio = width.ratio_profile(profile.width, np.full_like(profile.width, 0.16))
+    ratio = width.ratio_profile(profile.width, np.full_like(profile.width, slab_width))
     assert np.isnan(ratio[-1])
     assert width.mean_abs_deviation_from_one(ratio) == pytest.approx(0.0, abs=0.01)
     assert np.isnan(width.mean_abs_deviation_from_one(np.full(3, np.nan)))
