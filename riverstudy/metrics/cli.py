@@ -18,6 +18,7 @@ import h5py
 from riverstudy.cli import StageError
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.metrics.compare import MetricSettings, compare_sequences, volume_change_stats
+from riverstudy.metrics.density import CandidateDensity
 from riverstudy.metrics.tables import check_name, write_table
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
@@ -78,8 +79,6 @@ def run(args: argparse.Namespace) -> None:
     with ParticleSequenceReader(args.candidate) as candidate, ParticleSequenceReader(args.truth) as truth:
         density = None
         if not args.no_density:
-            from riverstudy.metrics.density import CandidateDensity
-
             density = CandidateDensity.from_config(terrain, candidate.particle_radius, config)
         comparison = compare_sequences(candidate, truth, terrain, settings, label, terrain_name,
                                        density=density, volume_change=volume_change)

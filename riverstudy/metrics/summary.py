@@ -27,6 +27,7 @@ FRAME_COLUMNS = [
     ("iou", "iou", "1", "mean"),
     ("volume_ratio", "volume_ratio", "1", "mean"),
     ("width_ratio_mad_per_frame", "width_ratio_mad", "1", "mean"),
+    ("width_bins_missing", "width_bins_missing", "count", "mean"),
     ("compression_mean", "compression_mean", "1", "mean"),
     ("compression_max", "compression_max", "1", "max"),
     ("compression_fraction", "compression_fraction", "1", "mean"),

@@ -63,7 +63,7 @@ def test_identical_and_shifted_sequences(setup):
         result = compare_sequences(same, truth, terrain, settings, "same", "bend")
     table = result.table
     assert list(table.columns) == COMPARISON_COLUMNS
-    assert set(table.metric) <= set(METRICS) | set()
+    assert set(table.metric) <= set(METRICS)
     np.testing.assert_allclose(_values(table, "chamfer", "m"), 0.0)
     np.testing.assert_allclose(_values(table, "iou", "1"), 1.0)
     np.testing.assert_allclose(_values(table, "iou_time_averaged", "1"), 1.0)
@@ -170,6 +170,9 @@ def test_cli_metrics_then_summarize(setup, tmp_path):
     assert set(table.terrain) == {"bend"}
     assert _values(table, "volume_change_mean", "1")[0] == pytest.approx(0.01)
     assert "volume_change_note" not in set(table.metric)
+    for (metric, unit), _ in table.groupby(["metric", "unit"]):  # every row is documented in METRICS
+        key = "volume_change_*" if metric.startswith("volume_change_") else metric
+        assert unit in METRICS[key][0], (metric, unit)
     compression = _values(table, "compression_mean", "1")
     assert len(compression) == FRAMES and np.isfinite(compression).all()
     assert (_values(table, "interior_fraction", "1") > 0).all()
