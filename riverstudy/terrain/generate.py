@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 
 from riverstudy.io.atomic import atomic_output
 from riverstudy.io.provenance import provenance_attrs
+from riverstudy.terrain.projection import project_to_centerline
 
 ROUGHNESS_MODES = 8  # random plane waves summed for the seeded bed roughness
 PROJECTION_MAX_REFINEMENTS = 60
@@ -96,39 +97,13 @@ class RiverTerrain:
         Points beyond the ends get s < 0 or s > L along the end tangents.
         """
         xy = np.column_stack([np.ravel(x), np.ravel(y)]).astype(np.float64)
-        _, nearest = self._tree.query(xy)
-        last_segment = len(self._seg_length) - 1
-        best_s = np.empty(len(xy))
-        best_d = np.full(len(xy), np.inf)
-        for segment in (np.clip(nearest - 1, 0, last_segment), np.clip(nearest, 0, last_segment)):
-            start = self.cl_points[segment]
-            direction = self._seg_dir[segment]
-            rel = xy - start
-            t = np.einsum("ij,ij->i", rel, direction)
-            lo = np.where(segment == 0, -np.inf, 0.0)
-            hi = np.where(segment == last_segment, np.inf, self._seg_length[segment])
-            t = np.clip(t, lo, hi)
-            foot = start + t[:, None] * direction
-            offset = xy - foot
-            dist = np.linalg.norm(offset, axis=1)
-            better = dist < best_d
-            best_d = np.where(better, dist, best_d)
-            best_s = np.where(better, self.cl_s[segment] + t, best_s)
-        # Refine against the smooth frame that from_channel uses, so the round trip
-        # point -> (s, n) -> point is exact to rounding: fixed-point iteration on
-        # (p - C(s)) . T(s) = 0, a contraction wherever |n| is below the bend radius.
-        s = best_s
-        for _ in range(PROJECTION_MAX_REFINEMENTS):
-            point, tangent, _ = self.centerline_frame(s)
-            step = np.einsum("ij,ij->i", xy - point, tangent)
-            s = s + step
-            if np.abs(step).max(initial=0.0) < PROJECTION_TOLERANCE:
-                break
-        # Beyond the bend radius (far out on the floodplain) the iteration need not
-        # converge; there the polyline foot point is the answer.
-        s = np.where(np.abs(s - best_s) < 10.0 * self._seg_length.max(), s, best_s)
-        point, _, normal = self.centerline_frame(s)
-        n = np.einsum("ij,ij->i", xy - point, normal)
+        _, nearest = self._tree.query(xy, workers=-1)
+        # The refinement makes the round trip point -> (s, n) -> point exact to rounding
+        # against the smooth frame that from_channel uses.
+        s, n = project_to_centerline(
+            xy, nearest.astype(np.int64), self.cl_s, self.cl_points, self.cl_tangent, self._seg_dir,
+            self._seg_length, PROJECTION_MAX_REFINEMENTS, PROJECTION_TOLERANCE, 10.0 * self._seg_length.max(),
+        )
         shape = np.shape(x)
         return s.reshape(shape), n.reshape(shape)
 
