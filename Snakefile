@@ -23,6 +23,9 @@ wildcard_constraints:
 
 
 include: "workflows/rules/terrain.smk"
+include: "workflows/rules/simulate.smk"
+include: "workflows/rules/deform.smk"
+include: "workflows/rules/metrics.smk"
 
 
 rule all:
@@ -30,3 +33,4 @@ rule all:
     input:
         expand(RESULTS / "terrain" / "{terrain}.h5", terrain=TERRAINS),
         expand(RESULTS / "figures" / "terrain_{terrain}.png", terrain=TERRAINS),
+        RESULTS / "tables" / "summary.csv",

@@ -88,3 +88,73 @@ def terrain_file(name):
 
 def deform_path(deformation, stem, suffix=".h5"):
     return RESULTS / "deform" / deformation / f"{stem}{suffix}"
+
+
+# ------------------------------------------------------------- comparisons and costs
+# label stem -> display label in tables
+LABELS = {stem: label for label, stem in METHOD_STEMS.items()} | {"low": "low-res", "medium": "medium-res", "floor": "noise floor"}
+COMPARED = [METHOD_STEMS[m] for m in METHODS] + list(BASELINES)
+
+
+def candidate_run(deformation, stem):
+    if stem in LABELS and stem in METHOD_STEMS.values():
+        return deform_path(deformation, stem)
+    return {
+        "low": target_run(deformation),
+        "medium": sim_path(deformation, "medium", TARGET_SEED),
+        "floor": truth_run(deformation, FLOOR_SEED),
+    }[stem]
+
+
+def method_diagnostics(deformation, stem):
+    return [deform_path(deformation, stem, ".json")] if stem in METHOD_STEMS.values() else []
+
+
+def metrics_table(deformation, stem):
+    return RESULTS / "metrics" / deformation / f"{stem}.csv"
+
+
+def stage_benchmarks(deformation):
+    """Named benchmark files of every stage whose cost a table reports, for one terrain."""
+    d = deformation
+    named = {
+        f"sim_low_{d}": benchmark_path("simulate", f"{d}/low-seed{TARGET_SEED}"),
+        f"sim_high_{d}": benchmark_path("simulate", f"{d}/high-seed{TRUTH_SEED}"),
+    }
+    if "medium" in BASELINES:
+        named[f"sim_medium_{d}"] = benchmark_path("simulate", f"{d}/medium-seed{TARGET_SEED}")
+    if "A" in METHODS or "A+" in METHODS:
+        named[f"field_{d}"] = benchmark_path("deform_field", d)
+    for variant in ("B", "B-flow"):
+        if variant in METHODS or (variant == "B" and "B+" in METHODS):
+            named[f"pca_{variant}_{d}"] = benchmark_path("deform_pca", f"{d}/{variant}")
+    for method in ("A", "B"):
+        if f"{method}+" in METHODS:
+            named[f"correct_{method}_{d}"] = benchmark_path("correct", f"{d}/{method}")
+    return named
+
+
+def label_costs(deformation):
+    """What producing each label costs, as sums of stage benchmarks (the reference run is stored, free)."""
+    d = deformation
+    costs = {
+        "A": f"field_{d}",
+        "B": f"sim_low_{d}+pca_B_{d}",
+        "B-flow": f"sim_low_{d}+pca_B-flow_{d}",
+        "A-plus": f"field_{d}+correct_A_{d}",
+        "B-plus": f"sim_low_{d}+pca_B_{d}+correct_B_{d}",
+        "low": f"sim_low_{d}",
+        "medium": f"sim_medium_{d}",
+    }
+    return {f"{d}/{LABELS[stem]}": costs[stem] for stem in COMPARED}
+
+
+def summarize_arguments():
+    benchmarks, costs, truth = [], [], []
+    for d in DEFORMATIONS:
+        benchmarks += [f"{name}={path}" for name, path in stage_benchmarks(d).items()]
+        costs += [f"'{label}={spec}'" for label, spec in label_costs(d).items()]
+        truth.append(f"{d}=sim_high_{d}")
+    return " ".join(
+        ["--benchmarks", *benchmarks, "--cost", *costs, "--truth-cost", *truth]
+    )
