@@ -137,8 +137,36 @@ def _check_cross_fields(config: dict, source: str) -> None:
         )
 
 
-def load_config(path: str | os.PathLike) -> dict:
-    """Read a YAML study config and validate it; raise ConfigError naming what is wrong."""
+def apply_overrides(config: dict, overrides: list[str] | None) -> dict:
+    """Set dotted keys from ``KEY=VALUE`` strings (VALUE parsed as YAML) on a copy of ``config``.
+
+    Sweeps run the ordinary stages with a few keys changed; the result is validated like
+    any config, so an override cannot smuggle in an unknown key or a bad value.
+    """
+    config = copy.deepcopy(config)
+    for override in overrides or []:
+        key, sep, text = override.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"override {override!r}: expected KEY=VALUE, e.g. method_b.groups=8")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise ConfigError(f"override {override!r}: value is not valid YAML: {err}") from err
+        node = config
+        parts = key.split(".")
+        for part in parts[:-1]:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"override {override!r}: key {part!r} holds a value, not a section")
+            node = child
+        node[parts[-1]] = value
+    return config
+
+
+def load_config(path: str | os.PathLike, overrides: list[str] | None = None) -> dict:
+    """Read a YAML study config, apply ``KEY=VALUE`` overrides and validate it.
+
+    Raises ConfigError naming what is wrong."""
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"config file {str(path)!r} does not exist")
@@ -152,4 +180,5 @@ def load_config(path: str | os.PathLike) -> dict:
         raise ConfigError(f"config file {str(path)!r} is not valid YAML: {err}") from err
     if config is None:
         config = {}
-    return validate_config(config, source=str(path))
+    source = str(path) + (f" (with overrides {', '.join(overrides)})" if overrides else "")
+    return validate_config(apply_overrides(config, overrides), source=source)

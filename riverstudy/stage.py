@@ -10,11 +10,13 @@ from riverstudy.config import ConfigError, load_config
 def add_config_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", required=True, help="study config YAML (validated against the schema)")
     parser.add_argument("--threads", type=int, default=None, help="Numba threads (default: study.threads)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config key (dotted path, YAML value), e.g. method_b.groups=8; repeatable")
 
 
 def load_stage_config(args: argparse.Namespace) -> dict:
     """Load and validate the config, then set the Numba thread count from the caller."""
-    config = load_config(args.config)
+    config = load_config(args.config, getattr(args, "overrides", None))
     threads = args.threads if getattr(args, "threads", None) else config["study"]["threads"]
     set_threads(threads)
     return config

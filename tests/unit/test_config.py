@@ -113,3 +113,17 @@ def test_validation_does_not_mutate_input():
     snapshot = yaml.safe_dump(config)
     validate_config(config)
     assert yaml.safe_dump(config) == snapshot
+
+
+def test_overrides_are_applied_and_validated(repo_root):
+    path = repo_root / "workflows" / "config" / "tiny.yaml"
+    config = load_config(path, ["method_b.groups=9", "deformations.bend.strength=2.5", "simulation.resolutions.low=0.03"])
+    assert config["method_b"]["groups"] == 9
+    assert config["deformations"]["bend"]["strength"] == 2.5
+    assert config["simulation"]["resolutions"]["low"] == 0.03
+    with pytest.raises(ConfigError, match=r"key 'method_b.groups': value 0 is out of range"):
+        load_config(path, ["method_b.groups=0"])
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) 'grups'"):
+        load_config(path, ["method_b.grups=3"])
+    with pytest.raises(ConfigError, match="expected KEY=VALUE"):
+        load_config(path, ["method_b.groups"])
