@@ -18,8 +18,8 @@ include: "workflows/rules/common.smk"
 
 
 wildcard_constraints:
-    terrain="[A-Za-z0-9_-]+",
-    deformation="[A-Za-z0-9_-]+",
+    terrain=r"[A-Za-z0-9_-]+(@[a-z_]+=[^/@]+)*",
+    deformation=r"[A-Za-z0-9_-]+(@[a-z_]+=[^/@]+)*",
 
 
 include: "workflows/rules/terrain.smk"

@@ -63,7 +63,46 @@ TARGET_SEED = SEEDS["target"]
 METHOD_STEMS = {"A": "A", "B": "B", "B-flow": "B-flow", "A+": "A-plus", "B+": "B-plus"}
 METHODS = config["study"]["methods"]
 BASELINES = config["study"]["baselines"]
-SIM_SECTIONS = ("simulation",)
+BASELINE_LABELS = {"low": "low-res", "medium": "medium-res", "floor": "noise floor"}
+
+# Variants: a name followed by "@key=value" parts runs the same rule with config keys
+# changed (sweeps). Each key is carried only by the products that depend on it, so sweep
+# points share every product they can: the terrain carries the strength, the target run
+# its radius, method A its lattice, method B its target radius and groups.
+SWEEP_KEYS = {
+    "strength": "deformations.{deformation}.strength",
+    "target_radius": "simulation.resolutions.low",
+    "groups": "method_b.groups",
+    "lattice_spacing": "method_a.lattice_spacing",
+    "correspondences": "method_a.correspondences",
+}
+PRODUCT_KEYS = {
+    "terrain": ("strength",),
+    "low": ("target_radius",),
+    "A": ("lattice_spacing", "correspondences"),
+    "B": ("target_radius", "groups"),
+    "B-flow": ("target_radius", "groups"),
+}
+
+
+def split_variant(name):
+    """'B@groups=8@target_radius=0.03' -> ('B', {'groups': '8', 'target_radius': '0.03'})."""
+    base, *parts = str(name).split("@")
+    return base, dict(part.split("=", 1) for part in parts)
+
+
+def variant(base, values, product):
+    """The name of ``product`` built from ``base`` with the sweep ``values`` it depends on."""
+    parts = "".join(f"@{key}={values[key]}" for key in PRODUCT_KEYS[product] if key in values)
+    return f"{base}{parts}"
+
+
+def set_arguments(name, deformation=""):
+    """``--set`` options for the overrides a variant name carries."""
+    _, values = split_variant(name)
+    return " ".join(
+        f"--set {SWEEP_KEYS[key].format(deformation=deformation)}={value}" for key, value in values.items()
+    )
 
 
 def sim_path(terrain, resolution, seed, ext="h5"):
@@ -78,8 +117,8 @@ def truth_run(deformation, seed=None):
     return sim_path(deformation, "high", TRUTH_SEED if seed is None else seed)
 
 
-def target_run(deformation):
-    return sim_path(deformation, "low", TARGET_SEED)
+def target_run(deformation, resolution="low"):
+    return sim_path(deformation, resolution, TARGET_SEED)
 
 
 def terrain_file(name):
@@ -90,71 +129,83 @@ def deform_path(deformation, stem, suffix=".h5"):
     return RESULTS / "deform" / deformation / f"{stem}{suffix}"
 
 
+def is_method(stem):
+    return split_variant(stem.removesuffix("-plus"))[0] in METHOD_STEMS.values()
+
+
+def target_of(stem):
+    """The low-res target run a method-B variant (or the low baseline) was fitted to."""
+    return variant("low", split_variant(stem.removesuffix("-plus"))[1], "low")
+
+
 # ------------------------------------------------------------- comparisons and costs
-# label stem -> display label in tables
-LABELS = {stem: label for label, stem in METHOD_STEMS.items()} | {"low": "low-res", "medium": "medium-res", "floor": "noise floor"}
 COMPARED = [METHOD_STEMS[m] for m in METHODS] + list(BASELINES)
 
 
+def label_of(deformation, stem):
+    """Display label in tables: '<terrain>/<method or baseline>[@overrides]'."""
+    plus = stem.endswith("-plus")
+    base, values = split_variant(stem.removesuffix("-plus"))
+    name = base + ("+" if plus else "") if is_method(stem) else BASELINE_LABELS[base]
+    return f"{deformation}/{name}" + "".join(f"@{k}={v}" for k, v in values.items())
+
+
 def candidate_run(deformation, stem):
-    if stem in LABELS and stem in METHOD_STEMS.values():
+    if is_method(stem):
         return deform_path(deformation, stem)
-    return {
-        "low": target_run(deformation),
-        "medium": sim_path(deformation, "medium", TARGET_SEED),
-        "floor": truth_run(deformation, FLOOR_SEED),
-    }[stem]
+    base, values = split_variant(stem)
+    if base == "low":
+        return target_run(deformation, stem)
+    if base == "medium":
+        return sim_path(deformation, "medium", TARGET_SEED)
+    return truth_run(deformation, FLOOR_SEED)
 
 
 def method_diagnostics(deformation, stem):
-    return [deform_path(deformation, stem, ".json")] if stem in METHOD_STEMS.values() else []
+    return [deform_path(deformation, stem, ".json")] if is_method(stem) else []
 
 
 def metrics_table(deformation, stem):
     return RESULTS / "metrics" / deformation / f"{stem}.csv"
 
 
-def stage_benchmarks(deformation):
-    """Named benchmark files of every stage whose cost a table reports, for one terrain."""
+def stage_costs(deformation, stem):
+    """Benchmark files whose wall times add up to the cost of one label (the reference is stored, free)."""
     d = deformation
-    named = {
-        f"sim_low_{d}": benchmark_path("simulate", f"{d}/low-seed{TARGET_SEED}"),
-        f"sim_high_{d}": benchmark_path("simulate", f"{d}/high-seed{TRUTH_SEED}"),
+    core = stem.removesuffix("-plus")
+    base, _ = split_variant(core)
+    if base == "A":
+        stages = [benchmark_path("deform_field", f"{d}/{core}")]
+    elif base in ("B", "B-flow"):
+        target = target_of(core)
+        stages = [benchmark_path("simulate", f"{d}/{target}-seed{TARGET_SEED}"),
+                  benchmark_path("deform_pca", f"{d}/{core}")]
+    elif base == "medium":
+        stages = [benchmark_path("simulate", f"{d}/medium-seed{TARGET_SEED}")]
+    else:  # the low-res baseline: the target run as it is
+        stages = [benchmark_path("simulate", f"{d}/{stem}-seed{TARGET_SEED}")]
+    if stem.endswith("-plus"):
+        stages.append(benchmark_path("correct", f"{d}/{core}"))
+    return stages
+
+
+def truth_cost(deformation):
+    return benchmark_path("simulate", f"{deformation}/high-seed{TRUTH_SEED}")
+
+
+def summarize_arguments(comparisons):
+    """--cost and --truth-cost options for (deformation, stem) comparisons."""
+    costs = [f"'{label_of(d, stem)}={'+'.join(stage_costs(d, stem))}'" for d, stem in comparisons]
+    truths = sorted({f"{d}={truth_cost(d)}" for d, _ in comparisons})
+    return " ".join(["--cost", *costs, "--truth-cost", *truths])
+
+
+def summarize_inputs(comparisons):
+    return {
+        "comparisons": [metrics_table(d, stem) for d, stem in comparisons],
+        "benchmarks": sorted({path for d, stem in comparisons for path in stage_costs(d, stem)}
+                             | {truth_cost(d) for d, _ in comparisons}),
     }
-    if "medium" in BASELINES:
-        named[f"sim_medium_{d}"] = benchmark_path("simulate", f"{d}/medium-seed{TARGET_SEED}")
-    if "A" in METHODS or "A+" in METHODS:
-        named[f"field_{d}"] = benchmark_path("deform_field", d)
-    for variant in ("B", "B-flow"):
-        if variant in METHODS or (variant == "B" and "B+" in METHODS):
-            named[f"pca_{variant}_{d}"] = benchmark_path("deform_pca", f"{d}/{variant}")
-    for method in ("A", "B"):
-        if f"{method}+" in METHODS:
-            named[f"correct_{method}_{d}"] = benchmark_path("correct", f"{d}/{method}")
-    return named
 
 
-def label_costs(deformation):
-    """What producing each label costs, as sums of stage benchmarks (the reference run is stored, free)."""
-    d = deformation
-    costs = {
-        "A": f"field_{d}",
-        "B": f"sim_low_{d}+pca_B_{d}",
-        "B-flow": f"sim_low_{d}+pca_B-flow_{d}",
-        "A-plus": f"field_{d}+correct_A_{d}",
-        "B-plus": f"sim_low_{d}+pca_B_{d}+correct_B_{d}",
-        "low": f"sim_low_{d}",
-        "medium": f"sim_medium_{d}",
-    }
-    return {f"{d}/{LABELS[stem]}": costs[stem] for stem in COMPARED}
-
-
-def summarize_arguments():
-    benchmarks, costs, truth = [], [], []
-    for d in DEFORMATIONS:
-        benchmarks += [f"{name}={path}" for name, path in stage_benchmarks(d).items()]
-        costs += [f"'{label}={spec}'" for label, spec in label_costs(d).items()]
-        truth.append(f"{d}=sim_high_{d}")
-    return " ".join(
-        ["--benchmarks", *benchmarks, "--cost", *costs, "--truth-cost", *truth]
-    )
+STUDY_COMPARISONS = [(d, stem) for d in DEFORMATIONS for stem in COMPARED]

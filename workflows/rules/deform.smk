@@ -9,23 +9,26 @@ rule deform_field:
         base=terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
     output:
-        run=RESULTS / "deform" / "{deformation}" / "A.h5",
-        field=RESULTS / "deform" / "{deformation}" / "A-field.h5",
-        diagnostics=RESULTS / "deform" / "{deformation}" / "A.json",
+        run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
+        field=RESULTS / "deform" / "{deformation}" / "{stem}-field.h5",
+        diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
+    wildcard_constraints:
+        stem=r"A(@[a-z_]+=[^/@]+)*",
     params:
         config=STUDY_CONFIG,
         fingerprint=config_hash("study", "method_a"),
+        overrides=lambda wc: set_arguments(wc.stem),
     log:
-        log_path("deform_field", "{deformation}"),
+        log_path("deform_field", "{deformation}/{stem}"),
     benchmark:
-        benchmark_path("deform_field", "{deformation}")
+        benchmark_path("deform_field", "{deformation}/{stem}")
     threads: THREADS
     resources:
         mem_mb=4000,
     conda:
         ENV
     shell:
-        "riverstudy deform-field --config {params.config} --threads {threads} "
+        "riverstudy deform-field --config {params.config} {params.overrides} --threads {threads} "
         "--reference {input.reference} --base-terrain {input.base} --deformed-terrain {input.deformed} "
         "--out {output.run} --field {output.field} --diagnostics {output.diagnostics} > {log} 2>&1"
 
@@ -33,30 +36,31 @@ rule deform_field:
 rule deform_pca:
     input:
         reference=reference_run(),
-        target=lambda wc: target_run(wc.deformation),
+        target=lambda wc: target_run(wc.deformation, target_of(wc.stem)),
         base=terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
     output:
-        run=RESULTS / "deform" / "{deformation}" / "{variant}.h5",
-        groups=RESULTS / "deform" / "{deformation}" / "{variant}-groups.csv",
-        diagnostics=RESULTS / "deform" / "{deformation}" / "{variant}.json",
+        run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
+        groups=RESULTS / "deform" / "{deformation}" / "{stem}-groups.csv",
+        diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
-        variant="B|B-flow",
+        stem=r"(B|B-flow)(@[a-z_]+=[^/@]+)*",
     params:
         config=STUDY_CONFIG,
         fingerprint=config_hash("study", "method_b"),
-        variant=lambda wc: {"B": "standard", "B-flow": "flow"}[wc.variant],
+        variant=lambda wc: {"B": "standard", "B-flow": "flow"}[split_variant(wc.stem)[0]],
+        overrides=lambda wc: set_arguments(wc.stem),
     log:
-        log_path("deform_pca", "{deformation}/{variant}"),
+        log_path("deform_pca", "{deformation}/{stem}"),
     benchmark:
-        benchmark_path("deform_pca", "{deformation}/{variant}")
+        benchmark_path("deform_pca", "{deformation}/{stem}")
     threads: THREADS
     resources:
         mem_mb=4000,
     conda:
         ENV
     shell:
-        "riverstudy deform-pca --config {params.config} --threads {threads} "
+        "riverstudy deform-pca --config {params.config} {params.overrides} --threads {threads} "
         "--reference {input.reference} --target {input.target} "
         "--base-terrain {input.base} --deformed-terrain {input.deformed} --variant {params.variant} "
         "--out {output.run} --groups {output.groups} --diagnostics {output.diagnostics} > {log} 2>&1"
@@ -64,20 +68,20 @@ rule deform_pca:
 
 rule correct:
     input:
-        run=RESULTS / "deform" / "{deformation}" / "{method}.h5",
+        run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
         deformed=RESULTS / "terrain" / "{deformation}.h5",
     output:
-        run=RESULTS / "deform" / "{deformation}" / "{method}-plus.h5",
-        diagnostics=RESULTS / "deform" / "{deformation}" / "{method}-plus.json",
+        run=RESULTS / "deform" / "{deformation}" / "{stem}-plus.h5",
+        diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}-plus.json",
     wildcard_constraints:
-        method="A|B",
+        stem=r"(A|B)(@[a-z_]+=[^/@]+)*",
     params:
         config=STUDY_CONFIG,
         fingerprint=config_hash("study", "simulation", "correction", "metrics"),
     log:
-        log_path("correct", "{deformation}/{method}"),
+        log_path("correct", "{deformation}/{stem}"),
     benchmark:
-        benchmark_path("correct", "{deformation}/{method}")
+        benchmark_path("correct", "{deformation}/{stem}")
     threads: THREADS
     resources:
         mem_mb=4000,

@@ -14,7 +14,7 @@ rule metrics:
     params:
         config=STUDY_CONFIG,
         fingerprint=config_hash("study", "simulation", "metrics"),
-        label=lambda wc: f"{wc.deformation}/{LABELS[wc.label]}",
+        label=lambda wc: label_of(wc.deformation, wc.label),
         diagnostics=lambda wc, input: f"--method-diagnostics {input.diagnostics}" if input.diagnostics else "",
     log:
         log_path("metrics", "{deformation}/{label}"),
@@ -34,9 +34,8 @@ rule metrics:
 
 rule summarize:
     input:
-        comparisons=[metrics_table(d, stem) for d in DEFORMATIONS for stem in COMPARED],
+        **summarize_inputs(STUDY_COMPARISONS),
         floors=[metrics_table(d, "floor") for d in DEFORMATIONS],
-        benchmarks=[path for d in DEFORMATIONS for path in stage_benchmarks(d).values()],
     output:
         summary=RESULTS / "tables" / "summary.csv",
         markdown=RESULTS / "tables" / "summary.md",
@@ -44,7 +43,7 @@ rule summarize:
     params:
         config=STUDY_CONFIG,
         fingerprint=config_hash("study", "metrics"),
-        costs=summarize_arguments(),
+        costs=summarize_arguments(STUDY_COMPARISONS),
     log:
         log_path("summarize", "study"),
     benchmark:

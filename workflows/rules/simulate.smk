@@ -9,11 +9,13 @@ rule simulate:
         run=RESULTS / "sim" / "{terrain}" / "{resolution}-seed{seed}.h5",
         diagnostics=RESULTS / "sim" / "{terrain}" / "{resolution}-seed{seed}.csv",
     wildcard_constraints:
-        resolution="low|medium|high",
+        resolution=r"(low|medium|high)(@[a-z_]+=[^/@]+)*",
         seed=r"\d+",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("study", "terrain", "deformations", "simulation"),
+        fingerprint=config_hash("study", "simulation"),
+        resolution=lambda wc: split_variant(wc.resolution)[0],
+        overrides=lambda wc: set_arguments(wc.resolution),
     log:
         log_path("simulate", "{terrain}/{resolution}-seed{seed}"),
     benchmark:
@@ -24,6 +26,6 @@ rule simulate:
     conda:
         ENV
     shell:
-        "riverstudy simulate --config {params.config} --threads {threads} --terrain {input.terrain} "
-        "--resolution {wildcards.resolution} --seed {wildcards.seed} "
+        "riverstudy simulate --config {params.config} {params.overrides} --threads {threads} "
+        "--terrain {input.terrain} --resolution {params.resolution} --seed {wildcards.seed} "
         "--out {output.run} --diagnostics {output.diagnostics} > {log} 2>&1"

@@ -1,4 +1,4 @@
-# Stage 1: river terrains (base and every deformation) and their renders.
+# Stage 1: river terrains (base, every deformation and sweep variants) and their renders.
 
 
 rule terrain:
@@ -8,17 +8,19 @@ rule terrain:
     params:
         config=STUDY_CONFIG,
         fingerprint=config_hash("study", "terrain", "deformations"),
+        name=lambda wc: split_variant(wc.terrain)[0],
+        overrides=lambda wc: set_arguments(wc.terrain, split_variant(wc.terrain)[0]),
     log:
         log_path("terrain", "{terrain}"),
     benchmark:
         benchmark_path("terrain", "{terrain}")
     threads: 1
-    conda:
-        ENV
     resources:
         mem_mb=1000,
+    conda:
+        ENV
     shell:
-        "riverstudy terrain --config {params.config} --name {wildcards.terrain} "
+        "riverstudy terrain --config {params.config} {params.overrides} --name {params.name} "
         "--out {output.terrain} --mesh {output.mesh} > {log} 2>&1"
 
 
@@ -39,10 +41,10 @@ rule render_terrain:
     benchmark:
         benchmark_path("render_terrain", "{terrain}")
     threads: 1
-    conda:
-        ENV
     resources:
         mem_mb=2000,
+    conda:
+        ENV
     shell:
         "riverstudy render-terrain --config {params.config} --terrain {input} "
         "--title 'terrain: {wildcards.terrain}' --out {output} > {log} 2>&1"
