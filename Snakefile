@@ -18,14 +18,15 @@ include: "workflows/rules/common.smk"
 
 
 wildcard_constraints:
-    terrain=r"[A-Za-z0-9_-]+(@[a-z_]+=[^/@]+)*",
-    deformation=r"[A-Za-z0-9_-]+(@[a-z_]+=[^/@]+)*",
+    terrain=rf"[A-Za-z0-9_-]+{VARIANT}",
+    deformation=rf"[A-Za-z0-9_-]+{VARIANT}",
 
 
 include: "workflows/rules/terrain.smk"
 include: "workflows/rules/simulate.smk"
 include: "workflows/rules/deform.smk"
 include: "workflows/rules/metrics.smk"
+include: "workflows/rules/sweep.smk"
 
 
 rule all:
@@ -34,3 +35,4 @@ rule all:
         expand(RESULTS / "terrain" / "{terrain}.h5", terrain=TERRAINS),
         expand(RESULTS / "figures" / "terrain_{terrain}.png", terrain=TERRAINS),
         RESULTS / "tables" / "summary.csv",
+        [RESULTS / "tables" / "sweep.csv"] if SWEEP else [],

@@ -20,6 +20,7 @@ STAGES = [
     ("deform-pca", "riverstudy.deform.cli_pca", "method B: fit the reference to a low-res target by per-group PCA"),
     ("metrics", "riverstudy.metrics.cli", "compare a particle sequence with the ground truth (tidy CSV)"),
     ("summarize", "riverstudy.metrics.cli_summarize", "summarise comparisons, noise floors and costs of a study"),
+    ("sweep-table", "riverstudy.report.sweep", "collect sweep-point summaries into one table with breakdown reasons"),
 ]
 
 

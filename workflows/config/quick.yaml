@@ -26,4 +26,3 @@ simulation:
   spinup: 1.0
 sweeps:
   table: workflows/config/sweeps/quick.tsv
-  stability_strengths: [0.0, 0.5, 1.0, 2.0, 3.0]

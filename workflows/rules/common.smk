@@ -1,10 +1,12 @@
 # Helpers shared by all rule files (config, result paths, fingerprints)
 import hashlib
 import json
+import math
 from pathlib import Path
 
+import pandas as pd
 import yaml
-from snakemake.utils import validate
+from snakemake.utils import Paramspace, validate
 
 from riverstudy.config import validate_config
 from riverstudy.io.atomic import write_text_atomic
@@ -76,6 +78,7 @@ SWEEP_KEYS = {
     "lattice_spacing": "method_a.lattice_spacing",
     "correspondences": "method_a.correspondences",
 }
+VARIANT = r"(@[a-z_]+=[-+0-9.eE]+)*"  # wildcard pattern of the '@key=value' parts
 PRODUCT_KEYS = {
     "terrain": ("strength",),
     "low": ("target_radius",),
@@ -209,3 +212,52 @@ def summarize_inputs(comparisons):
 
 
 STUDY_COMPARISONS = [(d, stem) for d in DEFORMATIONS for stem in COMPARED]
+
+
+# ---------------------------------------------------------------------------- sweeps
+SWEEP_TABLE = config["sweeps"]["table"]
+SWEEP = Paramspace(pd.read_csv(SWEEP_TABLE, sep="\t")) if SWEEP_TABLE else None
+SWEEP_DEFORMATION = config["sweeps"]["deformation"] or DEFORMATIONS[0]
+SWEEP_DEFAULTS = {
+    "strength": config["deformations"][SWEEP_DEFORMATION]["strength"],
+    "target_radius": config["simulation"]["resolutions"]["low"],
+    "groups": config["method_b"]["groups"],
+    "lattice_spacing": config["method_a"]["lattice_spacing"],
+    "correspondences": config["method_a"]["correspondences"],
+}
+if SWEEP is not None:
+    unknown_columns = sorted(set(SWEEP.dataframe.columns) - set(SWEEP_DEFAULTS))
+    if unknown_columns:
+        raise ValueError(
+            f"sweep table {SWEEP_TABLE}: unknown column(s) {unknown_columns}; allowed: {sorted(SWEEP_DEFAULTS)}"
+        )
+
+
+def sweep_values(point):
+    """The sweep point's values that differ from the study config (the rest is shared)."""
+    return {
+        key: format(float(value), "g")
+        for key, value in point.items()
+        if not math.isclose(float(value), float(SWEEP_DEFAULTS[key]), rel_tol=1e-9)
+    }
+
+
+def sweep_comparisons(wildcards):
+    values = sweep_values(SWEEP.instance(wildcards))
+    terrain = variant(SWEEP_DEFORMATION, values, "terrain")
+    stems = []
+    for method in config["sweeps"]["methods"]:
+        core = method.rstrip("+")
+        stem = variant(core, values, core)
+        stems.append(f"{stem}-plus" if method.endswith("+") else stem)
+    stems.append(variant("low", values, "low"))
+    return [(terrain, stem) for stem in stems]
+
+
+def sweep_point_inputs(wildcards):
+    comparisons = sweep_comparisons(wildcards)
+    return summarize_inputs(comparisons) | {"floor": metrics_table(comparisons[0][0], "floor")}
+
+
+def sweep_summaries():
+    return [RESULTS / "sweep" / pattern / "summary.csv" for pattern in SWEEP.instance_patterns] if SWEEP else []

@@ -13,7 +13,7 @@ rule deform_field:
         field=RESULTS / "deform" / "{deformation}" / "{stem}-field.h5",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
-        stem=r"A(@[a-z_]+=[^/@]+)*",
+        stem=rf"A{VARIANT}",
     params:
         config=STUDY_CONFIG,
         fingerprint=config_hash("study", "method_a"),
@@ -44,7 +44,7 @@ rule deform_pca:
         groups=RESULTS / "deform" / "{deformation}" / "{stem}-groups.csv",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
-        stem=r"(B|B-flow)(@[a-z_]+=[^/@]+)*",
+        stem=rf"(B|B-flow){VARIANT}",
     params:
         config=STUDY_CONFIG,
         fingerprint=config_hash("study", "method_b"),
@@ -74,7 +74,7 @@ rule correct:
         run=RESULTS / "deform" / "{deformation}" / "{stem}-plus.h5",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}-plus.json",
     wildcard_constraints:
-        stem=r"(A|B)(@[a-z_]+=[^/@]+)*",
+        stem=rf"(A|B){VARIANT}",
     params:
         config=STUDY_CONFIG,
         fingerprint=config_hash("study", "simulation", "correction", "metrics"),

@@ -9,7 +9,7 @@ rule simulate:
         run=RESULTS / "sim" / "{terrain}" / "{resolution}-seed{seed}.h5",
         diagnostics=RESULTS / "sim" / "{terrain}" / "{resolution}-seed{seed}.csv",
     wildcard_constraints:
-        resolution=r"(low|medium|high)(@[a-z_]+=[^/@]+)*",
+        resolution=rf"(low|medium|high){VARIANT}",
         seed=r"\d+",
     params:
         config=STUDY_CONFIG,

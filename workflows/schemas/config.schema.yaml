@@ -241,9 +241,11 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      table: {type: ["string", "null"], default: null, description: "TSV of sweep points (one column per swept key); null = no sweep"}
-      stability_strengths:
+      table: {type: ["string", "null"], default: null, description: "TSV of sweep points, columns strength, target_radius, groups, lattice_spacing, correspondences (any subset); the strength rows are the stability map; null = no sweep"}
+      deformation: {type: ["string", "null"], default: null, description: "the deformation the sweep varies (null = the first by name)"}
+      methods:
         type: array
-        items: {type: number, minimum: 0}
-        default: []
-        description: "deformation strengths for the stability maps (applied to the first deformation)"
+        items: {enum: ["A", "B", "A+", "B+", "B-flow"]}
+        uniqueItems: true
+        default: ["A", "B", "B-flow", "A+", "B+"]
+        description: "methods evaluated at every sweep point (the low-res baseline always is)"
