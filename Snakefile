@@ -8,7 +8,11 @@ from snakemake.utils import min_version
 min_version("8.0")
 
 
-configfile: os.path.join(workflow.basedir, "workflows", "config", "quick.yaml")
+# The default study; a --configfile replaces it (rather than being merged into it).
+if not workflow.overwrite_configfiles:
+
+    configfile: os.path.join(workflow.basedir, "workflows", "config", "quick.yaml")
+
 
 
 report: "workflows/report/workflow.rst"

@@ -31,7 +31,9 @@ def test_bad_config_is_rejected_before_any_job(tmp_path):
 
 @pytest.mark.slow
 def test_tiny_study_runs_end_to_end(tmp_path):
-    run_workflow_api(tmp_path, CONFIGS / "tiny.yaml")
+    targets = [f"results/tiny/{kind}" for kind in ("terrain/base.h5", "terrain/bend.h5", "figures/terrain_base.png",
+                                                   "figures/terrain_bend.png")]
+    run_workflow_api(tmp_path, CONFIGS / "tiny.yaml", targets=targets)
     results = tmp_path / "results" / "tiny"
     for terrain in ("base", "bend"):
         assert (results / "terrain" / f"{terrain}.h5").stat().st_size > 0

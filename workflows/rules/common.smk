@@ -215,7 +215,14 @@ STUDY_COMPARISONS = [(d, stem) for d in DEFORMATIONS for stem in COMPARED]
 
 
 # ---------------------------------------------------------------------------- sweeps
-SWEEP_TABLE = config["sweeps"]["table"]
+def repository_path(path):
+    """A config path relative to the working directory, or else to the repository."""
+    if path is None or Path(path).exists():
+        return path
+    return str(Path(workflow.basedir) / path)
+
+
+SWEEP_TABLE = repository_path(config["sweeps"]["table"])
 SWEEP = Paramspace(pd.read_csv(SWEEP_TABLE, sep="\t")) if SWEEP_TABLE else None
 SWEEP_DEFORMATION = config["sweeps"]["deformation"] or DEFORMATIONS[0]
 SWEEP_DEFAULTS = {
