@@ -17,6 +17,8 @@ from riverstudy.config import ConfigError
 STAGES = [
     ("terrain", "riverstudy.terrain.cli", "generate a base or deformed river terrain (+ mesh)"),
     ("render-terrain", "riverstudy.viz.cli_terrain", "render a terrain off-screen to PNG"),
+    ("simulate", "riverstudy.sph.cli", "DFSPH river simulation on a terrain (reference, ground truth, target)"),
+    ("scene", "riverstudy.sph.cli_scene", "DFSPH validation scene: hydrostatic tank or dam break"),
 ]
 
 

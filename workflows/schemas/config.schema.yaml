@@ -156,6 +156,46 @@ properties:
       boundary_margin: {type: number, minimum: 0, default: 0.1, description: "terrain sampled as boundary only within the channel band plus this margin"}
       emitter_speed: {type: number, exclusiveMinimum: 0, default: 0.8, description: "inflow speed along the channel tangent"}
       emitter_jitter: {type: number, minimum: 0, maximum: 0.5, default: 0.05, description: "random offset of emitted particles, in particle spacings"}
+      divergence_min_iterations: {type: integer, minimum: 0, default: 1, description: "minimum Jacobi iterations of the divergence-free solve"}
+      divergence_max_iterations: {type: integer, minimum: 1, default: 100}
+      divergence_min_neighbours: {type: integer, minimum: 0, default: 20, description: "particles with fewer fluid+boundary neighbours are left out of the divergence solve (free surface)"}
+      warm_start: {type: number, minimum: 0, maximum: 1, default: 0.5, description: "fraction of the previous step's stiffness used as the first Jacobi iterate (0 = cold start)"}
+      max_step_displacement: {type: number, exclusiveMinimum: 0, default: 1.0, description: "a particle moving farther than this many particle spacings in one step stops the run as unstable (time step far too large)"}
+      max_escape_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.02, description: "more than this fraction of the particles leaving the domain in one step stops the run as unstable (water tunnelling through walls)"}
+      max_unconverged_steps: {type: integer, minimum: 1, default: 20, description: "a pressure solve missing its tolerance this many steps in a row stops the run as unstable"}
+      boundary_spacing: {type: number, exclusiveMinimum: 0, maximum: 2, default: 1.5, description: "boundary sample spacing in particle radii (one layer, Akinci volumes)"}
+      wall_height: {type: number, exclusiveMinimum: 0, default: 0.2, description: "river walls (inlet plate, domain edges in the band) reach this far above the highest terrain in the band"}
+      scenes:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "validation scenes (riverstudy scene): lengths in metres, boxes as [x, y, z] with z up"
+        properties:
+          tank:
+            type: object
+            additionalProperties: false
+            default: {}
+            description: "hydrostatic tank: water at rest in a closed-bottom box"
+            properties:
+              box: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 3, maxItems: 3, default: [0.2, 0.2, 0.3]}
+              water_depth: {type: number, exclusiveMinimum: 0, default: 0.2}
+              particle_radius: {type: number, exclusiveMinimum: 0, default: 0.005}
+              frames: {type: integer, minimum: 1, default: 11}
+              frame_rate: {type: number, exclusiveMinimum: 0, default: 10.0}
+          dambreak:
+            type: object
+            additionalProperties: false
+            default: {}
+            description: "dam break: a water column of width a, height 2 a against the x = 0 wall, released at t = 0"
+            properties:
+              box: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 3, maxItems: 3, default: [1.0, 0.1, 0.6]}
+              column_width: {type: number, exclusiveMinimum: 0, default: 0.25, description: "a, along x"}
+              column_height: {type: ["number", "null"], default: null, description: "null = 2 a"}
+              column_depth: {type: ["number", "null"], default: null, description: "extent along y from the y = 0 wall; null = the box width"}
+              particle_radius: {type: number, exclusiveMinimum: 0, default: 0.01}
+              frames: {type: integer, minimum: 1, default: 51}
+              frame_rate: {type: number, exclusiveMinimum: 0, default: 50.0}
+              front_height: {type: number, exclusiveMinimum: 0, default: 1.5, description: "water within this many particle spacings of the floor counts as touching it (surge front)"}
       seeds:
         type: object
         additionalProperties: false

@@ -1,0 +1,118 @@
+"""``riverstudy simulate`` (river runs) and ``riverstudy scene`` (tank, dam break) with DFSPH.
+
+Both stream frames into an H5Part file (atomic: nothing under the final name unless the
+run completes) and write the per-frame diagnostics table as CSV with a provenance header.
+An unstable run exits non-zero with a message naming the simulated time, step and quantity.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import resource
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from riverstudy.io.atomic import atomic_output
+from riverstudy.io.particles import ParticleSequenceWriter
+from riverstudy.io.provenance import provenance_attrs, provenance_header
+from riverstudy.stage import add_config_argument, load_stage_config
+
+log = logging.getLogger(__name__)
+
+RESOLUTIONS = ("low", "medium", "high")
+SCENES = ("tank", "dambreak")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--terrain", required=True, help="terrain HDF5 file (riverstudy terrain)")
+    parser.add_argument("--resolution", required=True, choices=RESOLUTIONS,
+                        help="particle radius from simulation.resolutions")
+    parser.add_argument("--seed", type=int, default=None, help="emitter jitter seed (default: study.seed)")
+    parser.add_argument("--out", required=True, help="particle sequence (.h5, H5Part)")
+    parser.add_argument("--diagnostics", required=True, help="per-frame diagnostics CSV")
+
+
+def configure_scene(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--scene", required=True, choices=SCENES, help="validation scene (simulation.scenes.*)")
+    parser.add_argument("--out", required=True, help="particle sequence (.h5, H5Part)")
+    parser.add_argument("--diagnostics", required=True, help="per-frame diagnostics CSV")
+    parser.add_argument("--front", help="dam break only: surge-front position over time (CSV)")
+
+
+def _write_table(path: str, rows: list[dict], header: str) -> None:
+    with atomic_output(path) as tmp:
+        with open(tmp, "w") as handle:
+            handle.write(header)
+            pd.DataFrame(rows).to_csv(handle, index=False)
+
+
+def _simulate(scene, config: dict, seed: int, out: str, diagnostics: str, extra_attrs: dict, on_frame=None) -> list:
+    from riverstudy.sph.solver import Simulation, SimulationUnstable, SolverSettings
+    from riverstudy.cli import StageError
+
+    settings = SolverSettings.from_config(config["simulation"])
+    simulation = Simulation(scene, settings)
+    attrs = provenance_attrs(config, seed, scene=scene.name, **extra_attrs)
+    started = time.perf_counter()
+    try:
+        with ParticleSequenceWriter(out, attrs, scene.particle_radius, scene.frame_rate) as writer:
+            def frame(info):
+                writer.write_frame(info.time, info.positions, info.velocities, info.density, info.ids)
+                if on_frame is not None:
+                    on_frame(info)
+
+            rows = simulation.run(frame)
+            wall = time.perf_counter() - started
+            writer.set_attrs(wall_time=wall, steps=simulation.step_index, emitted=simulation.emitted,
+                             removed_outlet=simulation.removed_outlet, removed_escaped=simulation.removed_escaped,
+                             peak_memory_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+    except SimulationUnstable as err:
+        raise StageError(f"simulation unstable ({Path(out).name} not written): {err}") from err
+    header = provenance_header(config, seed, scene=scene.name, **extra_attrs)
+    _write_table(diagnostics, rows, header)
+    log.info("%s: %d frames, %d steps, %.1f s wall, %d emitted, %d removed at the outlet, %d escaped -> %s",
+             scene.name, len(rows), simulation.step_index, wall, simulation.emitted, simulation.removed_outlet,
+             simulation.removed_escaped, out)
+    return rows
+
+
+def run(args: argparse.Namespace) -> None:
+    from riverstudy.sph.scenes import river_scene
+    from riverstudy.terrain.generate import load_terrain
+
+    config = load_stage_config(args)
+    terrain = load_terrain(args.terrain)
+    radius = config["simulation"]["resolutions"][args.resolution]
+    seed = config["study"]["seed"] if args.seed is None else args.seed
+    scene = river_scene(config["simulation"], terrain, radius, seed)
+    _simulate(scene, config, seed, args.out, args.diagnostics,
+              {"resolution": args.resolution, "terrain_file": Path(args.terrain).name})
+
+
+def run_scene(args: argparse.Namespace) -> None:
+    from riverstudy.cli import StageError
+    from riverstudy.sph.scenes import dambreak_scene, surge_front, tank_scene
+
+    config = load_stage_config(args)
+    simulation = config["simulation"]
+    if args.front and args.scene != "dambreak":
+        raise StageError(f"--front is only meaningful for --scene dambreak, not {args.scene}")
+    scene = tank_scene(simulation) if args.scene == "tank" else dambreak_scene(simulation)
+    fronts = []
+    on_frame = None
+    if args.front:
+        front_height = simulation["scenes"]["dambreak"]["front_height"]
+        column = simulation["scenes"]["dambreak"]["column_width"]
+
+        def on_frame(info):
+            front = surge_front(info.positions, scene.particle_radius, front_height)
+            fronts.append({"time": info.time, "front": front, "front_over_a": front / column})
+
+    _simulate(scene, config, config["study"]["seed"], args.out, args.diagnostics, {}, on_frame)
+    if args.front:
+        _write_table(args.front, fronts, provenance_header(config, config["study"]["seed"], scene="dambreak"))

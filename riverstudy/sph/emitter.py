@@ -1,0 +1,88 @@
+"""Inflow and outflow: a layer emitter on a cross-section, and removal at outlet and domain edges.
+
+The emitter holds a lattice of points (spacing 2 r) on a rectangle spanned by its lateral
+axis and the vertical, kept only where the rectangle lies above the terrain. It emits a
+new layer, moving at the inflow speed along the tangent, whenever the previously emitted
+layer has moved one spacing downstream, so emitted water never overlaps the water ahead
+of it, however the flow in front backs up. Each emitted particle gets a seeded random
+offset (``jitter`` spacings at most per axis): two runs that differ only by the seed are
+two equally valid simulations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+KEEP = 0
+OUTLET = 1
+ESCAPED = 2
+
+
+class LayerEmitter:
+    def __init__(self, center, tangent, lateral, width: float, height: float, spacing: float, speed: float,
+                 jitter: float, seed: int, surface_height=None):
+        self.center = np.asarray(center, dtype=np.float64)
+        self.tangent = np.asarray(tangent, dtype=np.float64) / np.linalg.norm(tangent)
+        self.lateral = np.asarray(lateral, dtype=np.float64) / np.linalg.norm(lateral)
+        self.up = np.cross(self.tangent, self.lateral)
+        self.up /= np.linalg.norm(self.up)
+        self.spacing = float(spacing)
+        self.speed = float(speed)
+        self.jitter = float(jitter)
+        self.rng = np.random.default_rng(seed)
+        columns = max(int(np.floor(width / spacing + 1e-9)), 1)
+        rows = max(int(np.floor(height / spacing + 1e-9)), 1)
+        n = (np.arange(columns) - 0.5 * (columns - 1)) * spacing
+        z = (np.arange(rows) + 1.0) * spacing
+        nn, zz = np.meshgrid(n, z)
+        template = self.center + nn.reshape(-1, 1) * self.lateral + zz.reshape(-1, 1) * self.up
+        if surface_height is not None:
+            # Only the part of the cross-section above the terrain emits, one spacing clear of
+            # it: water closer to boundary samples starts strongly compressed.
+            ground = surface_height(template[:, 0], template[:, 1])
+            template = template[template[:, 2] - ground >= spacing * (1.0 - 1e-6)]
+        if len(template) == 0:
+            raise ValueError(
+                f"emitter cross-section (width {width} m, height {height} m) lies entirely below the terrain; "
+                "raise terrain.emitter.height or width_fraction"
+            )
+        self.template = template
+
+    @property
+    def layer_size(self) -> int:
+        return len(self.template)
+
+    @property
+    def flow_rate(self) -> float:
+        """Nominal volume flux [m^3/s] of layers of lattice volume spacing^3."""
+        return self.layer_size * self.spacing**2 * self.speed
+
+    def progress(self, positions: np.ndarray) -> float:
+        """Mean distance of ``positions`` (the last emitted layer) downstream of the emitter plane."""
+        return float(np.mean((positions - self.center) @ self.tangent))
+
+    def layer(self, shift: float) -> tuple[np.ndarray, np.ndarray]:
+        """A new layer ``shift`` downstream of the plane: positions (K, 3), velocities (K, 3)."""
+        offsets = self.rng.uniform(-self.jitter, self.jitter, self.template.shape) * self.spacing
+        positions = self.template + shift * self.tangent + offsets
+        velocities = np.tile(self.speed * self.tangent, (len(positions), 1))
+        return positions, velocities
+
+
+@njit(cache=True, parallel=True)
+def removal_codes(positions, lower, upper, outlet_point, outlet_normal):
+    """KEEP, OUTLET (beyond the outlet plane, normal pointing downstream) or ESCAPED (outside the box)."""
+    n = positions.shape[0]
+    codes = np.zeros(n, dtype=np.int8)
+    for i in prange(n):
+        x = positions[i, 0]
+        y = positions[i, 1]
+        z = positions[i, 2]
+        beyond = ((x - outlet_point[0]) * outlet_normal[0] + (y - outlet_point[1]) * outlet_normal[1]
+                  + (z - outlet_point[2]) * outlet_normal[2])
+        if beyond > 0.0:
+            codes[i] = OUTLET
+        elif not (lower[0] <= x <= upper[0] and lower[1] <= y <= upper[1] and lower[2] <= z <= upper[2]):
+            codes[i] = ESCAPED
+    return codes

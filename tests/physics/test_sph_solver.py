@@ -1,0 +1,144 @@
+"""DFSPH solver physics and bookkeeping: hydrostatic tank, particle counts, determinism, blow-up."""
+
+import numpy as np
+import pytest
+
+from riverstudy.cli import main
+from riverstudy.config import validate_config
+from riverstudy.io.particles import ParticleSequenceReader
+from riverstudy.sph.scenes import river_scene, tank_scene
+from riverstudy.sph.solver import Simulation, SimulationUnstable, SolverSettings
+from riverstudy.stage import set_threads
+from riverstudy.terrain.generate import RiverTerrain
+
+TINY_RIVER = {
+    "study": {"name": "sphtest", "threads": 2},
+    "terrain": {"length": 1.0, "width": 0.6, "grid_spacing": 0.02, "channel_width": 0.24, "channel_depth": 0.1,
+                "meander_amplitude": 0.05, "meander_wavelength": 1.0, "slope": 0.05,
+                "emitter": {"s": 0.08, "width_fraction": 0.6, "height": 0.06}, "outlet_margin": 0.3},
+    "simulation": {"resolutions": {"low": 0.012}, "frames": 5, "frame_rate": 10, "spinup": 0.2},
+}
+
+
+def _config(overrides: dict) -> dict:
+    return validate_config({"study": {"name": "sphtest"}, "terrain": {}, **overrides})
+
+
+@pytest.mark.slow
+def test_hydrostatic_tank_pressure_is_rho_g_depth():
+    config = _config({"simulation": {"viscosity": 0.05, "warm_start": 0.5, "scenes": {"tank": {
+        "box": [0.12, 0.12, 0.2], "water_depth": 0.15, "particle_radius": 0.005, "frames": 13, "frame_rate": 10}}}})
+    simulation_config = config["simulation"]
+    set_threads(2)
+    sim = Simulation(tank_scene(simulation_config), SolverSettings.from_config(simulation_config))
+    samples = []
+
+    def record(info):
+        if info.index >= 8:  # settled: the last 0.4 s
+            samples.append((info.positions.copy(), sim.pressure(), info.velocities.copy(), info.row))
+
+    sim.run(record, disable_progress=True)
+    rho, g = simulation_config["rest_density"], simulation_config["gravity"]
+    tolerance = simulation_config["density_tolerance"]
+    spacing = 2 * 0.005
+    fractions = np.linspace(0.3, 0.85, 6)
+    ratios = []
+    for positions, pressure, velocities, row in samples:
+        interior = np.all((positions[:, :2] > 3 * spacing) & (positions[:, :2] < 0.12 - 3 * spacing), axis=1)
+        surface = positions[interior, 2].max() + 0.005  # top of the highest interior particle
+        depth = surface - positions[:, 2]
+        column = depth.max()
+        ratios.append([pressure[interior & (np.abs(depth - f * column) < spacing)].mean() / (rho * g * f * column)
+                       for f in fractions])
+        speed = np.linalg.norm(velocities, axis=1)
+        assert np.sqrt(np.mean(speed**2)) < 0.03 * np.sqrt(2 * g * column)  # at rest, up to SPH noise
+        assert row["density_error_avg"] <= tolerance
+        assert row["frame_density_error_avg"] <= 3 * tolerance
+    # Pressure (time-averaged over the settled frames) against rho g d at each depth.
+    errors = np.mean(ratios, axis=0) - 1.0
+    assert np.max(np.abs(errors)) < 0.05, errors
+
+
+def _river(seed: int):
+    config = validate_config(TINY_RIVER)
+    terrain = RiverTerrain(config["terrain"])
+    scene = river_scene(config["simulation"], terrain, config["simulation"]["resolutions"]["low"], seed)
+    return Simulation(scene, SolverSettings.from_config(config["simulation"]))
+
+
+def test_river_bookkeeping_emitted_equals_alive_plus_removed():
+    set_threads(2)
+    sim = _river(seed=3)
+    rows = sim.run(lambda info: None, disable_progress=True)
+    for row in rows:
+        assert row["emitted"] == row["particles"] + row["removed_outlet"] + row["removed_escaped"]
+    assert rows[-1]["particles"] > 100
+    assert rows[-1]["removed_outlet"] > 0  # water reached the outlet and left
+    # Water flows downstream and stays in the channel band.
+    terrain = RiverTerrain(validate_config(TINY_RIVER)["terrain"])
+    s, n = terrain.to_channel(sim.positions[:, 0], sim.positions[:, 1])
+    assert np.median(s) > terrain.emitter.s + 0.1
+    assert np.mean(np.abs(n) <= terrain.halfwidth(s)) > 0.95
+    ids = sim.ids
+    assert len(np.unique(ids)) == len(ids)
+
+
+def test_same_seed_gives_identical_frames_and_other_seed_differs():
+    set_threads(2)
+    runs = []
+    for seed in (5, 5, 6):
+        frames = []
+        _river(seed).run(lambda info: frames.append((info.ids.copy(), info.positions.copy())), disable_progress=True)
+        runs.append(frames)
+    for (ids_a, pos_a), (ids_b, pos_b) in zip(runs[0], runs[1]):
+        np.testing.assert_array_equal(ids_a, ids_b)
+        np.testing.assert_allclose(pos_a, pos_b, rtol=0, atol=1e-12)
+    last_a, last_c = runs[0][-1][1], runs[2][-1][1]
+    assert last_a.shape != last_c.shape or np.abs(last_a - last_c).max() > 1e-6
+
+
+def test_unstable_run_stops_with_an_error_naming_time_step_and_quantity(tmp_path, capsys):
+    config_path = tmp_path / "unstable.yaml"
+    import yaml
+
+    # A dam break forced to 50 ms steps: water soon moves more than a spacing per step.
+    config_path.write_text(yaml.safe_dump({
+        "study": {"name": "unstable"}, "terrain": {},
+        "simulation": {"dt_min": 0.05, "dt_max": 0.05,
+                       "scenes": {"dambreak": {"box": [0.6, 0.1, 0.5], "column_width": 0.2, "particle_radius": 0.01,
+                                               "frames": 40, "frame_rate": 10}}},
+    }))
+    out = tmp_path / "run.h5"
+    code = main(["scene", "--config", str(config_path), "--scene", "dambreak", "--out", str(out),
+                 "--diagnostics", str(tmp_path / "run.csv")])
+    message = capsys.readouterr().err
+    assert code == 2
+    assert "unstable" in message and "t = " in message and "step" in message
+    assert any(word in message for word in ("displacement", "speed", "non-finite", "density error", "left the domain"))
+    assert not out.exists() and not list(tmp_path.glob("run*.h5"))
+    assert not (tmp_path / "run.csv").exists()
+
+
+def test_simulate_cli_writes_sequence_with_provenance(tmp_path):
+    import yaml
+
+    from riverstudy.terrain.generate import save_terrain
+
+    config = validate_config(TINY_RIVER)
+    config_path = tmp_path / "c.yaml"
+    config_path.write_text(yaml.safe_dump(TINY_RIVER))
+    terrain_path = tmp_path / "t.h5"
+    save_terrain(RiverTerrain(config["terrain"]), terrain_path, config=config)
+    out = tmp_path / "low.h5"
+    assert main(["simulate", "--config", str(config_path), "--terrain", str(terrain_path), "--resolution", "low",
+                 "--seed", "4", "--out", str(out), "--diagnostics", str(tmp_path / "low.csv")]) == 0
+    with ParticleSequenceReader(out) as reader:
+        assert len(reader) == 5 and reader.particle_radius == 0.012
+        assert reader.attrs["seed"] == 4 and reader.attrs["resolution"] == "low"
+        assert reader.attrs["terrain_file"] == "t.h5" and reader.attrs["steps"] > 0
+        assert int(reader.attrs["emitted"]) >= len(reader.frame(4))
+        np.testing.assert_allclose(reader.time(0), 0.2)
+    import pandas as pd
+
+    table = pd.read_csv(tmp_path / "low.csv", comment="#")
+    assert len(table) == 5 and {"density_error_avg", "kinetic_energy", "removed_outlet"} <= set(table.columns)
