@@ -21,6 +21,7 @@ STAGES = [
     ("metrics", "riverstudy.metrics.cli", "compare a particle sequence with the ground truth (tidy CSV)"),
     ("summarize", "riverstudy.metrics.cli_summarize", "summarise comparisons, noise floors and costs of a study"),
     ("sweep-table", "riverstudy.report.sweep", "collect sweep-point summaries into one table with breakdown reasons"),
+    ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
     ("simulate", "riverstudy.sph.cli", "DFSPH river simulation on a terrain (reference, ground truth, target)"),
     ("scene", "riverstudy.sph.cli_scene", "DFSPH validation scene: hydrostatic tank or dam break"),
 ]

@@ -1,0 +1,34 @@
+"""Build the study write-up (paper/) from results: a self-contained HTML and its Markdown."""
+
+from __future__ import annotations
+
+import argparse
+
+from riverstudy.report.build import ReportContext, build_report
+from riverstudy.stage import add_config_argument, load_stage_config
+
+
+def _named(option: str, items: list[str]) -> dict[str, str]:
+    named = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise ValueError(f"{option} {item!r}: expected NAME=PATH")
+        named[name] = path
+    return named
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--template", required=True, help="Jinja2 Markdown template (paper/study.md.j2)")
+    parser.add_argument("--table", nargs="*", default=[], metavar="NAME=PATH", help="CSV tables the template uses")
+    parser.add_argument("--figure", nargs="*", default=[], metavar="NAME=PATH", help="PNG figures the template uses")
+    parser.add_argument("--out-markdown", required=True)
+    parser.add_argument("--out-html", required=True)
+
+
+def run(args: argparse.Namespace) -> None:
+    config = load_stage_config(args)
+    context = ReportContext(_named("--table", args.table), _named("--figure", args.figure), facts={"config": config})
+    build_report(args.template, context, args.out_markdown, args.out_html,
+                 title=f"riverstudy: {config['study']['name']} study")
