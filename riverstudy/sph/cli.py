@@ -53,7 +53,6 @@ def _write_table(path: str, rows: list[dict], header: str) -> None:
 
 def _simulate(scene, config: dict, seed: int, out: str, diagnostics: str, extra_attrs: dict, on_frame=None) -> list:
     from riverstudy.sph.solver import Simulation, SimulationUnstable, SolverSettings
-    from riverstudy.cli import StageError
 
     settings = SolverSettings.from_config(config["simulation"])
     simulation = Simulation(scene, settings)
@@ -72,7 +71,9 @@ def _simulate(scene, config: dict, seed: int, out: str, diagnostics: str, extra_
                              removed_outlet=simulation.removed_outlet, removed_escaped=simulation.removed_escaped,
                              peak_memory_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
     except SimulationUnstable as err:
-        raise StageError(f"simulation unstable ({Path(out).name} not written): {err}") from err
+        # A ValueError, which the CLI reports with exit status 2 (riverstudy.cli.StageError would
+        # be a second class when the CLI runs as ``python -m riverstudy.cli``).
+        raise ValueError(f"simulation unstable ({Path(out).name} not written): {err}") from err
     header = provenance_header(config, seed, scene=scene.name, **extra_attrs)
     _write_table(diagnostics, rows, header)
     log.info("%s: %d frames, %d steps, %.1f s wall, %d emitted, %d removed at the outlet, %d escaped -> %s",

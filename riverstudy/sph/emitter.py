@@ -2,9 +2,9 @@
 
 The emitter holds a lattice of points (spacing 2 r) on a rectangle spanned by its lateral
 axis and the vertical, kept only where the rectangle lies above the terrain. It emits a
-new layer, moving at the inflow speed along the tangent, whenever the previously emitted
-layer has moved one spacing downstream, so emitted water never overlaps the water ahead
-of it, however the flow in front backs up. Each emitted particle gets a seeded random
+particle, moving at the inflow speed along the tangent, from every lattice point that the
+water in front (the previous layer) has left by almost a spacing, so emitted water never
+overlaps the water ahead of it, however the flow in front backs up. Each emitted particle gets a seeded random
 offset (``jitter`` spacings at most per axis): two runs that differ only by the seed are
 two equally valid simulations.
 """
@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+EMIT_GAP = 0.9  # spacings from any particle a lattice point needs to emit
 KEEP = 0
 OUTLET = 1
 ESCAPED = 2
@@ -58,16 +59,23 @@ class LayerEmitter:
         """Nominal volume flux [m^3/s] of layers of lattice volume spacing^3."""
         return self.layer_size * self.spacing**2 * self.speed
 
-    def progress(self, positions: np.ndarray) -> float:
-        """Mean distance of ``positions`` (the last emitted layer) downstream of the emitter plane."""
-        return float(np.mean((positions - self.center) @ self.tangent))
+    def emit(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """New particles (K', 3) and their velocities for the lattice points with room to emit.
 
-    def layer(self, shift: float) -> tuple[np.ndarray, np.ndarray]:
-        """A new layer ``shift`` downstream of the plane: positions (K, 3), velocities (K, 3)."""
+        A point emits when no particle is closer than ``EMIT_GAP`` spacings, so a layer follows
+        the previous one as soon as that has moved on and points blocked by backed-up water
+        wait; each candidate gets a fresh seeded jitter every call.
+        """
         offsets = self.rng.uniform(-self.jitter, self.jitter, self.template.shape) * self.spacing
-        positions = self.template + shift * self.tangent + offsets
-        velocities = np.tile(self.speed * self.tangent, (len(positions), 1))
-        return positions, velocities
+        candidates = self.template + offsets
+        if len(positions):
+            along = (positions - self.center) @ self.tangent
+            near = positions[np.abs(along) < 2.0 * self.spacing]
+            if len(near):
+                gap2 = ((candidates[:, None, :] - near[None, :, :]) ** 2).sum(axis=-1).min(axis=1)
+                candidates = candidates[gap2 >= (EMIT_GAP * self.spacing) ** 2]
+        velocities = np.tile(self.speed * self.tangent, (len(candidates), 1))
+        return candidates, velocities
 
 
 @njit(cache=True, parallel=True)

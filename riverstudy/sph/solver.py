@@ -141,7 +141,6 @@ class Simulation:
         self.emitted = n  # initial fluid counts as emitted at t = 0
         self.removed_outlet = 0
         self.removed_escaped = 0
-        self.last_layer_first_id = None
         self.time = 0.0
         self.step_index = 0
         self.dt = settings.dt_max
@@ -179,18 +178,10 @@ class Simulation:
         emitter = self.scene.emitter
         if emitter is None:
             return
-        shift = 0.0
-        if self.last_layer_first_id is not None:
-            last = self.ids >= self.last_layer_first_id
-            if last.any():
-                progress = emitter.progress(self.positions[last])
-                if progress < emitter.spacing:
-                    return
-                # Keep exactly one spacing to the previous layer (never ahead of one spacing).
-                shift = min(progress - emitter.spacing, emitter.spacing)
-        positions, velocities = emitter.layer(shift)
+        positions, velocities = emitter.emit(self.positions)
         count = len(positions)
-        self.last_layer_first_id = self.next_id
+        if count == 0:
+            return
         self.positions = np.concatenate([self.positions, positions])
         self.velocities = np.concatenate([self.velocities, velocities])
         self.ids = np.concatenate([self.ids, np.arange(self.next_id, self.next_id + count, dtype=np.int64)])

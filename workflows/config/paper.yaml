@@ -12,7 +12,7 @@ terrain:
   meander_amplitude: 0.3
   meander_wavelength: 3.2
   slope: 0.03
-  emitter: {s: 0.2, width_fraction: 0.5, height: 0.08}
+  emitter: {s: 0.2, width_fraction: 0.8, height: 0.12}
   outlet_margin: 0.2
 deformations:
   bend:

@@ -11,6 +11,7 @@ terrain:
   meander_amplitude: 0.2
   meander_wavelength: 2.4
   slope: 0.03
+  emitter: {s: 0.15, width_fraction: 0.8, height: 0.1}
 deformations:
   bend:          # the paper's case: the same river with a changed meander and a new bend
     strength: 1.0

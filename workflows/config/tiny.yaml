@@ -11,7 +11,7 @@ terrain:
   channel_depth: 0.1
   meander_amplitude: 0.08
   meander_wavelength: 1.2
-  emitter: {s: 0.1, width_fraction: 0.5, height: 0.04}
+  emitter: {s: 0.1, width_fraction: 0.8, height: 0.06}
   outlet_margin: 0.1
 deformations:
   bend:

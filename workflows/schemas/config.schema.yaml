@@ -154,7 +154,7 @@ properties:
       max_speed: {type: number, exclusiveMinimum: 0, default: 20.0, description: "a particle faster than this stops the run as unstable"}
       reorder_every: {type: integer, minimum: 1, default: 25, description: "steps between spatial re-sorts of the particles"}
       boundary_margin: {type: number, minimum: 0, default: 0.1, description: "terrain sampled as boundary only within the channel band plus this margin"}
-      emitter_speed: {type: number, exclusiveMinimum: 0, default: 0.8, description: "inflow speed along the channel tangent"}
+      emitter_speed: {type: number, exclusiveMinimum: 0, default: 1.0, description: "inflow speed along the channel tangent"}
       emitter_jitter: {type: number, minimum: 0, maximum: 0.5, default: 0.05, description: "random offset of emitted particles, in particle spacings"}
       divergence_min_iterations: {type: integer, minimum: 0, default: 1, description: "minimum Jacobi iterations of the divergence-free solve"}
       divergence_max_iterations: {type: integer, minimum: 1, default: 100}
