@@ -2,7 +2,7 @@
 
 rho_i = rho_0 * ( sum_j V W(x_i - x_j) + sum_b Psi_b W(x_i - x_b) ), j over fluid
 particles including i itself, b over boundary particles with Akinci volumes Psi_b, and
-V = 0.8 (2 r)^3 the fluid particle volume (``kernels.fluid_volume_of``). The solver calls
+V = (2 r)^3 the fluid particle volume (``kernels.fluid_volume_of``). The solver calls
 ``relative_density`` on its own neighbour lists, so metrics computed with ``sph_density``
 see exactly the solver's density.
 """

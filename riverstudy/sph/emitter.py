@@ -22,7 +22,7 @@ ESCAPED = 2
 
 class LayerEmitter:
     def __init__(self, center, tangent, lateral, width: float, height: float, spacing: float, speed: float,
-                 jitter: float, seed: int, surface_height=None):
+                 jitter: float, seed: int, surface_height=None, clearance: float | None = None):
         self.center = np.asarray(center, dtype=np.float64)
         self.tangent = np.asarray(tangent, dtype=np.float64) / np.linalg.norm(tangent)
         self.lateral = np.asarray(lateral, dtype=np.float64) / np.linalg.norm(lateral)
@@ -35,14 +35,15 @@ class LayerEmitter:
         columns = max(int(np.floor(width / spacing + 1e-9)), 1)
         rows = max(int(np.floor(height / spacing + 1e-9)), 1)
         n = (np.arange(columns) - 0.5 * (columns - 1)) * spacing
-        z = (np.arange(rows) + 1.0) * spacing
+        clearance = spacing if clearance is None else float(clearance)
+        z = clearance + np.arange(rows) * spacing
         nn, zz = np.meshgrid(n, z)
         template = self.center + nn.reshape(-1, 1) * self.lateral + zz.reshape(-1, 1) * self.up
         if surface_height is not None:
-            # Only the part of the cross-section above the terrain emits, one spacing clear of
-            # it: water closer to boundary samples starts strongly compressed.
+            # Only the part of the cross-section above the terrain emits, ``clearance`` above
+            # it: water closer to boundary samples starts compressed and is pushed off hard.
             ground = surface_height(template[:, 0], template[:, 1])
-            template = template[template[:, 2] - ground >= spacing * (1.0 - 1e-6)]
+            template = template[template[:, 2] - ground >= clearance * (1.0 - 1e-6)]
         if len(template) == 0:
             raise ValueError(
                 f"emitter cross-section (width {width} m, height {height} m) lies entirely below the terrain; "

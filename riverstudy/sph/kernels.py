@@ -1,9 +1,9 @@
 """Cubic spline SPH kernel W and its gradient (SPlisHSPlasH's ``CubicKernel``), support radius 4 r.
 
 Conventions (design.md): particle radius r, spacing 2 r, support radius h = 4 r. A fluid
-particle's volume is ``FLUID_VOLUME_FACTOR * (2 r)^3`` as in SPlisHSPlasH: on a cubic lattice
-of spacing 2 r the kernel sum is about 1 / (2 r)^3, so fluid at rest packs slightly denser
-than the sampling lattice, and results compare one to one with SPlisHSPlasH.
+particle's volume is ``FLUID_VOLUME_FACTOR * (2 r)^3`` with the factor 1 of SPlisHSPlasH 2.x:
+on a cubic lattice of spacing 2 r the kernel sum is 1 / (2 r)^3, so water sampled on that
+lattice starts at rest density, and results compare one to one with SPlisHSPlasH.
 
 All functions are Numba ``njit`` scalars usable inside other kernels:
 
@@ -21,7 +21,7 @@ import math
 from numba import njit
 
 SUPPORT_PER_RADIUS = 4.0  # support radius / particle radius
-FLUID_VOLUME_FACTOR = 0.8  # fluid particle volume / (2 r)^3 (SPlisHSPlasH's choice)
+FLUID_VOLUME_FACTOR = 1.0  # fluid particle volume / (2 r)^3 (SPlisHSPlasH 2.x; some older versions use 0.8)
 
 
 def support_radius_of(particle_radius: float) -> float:

@@ -20,8 +20,8 @@ from riverstudy.sph.solver import Scene
 def block_lattice(lower, upper, particle_radius: float, spacing: float | None = None) -> np.ndarray:
     """Fluid particles on a cubic lattice filling the box [lower, upper], half a spacing from its faces.
 
-    The default spacing 2 r is SPlisHSPlasH's fluid-block sampling: 20 % below rest density,
-    so such water first settles. ``rest_lattice_spacing(r)`` gives water at rest density.
+    The default spacing 2 r is SPlisHSPlasH's fluid-block sampling; ``rest_lattice_spacing(r)``
+    is the spacing at rest density (the same with the default particle volume (2 r)^3).
 
     """
     lower = np.asarray(lower, dtype=np.float64)
@@ -34,11 +34,11 @@ def block_lattice(lower, upper, particle_radius: float, spacing: float | None = 
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
-WALL_CLEARANCE = 2.0  # particle radii between box walls and the first fluid particle centres
+WALL_CLEARANCE = 2.5  # particle radii between boundaries and the centres of newly placed fluid
 
 
 def rest_lattice_spacing(particle_radius: float) -> float:
-    """Lattice spacing at which fluid particles of volume 0.8 (2 r)^3 are at rest density."""
+    """Lattice spacing at which fluid particles of volume FLUID_VOLUME_FACTOR (2 r)^3 are at rest density."""
     return 2.0 * particle_radius * FLUID_VOLUME_FACTOR ** (1.0 / 3.0)
 
 
@@ -67,7 +67,7 @@ def tank_scene(simulation: dict) -> Scene:
     box = np.asarray(p["box"], dtype=np.float64)
     if p["water_depth"] > box[2]:
         raise ValueError(f"simulation.scenes.tank.water_depth {p['water_depth']} exceeds the box height {box[2]}")
-    # Water at rest starts at rest density on an isotropic lattice: settling a 2 r lattice
+    # Water at rest starts at rest density on an isotropic lattice: settling a sparser lattice
     # would compress it along z only and leave an anisotropic packing.
     return _box_scene("tank", box, [box[0], box[1], p["water_depth"]], np.zeros(3), p["particle_radius"],
                       simulation["boundary_spacing"], p["frames"], p["frame_rate"],
@@ -109,7 +109,7 @@ def river_scene(simulation: dict, terrain, particle_radius: float, seed: int) ->
     margin = s["boundary_margin"]
     ground = terrain_samples(terrain, particle_radius, margin, s["boundary_spacing"])
     top = float(ground[:, 2].max()) + s["wall_height"]
-    inlet_s = emitter_spec.s - spacing
+    inlet_s = emitter_spec.s - WALL_CLEARANCE * particle_radius
     walls = river_walls(terrain, particle_radius, margin, top, inlet_s, s["boundary_spacing"])
     boundary = np.concatenate([ground, walls])
     support = support_radius_of(particle_radius)
@@ -118,6 +118,7 @@ def river_scene(simulation: dict, terrain, particle_radius: float, seed: int) ->
     emitter = LayerEmitter(
         emitter_spec.center, emitter_spec.tangent, emitter_spec.lateral, emitter_spec.width, emitter_spec.height,
         spacing, s["emitter_speed"], s["emitter_jitter"], seed, surface_height=terrain.height,
+        clearance=WALL_CLEARANCE * particle_radius,
     )
     point, tangent, _ = terrain.centerline_frame(np.array([terrain.outlet_s]))
     return Scene(

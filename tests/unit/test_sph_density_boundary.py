@@ -22,7 +22,7 @@ def test_interior_density_of_the_sampling_lattice():
     points = _lattice(15, 2 * RADIUS)
     density, counts = sph_density(points, RADIUS, 1000.0)
     centre = np.argmin(np.linalg.norm(points - points.mean(0), axis=1))
-    # The kernel sum over a lattice of spacing 2r is 1 / (2r)^3, so the density is 0.8 rho_0.
+    # The kernel sum over a lattice of spacing 2r is 1 / (2r)^3: FLUID_VOLUME_FACTOR rho_0.
     assert density[centre] == pytest.approx(FLUID_VOLUME_FACTOR * 1000.0, rel=2e-3)
     # 26 neighbours lie strictly inside 4r = 2 spacings; the 6 at exactly 2 spacings are
     # (W = 0 there) in or out by rounding.
