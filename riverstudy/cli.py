@@ -17,6 +17,7 @@ from riverstudy.config import ConfigError
 STAGES = [
     ("terrain", "riverstudy.terrain.cli", "generate a base or deformed river terrain (+ mesh)"),
     ("render-terrain", "riverstudy.viz.cli_terrain", "render a terrain off-screen to PNG"),
+    ("deform-field", "riverstudy.deform.cli_field", "method A: deform stored particles with a terrain vector field"),
 ]
 
 

@@ -169,15 +169,20 @@ properties:
     type: object
     additionalProperties: false
     default: {}
+    description: "method A (paper section 3): particles moved by a Laplace-smoothed field of terrain correspondences"
     properties:
-      lattice_spacing: {type: number, exclusiveMinimum: 0, default: 0.04}
+      lattice_spacing: {type: number, exclusiveMinimum: 0, default: 0.04, description: "node spacing of the field lattice; must be below the channel width"}
       lattice_padding: {type: number, minimum: 0, default: 0.1, description: "lattice extends this far beyond terrains and particles"}
+      max_lattice_nodes: {type: integer, minimum: 8, default: 4000000, description: "refuse lattices with more nodes than this (memory guard; raise lattice_spacing instead)"}
       correspondences: {type: integer, minimum: 1, default: 3000, description: "corresponding point pairs sampled on the two terrain surfaces"}
       correspondence_band: {type: number, minimum: 0, default: 0.2, description: "sampled pairs cover the channel plus this band on each side"}
-      correspondence_file: {type: ["string", "null"], default: null, description: "CSV with columns x0,y0,z0,x1,y1,z1 instead of sampled pairs"}
-      splat: {enum: ["nearest", "trilinear"], default: "nearest"}
-      solver: {enum: ["direct", "cg"], default: "direct"}
-      cg_tolerance: {type: number, exclusiveMinimum: 0, default: 1.0e-10}
+      correspondence_file: {type: ["string", "null"], default: null, description: "CSV with columns x0,y0,z0,x1,y1,z1 instead of sampled pairs (bring your own terrains)"}
+      splat: {enum: ["nearest", "trilinear"], default: "nearest", description: "pair -> lattice: fix the nearest node, or the cell's 8 corners with trilinear weights; pairs sharing a node are (weight-)averaged"}
+      solver: {enum: ["direct", "cg"], default: "cg", description: "Laplace solve: cg (conjugate gradients, fast on large lattices) or direct (sparse LU, small lattices and reference)"}
+      cg_preconditioner: {enum: ["multigrid", "jacobi"], default: "multigrid", description: "cg only: geometric multigrid V-cycle (size-independent iteration count) or Jacobi (for comparison)"}
+      cg_tolerance: {type: number, exclusiveMinimum: 0, default: 1.0e-10, description: "cg only: stop at this residual relative to the right-hand side, per component"}
+      cg_max_iterations: {type: integer, minimum: 1, default: 500, description: "cg only: fail (clear error) beyond this many iterations"}
+      direct_max_unknowns: {type: integer, minimum: 1, default: 200000, description: "direct only: refuse larger systems (sparse LU fill-in would exhaust memory); use cg"}
 
   method_b:
     type: object

@@ -1,0 +1,79 @@
+"""Method A field build: direct (SuperLU) vs CG, side by side, for 1e5..1e6-node lattices.
+
+Usage: python benchmarks/bench_vector_field.py [--config workflows/config/quick.yaml]
+       [--nodes 1e5 3e5 1e6] [--deformation bend] [--particles 200000]
+
+The lattice encloses the base and deformed terrains plus a water layer; the correspondence
+count and band come from the config's method_a section. Times are wall-clock seconds of
+one run each (the first, cold, run also compiles the Numba sampler: it is warmed up first).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from riverstudy.config import load_config
+from riverstudy.deform.vector_field import Lattice, assign_correspondences, deform_frame, solve_laplace
+from riverstudy.stage import set_threads, terrain_params
+from riverstudy.terrain.deform import sample_correspondences
+from riverstudy.terrain.generate import RiverTerrain
+
+WATER_DEPTH = 0.15  # stands in for the particles' extent above the bed
+
+
+def spacing_for(nodes: float, box: np.ndarray, padding: float) -> float:
+    extent = box[1] - box[0] + 2 * padding
+    return float((np.prod(extent) / nodes) ** (1.0 / 3.0))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default="workflows/config/quick.yaml")
+    parser.add_argument("--deformation", default="bend")
+    parser.add_argument("--nodes", type=float, nargs="+", default=[1e5, 3e5, 1e6])
+    parser.add_argument("--particles", type=int, default=200_000)
+    parser.add_argument("--solvers", nargs="+", default=["direct", "cg"])
+    args = parser.parse_args()
+
+    config = load_config(args.config)
+    set_threads(config["study"]["threads"])
+    method = config["method_a"]
+    base = RiverTerrain(config["terrain"])
+    deformed = RiverTerrain(terrain_params(config, args.deformation))
+    box = np.vstack([base.bounds(), deformed.bounds()])
+    box = np.array([box.min(axis=0), box.max(axis=0) + [0, 0, WATER_DEPTH]])
+    p0, p1 = sample_correspondences(
+        base, deformed, method["correspondences"], method["correspondence_band"], np.random.default_rng(1)
+    )
+    rng = np.random.default_rng(2)
+    particles = rng.uniform(box[0], box[1], (args.particles, 3))
+    velocities = rng.normal(size=(args.particles, 3))
+
+    print(f"config {args.config}, {len(p0)} correspondences, splat {method['splat']}, "
+          f"cg_tolerance {method['cg_tolerance']:g}")
+    header = f"{'nodes':>9} {'shape':>16} {'fixed':>6} " + " ".join(f"{s + ' [s]':>11}" for s in args.solvers)
+    header += f" {'max|diff|':>10} {'apply/1e5 [s]':>14}"
+    print(header)
+    for nodes in args.nodes:
+        spacing = spacing_for(nodes, box, method["lattice_padding"])
+        lattice = Lattice.enclosing([box, p0, p1], spacing, method["lattice_padding"])
+        mask, values = assign_correspondences(lattice, p0, p1, method["splat"])
+        times, fields = [], []
+        for solver in args.solvers:
+            start = time.perf_counter()
+            fields.append(solve_laplace(lattice, mask, values, solver, method["cg_tolerance"], 100_000))
+            times.append(time.perf_counter() - start)
+        diff = max(float(np.abs(f - fields[0]).max()) for f in fields)
+        deform_frame(fields[0], lattice, particles[:10], velocities[:10])  # compile / warm up
+        start = time.perf_counter()
+        deform_frame(fields[0], lattice, particles, velocities)
+        apply = (time.perf_counter() - start) * 1e5 / args.particles
+        print(f"{lattice.n_nodes:>9} {str(lattice.shape):>16} {int(mask.sum()):>6} "
+              + " ".join(f"{t:>11.2f}" for t in times) + f" {diff:>10.2e} {apply:>14.3f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
