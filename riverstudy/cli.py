@@ -24,6 +24,7 @@ STAGES = [
     ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
     ("simulate", "riverstudy.sph.cli", "DFSPH river simulation on a terrain (reference, ground truth, target)"),
     ("scene", "riverstudy.sph.cli_scene", "DFSPH validation scene: hydrostatic tank or dam break"),
+    ("deform-field", "riverstudy.deform.cli_field", "method A: deform stored particles with a terrain vector field"),
 ]
 
 
