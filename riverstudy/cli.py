@@ -20,6 +20,13 @@ STAGES = [
     ("deform-pca", "riverstudy.deform.cli_pca", "method B: fit the reference to a low-res target by per-group PCA"),
     ("metrics", "riverstudy.metrics.cli", "compare a particle sequence with the ground truth (tidy CSV)"),
     ("summarize", "riverstudy.metrics.cli_summarize", "summarise comparisons, noise floors and costs of a study"),
+    ("figure-scenes", "riverstudy.viz.cli_scenes", "Figures 6 and 7: terrains, reference, target and results rendered"),
+    ("figure-groups", "riverstudy.viz.cli_groups", "Figure 5 style: method B's groups, cross-section axes, scales, det(S)"),
+    ("figure-accuracy", "riverstudy.viz.cli_accuracy", "speed vs accuracy (noise-floor multiples) with the Pareto front"),
+    ("figure-width", "riverstudy.viz.cli_width", "width and depth ratio profiles along the channel, per label"),
+    ("figure-sweep", "riverstudy.viz.cli_sweep", "error and wall time of each method against each swept parameter"),
+    ("figure-stability", "riverstudy.viz.cli_stability", "error against deformation strength, breakdowns marked"),
+    ("table1", "riverstudy.report.cli_table1", "the paper's Table 1: our times and speed-ups next to the paper's"),
 ]
 
 

@@ -235,6 +235,22 @@ properties:
       window_size: {type: array, items: {type: integer, minimum: 64}, minItems: 2, maxItems: 2, default: [1200, 800]}
       frame: {type: integer, default: -1, description: "frame shown in figures; -1 = last"}
       surface_resolution: {type: number, exclusiveMinimum: 0, default: 0.5, description: "surface grid cell in particle radii"}
+      surface_level: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.5, description: "water surface = this iso-level of the volume-fraction field (0.5: the surface of the particle cells)"}
+      surface_smoothing: {type: integer, minimum: 0, default: 20, description: "Taubin smoothing iterations of the water surface (0 = the raw flying-edges surface)"}
+      surface_support_voxels: {type: number, minimum: 1, default: 2.0, description: "least reach of the volume-deposit kernel in surface cells (the SPH support 4r is used where larger)"}
+      surface_max_voxels: {type: integer, minimum: 1000, default: 40000000, description: "surface grids larger than this are coarsened (logged) to bound memory (8 bytes a voxel)"}
+      view_margin: {type: number, minimum: 0, default: 1.0, description: "scene figures frame the channel plus this many channel half-widths on each side"}
+      accuracy_errors:
+        type: array
+        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "worst_x_floor"]}
+        minItems: 1
+        default: ["chamfer_x_floor", "width_ratio_mad_x_floor", "iou_time_averaged_error_x_floor"]
+        description: "summary columns (noise-floor multiples) plotted against wall time, one panel each, and against the sweep parameters"
+      stability_error:
+        enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "worst_x_floor"]
+        default: "worst_x_floor"
+        description: "error plotted against deformation strength in the stability figure (breakdown above metrics.breakdown_multiple)"
+      target_style: {enum: ["particles", "surface"], default: "particles", description: "Figure 6(d): the low-res target drawn as its particles (at their radius) or as its reconstructed surface"}
 
   sweeps:
     type: object

@@ -1,0 +1,128 @@
+"""The paper's Table 1 next to ours: time to produce the deformed results, and the speed-ups.
+
+The paper (Oba, Sato, Dobashi, section 5, Table 1) reports the time to generate and save a
+63-frame cache in Houdini on an Intel Core i7-8565U (1.8 GHz, 16 GB): method A 3 s, method B
+34 s (target simulation + fitting), high-resolution re-simulation 124 s. Those numbers are
+the paper's and are kept here as constants; ours come from the study summary (``wall_time_s``
+of each label, ``truth_wall_time_s`` of the re-simulation, all from Snakemake benchmarks on
+one machine in one run) and, for method B's split into target simulation and fit, from the
+stage timings named in the summary's ``cost_stages``.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pandas as pd
+
+from riverstudy.metrics.timing import speedup
+
+log = logging.getLogger(__name__)
+
+PAPER_FRAMES = 63
+PAPER_MACHINE = "Houdini, Intel Core i7-8565U 1.8 GHz, 16 GB"
+# (method part of the label, row name, the paper's time in seconds)
+PAPER_ROWS = [
+    ("A", "Fig. 7(a): method A", 3.0),
+    ("B", "Fig. 7(b): method B (target simulation + fit)", 34.0),
+]
+PAPER_RESIMULATION = ("Fig. 7(c): high-res re-simulation", 124.0)
+SPLIT_LABELS = ("B",)  # rows shown with their stages below them (the paper's "target simulation + fit")
+# stage-name prefix (riverstudy's workflow benchmark names) -> what the stage does
+STAGE_NAMES = [
+    ("sim_low_", "low-res target simulation"),
+    ("sim_medium_", "medium-res simulation"),
+    ("sim_high_", "high-res simulation"),
+    ("field_", "vector field: build and apply"),
+    ("pca_", "per-group PCA fit and apply"),
+    ("correct_", "incompressibility correction"),
+]
+EXTRA_NAMES = {
+    "B-flow": "method B-flow (groups by arc length)",
+    "A+": "method A + correction",
+    "B+": "method B + correction",
+    "low-res": "low-res simulation as is",
+    "medium-res": "medium-res re-simulation",
+}
+COLUMNS = ["result", "label", "time_s", "speedup", "paper_time_s", "paper_speedup", "frames", "paper_frames"]
+
+
+def stage_name(stage: str) -> str:
+    for prefix, name in STAGE_NAMES:
+        if stage.startswith(prefix):
+            return name
+    return stage
+
+
+def _method(label: str) -> str:
+    return label.split("/", 1)[-1]
+
+
+def table1(summary: pd.DataFrame, stage_timings: pd.DataFrame | None, terrain: str,
+           frames: int | None = None) -> pd.DataFrame:
+    """Table 1 rows for ``terrain``: the paper's three results, B's stages, then our extra variants.
+
+    ``summary`` is the study summary (non-noise-floor rows of ``terrain`` are used), ``frames``
+    our frame count (default: the summary's ``frames`` of each row).
+    """
+    rows = summary[(summary["terrain"].astype(str) == terrain) & ~summary["is_noise_floor"]]
+    if rows.empty:
+        raise ValueError(f"summary has no compared label for terrain {terrain!r} "
+                         f"(terrains: {sorted(set(summary['terrain'].astype(str)))})")
+    by_method = {_method(label): row for label, row in zip(rows["label"], rows.to_dict("records"))}
+    truth_times = rows["truth_wall_time_s"].dropna()
+    truth_time = float(truth_times.iloc[0]) if len(truth_times) else float("nan")
+    paper_truth = PAPER_RESIMULATION[1]
+    timings = {} if stage_timings is None else dict(zip(stage_timings["stage"].astype(str),
+                                                        stage_timings["wall_time_s"].astype(float)))
+
+    def our_frames(row) -> float:
+        if frames is not None:
+            return float(frames)
+        return float(row["frames"]) if row is not None and "frames" in row else float("nan")
+
+    table = []
+
+    def add(result, label, time, paper_time=float("nan"), with_speedup=True, row=None):
+        table.append({
+            "result": result, "label": label, "time_s": time,
+            "speedup": speedup(truth_time, time) if with_speedup else float("nan"),
+            "paper_time_s": paper_time,
+            "paper_speedup": speedup(paper_truth, paper_time) if with_speedup else float("nan"),
+            "frames": our_frames(row), "paper_frames": PAPER_FRAMES if np.isfinite(paper_time) else float("nan"),
+        })
+
+    for method, name, paper_time in PAPER_ROWS:
+        row = by_method.get(method)
+        if row is None:
+            log.warning("terrain %s: no %s/%s in the summary: its Table 1 row is empty", terrain, terrain, method)
+        add(name, f"{terrain}/{method}", float(row["wall_time_s"]) if row else float("nan"), paper_time, row=row)
+        if row is not None and method in SPLIT_LABELS:
+            stages = [s for s in str(row.get("cost_stages", "") or "").split("+") if s and s != "nan"]
+            for stage in stages:
+                if stage not in timings:
+                    raise ValueError(f"{terrain}/{method} costs stage {stage!r}, which the stage timings lack "
+                                     f"(stages: {sorted(timings)})")
+                add(f"of which: {stage_name(stage)}", stage, timings[stage], with_speedup=False, row=row)
+    truth_row = next(iter(by_method.values()))
+    add(PAPER_RESIMULATION[0], f"{terrain}/ground truth", truth_time, paper_truth, row=truth_row)
+    for method, row in by_method.items():
+        if method in {m for m, _, _ in PAPER_ROWS}:
+            continue
+        add(EXTRA_NAMES.get(method, method), row["label"], float(row["wall_time_s"]), row=row)
+    return pd.DataFrame(table, columns=COLUMNS)
+
+
+DISPLAY_COLUMNS = {
+    "result": "result", "label": "label", "time_s": "our time [s]", "speedup": "our speed-up",
+    "paper_time_s": "paper time [s]", "paper_speedup": "paper speed-up", "frames": "our frames",
+    "paper_frames": "paper frames",
+}
+
+
+def caption(terrain: str, frames: int) -> str:
+    return (f"Time to produce each deformed result on terrain '{terrain}' ({frames} frames) and the speed-up over "
+            f"the high-res re-simulation, next to the paper's Table 1 ({PAPER_FRAMES} frames; {PAPER_MACHINE}). "
+            "Method B's time is the low-res target simulation plus the fit; the reference run is stored once "
+            "and not counted.")

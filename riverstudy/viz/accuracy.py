@@ -1,0 +1,67 @@
+"""Speed versus accuracy of every method and baseline, from the study summary table.
+
+Error is in noise-floor units (1 = two equally valid high-res simulations differ this much),
+cost the wall time of producing the result on the same machine in the same workflow run; the
+ground-truth re-simulation's cost and the breakdown multiple are drawn as lines.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from riverstudy.metrics.tables import read_table
+from riverstudy.viz.plots import speed_accuracy
+
+SUMMARY_COLUMNS = ["terrain", "label", "is_noise_floor", "wall_time_s", "truth_wall_time_s"]
+
+
+def as_bool(values: pd.Series) -> pd.Series:
+    """A CSV column of True/False (or 1/0) as booleans; missing values are False."""
+    if values.dtype == bool:
+        return values
+    return values.astype(str).str.strip().str.lower().isin({"true", "1", "1.0", "yes"})
+
+
+def read_summary(path, columns=()) -> pd.DataFrame:
+    table = read_table(path, SUMMARY_COLUMNS + list(columns))
+    table["terrain"] = table["terrain"].fillna("").astype(str)
+    table["is_noise_floor"] = as_bool(table["is_noise_floor"])
+    return table
+
+
+def candidates(summary: pd.DataFrame, terrains=None, source: str = "summary") -> pd.DataFrame:
+    """The compared labels (noise-floor rows dropped), of ``terrains`` if given."""
+    rows = summary[~summary["is_noise_floor"]]
+    if terrains:
+        unknown = sorted(set(terrains) - set(rows["terrain"]))
+        if unknown:
+            raise ValueError(f"{source}: terrain(s) {unknown} not in the table (has {sorted(set(rows['terrain']))})")
+        rows = rows[rows["terrain"].isin(terrains)]
+    if rows.empty:
+        raise ValueError(f"{source}: no compared label to plot")
+    return rows
+
+
+def truth_costs(rows: pd.DataFrame) -> dict[str, float]:
+    """Ground-truth re-simulation wall time per terrain (the first known value of each)."""
+    costs = {}
+    for terrain, group in rows.groupby("terrain", sort=False):
+        known = group["truth_wall_time_s"].dropna()
+        if len(known):
+            costs[str(terrain)] = float(known.iloc[0])
+    return costs
+
+
+def accuracy_figure(path, summary: pd.DataFrame, errors: list[str], breakdown_multiple: float, terrains=None,
+                    title: str = "", metadata: dict | None = None, source: str = "summary") -> pd.DataFrame:
+    """Write the chart; return the rows plotted."""
+    missing = [column for column in errors if column not in summary.columns]
+    if missing:
+        raise ValueError(f"{source}: error column(s) {missing} not in the table (render.accuracy_errors)")
+    rows = candidates(summary, terrains, source)
+    speed_accuracy(path, rows["label"].tolist(), rows["wall_time_s"].to_numpy(dtype=float),
+                   {column: rows[column].to_numpy(dtype=float) for column in errors},
+                   floor_multiple=breakdown_multiple, reference_cost=truth_costs(rows),
+                   title=title, groups=rows["terrain"].tolist(), metadata=metadata)
+    return rows

@@ -1,0 +1,73 @@
+"""Figures 6 and 7 of the paper: terrains, reference and target runs, and the deformed results.
+
+Figure 6 (2 x 2): (a) base terrain, (b) the high-res reference run on it, (c) the deformed
+terrain, (d) the low-res target run on (c). Figure 7: method A, method B and the ground truth
+on the deformed terrain, then every ``--extra LABEL=PATH`` (e.g. B-flow, A+, B+), water drawn as
+the surface reconstructed from the particles. The frame shown is ``render.frame`` (-1 = last).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+from riverstudy.cli import StageError
+from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.terrain.generate import load_terrain
+from riverstudy.viz.metadata import figure_metadata
+from riverstudy.viz.scenes import channel_view_points, figure6, figure7, panel_name, read_water_frame, scene_mesh
+
+log = logging.getLogger(__name__)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--terrain-base", required=True, help="base terrain T0 (HDF5)")
+    parser.add_argument("--terrain-deformed", required=True, help="deformed terrain T1 (HDF5)")
+    parser.add_argument("--reference", required=True, help="high-res reference run on T0 (H5Part)")
+    parser.add_argument("--target", required=True, help="low-res target run on T1 (H5Part)")
+    parser.add_argument("--method-a", required=True, help="method A result on T1 (H5Part)")
+    parser.add_argument("--method-b", required=True, help="method B result on T1 (H5Part)")
+    parser.add_argument("--truth", required=True, help="high-res ground-truth run on T1 (H5Part)")
+    parser.add_argument("--extra", action="append", default=[], metavar="LABEL=PATH",
+                        help="a further Figure 7 panel (repeatable), e.g. B-flow=B-flow.h5")
+    parser.add_argument("--fig6", required=True, help="Figure 6 PNG")
+    parser.add_argument("--fig7", required=True, help="Figure 7 PNG")
+
+
+def parse_extras(items: list[str]) -> list[tuple[str, str]]:
+    extras = []
+    for item in items:
+        label, sep, path = item.partition("=")
+        if not sep or not label or not path:
+            raise StageError(f"--extra {item!r}: expected LABEL=PATH with both parts non-empty")
+        if label in {name for name, _ in extras}:
+            raise StageError(f"--extra: label {label!r} given twice")
+        extras.append((label, path))
+    return extras
+
+
+def run(args: argparse.Namespace) -> None:
+    config = load_stage_config(args)
+    render = config["render"]
+    extras = parse_extras(args.extra)
+    # read everything before drawing anything: a bad input writes no figure
+    base, deformed = load_terrain(args.terrain_base), load_terrain(args.terrain_deformed)
+    frame = render["frame"]
+    reference = read_water_frame(args.reference, frame)
+    target = read_water_frame(args.target, frame)
+    results = [("method A: particles moved by the terrain's deformation field", read_water_frame(args.method_a, frame)),
+               ("method B: reference fitted to the low-res target", read_water_frame(args.method_b, frame)),
+               ("ground truth: high-res simulation on T1", read_water_frame(args.truth, frame))]
+    results += [(panel_name(label), read_water_frame(path, frame)) for label, path in extras]
+    base_mesh, deformed_mesh = scene_mesh(base), scene_mesh(deformed)
+    # one camera for both figures, framing both channels (panels compare across figures too)
+    view = channel_view_points([base, deformed], render["view_margin"])
+    inputs = dict(config_file=args.config, terrain_base=args.terrain_base, terrain_deformed=args.terrain_deformed,
+                  reference=args.reference, target=args.target, method_a=args.method_a, method_b=args.method_b,
+                  truth=args.truth, extra=" ".join(args.extra), frame=frame)
+    figure6(args.fig6, base_mesh, deformed_mesh, reference, target, render, view,
+            figure_metadata(config, "figure-scenes", figure="6", **inputs))
+    log.info("Figure 6 -> %s", args.fig6)
+    figure7(args.fig7, deformed_mesh, results, render, view, figure_metadata(config, "figure-scenes", figure="7", **inputs))
+    log.info("Figure 7 (%d panels) -> %s", len(results), args.fig7)

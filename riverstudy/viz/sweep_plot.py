@@ -1,0 +1,238 @@
+"""Parameter sweeps and stability: error and cost of each method against a swept parameter.
+
+Input: the sweep results table, one row per (sweep point, label): the swept parameters as
+columns (``SWEEP_PARAMETERS``; NaN where a parameter does not apply), the summary columns of
+``riverstudy summarize`` (``label``, ``terrain``, the ``*_x_floor`` multiples, ``wall_time_s``,
+``breaks_down``), optionally ``sweep`` (the parameter a row's sweep varies), ``method`` (else
+the part of ``label`` after the terrain) and ``reason`` (why a point failed, e.g. degenerate
+method-B groups).
+
+Which rows belong to a parameter's sweep: those whose ``sweep`` names it; without a ``sweep``
+column, those where every other swept parameter is at its most common value (its default:
+each sweep moves one parameter away from the defaults, so the defaults are the mode).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from riverstudy.metrics.tables import read_table
+from riverstudy.viz.accuracy import as_bool
+from riverstudy.viz.plots import (BREAKDOWN_STYLE, FLOOR_STYLE, error_name, group_colors, plain_log_ticks, plt,
+                                  save_figure)
+
+SWEEP_PARAMETERS = ("strength", "target_radius", "groups", "lattice_spacing", "correspondences")
+PARAMETER_NAMES = {
+    "strength": "deformation strength",
+    "target_radius": "target particle radius [m]",
+    "groups": "method B groups",
+    "lattice_spacing": "method A lattice spacing [m]",
+    "correspondences": "method A correspondences",
+}
+LINE_STYLES = ["-", "--", "-.", ":"]
+BROKEN_COLOR = "#c44e52"
+
+
+def read_sweep(path, columns=()) -> pd.DataFrame:
+    table = read_table(path, ["label"] + list(columns))
+    if not any(p in table.columns for p in SWEEP_PARAMETERS):
+        raise ValueError(f"{path}: no sweep parameter column (any of {list(SWEEP_PARAMETERS)}); "
+                         f"has {list(table.columns)}")
+    return prepare(table)
+
+
+def prepare(table: pd.DataFrame) -> pd.DataFrame:
+    """Fill the derived columns: method, terrain (text), reason (text), breaks_down (bool)."""
+    table = table.copy()
+    if "method" not in table.columns:
+        table["method"] = table["label"].astype(str).str.split("/", n=1).str[-1]
+    table["terrain"] = table["terrain"].fillna("").astype(str) if "terrain" in table.columns else ""
+    table["reason"] = table["reason"].fillna("").astype(str).str.strip() if "reason" in table.columns else ""
+    table["breaks_down"] = as_bool(table["breaks_down"]) if "breaks_down" in table.columns else False
+    return table
+
+
+def swept_parameters(table: pd.DataFrame) -> list[str]:
+    """Parameters the table varies (named in ``sweep``, or taking more than one value)."""
+    present = [p for p in SWEEP_PARAMETERS if p in table.columns]
+    if "sweep" in table.columns:
+        named = set(table["sweep"].dropna().astype(str))
+        unknown = sorted(named - set(present))
+        if unknown:
+            raise ValueError(f"sweep table names parameter(s) {unknown} that it has no column for "
+                             f"(columns: {present})")
+        return [p for p in present if p in named]
+    return [p for p in present if table[p].dropna().nunique() > 1]
+
+
+def _mode(values: pd.Series):
+    known = values.dropna()
+    return known.mode().iloc[0] if len(known) else np.nan
+
+
+def sweep_rows(table: pd.DataFrame, parameter: str) -> pd.DataFrame:
+    """The rows of ``parameter``'s sweep, sorted by its value."""
+    if parameter not in table.columns:
+        raise ValueError(f"sweep table has no column {parameter!r}")
+    if "sweep" in table.columns:
+        rows = table[table["sweep"].astype(str) == parameter]
+    else:
+        keep = pd.Series(True, index=table.index)
+        for other in swept_parameters(table):
+            if other == parameter:
+                continue
+            default = _mode(table[other])
+            keep &= table[other].isna() | np.isclose(table[other].astype(float), float(default))
+        rows = table[keep]
+    return rows[rows[parameter].notna()].sort_values(parameter)
+
+
+def _log_scale_fits(values: np.ndarray) -> bool:
+    values = values[np.isfinite(values)]
+    return len(values) > 1 and values.min() > 0 and values.max() / values.min() >= 10.0
+
+
+def _styles(table: pd.DataFrame):
+    colors = group_colors(table["method"])
+    terrains = list(dict.fromkeys(table["terrain"]))
+    styles = {terrain: LINE_STYLES[i % len(LINE_STYLES)] for i, terrain in enumerate(terrains)}
+    return colors, styles, len(terrains) > 1
+
+
+def _lines(ax, rows: pd.DataFrame, x: str, y: str, colors, styles, many_terrains: bool) -> None:
+    """One line per (terrain, method) that the sweep moves (a method at one value only, e.g. A in a
+    method-B parameter's sweep, is left out)."""
+    for (terrain, method), line in rows.groupby(["terrain", "method"], sort=False):
+        if line[x].nunique() < 2:
+            continue
+        name = f"{method} ({terrain})" if many_terrains else method
+        values = line[y].to_numpy(dtype=float)
+        values = np.where(np.isfinite(values) & (values > 0), values, np.nan)  # log axes: unshowable -> gap
+        ax.plot(line[x], values, styles[terrain], marker="o", ms=4, color=colors[method], label=name)
+
+
+def sweep_figure(path, table: pd.DataFrame, errors: list[str], breakdown_multiple: float, title: str = "",
+                 metadata: dict | None = None) -> list[str]:
+    """Rows: swept parameters; columns: each error (x floor, log) and the wall time. Returns the parameters."""
+    missing = [c for c in list(errors) + ["wall_time_s"] if c not in table.columns]
+    if missing:
+        raise ValueError(f"sweep table lacks column(s) {missing}")
+    parameters = swept_parameters(table)
+    if not parameters:
+        raise ValueError(f"sweep table varies none of {list(SWEEP_PARAMETERS)}")
+    colors, styles, many = _styles(table)
+    columns = list(errors) + ["wall_time_s"]
+    fig, axes = plt.subplots(len(parameters), len(columns), figsize=(4.2 * len(columns), 3.3 * len(parameters)),
+                             squeeze=False)
+    for index, (row_axes, parameter) in enumerate(zip(axes, parameters)):
+        rows = sweep_rows(table, parameter)
+        for ax, column in zip(row_axes, columns):
+            labelled = index == 0 and column == columns[0]
+            _lines(ax, rows, parameter, column, colors, styles, many)
+            ax.set_yscale("log")
+            plain_log_ticks(ax, "y")
+            if _log_scale_fits(rows[parameter].to_numpy(dtype=float)):
+                ax.set_xscale("log")
+                plain_log_ticks(ax, "x")
+            if column == "wall_time_s":
+                ax.set_ylabel("wall time [s]")
+            else:
+                ax.axhline(1.0, **FLOOR_STYLE, label="noise floor" if labelled else None)
+                ax.axhline(breakdown_multiple, **BREAKDOWN_STYLE,
+                           label=f"breakdown: {breakdown_multiple:g} x floor" if labelled else None)
+                ax.set_ylabel(f"{error_name(column)} [x floor]")
+            ax.set_xlabel(PARAMETER_NAMES.get(parameter, parameter))
+            ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].legend(fontsize=7, loc="best")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path, metadata=metadata)
+    return parameters
+
+
+# ------------------------------------------------------------------------------- stability
+def breakdown_points(rows: pd.DataFrame, error: str, threshold: float, parameter: str = "strength") -> pd.DataFrame:
+    """Per row: whether the method broke down there, and why.
+
+    In order: a non-empty ``reason`` (e.g. degenerate groups) given by the sweep; no result
+    (NaN error); an infinite error; the error above ``threshold`` noise floors; the summary's
+    ``breaks_down`` (another error above the threshold).
+    """
+    out = []
+    for row in rows.to_dict("records"):
+        value = float(row[error]) if row[error] is not None else float("nan")
+        if row["reason"]:
+            reason = row["reason"]
+        elif math.isnan(value):
+            reason = "no result (NaN error)"
+        elif math.isinf(value):
+            reason = "infinite error"
+        elif value > threshold:
+            reason = f"{error_name(error)} > {threshold:g} x floor"
+        elif row["breaks_down"]:
+            reason = f"another error > {threshold:g} x floor"
+        else:
+            reason = ""
+        out.append({"label": row["label"], "terrain": row["terrain"], "method": row["method"],
+                    parameter: row[parameter], "error": value, "broken": bool(reason), "reason": reason})
+    return pd.DataFrame(out, columns=["label", "terrain", "method", parameter, "error", "broken", "reason"])
+
+
+def first_breakdown(points: pd.DataFrame, parameter: str = "strength") -> dict[str, float]:
+    """Smallest ``parameter`` value at which each label broke down (labels that never did: absent)."""
+    broken = points[points["broken"]]
+    return {str(label): float(group[parameter].min()) for label, group in broken.groupby("label")}
+
+
+def stability_figure(path, table: pd.DataFrame, error: str, breakdown_multiple: float, title: str = "",
+                     metadata: dict | None = None) -> pd.DataFrame:
+    """Error (x floor, log) of each method against deformation strength, breakdowns marked. Returns the points."""
+    if error not in table.columns:
+        raise ValueError(f"sweep table lacks column {error!r} (render.stability_error)")
+    rows = sweep_rows(table, "strength")
+    if rows.empty:
+        raise ValueError("sweep table has no deformation-strength rows")
+    points = breakdown_points(rows, error, breakdown_multiple)
+    onsets = first_breakdown(points)
+    colors, styles, many = _styles(rows)
+    fig, ax = plt.subplots(figsize=(8.0, 5.0))
+    shown = points["error"].to_numpy(dtype=float)
+    finite = shown[np.isfinite(shown) & (shown > 0)]
+    top = max(float(finite.max()) if len(finite) else 1.0, breakdown_multiple) * 3.0
+    bottom = min(float(finite.min()) if len(finite) else 1.0, 1.0) / 3.0
+    for (terrain, method), line in points.groupby(["terrain", "method"], sort=False):
+        label = line["label"].iloc[0]
+        name = f"{method} ({terrain})" if many else method
+        if label in onsets:
+            name += f": breaks down at strength {onsets[label]:g}"
+        values = line["error"].to_numpy(dtype=float)
+        plotted = np.where(np.isfinite(values) & (values > 0), values, np.nan)
+        ax.plot(line["strength"], plotted, styles[terrain], marker="o", ms=4, color=colors[method], label=name)
+        broken = line[line["broken"]]
+        y = np.where(np.isfinite(broken["error"]) & (broken["error"] > 0), broken["error"], top / 1.5)
+        ax.scatter(broken["strength"], y, marker="X", s=70, color=BROKEN_COLOR, zorder=4)
+        previous = None
+        for x_value, y_value, reason in zip(broken["strength"], y, broken["reason"]):
+            if reason != previous:  # one annotation per change of reason along the line
+                ax.annotate(reason, (x_value, y_value), textcoords="offset points", xytext=(4, 6), fontsize=6,
+                            color=BROKEN_COLOR, rotation=20)
+            previous = reason
+    ax.axhline(breakdown_multiple, **BREAKDOWN_STYLE, label=f"breakdown: {breakdown_multiple:g} x floor")
+    ax.axhline(1.0, **FLOOR_STYLE, label="noise floor")
+    ax.scatter([], [], marker="X", s=70, color=BROKEN_COLOR, label="broken down (no result: drawn at the top)")
+    ax.set_yscale("log")
+    plain_log_ticks(ax, "y")
+    ax.set_ylim(bottom, top)
+    ax.set_xlabel(PARAMETER_NAMES["strength"])
+    ax.set_ylabel(f"{error_name(error)} [x noise floor]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
+    if title:
+        ax.set_title(title)
+    fig.tight_layout()
+    save_figure(fig, path, metadata=metadata)
+    return points
