@@ -17,21 +17,21 @@ from riverstudy.config import ConfigError
 STAGES = [
     ("terrain", "riverstudy.terrain.cli", "generate a base or deformed river terrain (+ mesh)"),
     ("render-terrain", "riverstudy.viz.cli_terrain", "render a terrain off-screen to PNG"),
+    ("simulate", "riverstudy.sph.cli", "DFSPH river simulation on a terrain (reference, ground truth, target)"),
+    ("scene", "riverstudy.sph.cli_scene", "DFSPH validation scene: hydrostatic tank or dam break"),
+    ("deform-field", "riverstudy.deform.cli_field", "method A: deform stored particles with a terrain vector field"),
     ("deform-pca", "riverstudy.deform.cli_pca", "method B: fit the reference to a low-res target by per-group PCA"),
     ("metrics", "riverstudy.metrics.cli", "compare a particle sequence with the ground truth (tidy CSV)"),
     ("summarize", "riverstudy.metrics.cli_summarize", "summarise comparisons, noise floors and costs of a study"),
     ("sweep-table", "riverstudy.report.sweep", "collect sweep-point summaries into one table with breakdown reasons"),
-    ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
-    ("simulate", "riverstudy.sph.cli", "DFSPH river simulation on a terrain (reference, ground truth, target)"),
-    ("scene", "riverstudy.sph.cli_scene", "DFSPH validation scene: hydrostatic tank or dam break"),
-    ("deform-field", "riverstudy.deform.cli_field", "method A: deform stored particles with a terrain vector field"),
+    ("table1", "riverstudy.report.cli_table1", "the paper's Table 1: our times and speed-ups next to the paper's"),
     ("figure-scenes", "riverstudy.viz.cli_scenes", "Figures 6 and 7: terrains, reference, target and results rendered"),
     ("figure-groups", "riverstudy.viz.cli_groups", "Figure 5 style: method B's groups, cross-section axes, scales, det(S)"),
     ("figure-accuracy", "riverstudy.viz.cli_accuracy", "speed vs accuracy (noise-floor multiples) with the Pareto front"),
     ("figure-width", "riverstudy.viz.cli_width", "width and depth ratio profiles along the channel, per label"),
     ("figure-sweep", "riverstudy.viz.cli_sweep", "error and wall time of each method against each swept parameter"),
     ("figure-stability", "riverstudy.viz.cli_stability", "error against deformation strength, breakdowns marked"),
-    ("table1", "riverstudy.report.cli_table1", "the paper's Table 1: our times and speed-ups next to the paper's"),
+    ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
 ]
 
 
@@ -39,11 +39,15 @@ class StageError(RuntimeError):
     """A stage failed for a reason the user can act on (bad input, unstable run)."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(stage: str | None = None) -> argparse.ArgumentParser:
+    """The command line; only the chosen stage's module is imported (start-up stays fast)."""
     parser = argparse.ArgumentParser(prog="riverstudy", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
     for name, module_name, help_text in STAGES:
+        if stage is not None and name != stage:
+            sub.add_parser(name, help=help_text)
+            continue
         module = importlib.import_module(module_name)
         stage_parser = sub.add_parser(name, help=help_text, description=(module.__doc__ or help_text).strip())
         module.configure(stage_parser)
@@ -51,8 +55,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _chosen_stage(argv: list[str]) -> str | None:
+    names = {name for name, _, _ in STAGES}
+    chosen = [arg for arg in argv if arg in names]
+    return chosen[0] if chosen else ""
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_chosen_stage(argv))
     args = parser.parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,

@@ -51,8 +51,9 @@ def test_slab_width_and_depth(meander_amplitude, radius):
     terrain = _terrain(meander_amplitude)
     spacing = shape.rest_spacing(radius)
     rows, layers = round(0.16 / spacing), round(0.04 / spacing)
-    points = channel_slab(terrain, radius, rows * spacing, layers * spacing, (0.05, terrain.length - 0.05),
-                          lattice="channel")
+    # Offset so no lattice row sits exactly on an s-bin edge, where rounding picks the bin.
+    points = channel_slab(terrain, radius, rows * spacing, layers * spacing,
+                          (0.05 + 1e-6, terrain.length - 0.05), lattice="channel")
     profile = _profile(terrain, points, radius)
     assert np.all(profile.count >= 20)
     np.testing.assert_allclose(profile.width, rows * spacing, rtol=1e-3)
