@@ -31,6 +31,7 @@ include: "workflows/rules/simulate.smk"
 include: "workflows/rules/deform.smk"
 include: "workflows/rules/metrics.smk"
 include: "workflows/rules/sweep.smk"
+include: "workflows/rules/figures.smk"
 
 
 rule all:
@@ -39,4 +40,7 @@ rule all:
         expand(RESULTS / "terrain" / "{terrain}.h5", terrain=TERRAINS),
         expand(RESULTS / "figures" / "terrain_{terrain}.png", terrain=TERRAINS),
         RESULTS / "tables" / "summary.csv",
-        [RESULTS / "tables" / "sweep.csv"] if SWEEP else [],
+        RESULTS / "tables" / "table1.csv",
+        RESULTS / "figures" / "speed_accuracy.png",
+        expand(RESULTS / "figures" / "{kind}_{deformation}.png", kind=FIGURE_KINDS, deformation=DEFORMATIONS),
+        [RESULTS / "figures" / "sweep.png", RESULTS / "figures" / "stability.png"] if SWEEP else [],

@@ -196,11 +196,32 @@ def truth_cost(deformation):
     return benchmark_path("simulate", f"{deformation}/high-seed{TRUTH_SEED}")
 
 
+def stage_name(path):
+    """Readable name of a stage benchmark ('sim_low_bend', 'pca_B_bend'), for the timing tables.
+
+    Variant stages (sweeps) keep their path: their names would carry '=' signs.
+    """
+    stage, *parts = Path(path).relative_to(RESULTS / "benchmarks").with_suffix("").parts
+    if "@" in str(path):
+        return None
+    if stage == "simulate":
+        terrain, run = parts
+        return f"sim_{run.split('-seed')[0]}_{terrain}"
+    prefix = {"deform_field": "field", "deform_pca": "pca", "correct": "correct"}[stage]
+    terrain, stem = parts
+    return f"{prefix}_{terrain}" if stage == "deform_field" else f"{prefix}_{stem}_{terrain}"
+
+
 def summarize_arguments(comparisons):
-    """--cost and --truth-cost options for (deformation, stem) comparisons."""
-    costs = [f"'{label_of(d, stem)}={'+'.join(stage_costs(d, stem))}'" for d, stem in comparisons]
-    truths = sorted({f"{d}={truth_cost(d)}" for d, _ in comparisons})
-    return " ".join(["--cost", *costs, "--truth-cost", *truths])
+    """--benchmarks, --cost and --truth-cost options for (deformation, stem) comparisons."""
+    paths = sorted({str(p) for d, stem in comparisons for p in stage_costs(d, stem)}
+                   | {str(truth_cost(d)) for d, _ in comparisons})
+    names = {path: stage_name(path) for path in paths}
+    named = lambda path: names[str(path)] or str(path)
+    costs = [f"'{label_of(d, stem)}={'+'.join(named(p) for p in stage_costs(d, stem))}'" for d, stem in comparisons]
+    truths = sorted({f"{d}={named(truth_cost(d))}" for d, _ in comparisons})
+    benchmarks = [f"{name}={path}" for path, name in names.items() if name]
+    return " ".join(["--benchmarks", *benchmarks, "--cost", *costs, "--truth-cost", *truths])
 
 
 def summarize_inputs(comparisons):
@@ -268,3 +289,21 @@ def sweep_point_inputs(wildcards):
 
 def sweep_summaries():
     return [RESULTS / "sweep" / pattern / "summary.csv" for pattern in SWEEP.instance_patterns] if SWEEP else []
+
+
+# ---------------------------------------------------------------------- figures
+def extra_results(deformation):
+    """Figure 7's extra panels: the variants beyond the paper's A and B."""
+    extras = {m: deform_path(deformation, METHOD_STEMS[m]) for m in ("B-flow", "A+", "B+") if m in METHODS}
+    return extras
+
+
+def profile_tables(deformation):
+    return [RESULTS / "metrics" / deformation / f"{stem}_profile.csv" for stem in COMPARED]
+
+
+FIRST_DEFORMATION = DEFORMATIONS[0]
+# per-deformation figures; Figure 5 needs both B variants, Figures 6-7 A and B
+FIGURE_KINDS = ["width"] + (["fig6", "fig7"] if {"A", "B"} <= set(METHODS) else []) + (
+    ["fig5"] if {"B", "B-flow"} <= set(METHODS) else []
+)

@@ -1,0 +1,181 @@
+# Stage 6: tables and figures — the paper's Table 1 and Figures 5-7, speed versus accuracy,
+# width profiles, sweeps and stability maps.
+
+
+rule figure_scenes:
+    input:
+        base=terrain_file("base"),
+        deformed=RESULTS / "terrain" / "{deformation}.h5",
+        reference=reference_run(),
+        target=lambda wc: target_run(wc.deformation),
+        method_a=RESULTS / "deform" / "{deformation}" / "A.h5",
+        method_b=RESULTS / "deform" / "{deformation}" / "B.h5",
+        truth=lambda wc: truth_run(wc.deformation),
+        extras=lambda wc: list(extra_results(wc.deformation).values()),
+    output:
+        fig6=report(RESULTS / "figures" / "fig6_{deformation}.png", caption="../report/fig6.rst", category="Figures 6-7"),
+        fig7=report(RESULTS / "figures" / "fig7_{deformation}.png", caption="../report/fig7.rst", category="Figures 6-7"),
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("render"),
+        extras=lambda wc: " ".join(f"--extra {m}={p}" for m, p in extra_results(wc.deformation).items()),
+    log:
+        log_path("figure_scenes", "{deformation}"),
+    benchmark:
+        benchmark_path("figure_scenes", "{deformation}")
+    threads: 1
+    resources:
+        mem_mb=4000,
+    conda:
+        ENV
+    shell:
+        "riverstudy figure-scenes --config {params.config} --terrain-base {input.base} "
+        "--terrain-deformed {input.deformed} --reference {input.reference} --target {input.target} "
+        "--method-a {input.method_a} --method-b {input.method_b} --truth {input.truth} {params.extras} "
+        "--fig6 {output.fig6} --fig7 {output.fig7} > {log} 2>&1"
+
+
+rule figure_groups:
+    input:
+        groups=RESULTS / "deform" / "{deformation}" / "B-groups.csv",
+        flow=RESULTS / "deform" / "{deformation}" / "B-flow-groups.csv",
+        base=terrain_file("base"),
+        deformed=RESULTS / "terrain" / "{deformation}.h5",
+    output:
+        report(RESULTS / "figures" / "fig5_{deformation}.png", caption="../report/fig5.rst", category="Method B"),
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("render"),
+    log:
+        log_path("figure_groups", "{deformation}"),
+    benchmark:
+        benchmark_path("figure_groups", "{deformation}")
+    threads: 1
+    resources:
+        mem_mb=1000,
+    conda:
+        ENV
+    shell:
+        "riverstudy figure-groups --config {params.config} --groups {input.groups} --groups-flow {input.flow} "
+        "--terrain-base {input.base} --terrain-deformed {input.deformed} "
+        "--title 'method B groups: {wildcards.deformation}' --out {output} > {log} 2>&1"
+
+
+rule figure_width:
+    input:
+        profiles=lambda wc: profile_tables(wc.deformation),
+        floor=RESULTS / "metrics" / "{deformation}" / "floor_profile.csv",
+    output:
+        report(RESULTS / "figures" / "width_{deformation}.png", caption="../report/width.rst", category="Accuracy"),
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("render"),
+    log:
+        log_path("figure_width", "{deformation}"),
+    benchmark:
+        benchmark_path("figure_width", "{deformation}")
+    threads: 1
+    resources:
+        mem_mb=1000,
+    conda:
+        ENV
+    shell:
+        "riverstudy figure-width --config {params.config} --profiles {input.profiles} "
+        "--noise-floor {input.floor} --terrain {wildcards.deformation} "
+        "--title 'flow width along the channel: {wildcards.deformation}' --out {output} > {log} 2>&1"
+
+
+rule figure_accuracy:
+    input:
+        RESULTS / "tables" / "summary.csv",
+    output:
+        report(RESULTS / "figures" / "speed_accuracy.png", caption="../report/speed_accuracy.rst", category="Accuracy"),
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("render", "metrics"),
+    log:
+        log_path("figure_accuracy", "study"),
+    benchmark:
+        benchmark_path("figure_accuracy", "study")
+    threads: 1
+    resources:
+        mem_mb=1000,
+    conda:
+        ENV
+    shell:
+        "riverstudy figure-accuracy --config {params.config} --summary {input} "
+        "--title 'speed versus accuracy' --out {output} > {log} 2>&1"
+
+
+rule table1:
+    input:
+        summary=RESULTS / "tables" / "summary.csv",
+        timings=RESULTS / "tables" / "stage_timings.csv",
+    output:
+        csv=report(RESULTS / "tables" / "table1.csv", caption="../report/table1.rst", category="Table 1"),
+        markdown=RESULTS / "tables" / "table1.md",
+        latex=RESULTS / "tables" / "table1.tex",
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("simulation"),
+        stem=RESULTS / "tables" / "table1",
+        terrain=FIRST_DEFORMATION,
+    log:
+        log_path("table1", "study"),
+    benchmark:
+        benchmark_path("table1", "study")
+    threads: 1
+    resources:
+        mem_mb=1000,
+    conda:
+        ENV
+    shell:
+        "riverstudy table1 --config {params.config} --summary {input.summary} --timings {input.timings} "
+        "--terrain {params.terrain} --out {params.stem} > {log} 2>&1"
+
+
+rule figure_sweep:
+    input:
+        RESULTS / "tables" / "sweep.csv",
+    output:
+        report(RESULTS / "figures" / "sweep.png", caption="../report/sweep.rst", category="Sweeps"),
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("render", "metrics"),
+        deformation=SWEEP_DEFORMATION,
+    log:
+        log_path("figure_sweep", "study"),
+    benchmark:
+        benchmark_path("figure_sweep", "study")
+    threads: 1
+    resources:
+        mem_mb=1000,
+    conda:
+        ENV
+    shell:
+        "riverstudy figure-sweep --config {params.config} --sweep {input} "
+        "--title 'parameter sweeps ({params.deformation})' --out {output} > {log} 2>&1"
+
+
+rule figure_stability:
+    input:
+        RESULTS / "tables" / "sweep.csv",
+    output:
+        figure=report(RESULTS / "figures" / "stability.png", caption="../report/stability.rst", category="Sweeps"),
+        points=RESULTS / "tables" / "stability.csv",
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("render", "metrics"),
+    log:
+        log_path("figure_stability", "study"),
+    benchmark:
+        benchmark_path("figure_stability", "study")
+    threads: 1
+    resources:
+        mem_mb=1000,
+    conda:
+        ENV
+    shell:
+        "riverstudy figure-stability --config {params.config} --sweep {input} "
+        "--title 'stability map: error against deformation strength' "
+        "--out {output.figure} --points {output.points} > {log} 2>&1"
