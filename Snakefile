@@ -39,6 +39,7 @@ rule all:
     input:
         expand(RESULTS / "terrain" / "{terrain}.h5", terrain=TERRAINS),
         expand(RESULTS / "figures" / "terrain_{terrain}.png", terrain=TERRAINS),
+        RESULTS / "report" / "study.html",
         RESULTS / "tables" / "summary.csv",
         RESULTS / "tables" / "table1.csv",
         RESULTS / "figures" / "speed_accuracy.png",

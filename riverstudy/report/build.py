@@ -66,6 +66,13 @@ class ReportContext:
         number = frame[column].iloc[0]
         return format(number, fmt) if isinstance(number, (int, float)) else str(number)
 
+    def rows(self, name: str, where: dict | None = None) -> list[dict]:
+        """Rows of a table (matching ``where``) for loops in the template."""
+        frame = self.frame(name)
+        for key, wanted in (where or {}).items():
+            frame = frame[frame[key] == wanted]
+        return frame.to_dict("records")
+
     def figure(self, name: str, caption: str = "") -> str:
         if name not in self._figures:
             raise KeyError(f"report template asks for figure {name!r}; available: {sorted(self._figures)}")
@@ -88,7 +95,7 @@ def render_markdown(template_path: str | os.PathLike, context: ReportContext) ->
         keep_trailing_newline=True,
     )
     template = environment.get_template(template_path.name)
-    return template.render(table=context.table, figure=context.figure, value=context.value,
+    return template.render(table=context.table, figure=context.figure, value=context.value, rows=context.rows,
                            has_figure=context.has_figure, has_table=context.has_table, facts=context.facts)
 
 

@@ -307,3 +307,20 @@ FIRST_DEFORMATION = DEFORMATIONS[0]
 FIGURE_KINDS = ["width"] + (["fig6", "fig7"] if {"A", "B"} <= set(METHODS) else []) + (
     ["fig5"] if {"B", "B-flow"} <= set(METHODS) else []
 )
+
+
+def report_tables():
+    tables = {"summary": RESULTS / "tables" / "summary.csv", "table1": RESULTS / "tables" / "table1.csv"}
+    if SWEEP:
+        tables |= {"sweep": RESULTS / "tables" / "sweep.csv", "stability": RESULTS / "tables" / "stability.csv"}
+    return tables
+
+
+def report_figures():
+    figures = {"terrain_base": RESULTS / "figures" / "terrain_base.png",
+               "speed_accuracy": RESULTS / "figures" / "speed_accuracy.png"}
+    for kind in FIGURE_KINDS:
+        figures |= {f"{kind}_{d}": RESULTS / "figures" / f"{kind}_{d}.png" for d in DEFORMATIONS}
+    if SWEEP:
+        figures |= {"sweep": RESULTS / "figures" / "sweep.png", "stability": RESULTS / "figures" / "stability.png"}
+    return figures

@@ -179,3 +179,31 @@ rule figure_stability:
         "riverstudy figure-stability --config {params.config} --sweep {input} "
         "--title 'stability map: error against deformation strength' "
         "--out {output.figure} --points {output.points} > {log} 2>&1"
+
+
+rule report:
+    input:
+        template="paper/study.md.j2",
+        tables=lambda wc: list(report_tables().values()),
+        figures=lambda wc: list(report_figures().values()),
+    output:
+        markdown=RESULTS / "report" / "study.md",
+        html=report(RESULTS / "report" / "study.html", caption="../report/study.rst", category="Report"),
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("study", "metrics", "render"),
+        tables=lambda wc: " ".join(f"{name}={path}" for name, path in report_tables().items()),
+        figures=lambda wc: " ".join(f"{name}={path}" for name, path in report_figures().items()),
+    log:
+        log_path("report", "study"),
+    benchmark:
+        benchmark_path("report", "study")
+    threads: 1
+    resources:
+        mem_mb=1000,
+    conda:
+        ENV
+    shell:
+        "riverstudy report --config {params.config} --template {input.template} "
+        "--table {params.tables} --figure {params.figures} "
+        "--out-markdown {output.markdown} --out-html {output.html} > {log} 2>&1"
