@@ -241,10 +241,13 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      projection_iterations: {type: integer, minimum: 0, default: 30}
-      shifting_iterations: {type: integer, minimum: 0, default: 5}
-      tolerance: {type: number, exclusiveMinimum: 0, default: 0.002}
-      max_step: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.2, description: "largest move per iteration, in particle spacings"}
+      max_iterations: {type: integer, minimum: 0, default: 40, description: "Jacobi iterations of the unilateral density projection per frame at most (0 = only the terrain constraint)"}
+      tolerance: {type: number, exclusiveMinimum: 0, default: 0.001, description: "stop once the mean compression max(rho/rho0 - 1, 0) of the interior particles (metrics.interior_min_neighbours) is at most this"}
+      max_step: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.2, description: "largest move of a particle per iteration, in particle spacings"}
+      relaxation: {type: number, exclusiveMinimum: 0, maximum: 2, default: 1.0, description: "Jacobi factor on each position update; above 1 over-expands (measured), below 1 needs more iterations"}
+      softness: {type: number, minimum: 0, default: 0.0, description: "constraint softness epsilon added to the denominator of each multiplier, in 1/spacing^2; 0 = hard constraint"}
+      neighbour_skin: {type: number, exclusiveMinimum: 0, maximum: 2, default: 0.5, description: "Verlet skin in particle spacings: lists reach support + skin and are rebuilt once a particle moved half the skin"}
+      terrain_clearance: {type: number, minimum: 0, default: 1.0, description: "hard terrain constraint z >= H(x, y) + clearance, in particle radii"}
 
   metrics:
     type: object

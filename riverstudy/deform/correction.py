@@ -1,0 +1,481 @@
+"""Incompressibility correction of deformed particle positions (variants A+ and B+).
+
+A unilateral (compression-only) position-based density projection on the particles, as in
+Position Based Fluids (Macklin & Mueller 2013) without the tensile term:
+
+- constraint per particle C_i = rho_i / rho_0 - 1, with exactly the SPH density of
+  ``riverstudy.sph.density`` (cubic kernel, fluid volume V, Akinci terrain samples Psi_b);
+- multiplier lambda_i = -max(C_i, 0) / (sum_k |grad_k C_i|^2 + epsilon): only compressed
+  particles act, so free-surface particles (which read low densities) are never pulled
+  inward and gaps are never closed;
+- Jacobi update dx_i = omega (V sum_j (lambda_i + lambda_j) grad W_ij + lambda_i sum_b Psi_b grad W_ib):
+  boundary samples add density but never move, so compressed water is pushed off the terrain;
+- every move is capped at ``max_step`` particle spacings, then the terrain is a hard
+  constraint z >= H(x, y) + clearance (bilinear lookup in a fine table of ``terrain.height``
+  inside the loop; exact ``terrain.height`` for the particles near the floor at the end).
+
+Neighbour lists are Verlet lists (support radius plus a skin), rebuilt once a particle has
+moved more than half the skin since the last build, so every kernel sum is exact. The loop
+stops when the mean compression of the interior particles (fluid + boundary neighbours >=
+``interior_min_neighbours``, the metric's definition) is at most ``tolerance``. The density
+and neighbour counts returned are those of the returned positions, identical to
+``sph_density`` on them (tested), so callers need no extra density pass.
+
+Why no global (grid pressure-Poisson) stage: measured on compressed blocks and river slabs,
+the particle iteration removes 5-30 % compression to below 0.1 % in 6-25 iterations, and a
+Newton-type projection (projected-Jacobi solve of J J^T lambda = -C per outer step) reached
+the same result at equal or higher cost; see the benchmark script
+``benchmarks/correction_speed.py`` and the report of issue 8.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, support_radius_of
+from riverstudy.sph.neighbors import grid_for_points, neighbour_lists, sort_into_cells
+
+log = logging.getLogger(__name__)
+
+SPACING_PER_RADIUS = 2.0
+
+
+@dataclass(frozen=True)
+class CorrectionSettings:
+    """The ``correction`` config section (lengths in particle spacings or radii, as named)."""
+
+    max_iterations: int
+    tolerance: float  # mean interior compression to reach
+    max_step: float  # largest move per iteration, particle spacings
+    relaxation: float  # Jacobi factor omega
+    softness: float  # epsilon, in 1 / spacing^2
+    neighbour_skin: float  # Verlet skin, particle spacings
+    terrain_clearance: float  # z >= H + clearance, particle radii
+    interior_min_neighbours: int  # metrics.interior_min_neighbours
+
+    @classmethod
+    def from_config(cls, config: dict) -> "CorrectionSettings":
+        section = config["correction"]
+        return cls(
+            max_iterations=int(section["max_iterations"]),
+            tolerance=float(section["tolerance"]),
+            max_step=float(section["max_step"]),
+            relaxation=float(section["relaxation"]),
+            softness=float(section["softness"]),
+            neighbour_skin=float(section["neighbour_skin"]),
+            terrain_clearance=float(section["terrain_clearance"]),
+            interior_min_neighbours=int(config["metrics"]["interior_min_neighbours"]),
+        )
+
+
+@dataclass(frozen=True)
+class CorrectionResult:
+    positions: np.ndarray  # (N, 3) corrected
+    relative_density: np.ndarray  # (N,) rho / rho_0 at the corrected positions
+    neighbour_count: np.ndarray  # (N,) fluid + boundary neighbours within the support, corrected positions
+    initial_relative_density: np.ndarray  # (N,) rho / rho_0 of the input
+    initial_neighbour_count: np.ndarray  # (N,)
+    iterations: int  # Jacobi position updates
+    converged: bool  # the mean interior compression reached the tolerance
+    compression_history: np.ndarray  # mean interior compression before each update and at the end
+    pushed_out: np.ndarray  # (N,) bool: the input particle was below the floor z = H + clearance (now above)
+    neighbour_builds: int
+
+
+# ----------------------------------------------------------------------------- floor
+@njit(cache=True, inline="always")
+def _table_height(heights, origin_x, origin_y, spacing_x, spacing_y, x, y):
+    # Bilinear in the table; outside it the border cells continue (exact check at the end).
+    ny, nx = heights.shape
+    u = (x - origin_x) / spacing_x
+    v = (y - origin_y) / spacing_y
+    i = int(np.floor(u))
+    j = int(np.floor(v))
+    i = min(max(i, 0), nx - 2)
+    j = min(max(j, 0), ny - 2)
+    fu = min(max(u - i, 0.0), 1.0)
+    fv = min(max(v - j, 0.0), 1.0)
+    bottom = heights[j, i] + fu * (heights[j, i + 1] - heights[j, i])
+    top = heights[j + 1, i] + fu * (heights[j + 1, i + 1] - heights[j + 1, i])
+    return bottom + fv * (top - bottom)
+
+
+@njit(cache=True, parallel=True)
+def _table_heights(heights, origin_x, origin_y, spacing_x, spacing_y, xy):
+    out = np.empty(xy.shape[0])
+    for k in prange(xy.shape[0]):
+        out[k] = _table_height(heights, origin_x, origin_y, spacing_x, spacing_y, xy[k, 0], xy[k, 1])
+    return out
+
+
+@njit(cache=True, parallel=True)
+def _cell_values(values, origin_x, origin_y, spacing_x, spacing_y, xy):
+    # Value of the table cell holding each point (border cells continue outwards).
+    out = np.empty(xy.shape[0])
+    rows, columns = values.shape
+    for k in prange(xy.shape[0]):
+        i = min(max(int(np.floor((xy[k, 0] - origin_x) / spacing_x)), 0), columns - 1)
+        j = min(max(int(np.floor((xy[k, 1] - origin_y) / spacing_y)), 0), rows - 1)
+        out[k] = values[j, i]
+    return out
+
+
+BILINEAR_ERROR_SAFETY = 3.0  # curvature varies within a cell; measured errors stay below 0.6 of the bound
+
+
+def _bilinear_error_bound(heights: np.ndarray) -> np.ndarray:
+    """Per table cell, a bound on |bilinear interpolant - function| (ny - 1, nx - 1).
+
+    Bilinear interpolation reproduces a + b x + c y + d x y exactly, so its error is at most
+    (h^2 / 8)(max |H_xx| + max |H_yy|) over the cell; h^2 H_xx is estimated by the grid's second
+    differences at the cell's corners.
+    """
+    padded = np.pad(heights, 1, mode="edge")
+    second_x = np.abs(padded[1:-1, 2:] - 2.0 * padded[1:-1, 1:-1] + padded[1:-1, :-2])
+    second_y = np.abs(padded[2:, 1:-1] - 2.0 * padded[1:-1, 1:-1] + padded[:-2, 1:-1])
+    # The padded border repeats the edge, which halves edge second differences: use the
+    # neighbouring interior value there instead.
+    if heights.shape[1] > 2:
+        second_x[:, 0], second_x[:, -1] = second_x[:, 1], second_x[:, -2]
+    if heights.shape[0] > 2:
+        second_y[0, :], second_y[-1, :] = second_y[1, :], second_y[-2, :]
+    corner_x = np.maximum.reduce([second_x[:-1, :-1], second_x[:-1, 1:], second_x[1:, :-1], second_x[1:, 1:]])
+    corner_y = np.maximum.reduce([second_y[:-1, :-1], second_y[:-1, 1:], second_y[1:, :-1], second_y[1:, 1:]])
+    scale = np.abs(heights).max(initial=1.0)
+    return BILINEAR_ERROR_SAFETY * (corner_x + corner_y) / 8.0 + 1e-12 * scale
+
+
+class TerrainFloor:
+    """The hard lower bound z >= H(x, y) + clearance of one terrain, with a fast lookup table.
+
+    The table is the terrain's height-field grid (``terrain.grid()``, or the same grid read
+    from the terrain file and passed as ``grid=(xs, ys, heights)``, which costs nothing):
+    bilinear lookups in it drive the iteration, and ``enforce_exact`` settles the particles
+    near the table floor on the exact ``terrain.height``. ``terrain=None`` means no floor.
+    """
+
+    def __init__(self, terrain, clearance: float, grid: tuple | None = None):
+        self.terrain = terrain
+        self.clearance = float(clearance)
+        if terrain is None:
+            self.heights, self.origin, self.spacing = np.full((2, 2), -np.inf), (0.0, 0.0), (1.0, 1.0)
+            self.cell_error = np.zeros((1, 1))
+            return
+        xs, ys, heights = terrain.grid() if grid is None else grid
+        xs, ys = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
+        heights = np.asarray(heights, dtype=np.float64)
+        if heights.shape != (len(ys), len(xs)) or len(xs) < 2 or len(ys) < 2:
+            raise ValueError(f"terrain grid heights {heights.shape} do not match ({len(ys)}, {len(xs)}) y/x samples "
+                             "(at least 2 each)")
+        spacing = (xs[1] - xs[0], ys[1] - ys[0])
+        if min(spacing) <= 0 or not (np.allclose(np.diff(xs), spacing[0]) and np.allclose(np.diff(ys), spacing[1])):
+            raise ValueError("terrain grid must be regular and increasing along x and y")
+        self.heights = np.ascontiguousarray(heights + self.clearance)
+        self.origin = (float(xs[0]), float(ys[0]))
+        self.spacing = (float(spacing[0]), float(spacing[1]))
+
+        self.cell_error = _bilinear_error_bound(heights)
+
+    @property
+    def table(self) -> tuple:
+        """(heights, origin_x, origin_y, spacing_x, spacing_y) for the kernels."""
+        return self.heights, self.origin[0], self.origin[1], self.spacing[0], self.spacing[1]
+
+    def table_floor(self, positions: np.ndarray) -> np.ndarray:
+        return _table_heights(*self.table, np.ascontiguousarray(positions[:, :2]))
+
+    def table_error(self, positions: np.ndarray) -> np.ndarray:
+        """Bound on |table floor - exact floor| at the particles' (x, y)."""
+        return _cell_values(self.cell_error, *self.origin, *self.spacing, np.ascontiguousarray(positions[:, :2]))
+
+    def exact_floor(self, positions: np.ndarray) -> np.ndarray:
+        if self.terrain is None:
+            return np.full(len(positions), -np.inf)
+        return self.terrain.height(positions[:, 0], positions[:, 1]) + self.clearance
+
+    def below(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Indices of the particles below the exact floor, and the exact floor there.
+
+        The exact height is evaluated only where the table cannot decide: within the table's
+        error bound of the table floor (on curved banks; on planar patches the table is exact).
+        """
+        if self.terrain is None or len(positions) == 0:
+            return np.zeros(0, dtype=np.int64), np.zeros(0)
+        z = positions[:, 2]
+        table = self.table_floor(positions)
+        error = self.table_error(positions)
+        candidates = np.flatnonzero(z < table + error)
+        floor = self.exact_floor(positions[candidates])
+        below = z[candidates] < floor
+        return candidates[below], floor[below]
+
+    def enforce_exact(self, positions: np.ndarray) -> np.ndarray:
+        """Lift particles below the exact floor onto it (in place); returns the indices lifted."""
+        lifted, floor = self.below(positions)
+        positions[lifted, 2] = floor
+        return lifted
+
+
+# ----------------------------------------------------------------------------- kernels
+@njit(cache=True, parallel=True, fastmath=True)
+def _density_and_multipliers(positions, fluid_offsets, fluid_indices, boundary_positions, boundary_offsets,
+                             boundary_indices, boundary_volumes, fluid_volume, support_radius, epsilon,
+                             relative_density, neighbour_count, multipliers):
+    # Verlet lists reach support + skin; the support radius cuts here, strictly as in the search.
+    n = positions.shape[0]
+    self_term = fluid_volume * cubic_kernel(0.0, support_radius)
+    for i in prange(n):
+        xi = positions[i, 0]
+        yi = positions[i, 1]
+        zi = positions[i, 2]
+        fluid = 0.0
+        boundary = 0.0
+        gix = 0.0
+        giy = 0.0
+        giz = 0.0
+        others = 0.0  # sum over moving neighbours j of |grad_j C_i|^2 / V^2
+        count = 0
+        for k in range(fluid_offsets[i], fluid_offsets[i + 1]):
+            j = fluid_indices[k]
+            rx = xi - positions[j, 0]
+            ry = yi - positions[j, 1]
+            rz = zi - positions[j, 2]
+            distance = np.sqrt(rx * rx + ry * ry + rz * rz)
+            if distance >= support_radius:
+                continue
+            count += 1
+            fluid += cubic_kernel(distance, support_radius)
+            gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
+            gix += fluid_volume * gx
+            giy += fluid_volume * gy
+            giz += fluid_volume * gz
+            others += gx * gx + gy * gy + gz * gz
+        for k in range(boundary_offsets[i], boundary_offsets[i + 1]):
+            b = boundary_indices[k]
+            rx = xi - boundary_positions[b, 0]
+            ry = yi - boundary_positions[b, 1]
+            rz = zi - boundary_positions[b, 2]
+            distance = np.sqrt(rx * rx + ry * ry + rz * rz)
+            if distance >= support_radius:
+                continue
+            count += 1
+            boundary += boundary_volumes[b] * cubic_kernel(distance, support_radius)
+            gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
+            gix += boundary_volumes[b] * gx
+            giy += boundary_volumes[b] * gy
+            giz += boundary_volumes[b] * gz
+        # Same summation order as sph.density.relative_density, so both agree to rounding.
+        density = self_term + fluid_volume * fluid + boundary
+        relative_density[i] = density
+        neighbour_count[i] = count
+        violation = density - 1.0
+        if violation > 0.0:
+            multipliers[i] = -violation / (gix * gix + giy * giy + giz * giz
+                                           + fluid_volume * fluid_volume * others + epsilon)
+        else:
+            multipliers[i] = 0.0
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def _projected_positions(positions, fluid_offsets, fluid_indices, boundary_positions, boundary_offsets,
+                         boundary_indices, boundary_volumes, multipliers, fluid_volume, support_radius,
+                         relaxation, max_step, floor_heights, floor_x, floor_y, floor_dx, floor_dy, out):
+    # Jacobi: reads `positions`, writes `out`.
+    n = positions.shape[0]
+    for i in prange(n):
+        xi = positions[i, 0]
+        yi = positions[i, 1]
+        zi = positions[i, 2]
+        own = multipliers[i]
+        dx = 0.0
+        dy = 0.0
+        dz = 0.0
+        for k in range(fluid_offsets[i], fluid_offsets[i + 1]):
+            j = fluid_indices[k]
+            weight = own + multipliers[j]
+            if weight == 0.0:
+                continue
+            gx, gy, gz = cubic_kernel_gradient(xi - positions[j, 0], yi - positions[j, 1], zi - positions[j, 2],
+                                               support_radius)
+            dx += weight * gx
+            dy += weight * gy
+            dz += weight * gz
+        dx *= fluid_volume
+        dy *= fluid_volume
+        dz *= fluid_volume
+        if own != 0.0:
+            for k in range(boundary_offsets[i], boundary_offsets[i + 1]):
+                b = boundary_indices[k]
+                gx, gy, gz = cubic_kernel_gradient(xi - boundary_positions[b, 0], yi - boundary_positions[b, 1],
+                                                   zi - boundary_positions[b, 2], support_radius)
+                weight = own * boundary_volumes[b]
+                dx += weight * gx
+                dy += weight * gy
+                dz += weight * gz
+        dx *= relaxation
+        dy *= relaxation
+        dz *= relaxation
+        length = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if length > max_step:
+            scale = max_step / length
+            dx *= scale
+            dy *= scale
+            dz *= scale
+        x = xi + dx
+        y = yi + dy
+        z = zi + dz
+        floor = _table_height(floor_heights, floor_x, floor_y, floor_dx, floor_dy, x, y)
+        if z < floor:
+            z = floor
+        out[i, 0] = x
+        out[i, 1] = y
+        out[i, 2] = z
+
+
+@njit(cache=True, parallel=True)
+def _inside_box(points, lower, upper):
+    inside = np.empty(points.shape[0], dtype=np.bool_)
+    for k in prange(points.shape[0]):
+        inside[k] = (lower[0] <= points[k, 0] <= upper[0] and lower[1] <= points[k, 1] <= upper[1]
+                     and lower[2] <= points[k, 2] <= upper[2])
+    return inside
+
+
+@njit(cache=True, parallel=True)
+def _largest_move(positions, anchor):
+    n = positions.shape[0]
+    moves = np.zeros(max(n, 1))
+    for i in prange(n):
+        dx = positions[i, 0] - anchor[i, 0]
+        dy = positions[i, 1] - anchor[i, 1]
+        dz = positions[i, 2] - anchor[i, 2]
+        moves[i] = dx * dx + dy * dy + dz * dz
+    return np.sqrt(moves.max())
+
+
+# ------------------------------------------------------------------------- helpers
+def boundary_near(positions: np.ndarray, boundary_positions: np.ndarray, boundary_volumes: np.ndarray,
+                  reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """Boundary samples within the fluid's bounding box grown by ``reach`` (the rest only enlarge the grid)."""
+    if len(positions) == 0 or len(boundary_positions) == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    keep = _inside_box(boundary_positions, positions.min(axis=0) - reach, positions.max(axis=0) + reach)
+    return boundary_positions[keep], boundary_volumes[keep]
+
+
+class _VerletLists:
+    """Fluid-fluid and fluid-boundary CSR lists within support + skin, and where they were built."""
+
+    def __init__(self, positions: np.ndarray, boundary_positions: np.ndarray, search_radius: float):
+        grid = grid_for_points(positions, boundary_positions, cell_size=search_radius)
+        cell_start, order = sort_into_cells(positions, grid)
+        self.fluid = neighbour_lists(positions, positions, grid, cell_start, order, search_radius, True)
+        cell_start, order = sort_into_cells(boundary_positions, grid)
+        self.boundary = neighbour_lists(positions, boundary_positions, grid, cell_start, order, search_radius, False)
+        self.anchor = positions.copy()
+
+
+def mean_interior_compression(relative_density: np.ndarray, neighbour_count: np.ndarray, min_neighbours: int) -> float:
+    """Mean of max(rho/rho0 - 1, 0) over particles with at least ``min_neighbours`` neighbours (0 if none)."""
+    interior = neighbour_count >= min_neighbours
+    if not interior.any():
+        return 0.0
+    return float(np.maximum(relative_density[interior] - 1.0, 0.0).mean())
+
+
+# ----------------------------------------------------------------------------- API
+def correct_positions(positions: np.ndarray, particle_radius: float, settings: CorrectionSettings,
+                      boundary_positions: np.ndarray | None = None, boundary_volumes: np.ndarray | None = None,
+                      floor: TerrainFloor | None = None) -> CorrectionResult:
+    """Move ``positions`` (N, 3) until no interior particle is denser than rest, keeping them above the floor.
+
+    ``boundary_positions`` (M, 3) / ``boundary_volumes`` (M,) are Akinci samples of the terrain
+    (``riverstudy.sph.boundary.terrain_boundary``) and ``floor`` its ``TerrainFloor``; omit
+    them for fluid in free space. The input array is not modified; every returned per-particle
+    array is in input order. Deterministic for any number of threads (every sum runs over
+    neighbours in a fixed order).
+    """
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    if not np.isfinite(positions).all():
+        raise ValueError("positions contain NaN or inf")
+    if boundary_positions is None:
+        boundary_positions, boundary_volumes = np.zeros((0, 3)), np.zeros(0)
+    boundary_positions = np.ascontiguousarray(boundary_positions, dtype=np.float64).reshape(-1, 3)
+    boundary_volumes = np.ascontiguousarray(boundary_volumes, dtype=np.float64).ravel()
+    if len(boundary_positions) != len(boundary_volumes):
+        raise ValueError(f"{len(boundary_positions)} boundary positions but {len(boundary_volumes)} volumes")
+    floor = floor or TerrainFloor(None, 0.0)
+    if len(positions) == 0:
+        empty, none = np.zeros(0), np.zeros(0, dtype=np.int64)
+        return CorrectionResult(np.zeros((0, 3)), empty, none, empty, none, 0, True, np.zeros(1),
+                                np.zeros(0, dtype=bool), 0)
+    # Work in cell order: neighbours then sit close in memory, which halves the kernel time
+    # for inputs in arbitrary (e.g. emission) order.
+    support = support_radius_of(particle_radius)
+    _, order = sort_into_cells(positions, grid_for_points(positions, cell_size=support))
+    result = _correct_sorted(np.ascontiguousarray(positions[order]), particle_radius, settings, boundary_positions,
+                             boundary_volumes, floor)
+    inverse = np.empty_like(order)
+    inverse[order] = np.arange(len(order))
+    return CorrectionResult(
+        result.positions[inverse], result.relative_density[inverse], result.neighbour_count[inverse],
+        result.initial_relative_density[inverse], result.initial_neighbour_count[inverse], result.iterations,
+        result.converged, result.compression_history, result.pushed_out[inverse], result.neighbour_builds)
+
+
+def _correct_sorted(positions, particle_radius, settings, boundary_positions, boundary_volumes, floor):
+    n = len(positions)
+    spacing = SPACING_PER_RADIUS * float(particle_radius)
+    support = support_radius_of(particle_radius)
+    skin = settings.neighbour_skin * spacing
+    search_radius = support + skin
+    max_step = settings.max_step * spacing
+    fluid_volume = fluid_volume_of(particle_radius)
+    epsilon = settings.softness / spacing**2
+    boundary_positions, boundary_volumes = boundary_near(
+        positions, boundary_positions, boundary_volumes, search_radius + settings.max_iterations * max_step)
+    pushed_out = np.zeros(n, dtype=np.bool_)
+    pushed_out[floor.below(positions)[0]] = True
+
+    relative = np.empty(n)
+    counts = np.empty(n, dtype=np.int64)
+    multipliers = np.empty(n)
+    scratch = np.empty_like(positions)
+    lists = _VerletLists(positions, boundary_positions, search_radius)
+    builds = 1
+
+    def evaluate() -> float:
+        _density_and_multipliers(positions, *lists.fluid, boundary_positions, *lists.boundary, boundary_volumes,
+                                 fluid_volume, support, epsilon, relative, counts, multipliers)
+        return mean_interior_compression(relative, counts, settings.interior_min_neighbours)
+
+    history = [evaluate()]
+    initial_relative, initial_counts = relative.copy(), counts.copy()
+    iterations = 0
+    while history[-1] > settings.tolerance and iterations < settings.max_iterations:
+        _projected_positions(positions, *lists.fluid, boundary_positions, *lists.boundary, boundary_volumes,
+                             multipliers, fluid_volume, support, settings.relaxation, max_step, *floor.table,
+                             scratch)
+        positions, scratch = scratch, positions
+        iterations += 1
+        if _largest_move(positions, lists.anchor) > 0.5 * skin:
+            lists = _VerletLists(positions, boundary_positions, search_radius)
+            builds += 1
+        history.append(evaluate())
+
+    # The table floor is exact to its bilinear error: settle the particles near it on the terrain itself.
+    lifted = floor.enforce_exact(positions)
+    if len(lifted):
+        if _largest_move(positions, lists.anchor) > 0.5 * skin:
+            lists = _VerletLists(positions, boundary_positions, search_radius)
+            builds += 1
+        history[-1] = evaluate()
+    converged = history[-1] <= settings.tolerance
+    log.debug("correction: %d iterations, %d neighbour builds, mean interior compression %.3g -> %.3g",
+              iterations, builds, history[0], history[-1])
+    return CorrectionResult(positions, relative, counts, initial_relative, initial_counts, iterations, converged,
+                            np.asarray(history), pushed_out, builds)
