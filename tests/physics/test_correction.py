@@ -148,8 +148,12 @@ def test_free_surface_is_not_pulled_inward():
     result = correct_positions(compressed, RADIUS, SETTINGS)
     displacement = result.positions - compressed
     outward = np.einsum("ij,ij->i", displacement, compressed - centre)
-    assert outward.min() >= -1e-12 * (2 * RADIUS) ** 2  # nothing moves towards the compressed core
-    assert displacement[core].any()
+    surface = result.initial_neighbour_count < MIN_NEIGHBOURS
+    assert surface.sum() > 300
+    # Only repulsion acts: the free surface moves outwards or not at all, the core expands.
+    assert outward[surface].min() >= 0.0
+    assert outward[core].mean() > 0.0
+    assert np.linalg.norm(displacement[core], axis=1).mean() > 0.05 * 2 * RADIUS
 
 
 def test_step_cap_bounds_every_move():
