@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from riverstudy.deform.grid_projection import grid_displacement
 from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, support_radius_of
 from riverstudy.sph.neighbors import grid_for_points, neighbour_lists, sort_into_cells
 
@@ -55,6 +56,8 @@ class CorrectionSettings:
     softness: float  # epsilon, in 1 / spacing^2
     neighbour_skin: float  # Verlet skin, particle spacings
     terrain_clearance: float  # z >= H + clearance, particle radii
+    grid_cell: float  # cell of the global grid stage in particle spacings; 0 = no grid stage
+    grid_scale: float  # fraction of the grid stage's displacement applied
     interior_min_neighbours: int  # metrics.interior_min_neighbours
 
     @classmethod
@@ -68,6 +71,8 @@ class CorrectionSettings:
             softness=float(section["softness"]),
             neighbour_skin=float(section["neighbour_skin"]),
             terrain_clearance=float(section["terrain_clearance"]),
+            grid_cell=float(section["grid_cell"]),
+            grid_scale=float(section["grid_scale"]),
             interior_min_neighbours=int(config["metrics"]["interior_min_neighbours"]),
         )
 
@@ -162,7 +167,8 @@ class TerrainFloor:
         self.terrain = terrain
         self.clearance = float(clearance)
         if terrain is None:
-            self.heights, self.origin, self.spacing = np.full((2, 2), -np.inf), (0.0, 0.0), (1.0, 1.0)
+            # Far below anything, but finite: the bilinear lookup of -inf would give NaN.
+            self.heights, self.origin, self.spacing = np.full((2, 2), -1e300), (0.0, 0.0), (1.0, 1.0)
             self.cell_error = np.zeros((1, 1))
             return
         xs, ys, heights = terrain.grid() if grid is None else grid
@@ -191,6 +197,11 @@ class TerrainFloor:
     def table_error(self, positions: np.ndarray) -> np.ndarray:
         """Bound on |table floor - exact floor| at the particles' (x, y)."""
         return _cell_values(self.cell_error, *self.origin, *self.spacing, np.ascontiguousarray(positions[:, :2]))
+
+    def terrain_height(self, xy: np.ndarray) -> np.ndarray:
+        """Table terrain height (without the clearance) at points xy (N, 2)."""
+        points = np.column_stack([xy, np.zeros(len(xy))])
+        return self.table_floor(points) - self.clearance
 
     def exact_floor(self, positions: np.ndarray) -> np.ndarray:
         if self.terrain is None:
@@ -455,6 +466,15 @@ def _correct_sorted(positions, particle_radius, settings, boundary_positions, bo
 
     history = [evaluate()]
     initial_relative, initial_counts = relative.copy(), counts.copy()
+    if settings.grid_cell > 0 and history[-1] > settings.tolerance and settings.max_iterations > 0:
+        solid = floor.terrain_height if floor.terrain is not None else None
+        moved = positions + settings.grid_scale * grid_displacement(
+            positions, np.maximum(relative - 1.0, 0.0), settings.grid_cell * spacing, solid)
+        moved[:, 2] = np.maximum(moved[:, 2], floor.table_floor(moved))
+        positions[:] = moved
+        lists = _VerletLists(positions, boundary_positions, search_radius)
+        builds += 1
+        history.append(evaluate())
     iterations = 0
     while history[-1] > settings.tolerance and iterations < settings.max_iterations:
         _projected_positions(positions, *lists.fluid, boundary_positions, *lists.boundary, boundary_volumes,

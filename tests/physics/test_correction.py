@@ -223,3 +223,13 @@ def test_bad_input_is_rejected():
     with pytest.raises(ValueError, match="boundary"):
         correct_positions(np.zeros((3, 3)), RADIUS, SETTINGS, np.zeros((2, 3)), np.zeros(3))
     assert len(correct_positions(np.zeros((0, 3)), RADIUS, SETTINGS).positions) == 0
+
+
+def test_grid_stage_shortens_the_iteration_on_deep_compression():
+    rng = np.random.default_rng(13)
+    compressed = _block((16, 16, 16), rng) * np.array([1.0, 1.0, 0.8])
+    plain = correct_positions(compressed, RADIUS, SETTINGS)
+    staged = correct_positions(compressed, RADIUS, dataclasses.replace(SETTINGS, grid_cell=2.0))
+    assert staged.converged and plain.converged
+    assert staged.iterations < 0.7 * plain.iterations
+    assert _compression(staged.positions)["compression_mean"] <= SETTINGS.tolerance * 1.0001
