@@ -32,6 +32,10 @@ STAGES = [
     ("figure-sweep", "riverstudy.viz.cli_sweep", "error and wall time of each method against each swept parameter"),
     ("figure-stability", "riverstudy.viz.cli_stability", "error against deformation strength, breakdowns marked"),
     ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
+    ("deform-pca", "riverstudy.deform.cli_pca", "method B: fit the reference to a low-res target by per-group PCA"),
+    ("correct", "riverstudy.deform.cli_correct", "incompressibility correction of a deformed sequence (A+, B+)"),
+    ("metrics", "riverstudy.metrics.cli", "compare a particle sequence with the ground truth (tidy CSV)"),
+    ("summarize", "riverstudy.metrics.cli_summarize", "summarise comparisons, noise floors and costs of a study"),
 ]
 
 
