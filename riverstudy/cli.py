@@ -21,7 +21,11 @@ STAGES = [
     ("scene", "riverstudy.sph.cli_scene", "DFSPH validation scene: hydrostatic tank or dam break"),
     ("deform-field", "riverstudy.deform.cli_field", "method A: deform stored particles with a terrain vector field"),
     ("deform-pca", "riverstudy.deform.cli_pca", "method B: fit the reference to a low-res target by per-group PCA"),
+    ("deform-pca", "riverstudy.deform.cli_pca", "method B: fit the reference to a low-res target by per-group PCA"),
+    ("correct", "riverstudy.deform.cli_correct", "incompressibility correction of a deformed sequence (A+, B+)"),
     ("metrics", "riverstudy.metrics.cli", "compare a particle sequence with the ground truth (tidy CSV)"),
+    ("metrics", "riverstudy.metrics.cli", "compare a particle sequence with the ground truth (tidy CSV)"),
+    ("summarize", "riverstudy.metrics.cli_summarize", "summarise comparisons, noise floors and costs of a study"),
     ("summarize", "riverstudy.metrics.cli_summarize", "summarise comparisons, noise floors and costs of a study"),
     ("sweep-table", "riverstudy.report.sweep", "collect sweep-point summaries into one table with breakdown reasons"),
     ("table1", "riverstudy.report.cli_table1", "the paper's Table 1: our times and speed-ups next to the paper's"),
@@ -32,10 +36,6 @@ STAGES = [
     ("figure-sweep", "riverstudy.viz.cli_sweep", "error and wall time of each method against each swept parameter"),
     ("figure-stability", "riverstudy.viz.cli_stability", "error against deformation strength, breakdowns marked"),
     ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
-    ("deform-pca", "riverstudy.deform.cli_pca", "method B: fit the reference to a low-res target by per-group PCA"),
-    ("correct", "riverstudy.deform.cli_correct", "incompressibility correction of a deformed sequence (A+, B+)"),
-    ("metrics", "riverstudy.metrics.cli", "compare a particle sequence with the ground truth (tidy CSV)"),
-    ("summarize", "riverstudy.metrics.cli_summarize", "summarise comparisons, noise floors and costs of a study"),
 ]
 
 
