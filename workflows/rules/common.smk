@@ -324,3 +324,6 @@ def report_figures():
     if SWEEP:
         figures |= {"sweep": RESULTS / "figures" / "sweep.png", "stability": RESULTS / "figures" / "stability.png"}
     return figures
+
+
+REPORT_TEMPLATE = Path(workflow.basedir) / "paper" / "study.md.j2"

@@ -183,7 +183,7 @@ rule figure_stability:
 
 rule report:
     input:
-        template="paper/study.md.j2",
+        template=REPORT_TEMPLATE,
         tables=lambda wc: list(report_tables().values()),
         figures=lambda wc: list(report_figures().values()),
     output:
