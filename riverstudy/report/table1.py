@@ -98,7 +98,9 @@ def table1(summary: pd.DataFrame, stage_timings: pd.DataFrame | None, terrain: s
         if row is None:
             log.warning("terrain %s: no %s/%s in the summary: its Table 1 row is empty", terrain, terrain, method)
         add(name, f"{terrain}/{method}", float(row["wall_time_s"]) if row else float("nan"), paper_time, row=row)
-        if row is not None and method in SPLIT_LABELS:
+        if row is not None and method in SPLIT_LABELS and stage_timings is None:
+            log.warning("no stage timings given: %s/%s is not split into its stages", terrain, method)
+        elif row is not None and method in SPLIT_LABELS:
             stages = [s for s in str(row.get("cost_stages", "") or "").split("+") if s and s != "nan"]
             for stage in stages:
                 if stage not in timings:

@@ -1,0 +1,216 @@
+"""Charts from the study tables: what is plotted is what the tables say, files are written."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+from PIL import Image
+
+from riverstudy.cli import main
+from riverstudy.config import load_config
+from riverstudy.stage import terrain_params
+from riverstudy.terrain.generate import RiverTerrain, save_terrain
+from riverstudy.viz import accuracy, groups_plot, sweep_plot, width_plot
+from riverstudy.viz.plots import pareto_front, plt, speed_accuracy_figure
+from tests.unit.figure_data import (channel_water, synthetic_profile, synthetic_summary, synthetic_sweep, write_csv,
+                                    write_sequence)
+
+TINY = Path(__file__).resolve().parents[2] / "workflows" / "config" / "tiny.yaml"
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    root = tmp_path_factory.mktemp("charts")
+    return root, load_config(TINY)
+
+
+def _png(path) -> Image.Image:
+    image = Image.open(path)
+    assert image.format == "PNG" and image.size[0] > 200 and image.size[1] > 200
+    return image
+
+
+# ------------------------------------------------------------------------- speed vs accuracy
+def test_each_terrain_gets_its_own_pareto_front():
+    summary = synthetic_summary()
+    rows = accuracy.candidates(summary)
+    assert not rows["is_noise_floor"].any() and len(rows) == len(summary) - 2
+    fig = speed_accuracy_figure(rows["label"], rows["wall_time_s"], {"c": rows["chamfer_x_floor"]},
+                                floor_multiple=4.0, reference_cost=accuracy.truth_costs(rows),
+                                groups=rows["terrain"])
+    lines = {line.get_gid(): line for line in fig.axes[0].get_lines() if line.get_gid()}
+    for terrain in ("bend", "narrow"):
+        members = rows[rows["terrain"] == terrain]
+        front = pareto_front(members["wall_time_s"].to_numpy(), members["chamfer_x_floor"].to_numpy())
+        plotted = lines[f"pareto:{terrain}"]
+        np.testing.assert_allclose(plotted.get_xdata(), members["wall_time_s"].to_numpy()[front])
+        np.testing.assert_allclose(plotted.get_ydata(), members["chamfer_x_floor"].to_numpy()[front])
+    # ground-truth cost lines at each terrain's re-simulation time
+    vertical = sorted(line.get_xdata()[0] for line in fig.axes[0].get_lines()
+                      if len(set(line.get_xdata())) == 1 and line.get_gid() is None)
+    assert vertical == [150.0, 160.0]
+    plt.close(fig)
+
+
+def test_accuracy_terrain_choice_and_unshowable_points(tmp_path):
+    summary = synthetic_summary()
+    assert accuracy.truth_costs(accuracy.candidates(summary, ["narrow"])) == {"narrow": 150.0}
+    with pytest.raises(ValueError, match="terrain"):
+        accuracy.candidates(summary, ["wide"])
+    with pytest.raises(ValueError, match="render.accuracy_errors"):
+        accuracy.accuracy_figure(tmp_path / "x.png", summary, ["no_such_x_floor"], 4.0)
+    fig = speed_accuracy_figure(["a", "b"], [1.0, 2.0], {"e": [np.inf, 3.0]})
+    assert "not shown: a (inf)" in fig.axes[0].get_title(loc="left")
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------------- widths
+def test_width_profiles_plot_the_tables_ratios(tmp_path):
+    s = np.linspace(0.0, 1.0, 6)
+    narrow = synthetic_profile("bend/B", "bend", 0.8 + 0.0 * s, 1.0 + 0.1 * s)
+    wide = synthetic_profile("bend/A", "bend", 1.2 + 0.0 * s, 1.0 - 0.1 * s)
+    assert width_plot.mean_ratio_error(width_plot.profile_series(narrow, "bend/B", "width_ratio", "1")) == \
+        pytest.approx(0.2)
+    width_plot.width_figure(tmp_path / "w.png", pd.concat([narrow, wide]),
+                            synthetic_profile("bend/noise floor", "bend", 1.02 + 0 * s, 0.99 + 0 * s))
+    _png(tmp_path / "w.png")
+    with pytest.raises(ValueError, match="choose one with --terrain"):
+        width_plot.select_terrain(pd.concat([narrow, synthetic_profile("x/B", "narrow", s, s)]), None)
+
+
+# --------------------------------------------------------------------------------- groups
+def _groups_table(count=6, frames=(-1,), flags=None) -> pd.DataFrame:
+    rows = []
+    for frame in frames:
+        for g in range(count):
+            row = {"frame": frame, "group": g, "valid": True, "det_S": 0.8, "scale_tangent": 1.0,
+                   "scale_axis1": 0.8, "scale_axis2": 1.0, "flags": (flags or {}).get(g, "ok")}
+            for role, y, std1 in (("ref", 0.0, 0.05), ("target", 0.1, 0.04)):
+                row |= {f"{role}_centroid_x": 0.1 * g, f"{role}_centroid_y": y, f"{role}_centroid_z": 0.05,
+                        f"{role}_axis1_x": 0.0, f"{role}_axis1_y": 1.0, f"{role}_axis1_z": 0.0,
+                        f"{role}_axis2_x": 0.0, f"{role}_axis2_y": 0.0, f"{role}_axis2_z": 1.0,
+                        f"{role}_std1": std1, f"{role}_std2": 0.02}
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def test_group_axes_are_segments_of_one_std_dev_each_side():
+    table = _groups_table(flags={2: "too_few"})
+    segments = groups_plot.axis_segments(table, "target", 1)
+    np.testing.assert_allclose(segments[:, 0, 1], 0.1 - 0.04)
+    np.testing.assert_allclose(segments[:, 1, 1], 0.1 + 0.04)
+    np.testing.assert_allclose(segments[:, :, 0], np.repeat(0.1 * np.arange(6)[:, None], 2, axis=1))
+    vertical = groups_plot.axis_segments(table, "ref", 2)  # near-vertical axis: a point in plan view
+    np.testing.assert_allclose(vertical[:, 0], vertical[:, 1])
+    assert groups_plot.flagged(table).tolist() == [False, False, True, False, False, False]
+
+
+def test_group_frame_choice():
+    superimposed = pd.concat([_groups_table(frames=(0, 1)), _groups_table(frames=(-1,))])
+    assert groups_plot.select_frame(superimposed, 0)[1] == -1  # the superimposed fit when present
+    per_frame = _groups_table(frames=(0, 1, 2))
+    assert groups_plot.select_frame(per_frame, -1)[1] == 2
+    assert groups_plot.select_frame(per_frame, 0)[1] == 0
+    with pytest.raises(ValueError, match="out of range"):
+        groups_plot.select_frame(per_frame, 3)
+
+
+@pytest.fixture(scope="module")
+def pca_run(tiny):
+    """Real method-B groups tables (B and B-flow) from ``deform-pca`` on channel water."""
+    root, config = tiny
+    base, bend = (RiverTerrain(terrain_params(config, name)) for name in ("base", "bend"))
+    save_terrain(base, root / "T0.h5", config)
+    save_terrain(bend, root / "T1.h5", config)
+    radii = config["simulation"]["resolutions"]
+    write_sequence(root / "ref.h5", [channel_water(base, radii["high"], 0.06)] * 2, radii["high"])
+    write_sequence(root / "target.h5", [channel_water(bend, radii["low"], 0.05)] * 2, radii["low"])
+    for variant in ("standard", "flow"):
+        assert main(["deform-pca", "--config", str(TINY), "--reference", str(root / "ref.h5"),
+                     "--target", str(root / "target.h5"), "--base-terrain", str(root / "T0.h5"),
+                     "--deformed-terrain", str(root / "T1.h5"), "--variant", variant,
+                     "--out", str(root / f"{variant}.h5"), "--groups", str(root / f"{variant}.csv"),
+                     "--diagnostics", str(root / f"{variant}.json")]) == 0
+    return root
+
+
+def test_figure_groups_cli_reads_deform_pca_tables(pca_run, tmp_path):
+    root = pca_run
+    out = tmp_path / "groups.png"
+    assert main(["figure-groups", "--config", str(TINY), "--groups", str(root / "standard.csv"),
+                 "--groups-flow", str(root / "flow.csv"), "--terrain-base", str(root / "T0.h5"),
+                 "--terrain-deformed", str(root / "T1.h5"), "--out", str(out)]) == 0
+    assert _png(out).text["stage"] == "figure-groups"
+    assert main(["figure-groups", "--config", str(TINY), "--groups", str(root / "standard.csv"),
+                 "--terrain-base", str(root / "T0.h5"), "--out", str(tmp_path / "bad.png")]) == 2
+    assert main(["figure-groups", "--config", str(TINY), "--groups", str(root / "T0.h5"),
+                 "--out", str(tmp_path / "bad.png")]) == 2
+    assert not (tmp_path / "bad.png").exists()
+
+
+# ----------------------------------------------------------------------- sweeps, stability
+@pytest.mark.parametrize("with_sweep_column", [False, True])
+def test_sweep_rows_of_each_parameter(with_sweep_column):
+    table = sweep_plot.prepare(synthetic_sweep(with_sweep_column))
+    assert sweep_plot.swept_parameters(table) == ["strength", "groups"]
+    groups = sweep_plot.sweep_rows(table, "groups")
+    b = groups[groups["method"] == "B"]
+    expected = [4, 8, 32] if with_sweep_column else [4, 8, 16, 32]  # inferred: the default point belongs too
+    assert b["groups"].tolist() == expected
+    strength = sweep_plot.sweep_rows(table, "strength")
+    assert strength[strength["method"] == "A"]["strength"].tolist() == [0.0, 0.5, 1.0, 2.0, 3.0]
+    assert (strength["groups"] == 16).all()
+
+
+def test_stability_breakdowns_and_reasons():
+    table = sweep_plot.prepare(synthetic_sweep())
+    points = sweep_plot.breakdown_points(sweep_plot.sweep_rows(table, "strength"), "worst_x_floor", 4.0)
+    broken = points[points["broken"]].set_index(["method", "strength"])["reason"].to_dict()
+    assert set(broken) == {("A", 2.0), ("A", 3.0), ("B", 2.5), ("B", 3.0)}
+    assert broken[("B", 2.5)] == "degenerate groups: too_few"
+    assert broken[("B", 3.0)] == "no result (NaN error)"
+    assert "> 4 x floor" in broken[("A", 2.0)]
+    assert sweep_plot.first_breakdown(points) == {"bend/A": 2.0, "bend/B": 2.5}
+    # the summary's own verdict counts when the plotted error stays below the threshold
+    below = table.assign(worst_x_floor=1.0, breaks_down=table["strength"] >= 3.0, reason="")
+    points = sweep_plot.breakdown_points(sweep_plot.sweep_rows(below, "strength"), "worst_x_floor", 4.0)
+    assert sweep_plot.first_breakdown(points) == {"bend/A": 3.0, "bend/B": 3.0}
+
+
+def test_sweep_and_stability_cli(tmp_path):
+    write_csv(tmp_path / "sweep.csv", synthetic_sweep())
+    assert main(["figure-sweep", "--config", str(TINY), "--sweep", str(tmp_path / "sweep.csv"),
+                 "--out", str(tmp_path / "sweep.png")]) == 0
+    _png(tmp_path / "sweep.png")
+    assert main(["figure-stability", "--config", str(TINY), "--sweep", str(tmp_path / "sweep.csv"),
+                 "--out", str(tmp_path / "stability.png"), "--points", str(tmp_path / "points.csv")]) == 0
+    _png(tmp_path / "stability.png")
+    points = pd.read_csv(tmp_path / "points.csv", comment="#")
+    assert points["broken"].sum() == 4
+    write_csv(tmp_path / "flat.csv", synthetic_sweep().drop(columns=["strength", "groups"]))
+    assert main(["figure-sweep", "--config", str(TINY), "--sweep", str(tmp_path / "flat.csv"),
+                 "--out", str(tmp_path / "flat.png")]) == 2
+    assert not (tmp_path / "flat.png").exists()
+
+
+def test_accuracy_and_width_cli(tmp_path):
+    write_csv(tmp_path / "summary.csv", synthetic_summary())
+    assert main(["figure-accuracy", "--config", str(TINY), "--summary", str(tmp_path / "summary.csv"),
+                 "--out", str(tmp_path / "accuracy.png")]) == 0
+    assert _png(tmp_path / "accuracy.png").text["stage"] == "figure-accuracy"
+    assert main(["figure-accuracy", "--config", str(TINY), "--summary", str(tmp_path / "summary.csv"),
+                 "--terrain", "wide", "--out", str(tmp_path / "bad.png")]) == 2
+    s = np.linspace(0, 1, 5)
+    for label in ("A", "B", "noise floor"):
+        write_csv(tmp_path / f"{label}_profile.csv", synthetic_profile(f"bend/{label}", "bend", 1 - 0.1 * s, 1 + 0 * s))
+    assert main(["figure-width", "--config", str(TINY), "--profiles", str(tmp_path / "A_profile.csv"),
+                 str(tmp_path / "B_profile.csv"), "--noise-floor", str(tmp_path / "noise floor_profile.csv"),
+                 "--out", str(tmp_path / "width.png")]) == 0
+    _png(tmp_path / "width.png")
+    assert main(["figure-width", "--config", str(TINY), "--profiles", str(tmp_path / "A_profile.csv"),
+                 "--terrain", "narrow", "--out", str(tmp_path / "bad.png")]) == 2
+    assert not (tmp_path / "bad.png").exists()
