@@ -17,7 +17,7 @@ from riverstudy.metrics.tables import read_table
 from riverstudy.report.table1 import DISPLAY_COLUMNS, caption, table1
 from riverstudy.report.tables import write_table
 from riverstudy.stage import add_config_argument, load_stage_config
-from riverstudy.viz.accuracy import read_summary
+from riverstudy.report.inputs import read_summary
 
 log = logging.getLogger(__name__)
 

@@ -7,27 +7,9 @@ ground-truth re-simulation's cost and the breakdown multiple are drawn as lines.
 
 from __future__ import annotations
 
-import numpy as np
 import pandas as pd
 
-from riverstudy.metrics.tables import read_table
 from riverstudy.viz.plots import speed_accuracy
-
-SUMMARY_COLUMNS = ["terrain", "label", "is_noise_floor", "wall_time_s", "truth_wall_time_s"]
-
-
-def as_bool(values: pd.Series) -> pd.Series:
-    """A CSV column of True/False (or 1/0) as booleans; missing values are False."""
-    if values.dtype == bool:
-        return values
-    return values.astype(str).str.strip().str.lower().isin({"true", "1", "1.0", "yes"})
-
-
-def read_summary(path, columns=()) -> pd.DataFrame:
-    table = read_table(path, SUMMARY_COLUMNS + list(columns))
-    table["terrain"] = table["terrain"].fillna("").astype(str)
-    table["is_noise_floor"] = as_bool(table["is_noise_floor"])
-    return table
 
 
 def candidates(summary: pd.DataFrame, terrains=None, source: str = "summary") -> pd.DataFrame:

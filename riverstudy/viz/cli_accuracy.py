@@ -11,7 +11,8 @@ import argparse
 import logging
 
 from riverstudy.stage import add_config_argument, load_stage_config
-from riverstudy.viz.accuracy import accuracy_figure, read_summary
+from riverstudy.report.inputs import read_summary
+from riverstudy.viz.accuracy import accuracy_figure
 from riverstudy.viz.metadata import figure_metadata
 
 log = logging.getLogger(__name__)

@@ -98,7 +98,7 @@ def _sphere_glyphs(points: np.ndarray, radius: float):
 
 
 def _relief_range(panels: list[Panel], bounds: np.ndarray) -> tuple[str, tuple[float, float]] | None:
-    """Terrain colour scalar shared by all panels and its range (relief: symmetric about 0)."""
+    """Terrain colour scalar shared by all panels and its range (relief: the deepest bed to just above 0)."""
     if all(RELIEF in p.terrain.point_data for p in panels):
         reach = max(float(-p.terrain.point_data[RELIEF].min()) for p in panels)
         reach = reach if reach > 0 else 1.0

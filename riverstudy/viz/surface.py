@@ -41,7 +41,8 @@ def field_image(grid: VoxelGrid, field: np.ndarray):
 
     image = pv.ImageData(dimensions=grid.shape, spacing=(grid.voxel_size,) * 3,
                          origin=tuple(np.asarray(grid.origin) + 0.5 * grid.voxel_size))
-    image.point_data["fraction"] = np.ascontiguousarray(field).ravel(order="F")
+    # single precision halves the copy; the iso-level needs nothing finer
+    image.point_data["fraction"] = field.astype(np.float32).ravel(order="F")
     return image
 
 

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from riverstudy.metrics.tables import read_table
-from riverstudy.viz.accuracy import as_bool
+from riverstudy.report.inputs import as_bool
 from riverstudy.viz.plots import (BREAKDOWN_STYLE, FLOOR_STYLE, error_name, group_colors, plain_log_ticks, plt,
                                   save_figure)
 
