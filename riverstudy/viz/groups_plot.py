@@ -102,7 +102,7 @@ def _std_panel(ax, rows: pd.DataFrame) -> None:
     for axis, style in ((1, "-"), (2, "--")):
         for role, color in (("ref", REFERENCE_COLOR), ("target", TARGET_COLOR)):
             ax.plot(groups, rows[f"{role}_std{axis}"], style, marker=".", color=color,
-                    label=f"{'reference' if role == 'ref' else 'target'} sigma{axis}")
+                    label=f"{'reference' if role == 'ref' else 'target'} $\\sigma_{axis}$")
     ax.set_xlabel("group")
     ax.set_ylabel("cross-section std dev [m]")
     ax.set_title("axis 1: across the stream, axis 2: depth", fontsize=8)
@@ -112,8 +112,8 @@ def _std_panel(ax, rows: pd.DataFrame) -> None:
 
 def _scale_panel(ax, rows: pd.DataFrame) -> None:
     groups = rows["group"].to_numpy()
-    names = {"scale_tangent": "s_t (along flow)", "scale_axis1": "s_1 (across)", "scale_axis2": "s_2 (depth)",
-             "det_S": "det(S) (volume ratio)"}
+    names = {"scale_tangent": "$s_t$ (along the flow)", "scale_axis1": "$s_1$ (across)", "scale_axis2": "$s_2$ (depth)",
+             "det_S": "det($S_i$) (volume ratio)"}
     for column, name in names.items():
         ax.plot(groups, rows[column], "-" if column == "det_S" else "--", marker="o" if column == "det_S" else ".",
                 color=SCALE_COLORS[column], lw=2 if column == "det_S" else 1, label=name)
