@@ -8,7 +8,11 @@ from snakemake.utils import min_version
 min_version("8.0")
 
 
-configfile: os.path.join(workflow.basedir, "workflows", "config", "quick.yaml")
+# The default study; a --configfile replaces it (rather than being merged into it).
+if not workflow.overwrite_configfiles:
+
+    configfile: os.path.join(workflow.basedir, "workflows", "config", "quick.yaml")
+
 
 
 report: "workflows/report/workflow.rst"
@@ -18,14 +22,15 @@ include: "workflows/rules/common.smk"
 
 
 wildcard_constraints:
-    terrain="[A-Za-z0-9_-]+",
-    deformation="[A-Za-z0-9_-]+",
+    terrain=rf"[A-Za-z0-9_-]+{VARIANT}",
+    deformation=rf"[A-Za-z0-9_-]+{VARIANT}",
 
 
 include: "workflows/rules/terrain.smk"
 include: "workflows/rules/simulate.smk"
 include: "workflows/rules/deform.smk"
 include: "workflows/rules/metrics.smk"
+include: "workflows/rules/sweep.smk"
 
 
 rule all:
@@ -34,3 +39,4 @@ rule all:
         expand(RESULTS / "terrain" / "{terrain}.h5", terrain=TERRAINS),
         expand(RESULTS / "figures" / "terrain_{terrain}.png", terrain=TERRAINS),
         RESULTS / "tables" / "summary.csv",
+        [RESULTS / "tables" / "sweep.csv"] if SWEEP else [],

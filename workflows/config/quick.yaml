@@ -11,6 +11,7 @@ terrain:
   meander_amplitude: 0.2
   meander_wavelength: 2.4
   slope: 0.03
+  emitter: {s: 0.15, width_fraction: 0.8, height: 0.1}
 deformations:
   bend:          # the paper's case: the same river with a changed meander and a new bend
     strength: 1.0
@@ -26,4 +27,3 @@ simulation:
   spinup: 1.0
 sweeps:
   table: workflows/config/sweeps/quick.tsv
-  stability_strengths: [0.0, 0.5, 1.0, 2.0, 3.0]

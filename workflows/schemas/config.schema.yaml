@@ -154,8 +154,48 @@ properties:
       max_speed: {type: number, exclusiveMinimum: 0, default: 20.0, description: "a particle faster than this stops the run as unstable"}
       reorder_every: {type: integer, minimum: 1, default: 25, description: "steps between spatial re-sorts of the particles"}
       boundary_margin: {type: number, minimum: 0, default: 0.1, description: "terrain sampled as boundary only within the channel band plus this margin"}
-      emitter_speed: {type: number, exclusiveMinimum: 0, default: 0.8, description: "inflow speed along the channel tangent"}
+      emitter_speed: {type: number, exclusiveMinimum: 0, default: 1.0, description: "inflow speed along the channel tangent"}
       emitter_jitter: {type: number, minimum: 0, maximum: 0.5, default: 0.05, description: "random offset of emitted particles, in particle spacings"}
+      divergence_min_iterations: {type: integer, minimum: 0, default: 1, description: "minimum Jacobi iterations of the divergence-free solve"}
+      divergence_max_iterations: {type: integer, minimum: 1, default: 100}
+      divergence_min_neighbours: {type: integer, minimum: 0, default: 20, description: "particles with fewer fluid+boundary neighbours are left out of the divergence solve (free surface)"}
+      warm_start: {type: number, minimum: 0, maximum: 1, default: 0.5, description: "fraction of the previous step's stiffness used as the first Jacobi iterate (0 = cold start)"}
+      max_step_displacement: {type: number, exclusiveMinimum: 0, default: 1.0, description: "a particle moving farther than this many particle spacings in one step stops the run as unstable (time step far too large)"}
+      max_escape_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.02, description: "more than this fraction of the particles leaving the domain in one step stops the run as unstable (water tunnelling through walls)"}
+      max_unconverged_steps: {type: integer, minimum: 1, default: 20, description: "a pressure solve missing its tolerance this many steps in a row stops the run as unstable"}
+      boundary_spacing: {type: number, exclusiveMinimum: 0, maximum: 2, default: 1.5, description: "boundary sample spacing in particle radii (one layer, Akinci volumes)"}
+      wall_height: {type: number, exclusiveMinimum: 0, default: 0.2, description: "river walls (inlet plate, domain edges in the band) reach this far above the highest terrain in the band"}
+      scenes:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "validation scenes (riverstudy scene): lengths in metres, boxes as [x, y, z] with z up"
+        properties:
+          tank:
+            type: object
+            additionalProperties: false
+            default: {}
+            description: "hydrostatic tank: water at rest in a closed-bottom box"
+            properties:
+              box: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 3, maxItems: 3, default: [0.2, 0.2, 0.3]}
+              water_depth: {type: number, exclusiveMinimum: 0, default: 0.2}
+              particle_radius: {type: number, exclusiveMinimum: 0, default: 0.005}
+              frames: {type: integer, minimum: 1, default: 11}
+              frame_rate: {type: number, exclusiveMinimum: 0, default: 10.0}
+          dambreak:
+            type: object
+            additionalProperties: false
+            default: {}
+            description: "dam break: a water column of width a, height 2 a against the x = 0 wall, released at t = 0"
+            properties:
+              box: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 3, maxItems: 3, default: [1.0, 0.1, 0.6]}
+              column_width: {type: number, exclusiveMinimum: 0, default: 0.25, description: "a, along x"}
+              column_height: {type: ["number", "null"], default: null, description: "null = 2 a"}
+              column_depth: {type: ["number", "null"], default: null, description: "extent along y from the y = 0 wall; null = the box width"}
+              particle_radius: {type: number, exclusiveMinimum: 0, default: 0.01}
+              frames: {type: integer, minimum: 1, default: 51}
+              frame_rate: {type: number, exclusiveMinimum: 0, default: 50.0}
+              front_height: {type: number, exclusiveMinimum: 0, default: 1.5, description: "water within this many particle spacings of the floor counts as touching it (surge front)"}
       seeds:
         type: object
         additionalProperties: false
@@ -169,15 +209,20 @@ properties:
     type: object
     additionalProperties: false
     default: {}
+    description: "method A (paper section 3): particles moved by a Laplace-smoothed field of terrain correspondences"
     properties:
-      lattice_spacing: {type: number, exclusiveMinimum: 0, default: 0.04}
+      lattice_spacing: {type: number, exclusiveMinimum: 0, default: 0.04, description: "node spacing of the field lattice; must be below the channel width"}
       lattice_padding: {type: number, minimum: 0, default: 0.1, description: "lattice extends this far beyond terrains and particles"}
+      max_lattice_nodes: {type: integer, minimum: 8, default: 4000000, description: "refuse lattices with more nodes than this (memory guard; raise lattice_spacing instead)"}
       correspondences: {type: integer, minimum: 1, default: 3000, description: "corresponding point pairs sampled on the two terrain surfaces"}
       correspondence_band: {type: number, minimum: 0, default: 0.2, description: "sampled pairs cover the channel plus this band on each side"}
-      correspondence_file: {type: ["string", "null"], default: null, description: "CSV with columns x0,y0,z0,x1,y1,z1 instead of sampled pairs"}
-      splat: {enum: ["nearest", "trilinear"], default: "nearest"}
-      solver: {enum: ["direct", "cg"], default: "direct"}
-      cg_tolerance: {type: number, exclusiveMinimum: 0, default: 1.0e-10}
+      correspondence_file: {type: ["string", "null"], default: null, description: "CSV with columns x0,y0,z0,x1,y1,z1 instead of sampled pairs (bring your own terrains)"}
+      splat: {enum: ["nearest", "trilinear"], default: "nearest", description: "pair -> lattice: fix the nearest node, or the cell's 8 corners with trilinear weights; pairs sharing a node are (weight-)averaged"}
+      solver: {enum: ["direct", "cg"], default: "cg", description: "Laplace solve: cg (conjugate gradients, fast on large lattices) or direct (sparse LU, small lattices and reference)"}
+      cg_preconditioner: {enum: ["multigrid", "jacobi"], default: "multigrid", description: "cg only: geometric multigrid V-cycle (size-independent iteration count) or Jacobi (for comparison)"}
+      cg_tolerance: {type: number, exclusiveMinimum: 0, default: 1.0e-10, description: "cg only: stop at this residual relative to the right-hand side, per component"}
+      cg_max_iterations: {type: integer, minimum: 1, default: 500, description: "cg only: fail (clear error) beyond this many iterations"}
+      direct_max_unknowns: {type: integer, minimum: 1, default: 200000, description: "direct only: refuse larger systems (sparse LU fill-in would exhaust memory); use cg"}
 
   method_b:
     type: object
@@ -257,9 +302,11 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      table: {type: ["string", "null"], default: null, description: "TSV of sweep points (one column per swept key); null = no sweep"}
-      stability_strengths:
+      table: {type: ["string", "null"], default: null, description: "TSV of sweep points, columns strength, target_radius, groups, lattice_spacing, correspondences (any subset); the strength rows are the stability map; null = no sweep"}
+      deformation: {type: ["string", "null"], default: null, description: "the deformation the sweep varies (null = the first by name)"}
+      methods:
         type: array
-        items: {type: number, minimum: 0}
-        default: []
-        description: "deformation strengths for the stability maps (applied to the first deformation)"
+        items: {enum: ["A", "B", "A+", "B+", "B-flow"]}
+        uniqueItems: true
+        default: ["A", "B", "B-flow", "A+", "B+"]
+        description: "methods evaluated at every sweep point (the low-res baseline always is)"
