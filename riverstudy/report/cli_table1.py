@@ -14,6 +14,7 @@ import logging
 from riverstudy.cli import StageError
 from riverstudy.io.provenance import provenance_header
 from riverstudy.metrics.tables import read_table
+from riverstudy.metrics.timing import read_benchmark
 from riverstudy.report.table1 import DISPLAY_COLUMNS, caption, table1
 from riverstudy.report.tables import write_table
 from riverstudy.stage import add_config_argument, load_stage_config
@@ -27,6 +28,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--summary", required=True, help="study summary table (CSV from 'riverstudy summarize')")
     parser.add_argument("--timings", help="stage timings table (CSV from 'riverstudy summarize --timings'): "
                                           "method B's split into target simulation and fit")
+    parser.add_argument("--stage", action="append", default=[], metavar="NAME=TSV",
+                        help="method B's split given as Snakemake benchmark files, in order (repeatable), e.g. "
+                             "'low-res target simulation=benchmarks/simulate/bend/low-seed3.tsv'; overrides --timings")
     parser.add_argument("--terrain", help="terrain (default: the first of the config's deformations)")
     parser.add_argument("--out", required=True, help="output stem: STEM.csv, STEM.md and STEM.tex are written")
 
@@ -38,10 +42,19 @@ def run(args: argparse.Namespace) -> None:
     terrain = args.terrain or next(iter(config["deformations"]))  # the first one the config lists
     summary = read_summary(args.summary, ["frames", "cost_stages"])
     timings = read_table(args.timings, ["stage", "wall_time_s"]) if args.timings else None
+    split = None
+    if args.stage:
+        split = []
+        for item in args.stage:
+            name, sep, path = item.partition("=")
+            if not sep or not name or not path:
+                raise StageError(f"--stage {item!r}: expected NAME=TSV with both parts non-empty")
+            split.append((name, read_benchmark(path).wall_time))
     frames = config["simulation"]["frames"]
-    table = table1(summary, timings, terrain, frames=frames)
+    table = table1(summary, timings, terrain, frames=frames, split=split)
     header = provenance_header(config, config["study"]["seed"], stage="table1", config_file=args.config,
-                               summary=args.summary, timings=args.timings or "", terrain=terrain)
+                               summary=args.summary, timings=args.timings or "", split=" ".join(args.stage),
+                               terrain=terrain)
     paths = write_table(table.rename(columns=DISPLAY_COLUMNS), args.out, caption=caption(terrain, frames),
                         label="tab:timings", header=header)
     log.info("Table 1 (%d rows, terrain %s) -> %s", len(table), terrain, ", ".join(str(p) for p in paths))

@@ -60,11 +60,14 @@ def _method(label: str) -> str:
 
 
 def table1(summary: pd.DataFrame, stage_timings: pd.DataFrame | None, terrain: str,
-           frames: int | None = None) -> pd.DataFrame:
+           frames: int | None = None, split: list[tuple[str, float]] | None = None) -> pd.DataFrame:
     """Table 1 rows for ``terrain``: the paper's three results, B's stages, then our extra variants.
 
     ``summary`` is the study summary (non-noise-floor rows of ``terrain`` are used), ``frames``
-    our frame count (default: the summary's ``frames`` of each row).
+    our frame count (default: the summary's ``frames`` of each row). Method B's stages are
+    ``split`` ((name, wall time s) in order) when given, else the stages named in its
+    ``cost_stages`` looked up in ``stage_timings``; a split that does not add up to B's wall
+    time is logged.
     """
     rows = summary[(summary["terrain"].astype(str) == terrain) & ~summary["is_noise_floor"]]
     if rows.empty:
@@ -98,15 +101,14 @@ def table1(summary: pd.DataFrame, stage_timings: pd.DataFrame | None, terrain: s
         if row is None:
             log.warning("terrain %s: no %s/%s in the summary: its Table 1 row is empty", terrain, terrain, method)
         add(name, f"{terrain}/{method}", float(row["wall_time_s"]) if row else float("nan"), paper_time, row=row)
-        if row is not None and method in SPLIT_LABELS and stage_timings is None:
-            log.warning("no stage timings given: %s/%s is not split into its stages", terrain, method)
-        elif row is not None and method in SPLIT_LABELS:
-            stages = [s for s in str(row.get("cost_stages", "") or "").split("+") if s and s != "nan"]
-            for stage in stages:
-                if stage not in timings:
-                    raise ValueError(f"{terrain}/{method} costs stage {stage!r}, which the stage timings lack "
-                                     f"(stages: {sorted(timings)})")
-                add(f"of which: {stage_name(stage)}", stage, timings[stage], with_speedup=False, row=row)
+        if row is not None and method in SPLIT_LABELS:
+            parts = split if split is not None else _named_stages(row, stage_timings, timings, f"{terrain}/{method}")
+            for stage, seconds in parts:
+                add(f"of which: {stage_name(stage)}", stage, seconds, with_speedup=False, row=row)
+            total = sum(seconds for _, seconds in parts)
+            if parts and not np.isclose(total, float(row["wall_time_s"]), rtol=0.01):
+                log.warning("%s/%s: its stages add up to %.3g s, its wall time is %.3g s", terrain, method, total,
+                            float(row["wall_time_s"]))
     truth_row = next(iter(by_method.values()))
     add(PAPER_RESIMULATION[0], f"{terrain}/ground truth", truth_time, paper_truth, row=truth_row)
     for method, row in by_method.items():
@@ -114,6 +116,19 @@ def table1(summary: pd.DataFrame, stage_timings: pd.DataFrame | None, terrain: s
             continue
         add(EXTRA_NAMES.get(method, method), row["label"], float(row["wall_time_s"]), row=row)
     return pd.DataFrame(table, columns=COLUMNS)
+
+
+def _named_stages(row: dict, stage_timings, timings: dict[str, float], label: str) -> list[tuple[str, float]]:
+    """(stage, wall time) of the stages a label's ``cost_stages`` names; none without timings."""
+    if stage_timings is None:
+        log.warning("no stage timings given: %s is not split into its stages", label)
+        return []
+    stages = [s for s in str(row.get("cost_stages", "") or "").split("+") if s and s != "nan"]
+    missing = [stage for stage in stages if stage not in timings]
+    if missing:
+        raise ValueError(f"{label} costs stage(s) {missing}, which the stage timings lack (stages: {sorted(timings)}); "
+                         "give the split as benchmark files instead (table1 --stage NAME=TSV)")
+    return [(stage, timings[stage]) for stage in stages]
 
 
 DISPLAY_COLUMNS = {

@@ -1,15 +1,18 @@
 """Parameter sweeps and stability: error and cost of each method against a swept parameter.
 
-Input: the sweep results table, one row per (sweep point, label): the swept parameters as
-columns (``SWEEP_PARAMETERS``; NaN where a parameter does not apply), the summary columns of
-``riverstudy summarize`` (``label``, ``terrain``, the ``*_x_floor`` multiples, ``wall_time_s``,
-``breaks_down``), optionally ``sweep`` (the parameter a row's sweep varies), ``method`` (else
-the part of ``label`` after the terrain) and ``reason`` (why a point failed, e.g. degenerate
-method-B groups).
+Input: the sweep results table of ``riverstudy sweep-table``, one row per (sweep point, label):
+the swept parameters as columns (``SWEEP_PARAMETERS``), the summary columns of ``riverstudy
+summarize`` (``label``, ``terrain``, ``is_noise_floor``, the ``*_x_floor`` multiples,
+``wall_time_s``, ``breaks_down``), and optionally ``varied`` (the parameter a row's point
+changes from the study config, ``default`` for the study's own point, names joined by ``+``
+when several change), ``method`` (else the part of ``label`` after the terrain, without
+``@key=value`` overrides) and ``reason`` (why the method breaks down there, e.g. degenerate
+method-B groups; empty where it holds). Noise-floor rows are left out; terrains are named
+without their ``@key=value`` overrides, so one line follows a method across a sweep.
 
-Which rows belong to a parameter's sweep: those whose ``sweep`` names it; without a ``sweep``
-column, those where every other swept parameter is at its most common value (its default:
-each sweep moves one parameter away from the defaults, so the defaults are the mode).
+Which rows belong to a parameter's sweep: those whose ``varied`` names it alone, plus the
+default point; without a ``varied`` column, those where every other swept parameter is at its
+most common value (its default: each sweep moves one parameter away from the defaults).
 """
 
 from __future__ import annotations
@@ -32,6 +35,8 @@ PARAMETER_NAMES = {
     "lattice_spacing": "method A lattice spacing [m]",
     "correspondences": "method A correspondences",
 }
+VARIED = "varied"
+DEFAULT_POINT = "default"
 LINE_STYLES = ["-", "--", "-.", ":"]
 BROKEN_COLOR = "#c44e52"
 
@@ -45,11 +50,17 @@ def read_sweep(path, columns=()) -> pd.DataFrame:
 
 
 def prepare(table: pd.DataFrame) -> pd.DataFrame:
-    """Fill the derived columns: method, terrain (text), reason (text), breaks_down (bool)."""
+    """Drop noise-floor rows; fill method, terrain (base name), reason (text), breaks_down (bool)."""
     table = table.copy()
+    if "is_noise_floor" in table.columns:
+        table = table[~as_bool(table["is_noise_floor"])].copy()
     if "method" not in table.columns:
-        table["method"] = table["label"].astype(str).str.split("/", n=1).str[-1]
-    table["terrain"] = table["terrain"].fillna("").astype(str) if "terrain" in table.columns else ""
+        table["method"] = table["label"].astype(str).str.split("/", n=1).str[-1].str.split("@").str[0]
+    table["method"] = table["method"].astype(str)
+    if "terrain" in table.columns:
+        table["terrain"] = table["terrain"].fillna("").astype(str).str.split("@").str[0]
+    else:
+        table["terrain"] = table["label"].astype(str).str.split("/", n=1).str[0].str.split("@").str[0]
     table["reason"] = table["reason"].fillna("").astype(str).str.strip() if "reason" in table.columns else ""
     table["breaks_down"] = as_bool(table["breaks_down"]) if "breaks_down" in table.columns else False
     return table
@@ -58,9 +69,9 @@ def prepare(table: pd.DataFrame) -> pd.DataFrame:
 def swept_parameters(table: pd.DataFrame) -> list[str]:
     """Parameters the table varies (named in ``sweep``, or taking more than one value)."""
     present = [p for p in SWEEP_PARAMETERS if p in table.columns]
-    if "sweep" in table.columns:
-        named = set(table["sweep"].dropna().astype(str))
-        unknown = sorted(named - set(present))
+    if VARIED in table.columns:
+        named = set(table[VARIED].dropna().astype(str)) - {DEFAULT_POINT}
+        unknown = sorted({name for names in named for name in names.split("+")} - set(present))
         if unknown:
             raise ValueError(f"sweep table names parameter(s) {unknown} that it has no column for "
                              f"(columns: {present})")
@@ -77,8 +88,8 @@ def sweep_rows(table: pd.DataFrame, parameter: str) -> pd.DataFrame:
     """The rows of ``parameter``'s sweep, sorted by its value."""
     if parameter not in table.columns:
         raise ValueError(f"sweep table has no column {parameter!r}")
-    if "sweep" in table.columns:
-        rows = table[table["sweep"].astype(str) == parameter]
+    if VARIED in table.columns:
+        rows = table[table[VARIED].astype(str).isin([parameter, DEFAULT_POINT])]
     else:
         keep = pd.Series(True, index=table.index)
         for other in swept_parameters(table):
@@ -183,9 +194,10 @@ def breakdown_points(rows: pd.DataFrame, error: str, threshold: float, parameter
 
 
 def first_breakdown(points: pd.DataFrame, parameter: str = "strength") -> dict[str, float]:
-    """Smallest ``parameter`` value at which each label broke down (labels that never did: absent)."""
+    """Smallest ``parameter`` value at which each 'terrain/method' broke down (never: absent)."""
     broken = points[points["broken"]]
-    return {str(label): float(group[parameter].min()) for label, group in broken.groupby("label")}
+    return {f"{terrain}/{method}": float(group[parameter].min())
+            for (terrain, method), group in broken.groupby(["terrain", "method"])}
 
 
 def stability_figure(path, table: pd.DataFrame, error: str, breakdown_multiple: float, title: str = "",
@@ -205,10 +217,10 @@ def stability_figure(path, table: pd.DataFrame, error: str, breakdown_multiple: 
     top = max(float(finite.max()) if len(finite) else 1.0, breakdown_multiple) * 3.0
     bottom = min(float(finite.min()) if len(finite) else 1.0, 1.0) / 3.0
     for (terrain, method), line in points.groupby(["terrain", "method"], sort=False):
-        label = line["label"].iloc[0]
+        line = line.sort_values("strength")
         name = f"{method} ({terrain})" if many else method
-        if label in onsets:
-            name += f": breaks down at strength {onsets[label]:g}"
+        if f"{terrain}/{method}" in onsets:
+            name += f": breaks down at strength {onsets[f'{terrain}/{method}']:g}"
         values = line["error"].to_numpy(dtype=float)
         plotted = np.where(np.isfinite(values) & (values > 0), values, np.nan)
         ax.plot(line["strength"], plotted, styles[terrain], marker="o", ms=4, color=colors[method], label=name)

@@ -115,37 +115,43 @@ def synthetic_profile(label: str, terrain: str, width_ratio, depth_ratio, truth_
     return pd.DataFrame(rows, columns=["label", "terrain", "s_bin", "s", "s_lo", "s_hi", "metric", "value", "unit"])
 
 
-def synthetic_sweep(with_sweep_column: bool = False) -> "pd.DataFrame":
-    """Sweep results: strength and groups swept (others at defaults), methods A and B on bend.
+def synthetic_sweep(with_varied_column: bool = True) -> "pd.DataFrame":
+    """Sweep results as ``riverstudy sweep-table`` writes them: methods A and B on bend, the
+    strength and groups swept one at a time around the default point (strength 1, 16 groups),
+    labels and terrains carrying their '@key=value' overrides, a noise-floor row per point.
 
     A's error grows 1.5x per unit strength from 2 (crosses 4 between strength 1 and 2); B has
     no result at strength 3 and degenerate groups (reason given) at strength 2.5.
     """
     import pandas as pd
 
-    defaults = {"strength": 1.0, "target_radius": 0.02, "groups": 16, "lattice_spacing": 0.04,
-                "correspondences": 2000}
+    defaults = {"strength": 1.0, "target_radius": 0.02, "groups": 16.0, "lattice_spacing": 0.04,
+                "correspondences": 2000.0}
     rows = []
 
-    def add(sweep, method, error, wall, reason="", **changes):
+    def point_rows(varied, methods, **changes):
         values = defaults | changes
-        if method == "B":
-            values["lattice_spacing"] = np.nan  # not a method-B parameter
-            values["correspondences"] = np.nan
-        row = {"label": f"bend/{method}", "terrain": "bend", **values, "worst_x_floor": error,
-               "chamfer_x_floor": error * 0.8, "width_ratio_mad_x_floor": error * 0.6,
-               "iou_time_averaged_error_x_floor": error * 0.7, "wall_time_s": wall,
-               "breaks_down": bool(np.isfinite(error) and error > 4.0), "reason": reason}
-        if with_sweep_column:
-            row["sweep"] = sweep
-        rows.append(row)
+        overrides = "".join(f"@{key}={value:g}" for key, value in changes.items() if key != "strength")
+        terrain = "bend" + "".join(f"@strength={value:g}" for key, value in changes.items() if key == "strength")
+        for method, error, wall, reason in methods + [("noise floor", 1.0, float("nan"), "")]:
+            row = {"label": f"{terrain}/{method}{overrides if method != 'noise floor' else ''}", "terrain": terrain,
+                   "is_noise_floor": method == "noise floor", **values, "worst_x_floor": error,
+                   "chamfer_x_floor": error * 0.8, "width_ratio_mad_x_floor": error * 0.6,
+                   "iou_time_averaged_error_x_floor": error * 0.7, "wall_time_s": wall,
+                   "breaks_down": bool(np.isfinite(error) and error > 4.0), "reason": reason}
+            if with_varied_column:
+                row = {"varied": varied} | row
+            rows.append(row)
 
-    for strength in (0.0, 0.5, 1.0, 2.0, 3.0):
-        add("strength", "A", 2.0 * 1.5 ** strength if strength else 0.9, 4.0, strength=strength)
-    for strength in (0.0, 0.5, 1.0, 2.0, 2.5, 3.0):
-        error = {3.0: np.nan}.get(strength, 1.2 + 0.4 * strength)
-        reason = "degenerate groups: too_few" if strength == 2.5 else ""
-        add("strength", "B", error, 40.0, reason=reason, strength=strength)
-    for groups in (4, 8, 32):
-        add("groups", "B", 1.6 + 4.0 / groups, 38.0 + groups / 8, groups=groups)
+    def errors(strength):
+        a = 2.0 * 1.5 ** strength if strength else 0.9
+        b = {3.0: float("nan")}.get(strength, 1.2 + 0.4 * strength)
+        return [("A", a, 4.0, ""), ("B", b, 40.0, "degenerate groups: too_few" if strength == 2.5 else "")]
+
+    point_rows("default", errors(1.0))
+    for strength in (0.0, 0.5, 2.0, 3.0):
+        point_rows("strength", errors(strength), strength=strength)
+    point_rows("strength", errors(2.5)[1:], strength=2.5)  # only B was run there
+    for groups in (4.0, 8.0, 32.0):
+        point_rows("groups", [("A", 3.0, 4.0, ""), ("B", 1.6 + 4.0 / groups, 38.0 + groups / 8, "")], groups=groups)
     return pd.DataFrame(rows)

@@ -89,3 +89,23 @@ def test_cli_writes_three_renderings(tmp_path):
     assert main(["table1", "--config", str(TINY), "--summary", str(tmp_path / "summary.csv"),
                  "--terrain", "wide", "--out", str(tmp_path / "bad")]) == 2
     assert not list(tmp_path.glob("bad*"))
+
+
+def test_split_from_benchmark_files(tmp_path, caplog):
+    write_csv(tmp_path / "summary.csv", synthetic_summary())
+    for name, seconds in (("low", 30.0), ("fit", 10.0)):
+        (tmp_path / f"{name}.tsv").write_text(f"s\th:m:s\tmax_rss\n{seconds}\t0:00:30\t100\n{seconds}\t0:00:30\tNA\n")
+    arguments = ["table1", "--config", str(TINY), "--summary", str(tmp_path / "summary.csv"),
+                 "--stage", f"low-res target simulation={tmp_path / 'low.tsv'}",
+                 "--stage", f"fit={tmp_path / 'fit.tsv'}", "--out", str(tmp_path / "table1")]
+    assert main(arguments) == 0
+    table = pd.read_csv(tmp_path / "table1.csv", comment="#")
+    b = table.index[table["label"] == "bend/B"][0]
+    assert table["label"].iloc[b + 1:b + 3].tolist() == ["low-res target simulation", "fit"]
+    assert table["our time [s]"].iloc[b + 1:b + 3].tolist() == [30.0, 10.0]
+    # a split that does not add up is reported
+    with caplog.at_level("WARNING"):
+        rows = t1.table1(synthetic_summary(), None, "bend", split=[("fit", 1.0)])
+    assert "add up to 1 s" in caplog.text and "fit" in set(rows["label"])
+    assert main(arguments[:-2] + ["--stage", "no-path", "--out", str(tmp_path / "bad")]) == 2
+    assert not list(tmp_path.glob("bad*"))

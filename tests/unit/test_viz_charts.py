@@ -152,17 +152,24 @@ def test_figure_groups_cli_reads_deform_pca_tables(pca_run, tmp_path):
 
 
 # ----------------------------------------------------------------------- sweeps, stability
-@pytest.mark.parametrize("with_sweep_column", [False, True])
-def test_sweep_rows_of_each_parameter(with_sweep_column):
-    table = sweep_plot.prepare(synthetic_sweep(with_sweep_column))
+@pytest.mark.parametrize("with_varied_column", [True, False])
+def test_sweep_rows_of_each_parameter(with_varied_column):
+    table = sweep_plot.prepare(synthetic_sweep(with_varied_column))
+    assert not table["is_noise_floor"].any()
+    assert set(table["terrain"]) == {"bend"} and set(table["method"]) == {"A", "B"}  # overrides stripped
     assert sweep_plot.swept_parameters(table) == ["strength", "groups"]
     groups = sweep_plot.sweep_rows(table, "groups")
-    b = groups[groups["method"] == "B"]
-    expected = [4, 8, 32] if with_sweep_column else [4, 8, 16, 32]  # inferred: the default point belongs too
-    assert b["groups"].tolist() == expected
+    assert groups[groups["method"] == "B"]["groups"].tolist() == [4, 8, 16, 32]  # with the default point
     strength = sweep_plot.sweep_rows(table, "strength")
     assert strength[strength["method"] == "A"]["strength"].tolist() == [0.0, 0.5, 1.0, 2.0, 3.0]
+    assert strength[strength["method"] == "B"]["strength"].tolist() == [0.0, 0.5, 1.0, 2.0, 2.5, 3.0]
     assert (strength["groups"] == 16).all()
+
+
+def test_sweep_table_naming_an_unknown_parameter_is_refused():
+    table = sweep_plot.prepare(synthetic_sweep().replace({"varied": {"groups": "smoothing"}}))
+    with pytest.raises(ValueError, match="smoothing"):
+        sweep_plot.swept_parameters(table)
 
 
 def test_stability_breakdowns_and_reasons():
@@ -213,3 +220,34 @@ def test_accuracy_and_width_cli(tmp_path):
     assert main(["figure-width", "--config", str(TINY), "--profiles", str(tmp_path / "A_profile.csv"),
                  "--terrain", "narrow", "--out", str(tmp_path / "bad.png")]) == 2
     assert not (tmp_path / "bad.png").exists()
+
+
+def test_figures_read_the_table_of_sweep_table(tmp_path, tiny):
+    """The contract with ``riverstudy sweep-table``: its output plots as it is."""
+    from riverstudy.report.sweep import sweep_table
+
+    _, config = tiny
+    summary = synthetic_summary()
+    summary = summary[summary["terrain"] == "bend"]
+    paths = []
+    for strength, scale in ((1.0, 1.0), (2.0, 2.0), (3.0, 4.0)):
+        folder = tmp_path / f"strength~{strength}" / "target_radius~0.016" / "groups~6"
+        folder.mkdir(parents=True)
+        point = summary.copy()
+        suffix = "" if strength == 1.0 else f"@strength={strength:g}"
+        point["terrain"] = "bend" + suffix
+        point["label"] = point["label"].str.replace("bend/", f"bend{suffix}/", regex=False)
+        for column in ("chamfer_x_floor", "width_ratio_mad_x_floor", "iou_time_averaged_error_x_floor"):
+            point.loc[~point["is_noise_floor"], column] *= scale
+        write_csv(folder / "summary.csv", point)
+        paths.append(folder / "summary.csv")
+    table = sweep_plot.prepare(sweep_table(paths, tmp_path, config, "bend"))
+    assert sweep_plot.swept_parameters(table) == ["strength"]
+    points = sweep_plot.stability_figure(tmp_path / "stability.png", table, "chamfer_x_floor", 4.0)
+    a = points[points["method"] == "A"].set_index("strength")
+    assert a["error"].to_dict() == pytest.approx({1.0: 6.0, 2.0: 12.0, 3.0: 24.0})
+    assert a["broken"].all()  # the A of the synthetic summary is above 4 x floor everywhere
+    b = points[points["method"] == "B"].set_index("strength")
+    assert b["broken"].tolist() == [False, True, True]
+    sweep_plot.sweep_figure(tmp_path / "sweep.png", table, ["chamfer_x_floor"], 4.0)
+    _png(tmp_path / "sweep.png")

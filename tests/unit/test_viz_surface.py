@@ -42,8 +42,8 @@ def test_ball_surface_volume_and_roundness():
     assert surface.volume == pytest.approx(len(ball) * particle_volume(radius), rel=0.03)
     distance_from_centre = np.linalg.norm(surface.points - ball.mean(axis=0), axis=1)
     equivalent_radius = (3.0 * surface.volume / (4.0 * np.pi)) ** (1 / 3)
-    # the lattice ball has a staircase boundary of about half a cell; the kernel smooths it to < r
-    assert np.abs(distance_from_centre - equivalent_radius).max() < 0.75 * radius
+    # the lattice ball's boundary is a staircase of up to half a cell, which the kernel smooths
+    assert np.abs(distance_from_centre - equivalent_radius).max() < 0.5 * rest_spacing(radius)
 
 
 def test_low_and_high_resolution_samplings_give_the_same_surface():
