@@ -146,20 +146,20 @@ def render_panels(path: str | os.PathLike, panels: list[Panel], shape: tuple[int
     rows, columns = shape
     if len(panels) > rows * columns:
         raise ValueError(f"{len(panels)} panels do not fit a {rows} x {columns} layout")
-    plotter = pv.Plotter(off_screen=True, shape=shape,
-                         window_size=[panel_size[0] * columns, panel_size[1] * rows], border=False)
-    plotter.set_background("white")
-    plotter.enable_anti_aliasing("ssaa")
     bounds = np.array([np.asarray(p.terrain.bounds).reshape(3, 2).T for p in panels])
     common = np.array([bounds[:, 0].min(axis=0), bounds[:, 1].max(axis=0)])
     font_size = max(7, int(round(panel_size[1] / 42)))
     colouring = _relief_range(panels, common)
     if view_points is None:
         view_points = np.concatenate([np.asarray(p.terrain.points) for p in panels])
-    for index, panel in enumerate(panels):
-        plotter.subplot(index // columns, index % columns)
-        _draw(plotter, panel, view_points, font_size, colouring, panel_size[0] / panel_size[1])
+    plotter = pv.Plotter(off_screen=True, shape=shape,
+                         window_size=[panel_size[0] * columns, panel_size[1] * rows], border=False)
     try:
+        plotter.set_background("white")
+        plotter.enable_anti_aliasing("ssaa")
+        for index, panel in enumerate(panels):
+            plotter.subplot(index // columns, index % columns)
+            _draw(plotter, panel, view_points, font_size, colouring, panel_size[0] / panel_size[1])
         with atomic_output(path) as tmp:
             plotter.screenshot(str(tmp))
             if metadata:
