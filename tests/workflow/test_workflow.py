@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pandas as pd
 import pytest
 
 from tests.workflow.helpers import ROOT, run_snakemake_cli, run_workflow_api
@@ -29,17 +30,48 @@ def test_bad_config_is_rejected_before_any_job(tmp_path):
     assert not (tmp_path / "results" / "bad" / "terrain").exists()
 
 
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    """The whole tiny study (with its two-point sweep), run once through the Python API."""
+    workdir = tmp_path_factory.mktemp("tiny")
+    run_workflow_api(workdir, CONFIGS / "tiny.yaml")
+    return workdir
+
+
 @pytest.mark.slow
-def test_tiny_study_runs_end_to_end(tmp_path):
-    targets = [f"results/tiny/{kind}" for kind in ("terrain/base.h5", "terrain/bend.h5", "figures/terrain_base.png",
-                                                   "figures/terrain_bend.png")]
-    run_workflow_api(tmp_path, CONFIGS / "tiny.yaml", targets=targets)
-    results = tmp_path / "results" / "tiny"
-    for terrain in ("base", "bend"):
-        assert (results / "terrain" / f"{terrain}.h5").stat().st_size > 0
-        assert (results / "figures" / f"terrain_{terrain}.png").stat().st_size > 10_000
-    assert (results / "logs" / "terrain" / "base.log").exists()
-    assert (results / "benchmarks" / "terrain" / "base.tsv").exists()
+def test_tiny_study_produces_tables_figures_and_report(tiny_study):
+    results = tiny_study / "results" / "tiny"
+    summary = pd.read_csv(results / "tables" / "summary.csv", comment="#")
+    labels = set(summary["label"])
+    for method in ("A", "B", "B-flow", "A+", "B+", "low-res", "medium-res", "noise floor"):
+        assert f"bend/{method}" in labels
+    assert summary.loc[summary["is_noise_floor"].astype(str) == "True", "chamfer_x_floor"].iloc[0] == pytest.approx(1.0)
+    assert (summary.loc[~summary["is_noise_floor"].astype(str).eq("True"), "wall_time_s"] > 0).all()
+    table1 = pd.read_csv(results / "tables" / "table1.csv", comment="#")
+    assert {3.0, 34.0, 124.0} <= set(table1["paper_time_s"].dropna())
+    for name in ("fig5_bend", "fig6_bend", "fig7_bend", "width_bend", "speed_accuracy", "sweep", "stability",
+                 "terrain_base", "terrain_bend"):
+        assert (results / "figures" / f"{name}.png").stat().st_size > 10_000, name
+    html = (results / "report" / "study.html").read_text()
+    assert "Table 1 reproduced" in html and html.count("data:image/png;base64,") >= 8
+    assert (results / "logs" / "simulate" / "base" / "high-seed1.log").exists()
+    assert (results / "benchmarks" / "simulate" / "base" / "high-seed1.tsv").exists()
+
+
+@pytest.mark.slow
+def test_tiny_sweep_of_two_points(tiny_study):
+    sweep = pd.read_csv(tiny_study / "results" / "tiny" / "tables" / "sweep.csv", comment="#")
+    points = sweep[["strength", "groups"]].drop_duplicates()
+    assert sorted(map(tuple, points.to_numpy())) == [(0.5, 6.0), (1.0, 3.0)]
+    assert set(sweep["varied"]) == {"strength", "groups"}
+    assert {"bend@strength~0.5/A", "bend/B@groups~3", "bend/low-res"} <= set(sweep["label"])
+
+
+@pytest.mark.slow
+def test_snakemake_report_builds(tiny_study):
+    run_snakemake_cli("--configfile", str(CONFIGS / "tiny.yaml"), "--report", "report.html", cwd=tiny_study)
+    page = (tiny_study / "report.html").read_text(errors="replace")
+    assert "Figure 7 reproduced" in page or "fig7_bend" in page
 
 
 def test_slurm_profile_dry_run(tmp_path):

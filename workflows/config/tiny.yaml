@@ -31,3 +31,6 @@ method_b:
 metrics:
   voxel_size: 0.02
   s_bins: 8
+sweeps:
+  table: workflows/config/sweeps/tiny.tsv
+  methods: [A, B]

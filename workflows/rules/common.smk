@@ -145,12 +145,17 @@ def target_of(stem):
 COMPARED = [METHOD_STEMS[m] for m in METHODS] + list(BASELINES)
 
 
+def display(name):
+    """Names in tables write overrides as 'key~value' ('=' separates LABEL=VALUE arguments)."""
+    return str(name).replace("=", "~")
+
+
 def label_of(deformation, stem):
-    """Display label in tables: '<terrain>/<method or baseline>[@overrides]'."""
+    """Display label in tables: '<terrain>/<method or baseline>[@key~value]'."""
     plus = stem.endswith("-plus")
     base, values = split_variant(stem.removesuffix("-plus"))
     name = base + ("+" if plus else "") if is_method(stem) else BASELINE_LABELS[base]
-    return f"{deformation}/{name}" + "".join(f"@{k}={v}" for k, v in values.items())
+    return display(f"{deformation}/{name}" + "".join(f"@{k}={v}" for k, v in values.items()))
 
 
 def candidate_run(deformation, stem):
@@ -219,7 +224,7 @@ def summarize_arguments(comparisons):
     names = {path: stage_name(path) for path in paths}
     named = lambda path: names[str(path)] or str(path)
     costs = [f"'{label_of(d, stem)}={'+'.join(named(p) for p in stage_costs(d, stem))}'" for d, stem in comparisons]
-    truths = sorted({f"{d}={named(truth_cost(d))}" for d, _ in comparisons})
+    truths = sorted({f"{display(d)}={named(truth_cost(d))}" for d, _ in comparisons})
     benchmarks = [f"{name}={path}" for path, name in names.items() if name]
     return " ".join(["--benchmarks", *benchmarks, "--cost", *costs, "--truth-cost", *truths])
 

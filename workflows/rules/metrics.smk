@@ -15,6 +15,7 @@ rule metrics:
         config=STUDY_CONFIG,
         fingerprint=config_hash("study", "simulation", "metrics"),
         label=lambda wc: label_of(wc.deformation, wc.label),
+        terrain=lambda wc: display(wc.deformation),
         diagnostics=lambda wc, input: f"--method-diagnostics {input.diagnostics}" if input.diagnostics else "",
     log:
         log_path("metrics", "{deformation}/{label}"),
@@ -28,7 +29,7 @@ rule metrics:
     shell:
         "riverstudy metrics --config {params.config} --threads {threads} "
         "--candidate {input.candidate} --truth {input.truth} --terrain {input.terrain} "
-        "--label '{params.label}' --terrain-name {wildcards.deformation} {params.diagnostics} "
+        "--label '{params.label}' --terrain-name '{params.terrain}' {params.diagnostics} "
         "--out {output.table} --profile {output.profile} > {log} 2>&1"
 
 
