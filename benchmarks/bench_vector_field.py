@@ -1,11 +1,15 @@
 """Method A field build: direct (SuperLU) vs CG, side by side, for 1e5..1e6-node lattices.
 
 Usage: python benchmarks/bench_vector_field.py [--config workflows/config/quick.yaml]
-       [--nodes 1e5 3e5 1e6] [--deformation bend] [--particles 200000]
+       [--nodes 1e5 3e5 1e6] [--deformation bend] [--particles 200000] [--solvers ...]
+
+Columns: wall-clock seconds of solve_laplace (assembly + preconditioner/factorisation +
+solve, x, y and z) per solver; the largest difference between the solvers' fields; the time
+to deform 1e5 particles (trilinear displacement + Jacobian + velocity map + det).
 
 The lattice encloses the base and deformed terrains plus a water layer; the correspondence
 count and band come from the config's method_a section. Times are wall-clock seconds of
-one run each (the first, cold, run also compiles the Numba sampler: it is warmed up first).
+one run each; Numba kernels are compiled (or loaded from cache) before timing.
 """
 
 from __future__ import annotations
@@ -35,7 +39,9 @@ def main() -> None:
     parser.add_argument("--deformation", default="bend")
     parser.add_argument("--nodes", type=float, nargs="+", default=[1e5, 3e5, 1e6])
     parser.add_argument("--particles", type=int, default=200_000)
-    parser.add_argument("--solvers", nargs="+", default=["direct", "cg"])
+    parser.add_argument("--solvers", nargs="+", default=["direct", "cg-multigrid", "cg-jacobi"],
+                        help="direct, cg-multigrid, cg-jacobi")
+    parser.add_argument("--direct-max", type=float, default=1.5e5, help="skip the direct solver above this many nodes")
     args = parser.parse_args()
 
     config = load_config(args.config)
@@ -52,9 +58,11 @@ def main() -> None:
     particles = rng.uniform(box[0], box[1], (args.particles, 3))
     velocities = rng.normal(size=(args.particles, 3))
 
+    warm = Lattice.enclosing([box, p0, p1], 0.1, method["lattice_padding"])  # compile the Numba kernels
+    solve_laplace(warm, *assign_correspondences(warm, p0, p1, method["splat"]), "cg")
     print(f"config {args.config}, {len(p0)} correspondences, splat {method['splat']}, "
           f"cg_tolerance {method['cg_tolerance']:g}")
-    header = f"{'nodes':>9} {'shape':>16} {'fixed':>6} " + " ".join(f"{s + ' [s]':>11}" for s in args.solvers)
+    header = f"{'nodes':>9} {'shape':>16} {'fixed':>6} " + " ".join(f"{s + ' [s]':>16}" for s in args.solvers)
     header += f" {'max|diff|':>10} {'apply/1e5 [s]':>14}"
     print(header)
     for nodes in args.nodes:
@@ -62,9 +70,14 @@ def main() -> None:
         lattice = Lattice.enclosing([box, p0, p1], spacing, method["lattice_padding"])
         mask, values = assign_correspondences(lattice, p0, p1, method["splat"])
         times, fields = [], []
-        for solver in args.solvers:
+        for name in args.solvers:
+            if name == "direct" and lattice.n_nodes > args.direct_max:
+                times.append(float("nan"))
+                continue
+            solver, _, preconditioner = name.partition("-")
             start = time.perf_counter()
-            fields.append(solve_laplace(lattice, mask, values, solver, method["cg_tolerance"], 100_000))
+            fields.append(solve_laplace(lattice, mask, values, solver, method["cg_tolerance"], 100_000,
+                                        preconditioner=preconditioner or "multigrid"))
             times.append(time.perf_counter() - start)
         diff = max(float(np.abs(f - fields[0]).max()) for f in fields)
         deform_frame(fields[0], lattice, particles[:10], velocities[:10])  # compile / warm up
@@ -72,7 +85,7 @@ def main() -> None:
         deform_frame(fields[0], lattice, particles, velocities)
         apply = (time.perf_counter() - start) * 1e5 / args.particles
         print(f"{lattice.n_nodes:>9} {str(lattice.shape):>16} {int(mask.sum()):>6} "
-              + " ".join(f"{t:>11.2f}" for t in times) + f" {diff:>10.2e} {apply:>14.3f}", flush=True)
+              + " ".join(f"{t:>16.2f}" if t == t else f"{'skipped':>16}" for t in times) + f" {diff:>10.2e} {apply:>14.3f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,16 @@ with the study seed) or from ``method_a.correspondence_file`` (CSV x0,y0,z0,x1,y
 the terrain files are optional). Writes the deformed sequence, the field on its lattice
 (HDF5, optionally .vti for ParaView) and a diagnostics JSON (timings, clamped particles,
 volume change det(I + grad v) - 1). All outputs appear together, only on success.
+
+The lattice encloses both terrains, the correspondence points and every stored particle
+(plus ``method_a.lattice_padding``), so the stage itself never clamps; the clamped counts
+in the diagnostics guard the library path, where a caller may pass any lattice.
+
+Field file (HDF5): root attributes ``origin`` (3,), ``spacing``, ``shape`` (3,), ``solver``
+(JSON: unknowns, iterations) and the provenance (config, seed, versions, method "A");
+datasets ``field`` (nx, ny, nz, 3) displacement in metres at node
+``origin + spacing * (i, j, k)``, ``fixed_mask`` (nx, ny, nz) 1 where a correspondence
+fixed the node, ``correspondences/p0`` and ``correspondences/p1`` (N, 3).
 """
 
 from __future__ import annotations
@@ -188,11 +198,20 @@ def _correspondences(method: dict, terrains: list[RiverTerrain], seed: int) -> t
     base, deformed = terrains
     rng = np.random.default_rng(seed)
     p0, p1 = sample_correspondences(base, deformed, method["correspondences"], method["correspondence_band"], rng)
-    if base.params == deformed.params:
+    if same_terrain(base, deformed):
         # The same terrain maps every point onto itself; the channel-coordinate round trip
         # would add ~1e-16 m of noise, so a zero-strength deformation is the identity exactly.
         p1 = p0.copy()
     return p0, p1, "sampled"
+
+
+def same_terrain(first: RiverTerrain, second: RiverTerrain) -> bool:
+    """Equal parameters, ignoring zero-amplitude bends (a deformation at strength 0 adds them)."""
+
+    def essential(params: dict) -> dict:
+        return dict(params, bends=[bend for bend in params["bends"] if bend["amplitude"] != 0.0])
+
+    return essential(first.params) == essential(second.params)
 
 
 def frame_box(reader: ParticleSequenceReader, index: int) -> np.ndarray:

@@ -5,9 +5,10 @@ so most of the lattice is far from any Dirichlet value: Jacobi-preconditioned CG
 hundreds of iterations and a sparse LU fills in to 10^8 entries. A geometric multigrid
 V-cycle fixes both: coarse lattices halve every axis, prolongation is trilinear
 interpolation (restricted to the unknowns, so fixed nodes need no special coarse treatment),
-coarse operators are Galerkin products P^T A P, smoothing is damped Jacobi. With equal pre-
-and post-smoothing the V-cycle is a symmetric positive definite preconditioner, so CG
-converges in a dozen or two iterations independent of the lattice size.
+coarse operators are Galerkin products P^T A P, smoothing is damped Jacobi (parallel Numba
+kernels on CSR matrices). With equal pre- and post-smoothing the V-cycle is a symmetric
+positive definite preconditioner, so CG converges in a dozen or so iterations whatever the
+lattice size.
 
 Everything works on blocks of right-hand sides (n, k) so the x, y and z components share
 each pass over the matrices.
@@ -18,11 +19,11 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sparse
 import scipy.sparse.linalg as sparse_linalg
+from numba import njit, prange
 
 COARSEST_UNKNOWNS = 4000  # solved directly below this size
 MIN_REDUCTION = 0.7  # stop coarsening once a level keeps more than this fraction
 SMOOTHING_SWEEPS = 2
-POWER_ITERATIONS = 20  # spectral radius estimate for the Jacobi weight
 
 
 def interpolation_1d(n_fine: int) -> sparse.csr_matrix:
@@ -43,37 +44,91 @@ def lattice_interpolation(shape: tuple[int, int, int]) -> tuple[sparse.csr_matri
     return prolongation, tuple(f.shape[1] for f in factors)
 
 
+@njit(cache=True, parallel=True)
+def _csr_block_product(indptr, indices, data, x, out):
+    """out = A x for a CSR matrix A and a block of columns x (n, k)."""
+    for row in prange(len(indptr) - 1):
+        for c in range(x.shape[1]):
+            out[row, c] = 0.0
+        for entry in range(indptr[row], indptr[row + 1]):
+            value = data[entry]
+            column = indices[entry]
+            for c in range(x.shape[1]):
+                out[row, c] += value * x[column, c]
+
+
+@njit(cache=True, parallel=True)
+def _csr_residual(indptr, indices, data, x, rhs, out):
+    """out = rhs - A x."""
+    for row in prange(len(indptr) - 1):
+        for c in range(x.shape[1]):
+            out[row, c] = rhs[row, c]
+        for entry in range(indptr[row], indptr[row + 1]):
+            value = data[entry]
+            column = indices[entry]
+            for c in range(x.shape[1]):
+                out[row, c] -= value * x[column, c]
+
+
+@njit(cache=True, parallel=True)
+def _csr_jacobi_sweep(indptr, indices, data, scale, x, rhs, out):
+    """out = x + scale * (rhs - A x): one damped Jacobi sweep, fused with its residual."""
+    for row in prange(len(indptr) - 1):
+        for c in range(x.shape[1]):
+            out[row, c] = rhs[row, c]
+        for entry in range(indptr[row], indptr[row + 1]):
+            value = data[entry]
+            column = indices[entry]
+            for c in range(x.shape[1]):
+                out[row, c] -= value * x[column, c]
+        for c in range(x.shape[1]):
+            out[row, c] = x[row, c] + scale[row] * out[row, c]
+
+
+class CsrOperator:
+    """A CSR matrix applied to blocks of columns (n, k) by parallel Numba kernels."""
+
+    def __init__(self, matrix: sparse.spmatrix):
+        matrix = sparse.csr_matrix(matrix)
+        matrix.sort_indices()
+        self.shape = matrix.shape
+        self.indptr = matrix.indptr.astype(np.int64)
+        self.indices = matrix.indices.astype(np.int64)
+        self.data = matrix.data.astype(np.float64)
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        out = np.empty((self.shape[0], x.shape[1]))
+        _csr_block_product(self.indptr, self.indices, self.data, x, out)
+        return out
+
+    def residual(self, x: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        out = np.empty_like(x)
+        _csr_residual(self.indptr, self.indices, self.data, x, np.ascontiguousarray(rhs), out)
+        return out
+
+    def jacobi_sweep(self, scale: np.ndarray, x: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        out = np.empty_like(x)
+        _csr_jacobi_sweep(self.indptr, self.indices, self.data, scale, x, np.ascontiguousarray(rhs), out)
+        return out
+
+
 class _Level:
-    def __init__(self, matrix: sparse.csr_matrix, rng: np.random.Generator):
-        self.matrix = matrix
+    def __init__(self, matrix: sparse.csr_matrix):
+        self.matrix = CsrOperator(matrix)
         diagonal = matrix.diagonal()
-        self.inverse_diagonal = (1.0 / diagonal)[:, None]
-        self.weight = 4.0 / (3.0 * _jacobi_spectral_radius(matrix, self.inverse_diagonal[:, 0], rng))
-        self.prolongation: sparse.csr_matrix | None = None
-        self.restriction: sparse.csr_matrix | None = None
-
-    def smooth(self, x: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        return x + self.weight * self.inverse_diagonal * (rhs - self.matrix @ x)
-
-
-def _jacobi_spectral_radius(matrix, inverse_diagonal, rng) -> float:
-    vector = rng.standard_normal(matrix.shape[0])
-    estimate = 1.0
-    for _ in range(POWER_ITERATIONS):
-        vector = inverse_diagonal * (matrix @ vector)
-        norm = np.linalg.norm(vector)
-        if norm == 0.0:
-            return 1.0
-        estimate = norm
-        vector /= norm
-    # Power iteration approaches the radius from below; a small margin keeps the smoother stable.
-    return 1.05 * estimate
+        # Gershgorin bound on the spectral radius of D^-1 A: exact (2) for the fine stencil,
+        # safe for the Galerkin operators; weight 4 / (3 rho) as in smoothed aggregation.
+        radius = float(np.max(np.asarray(abs(matrix).sum(axis=1)).ravel() / diagonal))
+        self.scale = 4.0 / (3.0 * radius) / diagonal
+        self.prolongation: CsrOperator | None = None
+        self.restriction: CsrOperator | None = None
 
 
 class MultigridPreconditioner:
     """One symmetric V-cycle for ``matrix``, whose unknowns are the lattice nodes ``nodes``.
 
-    ``nodes`` are the flat (C-order) indices in a lattice of ``shape`` of the matrix's rows.
+    ``nodes`` are the flat (C-order) indices, in a lattice of ``shape``, of the matrix's rows.
     """
 
     def __init__(
@@ -83,10 +138,9 @@ class MultigridPreconditioner:
         nodes: np.ndarray,
         coarsest_unknowns: int = COARSEST_UNKNOWNS,
     ):
-        rng = np.random.default_rng(0)  # fixed: the preconditioner, hence the result, is reproducible
         matrix = sparse.csr_matrix(matrix)
         nodes = np.asarray(nodes, dtype=np.int64)
-        self.levels = [_Level(matrix, rng)]
+        self.levels = [_Level(matrix)]
         while matrix.shape[0] > coarsest_unknowns:
             full, coarse_shape = lattice_interpolation(shape)
             prolongation = full[nodes]
@@ -97,8 +151,8 @@ class MultigridPreconditioner:
             restriction = prolongation.T.tocsr()
             matrix = (restriction @ matrix @ prolongation).tocsr()
             level = self.levels[-1]
-            level.prolongation, level.restriction = prolongation, restriction
-            self.levels.append(_Level(matrix, rng))
+            level.prolongation, level.restriction = CsrOperator(prolongation), CsrOperator(restriction)
+            self.levels.append(_Level(matrix))
             shape, nodes = coarse_shape, reached
         self.coarsest = sparse_linalg.splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
 
@@ -107,24 +161,24 @@ class MultigridPreconditioner:
         return len(self.levels)
 
     def __call__(self, residual: np.ndarray) -> np.ndarray:
-        return self._cycle(0, residual)
+        return self._cycle(0, np.ascontiguousarray(residual, dtype=np.float64))
 
     def _cycle(self, index: int, rhs: np.ndarray) -> np.ndarray:
         if index == len(self.levels) - 1:
             return self.coarsest.solve(rhs)
         level = self.levels[index]
-        x = level.weight * level.inverse_diagonal * rhs
+        x = level.scale[:, None] * rhs  # the first sweep from x = 0
         for _ in range(SMOOTHING_SWEEPS - 1):
-            x = level.smooth(x, rhs)
-        coarse_rhs = level.restriction @ (rhs - level.matrix @ x)
+            x = level.matrix.jacobi_sweep(level.scale, x, rhs)
+        coarse_rhs = level.restriction @ level.matrix.residual(x, rhs)
         x = x + level.prolongation @ self._cycle(index + 1, coarse_rhs)
         for _ in range(SMOOTHING_SWEEPS):
-            x = level.smooth(x, rhs)
+            x = level.matrix.jacobi_sweep(level.scale, x, rhs)
         return x
 
 
 def jacobi_preconditioner(matrix: sparse.spmatrix):
-    inverse_diagonal = (1.0 / matrix.diagonal())[:, None]
+    inverse_diagonal = (1.0 / sparse.csr_matrix(matrix).diagonal())[:, None]
     return lambda residual: inverse_diagonal * residual
 
 
@@ -140,29 +194,29 @@ def block_pcg(
     Each column stops at ||r|| <= tol ||b||; a zero column stays exactly zero. Returns
     (solution, iterations per column, converged).
     """
-    matrix = sparse.csr_matrix(matrix)
+    operator = CsrOperator(matrix)
     rhs = np.asarray(rhs, dtype=np.float64)
     solution = np.zeros_like(rhs)
-    target = tol * np.linalg.norm(rhs, axis=0)
-    active = np.linalg.norm(rhs, axis=0) > 0.0
+    norms = np.linalg.norm(rhs, axis=0)
     iterations = np.zeros(rhs.shape[1], dtype=np.int64)
-    if not active.any():
+    columns = np.flatnonzero(norms > 0.0)
+    if len(columns) == 0:
         return solution, iterations, True
-    columns = np.flatnonzero(active)
-    residual = rhs[:, columns].copy()
+    target = tol * norms[columns]
+    residual = np.ascontiguousarray(rhs[:, columns])
     x = np.zeros_like(residual)
     z = preconditioner(residual)
     direction = z.copy()
     rz = np.einsum("ij,ij->j", residual, z)
     running = np.ones(len(columns), dtype=bool)
     for _ in range(max_iterations):
-        product = matrix @ direction
+        product = operator @ direction
         curvature = np.einsum("ij,ij->j", direction, product)
         step = np.divide(rz, curvature, out=np.zeros_like(rz), where=running & (curvature > 0))
         x += step * direction
         residual -= step * product
         iterations[columns] += running
-        running &= np.linalg.norm(residual, axis=0) > target[columns]
+        running &= np.linalg.norm(residual, axis=0) > target
         if not running.any():
             break
         z = preconditioner(residual)

@@ -255,78 +255,88 @@ def assign_correspondences(
 
 
 # ---------------------------------------------------------------------- Laplace solve
-def lattice_edges(shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All node pairs one step apart along an axis, with their dual-face weights.
-
-    The weight halves for each transverse axis on which the edge lies on a lattice face:
-    the symmetric form of the mirror Neumann condition (see the module docstring).
-    """
-    index = np.arange(int(np.prod(shape))).reshape(shape)
-    boundary_factor = []
-    for axis in range(3):
-        factor = np.ones(shape[axis])
+def boundary_factors(shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per axis: 1/2 on the two end nodes, 1 inside (dual-cell extent in units of spacing)."""
+    factors = []
+    for n in shape:
+        factor = np.ones(n)
         factor[[0, -1]] = 0.5
-        boundary_factor.append(factor)
-    heads, tails, weights = [], [], []
-    for axis in range(3):
-        lower = [slice(None)] * 3
-        upper = [slice(None)] * 3
-        lower[axis] = slice(0, -1)
-        upper[axis] = slice(1, None)
-        weight = np.ones(shape)
-        for other in range(3):
-            if other != axis:
-                expand = [None, None, None]
-                expand[other] = slice(None)
-                weight = weight * boundary_factor[other][tuple(expand)]
-        heads.append(index[tuple(lower)].ravel())
-        tails.append(index[tuple(upper)].ravel())
-        weights.append(weight[tuple(lower)].ravel())
-    return np.concatenate(heads), np.concatenate(tails), np.concatenate(weights)
+        factors.append(factor)
+    return tuple(factors)
+
+
+@njit(cache=True)
+def _assemble_free_system(nx, ny, nz, values, fx, fy, fz, free_index, n_free):
+    """CSR rows (sorted columns) of the free-node matrix and its 3 right-hand sides.
+
+    The edge from (i, j, k) along axis a carries the product of the other two axes'
+    boundary factors: the area of the dual face it crosses.
+    """
+    indptr = np.zeros(n_free + 1, dtype=np.int64)
+    indices = np.empty(7 * n_free, dtype=np.int64)
+    data = np.empty(7 * n_free)
+    rhs = np.zeros((n_free, 3))
+    steps = (ny * nz, nz, 1)
+    entry = 0
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                node = (i * ny + j) * nz + k
+                row = free_index[node]
+                if row < 0:
+                    continue
+                weights = (fy[j] * fz[k], fx[i] * fz[k], fx[i] * fy[j])
+                coords = (i, j, k)
+                sizes = (nx, ny, nz)
+                diagonal = 0.0
+                diagonal_slot = -1
+                # neighbours in increasing flat index: -x, -y, -z, self, +z, +y, +x
+                for slot in range(7):
+                    if slot == 3:
+                        diagonal_slot = entry
+                        indices[entry] = row
+                        entry += 1
+                        continue
+                    axis = slot if slot < 3 else 6 - slot
+                    direction = -1 if slot < 3 else 1
+                    coordinate = coords[axis] + direction
+                    if coordinate < 0 or coordinate >= sizes[axis]:
+                        continue
+                    neighbour = node + direction * steps[axis]
+                    weight = weights[axis]
+                    diagonal += weight
+                    column = free_index[neighbour]
+                    if column >= 0:
+                        indices[entry] = column
+                        data[entry] = -weight
+                        entry += 1
+                    else:
+                        for c in range(3):
+                            rhs[row, c] += weight * values[neighbour, c]
+                data[diagonal_slot] = diagonal
+                indptr[row + 1] = entry
+    return indptr, indices[:entry], data[:entry], rhs
 
 
 def laplace_system(
     lattice: Lattice, fixed_mask: np.ndarray, fixed_values: np.ndarray
-) -> tuple[sparse.csc_matrix, np.ndarray, np.ndarray]:
+) -> tuple[sparse.csr_matrix, np.ndarray, np.ndarray]:
     """The free-node system K x = b (3 right-hand sides) of the Dirichlet-Neumann problem.
 
-    K is symmetric positive definite whenever at least one node is fixed (the lattice is
-    connected). Returns (K (n_free, n_free), b (n_free, 3), free node flat indices).
+    K is the mirror-Neumann 7-point stencil scaled by each node's dual-cell volume, hence
+    symmetric; positive definite whenever at least one node is fixed (the lattice is
+    connected). Returns (K (n_free, n_free) CSR, b (n_free, 3), free node flat indices).
     """
     fixed = np.asarray(fixed_mask, dtype=bool).ravel()
-    values = np.asarray(fixed_values, dtype=np.float64).reshape(-1, 3)
+    values = np.ascontiguousarray(fixed_values, dtype=np.float64).reshape(-1, 3)
     free_nodes = np.flatnonzero(~fixed)
     free_index = np.full(lattice.n_nodes, -1, dtype=np.int64)
     free_index[free_nodes] = np.arange(len(free_nodes))
-    head, tail, weight = lattice_edges(lattice.shape)
-    head_free, tail_free = ~fixed[head], ~fixed[tail]
-    n_free = len(free_nodes)
-
-    diagonal = np.bincount(free_index[head[head_free]], weights=weight[head_free], minlength=n_free)
-    diagonal += np.bincount(free_index[tail[tail_free]], weights=weight[tail_free], minlength=n_free)
-    both = head_free & tail_free
-    rows = free_index[head[both]]
-    cols = free_index[tail[both]]
-    off = -weight[both]
-    matrix = sparse.coo_matrix(
-        (
-            np.concatenate([diagonal, off, off]),
-            (
-                np.concatenate([np.arange(n_free), rows, cols]),
-                np.concatenate([np.arange(n_free), cols, rows]),
-            ),
-        ),
-        shape=(n_free, n_free),
-    ).tocsc()
-
-    # Edges from a free node to a fixed one move the fixed value to the right-hand side.
-    rhs = np.zeros((n_free, 3))
-    for free_end, fixed_end, mask in ((head, tail, head_free & ~tail_free), (tail, head, tail_free & ~head_free)):
-        target = free_index[free_end[mask]]
-        for axis in range(3):
-            rhs[:, axis] += np.bincount(
-                target, weights=weight[mask] * values[fixed_end[mask], axis], minlength=n_free
-            )
+    fx, fy, fz = boundary_factors(lattice.shape)
+    indptr, indices, data, rhs = _assemble_free_system(
+        *lattice.shape, values, fx, fy, fz, free_index, len(free_nodes)
+    )
+    matrix = sparse.csr_matrix((data, indices, indptr), shape=(len(free_nodes), len(free_nodes)))
     return matrix, rhs, free_nodes
 
 
@@ -345,8 +355,8 @@ def solve_laplace(
 
     ``cg``: conjugate gradients on the three components in lockstep, preconditioned by a
     multigrid V-cycle (or Jacobi, for comparison), stopped at relative residual ``tol``.
-    ``direct``: one sparse LU (SuperLU) for all three components; its fill-in grows fast
-    with the lattice, so it is meant for small lattices and as a reference
+    ``direct``: one sparse LU (SuperLU, nested-dissection order) for all three components;
+    its fill-in grows fast with the lattice, so it is meant for small lattices and as a reference
     (``direct_max_unknowns`` refuses larger systems instead of exhausting memory).
     ``stats``, if given, receives the free-node count and the solver's iteration counts.
     """
@@ -383,7 +393,7 @@ def solve_laplace(
     info: dict = {"n_fixed": n_fixed, "n_free": n_free, "solver": solver}
     if n_free:
         if solver == "direct":
-            field[free_nodes] = _solve_direct(matrix, rhs)
+            field[free_nodes] = _solve_direct(lattice, matrix, rhs, free_nodes)
         else:
             field[free_nodes] = _solve_cg(lattice, matrix, rhs, free_nodes, tol, max_iterations, preconditioner, info)
     if stats is not None:
@@ -391,10 +401,49 @@ def solve_laplace(
     return field.reshape(lattice.shape + (3,))
 
 
-def _solve_direct(matrix: sparse.csc_matrix, rhs: np.ndarray) -> np.ndarray:
-    # SPD matrix: no pivoting, and a zero right-hand side gives an exactly zero solution.
-    factor = sparse_linalg.splu(matrix, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0)
-    return factor.solve(rhs)
+def nested_dissection_order(shape: tuple[int, int, int], leaf: int = 8) -> np.ndarray:
+    """All flat node indices, ordered by geometric nested dissection of the lattice.
+
+    Each box is split across its longest axis by a one-node-thick plane that is numbered
+    after both halves, which keeps the LU fill-in of a lattice Laplacian far below the
+    general-purpose column orderings (3-6x fewer entries here).
+    """
+    index = np.arange(int(np.prod(shape))).reshape(shape)
+    order: list[np.ndarray] = []
+
+    def dissect(low: list[int], high: list[int]) -> None:
+        extent = [h - l for l, h in zip(low, high)]
+        if min(extent) <= 0:
+            return
+        if max(extent) <= leaf:
+            order.append(index[low[0]:high[0], low[1]:high[1], low[2]:high[2]].ravel())
+            return
+        axis = int(np.argmax(extent))
+        middle = (low[axis] + high[axis]) // 2
+        first_high, second_low = list(high), list(low)
+        first_high[axis], second_low[axis] = middle, middle + 1
+        dissect(low, first_high)
+        dissect(second_low, high)
+        plane_low, plane_high = list(low), list(high)
+        plane_low[axis], plane_high[axis] = middle, middle + 1
+        order.append(index[plane_low[0]:plane_high[0], plane_low[1]:plane_high[1], plane_low[2]:plane_high[2]].ravel())
+
+    dissect([0, 0, 0], list(shape))
+    return np.concatenate(order)
+
+
+def _solve_direct(lattice: Lattice, matrix: sparse.csr_matrix, rhs: np.ndarray, free_nodes: np.ndarray) -> np.ndarray:
+    free_index = np.full(lattice.n_nodes, -1, dtype=np.int64)
+    free_index[free_nodes] = np.arange(len(free_nodes))
+    permutation = free_index[nested_dissection_order(lattice.shape)]
+    permutation = permutation[permutation >= 0]
+    permuted = matrix[permutation][:, permutation].tocsc()
+    # SPD matrix: no pivoting is needed, so SuperLU keeps the nested-dissection order; a zero
+    # right-hand side gives an exactly zero solution.
+    factor = sparse_linalg.splu(permuted, permc_spec="NATURAL", diag_pivot_thresh=0.0)
+    solution = np.empty_like(rhs)
+    solution[permutation] = factor.solve(rhs[permutation])
+    return solution
 
 
 def _solve_cg(lattice, matrix, rhs, free_nodes, tol, max_iterations, preconditioner, info) -> np.ndarray:

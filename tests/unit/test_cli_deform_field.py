@@ -24,7 +24,8 @@ FRAMES = 3
 
 def write_config(tmp_path: Path, name: str = "config", **method_a) -> Path:
     config = yaml.safe_load(TINY.read_text())
-    config["deformations"]["flat"] = {"strength": 0.0, "change": {"meander_amplitude": 0.05}}
+    config["deformations"]["flat"] = {"strength": 0.0, "change": {"meander_amplitude": 0.05},
+                                      "add_bends": [{"center": 0.7, "spread": 0.12, "amplitude": 0.06}]}
     config["deformations"]["narrow"] = {"change": {"channel_width": -0.2}}
     config["method_a"].update(method_a)
     path = tmp_path / f"{name}.yaml"

@@ -64,3 +64,40 @@ def test_block_pcg_keeps_zero_columns_zero_and_reports_failure():
     assert np.all(solution[:, 1] == 0.0)
     _, _, converged = block_pcg(matrix, rhs, jacobi_preconditioner(matrix), 1e-14, 3)
     assert not converged
+
+
+def test_laplace_system_matches_ghost_node_stencil():
+    """Brute force: the mirror (ghost node) 7-point stencil, row by row, scaled by the dual-cell volume."""
+    rng = np.random.default_rng(6)
+    shape = (4, 5, 3)
+    lattice = Lattice(np.zeros(3), 1.0, shape)
+    fixed = rng.uniform(size=shape) < 0.3
+    values = np.where(fixed[..., None], rng.normal(size=shape + (3,)), 0.0)
+    matrix, rhs, free = laplace_system(lattice, fixed, values)
+    n = lattice.n_nodes
+    stencil = np.zeros((n, n))
+    for node, (i, j, k) in enumerate(np.ndindex(shape)):
+        coords = np.array([i, j, k])
+        volume = np.prod([0.5 if c in (0, size - 1) else 1.0 for c, size in zip(coords, shape)])
+        stencil[node, node] = 6.0 * volume
+        for axis in range(3):
+            for step in (-1, 1):
+                neighbour = coords.copy()
+                neighbour[axis] += step
+                if neighbour[axis] < 0 or neighbour[axis] >= shape[axis]:
+                    neighbour[axis] -= 2 * step  # ghost node mirrored onto the interior
+                stencil[node, np.ravel_multi_index(tuple(neighbour), shape)] -= volume
+    is_free = ~fixed.ravel()
+    np.testing.assert_allclose(matrix.toarray(), stencil[np.ix_(is_free, is_free)], atol=1e-15)
+    expected_rhs = -stencil[np.ix_(is_free, ~is_free)] @ values.reshape(-1, 3)[~is_free]
+    np.testing.assert_allclose(rhs, expected_rhs, atol=1e-14)
+    np.testing.assert_array_equal(free, np.flatnonzero(is_free))
+    assert matrix.has_sorted_indices
+
+
+@pytest.mark.parametrize("shape", [(2, 2, 2), (20, 9, 5), (3, 31, 2)])
+def test_nested_dissection_order_is_a_permutation(shape):
+    from riverstudy.deform.vector_field import nested_dissection_order
+
+    order = nested_dissection_order(shape, leaf=3)
+    np.testing.assert_array_equal(np.sort(order), np.arange(np.prod(shape)))
