@@ -13,7 +13,8 @@ from riverstudy.deform.multigrid import (
     jacobi_preconditioner,
     lattice_interpolation,
 )
-from riverstudy.deform.vector_field import Lattice, laplace_system
+from riverstudy.deform.laplace import laplace_system
+from riverstudy.deform.lattice import Lattice
 
 
 def random_problem(shape, fraction, seed):
@@ -97,7 +98,7 @@ def test_laplace_system_matches_ghost_node_stencil():
 
 @pytest.mark.parametrize("shape", [(2, 2, 2), (20, 9, 5), (3, 31, 2)])
 def test_nested_dissection_order_is_a_permutation(shape):
-    from riverstudy.deform.vector_field import nested_dissection_order
+    from riverstudy.deform.laplace import nested_dissection_order
 
     order = nested_dissection_order(shape, leaf=3)
     np.testing.assert_array_equal(np.sort(order), np.arange(np.prod(shape)))
