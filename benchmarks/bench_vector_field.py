@@ -41,11 +41,12 @@ def main() -> None:
     parser.add_argument("--particles", type=int, default=200_000)
     parser.add_argument("--solvers", nargs="+", default=["direct", "cg-multigrid", "cg-jacobi"],
                         help="direct, cg-multigrid, cg-jacobi")
+    parser.add_argument("--threads", type=int, default=None, help="Numba threads (default: study.threads)")
     parser.add_argument("--direct-max", type=float, default=1.5e5, help="skip the direct solver above this many nodes")
     args = parser.parse_args()
 
     config = load_config(args.config)
-    set_threads(config["study"]["threads"])
+    set_threads(args.threads or config["study"]["threads"])
     method = config["method_a"]
     base = RiverTerrain(config["terrain"])
     deformed = RiverTerrain(terrain_params(config, args.deformation))
@@ -58,7 +59,8 @@ def main() -> None:
     particles = rng.uniform(box[0], box[1], (args.particles, 3))
     velocities = rng.normal(size=(args.particles, 3))
 
-    warm = Lattice.enclosing([box, p0, p1], 0.1, method["lattice_padding"])  # compile the Numba kernels
+    # compile (or load) every Numba kernel, multigrid levels included, before timing
+    warm = Lattice.enclosing([box, p0, p1], spacing_for(3e4, box, method["lattice_padding"]), method["lattice_padding"])
     solve_laplace(warm, *assign_correspondences(warm, p0, p1, method["splat"]), "cg")
     print(f"config {args.config}, {len(p0)} correspondences, splat {method['splat']}, "
           f"cg_tolerance {method['cg_tolerance']:g}")

@@ -9,6 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import pyvista as pv
 import yaml
 
 from riverstudy.cli import main
@@ -92,7 +93,13 @@ def test_deform_field_outputs(study, tmp_path):
     assert set(diagnostics["volume_change"]) == {"mean", "std", "p1", "p99", "min", "max"}
     assert diagnostics["correspondences"] == {"count": 500, "source": "sampled", "splat": "nearest"}
     assert diagnostics["provenance"]["seed"] == 1 and "numpy" in diagnostics["provenance"]["versions"]
-    assert (tmp_path / "field.vti").exists()
+    image = pv.read(tmp_path / "field.vti")
+    nodes = lattice.node_positions()
+    for index in [(0, 0, 0), (3, 5, 2), tuple(np.asarray(lattice.shape) - 1)]:
+        point = image.find_closest_point(nodes[index])
+        np.testing.assert_allclose(image.points[point], nodes[index], atol=1e-9)
+        np.testing.assert_allclose(image.point_data["displacement"][point], field[index])
+        assert image.point_data["fixed"][point] == fixed[index]
 
     with ParticleSequenceReader(study["reference"]) as reference, ParticleSequenceReader(out["out"]) as deformed:
         assert len(deformed) == FRAMES

@@ -341,3 +341,17 @@ def test_summarize_statistics():
     assert stats["mean"] == 50 and stats["min"] == 0 and stats["max"] == 100
     assert stats["p1"] == pytest.approx(1.0) and stats["p99"] == pytest.approx(99.0)
     assert stats["std"] == pytest.approx(values.std())
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_discrete_maximum_principle(seed):
+    """Every free node is a weighted mean of its neighbours: no value beyond the fixed extremes."""
+    rng = np.random.default_rng(seed)
+    lattice = Lattice(np.zeros(3), 0.1, tuple(rng.integers(4, 12, 3)))
+    mask = rng.uniform(size=lattice.shape) < 0.05
+    mask.flat[rng.integers(lattice.n_nodes)] = True
+    values = np.where(mask[..., None], rng.normal(size=lattice.shape + (3,)), 0.0)
+    for solver in ("direct", "cg"):
+        field = solve_laplace(lattice, mask, values, solver, tol=1e-13)
+        low, high = values[mask].min(axis=0), values[mask].max(axis=0)
+        assert np.all(field >= low - 1e-10) and np.all(field <= high + 1e-10)
