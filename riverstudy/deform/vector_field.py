@@ -162,55 +162,69 @@ def assign_correspondences(
 
 
 # ------------------------------------------------------------------------ evaluation
+@njit(cache=True)
+def _axis_coordinate(position, origin, spacing, size):
+    """(cell, fraction in it, derivative factor, clamped) along one axis; clamped points are
+    moved onto the lattice face and see a constant field outwards (derivative factor 0)."""
+    u = (position - origin) / spacing
+    slope = 1.0 / spacing
+    outside = False
+    if u < 0.0:
+        u, slope, outside = 0.0, 0.0, True
+    elif u > size - 1.0:
+        u, slope, outside = size - 1.0, 0.0, True
+    cell = min(int(np.floor(u)), size - 2)
+    return cell, u - cell, slope, outside
+
+
 @njit(cache=True, parallel=True)
 def _sample_trilinear(field, origin, spacing, points, displacement, jacobian, clamped):
-    nx, ny, nz = field.shape[0], field.shape[1], field.shape[2]
-    sizes = (nx, ny, nz)
     for p in prange(points.shape[0]):
-        base = np.empty(3, dtype=np.int64)
-        frac = np.empty(3)
-        slope = np.ones(3)  # 0 along axes where the point was clamped: constant extension
-        outside = False
-        for a in range(3):
-            u = (points[p, a] - origin[a]) / spacing
-            top = sizes[a] - 1.0
-            if u < 0.0:
-                u = 0.0
-                outside = True
-                slope[a] = 0.0
-            elif u > top:
-                u = top
-                outside = True
-                slope[a] = 0.0
-            cell = min(int(np.floor(u)), sizes[a] - 2)
-            base[a] = cell
-            frac[a] = u - cell
-        clamped[p] = outside
+        i0, tx, sx, out_x = _axis_coordinate(points[p, 0], origin[0], spacing, field.shape[0])
+        j0, ty, sy, out_y = _axis_coordinate(points[p, 1], origin[1], spacing, field.shape[1])
+        k0, tz, sz, out_z = _axis_coordinate(points[p, 2], origin[2], spacing, field.shape[2])
+        clamped[p] = out_x or out_y or out_z
         for c in range(3):
             displacement[p, c] = 0.0
             for a in range(3):
                 jacobian[p, c, a] = 0.0
         for corner in range(8):
-            ox = corner & 1
-            oy = (corner >> 1) & 1
-            oz = (corner >> 2) & 1
-            wx = frac[0] if ox else 1.0 - frac[0]
-            wy = frac[1] if oy else 1.0 - frac[1]
-            wz = frac[2] if oz else 1.0 - frac[2]
-            sx = 1.0 if ox else -1.0
-            sy = 1.0 if oy else -1.0
-            sz = 1.0 if oz else -1.0
+            ox, oy, oz = corner & 1, (corner >> 1) & 1, (corner >> 2) & 1
+            wx = tx if ox else 1.0 - tx
+            wy = ty if oy else 1.0 - ty
+            wz = tz if oz else 1.0 - tz
             weight = wx * wy * wz
-            dx = sx * wy * wz * slope[0] / spacing
-            dy = wx * sy * wz * slope[1] / spacing
-            dz = wx * wy * sz * slope[2] / spacing
-            i, j, k = base[0] + ox, base[1] + oy, base[2] + oz
+            # derivatives of the corner weight along x, y, z
+            dx = (1.0 if ox else -1.0) * sx * wy * wz
+            dy = (1.0 if oy else -1.0) * sy * wx * wz
+            dz = (1.0 if oz else -1.0) * sz * wx * wy
             for c in range(3):
-                value = field[i, j, k, c]
+                value = field[i0 + ox, j0 + oy, k0 + oz, c]
                 displacement[p, c] += weight * value
                 jacobian[p, c, 0] += dx * value
                 jacobian[p, c, 1] += dy * value
                 jacobian[p, c, 2] += dz * value
+
+
+@njit(cache=True, parallel=True)
+def _move_particles(positions, velocities, displacement, gradient, new_positions, new_velocities, volume_change):
+    """x + d, u + grad(d) u and det(I + grad d) - 1, the last expanded (trace + principal
+    minors + det) so small deformations keep their relative accuracy."""
+    for p in prange(positions.shape[0]):
+        for c in range(3):
+            new_positions[p, c] = positions[p, c] + displacement[p, c]
+            mapped = 0.0
+            for a in range(3):
+                mapped += gradient[p, c, a] * velocities[p, a]
+            new_velocities[p, c] = velocities[p, c] + mapped
+        g = gradient[p]
+        trace = g[0, 0] + g[1, 1] + g[2, 2]
+        minors = (g[0, 0] * g[1, 1] - g[0, 1] * g[1, 0]) + (g[0, 0] * g[2, 2] - g[0, 2] * g[2, 0]) \
+            + (g[1, 1] * g[2, 2] - g[1, 2] * g[2, 1])
+        determinant = g[0, 0] * (g[1, 1] * g[2, 2] - g[1, 2] * g[2, 1]) \
+            - g[0, 1] * (g[1, 0] * g[2, 2] - g[1, 2] * g[2, 0]) \
+            + g[0, 2] * (g[1, 0] * g[2, 1] - g[1, 1] * g[2, 0])
+        volume_change[p] = trace + minors + determinant
 
 
 def interpolate(field: np.ndarray, lattice: Lattice, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -248,9 +262,11 @@ def deform_frame(field: np.ndarray, lattice: Lattice, positions: np.ndarray, vel
     if positions.shape != velocities.shape or positions.ndim != 2 or positions.shape[1:] != (3,):
         raise ValueError(f"positions {positions.shape} and velocities {velocities.shape} must both be (N, 3)")
     displacement, gradient, clamped = interpolate(field, lattice, positions)
-    new_positions = positions + displacement
-    new_velocities = velocities + np.einsum("nij,nj->ni", gradient, velocities)
-    volume_change = np.linalg.det(gradient + np.eye(3)) - 1.0
+    new_positions = np.empty_like(displacement)
+    new_velocities = np.empty_like(displacement)
+    volume_change = np.empty(len(displacement))
+    _move_particles(np.ascontiguousarray(positions), np.ascontiguousarray(velocities), displacement, gradient,
+                    new_positions, new_velocities, volume_change)
     return DeformedParticles(new_positions, new_velocities, volume_change, clamped)
 
 
