@@ -92,9 +92,11 @@ class CsrOperator:
         matrix = sparse.csr_matrix(matrix)
         matrix.sort_indices()
         self.shape = matrix.shape
-        self.indptr = matrix.indptr.astype(np.int64)
-        self.indices = matrix.indices.astype(np.int64)
-        self.data = matrix.data.astype(np.float64)
+        # 32-bit column indices (always enough here) cut the kernels' memory traffic.
+        index_type = np.int32 if max(matrix.shape) < 2**31 else np.int64
+        self.indptr = matrix.indptr.astype(np.int64, copy=False)
+        self.indices = matrix.indices.astype(index_type, copy=False)
+        self.data = matrix.data.astype(np.float64, copy=False)
 
     def __matmul__(self, x: np.ndarray) -> np.ndarray:
         x = np.ascontiguousarray(x, dtype=np.float64)
@@ -119,7 +121,9 @@ class _Level:
         diagonal = matrix.diagonal()
         # Gershgorin bound on the spectral radius of D^-1 A: exact (2) for the fine stencil,
         # safe for the Galerkin operators; weight 4 / (3 rho) as in smoothed aggregation.
-        radius = float(np.max(np.asarray(abs(matrix).sum(axis=1)).ravel() / diagonal))
+        # (Every row holds at least its diagonal, so reduceat sees no empty row.)
+        row_sums = np.add.reduceat(np.abs(self.matrix.data), self.matrix.indptr[:-1])
+        radius = float(np.max(row_sums / diagonal))
         self.scale = 4.0 / (3.0 * radius) / diagonal
         self.prolongation: CsrOperator | None = None
         self.restriction: CsrOperator | None = None

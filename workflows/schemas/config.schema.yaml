@@ -182,7 +182,7 @@ properties:
       cg_preconditioner: {enum: ["multigrid", "jacobi"], default: "multigrid", description: "cg only: geometric multigrid V-cycle (size-independent iteration count) or Jacobi (for comparison)"}
       cg_tolerance: {type: number, exclusiveMinimum: 0, default: 1.0e-10, description: "cg only: stop at this residual relative to the right-hand side, per component"}
       cg_max_iterations: {type: integer, minimum: 1, default: 500, description: "cg only: fail (clear error) beyond this many iterations"}
-      direct_max_unknowns: {type: integer, minimum: 1, default: 200000, description: "direct only: refuse larger systems (sparse LU fill-in would exhaust memory); use cg"}
+      direct_max_unknowns: {type: integer, minimum: 1, default: 100000, description: "direct only: refuse larger systems (sparse LU fill-in would exhaust memory); use cg"}
 
   method_b:
     type: object
