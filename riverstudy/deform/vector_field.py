@@ -270,11 +270,11 @@ def deform_frame(field: np.ndarray, lattice: Lattice, positions: np.ndarray, vel
     return DeformedParticles(new_positions, new_velocities, volume_change, clamped)
 
 
-def summarize(values: np.ndarray) -> dict[str, float]:
-    """mean, std, p1, p99, min, max of a sample (all NaN for an empty one)."""
+def summarize(values: np.ndarray) -> dict[str, float | None]:
+    """mean, std, p1, p99, min, max of a sample (all None, JSON null, for an empty one)."""
     values = np.asarray(values, dtype=np.float64)
     if values.size == 0:
-        return {key: float("nan") for key in ("mean", "std", "p1", "p99", "min", "max")}
+        return {key: None for key in ("mean", "std", "p1", "p99", "min", "max")}
     p1, p99 = np.percentile(values, [1, 99])
     return {
         "mean": float(values.mean()),

@@ -341,6 +341,7 @@ def test_summarize_statistics():
     assert stats["mean"] == 50 and stats["min"] == 0 and stats["max"] == 100
     assert stats["p1"] == pytest.approx(1.0) and stats["p99"] == pytest.approx(99.0)
     assert stats["std"] == pytest.approx(values.std())
+    assert set(summarize(np.empty(0)).values()) == {None}
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
