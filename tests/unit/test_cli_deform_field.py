@@ -9,6 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import pyvista as pv
 import yaml
 
 from riverstudy.cli import main
@@ -24,7 +25,8 @@ FRAMES = 3
 
 def write_config(tmp_path: Path, name: str = "config", **method_a) -> Path:
     config = yaml.safe_load(TINY.read_text())
-    config["deformations"]["flat"] = {"strength": 0.0, "change": {"meander_amplitude": 0.05}}
+    config["deformations"]["flat"] = {"strength": 0.0, "change": {"meander_amplitude": 0.05},
+                                      "add_bends": [{"center": 0.7, "spread": 0.12, "amplitude": 0.06}]}
     config["deformations"]["narrow"] = {"change": {"channel_width": -0.2}}
     config["method_a"].update(method_a)
     path = tmp_path / f"{name}.yaml"
@@ -91,7 +93,13 @@ def test_deform_field_outputs(study, tmp_path):
     assert set(diagnostics["volume_change"]) == {"mean", "std", "p1", "p99", "min", "max"}
     assert diagnostics["correspondences"] == {"count": 500, "source": "sampled", "splat": "nearest"}
     assert diagnostics["provenance"]["seed"] == 1 and "numpy" in diagnostics["provenance"]["versions"]
-    assert (tmp_path / "field.vti").exists()
+    image = pv.read(tmp_path / "field.vti")
+    nodes = lattice.node_positions()
+    for index in [(0, 0, 0), (3, 5, 2), tuple(np.asarray(lattice.shape) - 1)]:
+        point = image.find_closest_point(nodes[index])
+        np.testing.assert_allclose(image.points[point], nodes[index], atol=1e-9)
+        np.testing.assert_allclose(image.point_data["displacement"][point], field[index])
+        assert image.point_data["fixed"][point] == fixed[index]
 
     with ParticleSequenceReader(study["reference"]) as reference, ParticleSequenceReader(out["out"]) as deformed:
         assert len(deformed) == FRAMES
