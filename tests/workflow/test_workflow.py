@@ -48,7 +48,7 @@ def test_tiny_study_produces_tables_figures_and_report(tiny_study):
     assert summary.loc[summary["is_noise_floor"].astype(str) == "True", "chamfer_x_floor"].iloc[0] == pytest.approx(1.0)
     assert (summary.loc[~summary["is_noise_floor"].astype(str).eq("True"), "wall_time_s"] > 0).all()
     table1 = pd.read_csv(results / "tables" / "table1.csv", comment="#")
-    assert {3.0, 34.0, 124.0} <= set(table1["paper_time_s"].dropna())
+    assert {3.0, 34.0, 124.0} <= set(table1["paper time [s]"].dropna())
     for name in ("fig5_bend", "fig6_bend", "fig7_bend", "width_bend", "speed_accuracy", "sweep", "stability",
                  "terrain_base", "terrain_bend"):
         assert (results / "figures" / f"{name}.png").stat().st_size > 10_000, name
