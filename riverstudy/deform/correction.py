@@ -14,8 +14,8 @@ Position Based Fluids (Macklin & Mueller 2013) without the tensile term:
   constraint z >= H(x, y) + clearance (bilinear lookup in a fine table of ``terrain.height``
   inside the loop; exact ``terrain.height`` for the particles near the floor at the end).
 
-Neighbour lists are Verlet lists (support radius plus a skin), rebuilt once a particle has
-moved more than half the skin since the last build, so every kernel sum is exact. The loop
+Neighbour lists are Verlet lists (support radius plus a skin), rebuilt only once a pair may
+have closed the skin since the last build, so every kernel sum is exact. The loop
 stops when the mean compression of the interior particles (fluid + boundary neighbours >=
 ``interior_min_neighbours``, the metric's definition) is at most ``tolerance``. The density
 and neighbour counts returned are those of the returned positions, identical to
@@ -88,7 +88,7 @@ class CorrectionResult:
     converged: bool  # the mean interior compression reached the tolerance
     compression_history: np.ndarray  # mean interior compression before each update and at the end
     pushed_out: np.ndarray  # (N,) bool: the input particle was below the floor z = H + clearance (now above)
-    neighbour_builds: int
+    neighbour_builds: int  # fluid-fluid plus fluid-boundary list builds (2 for the first)
 
 
 # ----------------------------------------------------------------------------- floor
@@ -357,15 +357,23 @@ def _inside_box(points, lower, upper):
 
 
 @njit(cache=True, parallel=True)
-def _largest_move(positions, anchor):
+def _two_largest_moves(positions, anchor):
     n = positions.shape[0]
-    moves = np.zeros(max(n, 1))
+    squared = np.empty(n)
     for i in prange(n):
         dx = positions[i, 0] - anchor[i, 0]
         dy = positions[i, 1] - anchor[i, 1]
         dz = positions[i, 2] - anchor[i, 2]
-        moves[i] = dx * dx + dy * dy + dz * dz
-    return np.sqrt(moves.max())
+        squared[i] = dx * dx + dy * dy + dz * dz
+    first = 0.0
+    second = 0.0
+    for i in range(n):
+        if squared[i] > first:
+            second = first
+            first = squared[i]
+        elif squared[i] > second:
+            second = squared[i]
+    return np.sqrt(first), np.sqrt(second)
 
 
 # ------------------------------------------------------------------------- helpers
@@ -379,15 +387,40 @@ def boundary_near(positions: np.ndarray, boundary_positions: np.ndarray, boundar
 
 
 class _VerletLists:
-    """Fluid-fluid and fluid-boundary CSR lists within support + skin, and where they were built."""
+    """Fluid-fluid and fluid-boundary CSR lists within support + skin, each rebuilt only when needed.
 
-    def __init__(self, positions: np.ndarray, boundary_positions: np.ndarray, search_radius: float):
-        grid = grid_for_points(positions, boundary_positions, cell_size=search_radius)
-        cell_start, order = sort_into_cells(positions, grid)
-        self.fluid = neighbour_lists(positions, positions, grid, cell_start, order, search_radius, True)
-        cell_start, order = sort_into_cells(boundary_positions, grid)
-        self.boundary = neighbour_lists(positions, boundary_positions, grid, cell_start, order, search_radius, False)
-        self.anchor = positions.copy()
+    A pair can only have closed the skin once the two particles together moved more than it:
+    the fluid lists are rebuilt when the two largest moves since their build add up to more than
+    the skin, the boundary lists (the boundary does not move) when the largest move does.
+    """
+
+    def __init__(self, positions: np.ndarray, boundary_positions: np.ndarray, search_radius: float, skin: float):
+        self.boundary_positions = boundary_positions
+        self.search_radius = search_radius
+        self.skin = skin
+        self.builds = 0
+        self._build(positions, fluid=True, boundary=True)
+
+    def _build(self, positions: np.ndarray, fluid: bool, boundary: bool) -> None:
+        grid = grid_for_points(positions, self.boundary_positions, cell_size=self.search_radius)
+        if fluid:
+            cell_start, order = sort_into_cells(positions, grid)
+            self.fluid = neighbour_lists(positions, positions, grid, cell_start, order, self.search_radius, True)
+            self.fluid_anchor = positions.copy()
+            self.builds += 1
+        if boundary:
+            cell_start, order = sort_into_cells(self.boundary_positions, grid)
+            self.boundary = neighbour_lists(positions, self.boundary_positions, grid, cell_start, order,
+                                            self.search_radius, False)
+            self.boundary_anchor = positions.copy()
+            self.builds += 1
+
+    def refresh(self, positions: np.ndarray) -> None:
+        first, second = _two_largest_moves(positions, self.fluid_anchor)
+        fluid = first + second > self.skin
+        boundary = _two_largest_moves(positions, self.boundary_anchor)[0] > self.skin
+        if fluid or boundary:
+            self._build(positions, fluid, boundary)
 
 
 def mean_interior_compression(relative_density: np.ndarray, neighbour_count: np.ndarray, min_neighbours: int) -> float:
@@ -456,8 +489,7 @@ def _correct_sorted(positions, particle_radius, settings, boundary_positions, bo
     counts = np.empty(n, dtype=np.int64)
     multipliers = np.empty(n)
     scratch = np.empty_like(positions)
-    lists = _VerletLists(positions, boundary_positions, search_radius)
-    builds = 1
+    lists = _VerletLists(positions, boundary_positions, search_radius, skin)
 
     def evaluate() -> float:
         _density_and_multipliers(positions, *lists.fluid, boundary_positions, *lists.boundary, boundary_volumes,
@@ -472,8 +504,7 @@ def _correct_sorted(positions, particle_radius, settings, boundary_positions, bo
             positions, np.maximum(relative - 1.0, 0.0), settings.grid_cell * spacing, solid)
         moved[:, 2] = np.maximum(moved[:, 2], floor.table_floor(moved))
         positions[:] = moved
-        lists = _VerletLists(positions, boundary_positions, search_radius)
-        builds += 1
+        lists.refresh(positions)
         history.append(evaluate())
     iterations = 0
     while history[-1] > settings.tolerance and iterations < settings.max_iterations:
@@ -482,20 +513,16 @@ def _correct_sorted(positions, particle_radius, settings, boundary_positions, bo
                              scratch)
         positions, scratch = scratch, positions
         iterations += 1
-        if _largest_move(positions, lists.anchor) > 0.5 * skin:
-            lists = _VerletLists(positions, boundary_positions, search_radius)
-            builds += 1
+        lists.refresh(positions)
         history.append(evaluate())
 
     # The table floor is exact to its bilinear error: settle the particles near it on the terrain itself.
     lifted = floor.enforce_exact(positions)
     if len(lifted):
-        if _largest_move(positions, lists.anchor) > 0.5 * skin:
-            lists = _VerletLists(positions, boundary_positions, search_radius)
-            builds += 1
+        lists.refresh(positions)
         history[-1] = evaluate()
     converged = history[-1] <= settings.tolerance
-    log.debug("correction: %d iterations, %d neighbour builds, mean interior compression %.3g -> %.3g",
-              iterations, builds, history[0], history[-1])
+    log.debug("correction: %d iterations, %d neighbour list builds, mean interior compression %.3g -> %.3g",
+              iterations, lists.builds, history[0], history[-1])
     return CorrectionResult(positions, relative, counts, initial_relative, initial_counts, iterations, converged,
-                            np.asarray(history), pushed_out, builds)
+                            np.asarray(history), pushed_out, lists.builds)

@@ -246,7 +246,7 @@ properties:
       max_step: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.2, description: "largest move of a particle per iteration, in particle spacings"}
       relaxation: {type: number, exclusiveMinimum: 0, maximum: 2, default: 1.0, description: "Jacobi factor on each position update; above 1 over-expands (measured), below 1 needs more iterations"}
       softness: {type: number, minimum: 0, default: 0.0, description: "constraint softness epsilon added to the denominator of each multiplier, in 1/spacing^2; 0 = hard constraint"}
-      neighbour_skin: {type: number, exclusiveMinimum: 0, maximum: 2, default: 0.5, description: "Verlet skin in particle spacings: lists reach support + skin and are rebuilt once a particle moved half the skin"}
+      neighbour_skin: {type: number, exclusiveMinimum: 0, maximum: 2, default: 0.5, description: "Verlet skin in particle spacings: lists reach support + skin and are rebuilt once a pair may have closed it"}
       terrain_clearance: {type: number, minimum: 0, default: 1.0, description: "hard terrain constraint z >= H(x, y) + clearance, in particle radii"}
       grid_cell: {type: number, minimum: 0, default: 0.0, description: "optional global first stage: cell of the pressure-Poisson grid projection, in particle spacings (2 recommended); 0 = particle iteration only"}
       grid_scale: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.7, description: "fraction of the grid stage's displacement applied before the particle iteration (1 over-expands, measured)"}
