@@ -11,21 +11,24 @@ Position Based Fluids (Macklin & Mueller 2013) without the tensile term:
 - Jacobi update dx_i = omega (V sum_j (lambda_i + lambda_j) grad W_ij + lambda_i sum_b Psi_b grad W_ib):
   boundary samples add density but never move, so compressed water is pushed off the terrain;
 - every move is capped at ``max_step`` particle spacings, then the terrain is a hard
-  constraint z >= H(x, y) + clearance (bilinear lookup in a fine table of ``terrain.height``
-  inside the loop; exact ``terrain.height`` for the particles near the floor at the end).
+  constraint z >= H(x, y) + clearance (bilinear lookup in the terrain's height-field grid
+  inside the loop; exact ``terrain.height`` for the particles the grid cannot decide, at the end).
 
 Neighbour lists are Verlet lists (support radius plus a skin), rebuilt only once a pair may
-have closed the skin since the last build, so every kernel sum is exact. The loop
-stops when the mean compression of the interior particles (fluid + boundary neighbours >=
-``interior_min_neighbours``, the metric's definition) is at most ``tolerance``. The density
-and neighbour counts returned are those of the returned positions, identical to
+have closed the skin since the last build, so every kernel sum is exact. The loop stops when
+the mean compression of the interior particles (fluid + boundary neighbours >=
+``interior_min_neighbours``, the metric's definition) is at most ``tolerance``. The densities
+and neighbour counts returned are those of the input and of the returned positions, equal to
 ``sph_density`` on them (tested), so callers need no extra density pass.
 
-Why no global (grid pressure-Poisson) stage: measured on compressed blocks and river slabs,
-the particle iteration removes 5-30 % compression to below 0.1 % in 6-25 iterations, and a
-Newton-type projection (projected-Jacobi solve of J J^T lambda = -C per outer step) reached
-the same result at equal or higher cost; see the benchmark script
-``benchmarks/correction_speed.py`` and the report of issue 8.
+Optional global first stage (``grid_cell`` > 0): a pressure-Poisson projection on a grid
+(``grid_projection``) removes the smooth part of a deep, uniform compression in one solve.
+Measured: on method-B output of the quick study (thin river, 7 % mean compression) it saves
+one of ~4 iterations and costs as much as it saves, with slightly more expansion, so it is
+off by default; on deep channel water squeezed by 15 % it cuts the iterations from 21 to 11
+and the time by about 2x (``benchmarks/correction_speed.py``). A Newton-type projection on the
+particles (projected-Jacobi solve of J J^T lambda = -C per outer step) was also tried and
+reached the same result at equal or higher cost than the plain iteration.
 """
 
 from __future__ import annotations
@@ -86,7 +89,8 @@ class CorrectionResult:
     initial_neighbour_count: np.ndarray  # (N,)
     iterations: int  # Jacobi position updates
     converged: bool  # the mean interior compression reached the tolerance
-    compression_history: np.ndarray  # mean interior compression before each update and at the end
+    # Mean interior compression of the input, after the grid stage (if any) and after each iteration.
+    compression_history: np.ndarray
     pushed_out: np.ndarray  # (N,) bool: the input particle was below the floor z = H + clearance (now above)
     neighbour_builds: int  # fluid-fluid plus fluid-boundary list builds (2 for the first)
 
@@ -471,7 +475,7 @@ def correct_positions(positions: np.ndarray, particle_radius: float, settings: C
         result.converged, result.compression_history, result.pushed_out[inverse], result.neighbour_builds)
 
 
-def _correct_sorted(positions, particle_radius, settings, boundary_positions, boundary_volumes, floor):
+def _correct_sorted(positions, particle_radius, settings, all_boundary_positions, all_boundary_volumes, floor):
     n = len(positions)
     spacing = SPACING_PER_RADIUS * float(particle_radius)
     support = support_radius_of(particle_radius)
@@ -480,8 +484,9 @@ def _correct_sorted(positions, particle_radius, settings, boundary_positions, bo
     max_step = settings.max_step * spacing
     fluid_volume = fluid_volume_of(particle_radius)
     epsilon = settings.softness / spacing**2
-    boundary_positions, boundary_volumes = boundary_near(
-        positions, boundary_positions, boundary_volumes, search_radius + settings.max_iterations * max_step)
+    reach = search_radius + settings.max_iterations * max_step  # no particle gets farther in the iteration
+    boundary_positions, boundary_volumes = boundary_near(positions, all_boundary_positions, all_boundary_volumes,
+                                                         reach)
     pushed_out = np.zeros(n, dtype=np.bool_)
     pushed_out[floor.below(positions)[0]] = True
 
@@ -504,7 +509,11 @@ def _correct_sorted(positions, particle_radius, settings, boundary_positions, bo
             positions, np.maximum(relative - 1.0, 0.0), settings.grid_cell * spacing, solid)
         moved[:, 2] = np.maximum(moved[:, 2], floor.table_floor(moved))
         positions[:] = moved
-        lists.refresh(positions)
+        boundary_positions, boundary_volumes = boundary_near(positions, all_boundary_positions, all_boundary_volumes,
+                                                             reach)
+        earlier_builds = lists.builds
+        lists = _VerletLists(positions, boundary_positions, search_radius, skin)
+        lists.builds += earlier_builds
         history.append(evaluate())
     iterations = 0
     while history[-1] > settings.tolerance and iterations < settings.max_iterations:

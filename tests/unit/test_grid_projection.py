@@ -46,7 +46,8 @@ def test_terrain_takes_no_flux_so_water_in_a_tank_rises():
     top = points[:, 2] > points[:, 2].max() - SPACING
     rise = displacement[top, 2].mean()
     assert np.abs(displacement[bottom, 2]).max() < 0.1 * rise
-    assert displacement[low_wall, 0].min() > -0.1 * rise and displacement[high_wall, 0].max() < 0.1 * rise  # not into the walls
+    # Nothing moves into the walls.
+    assert displacement[low_wall, 0].min() > -0.1 * rise and displacement[high_wall, 0].max() < 0.1 * rise
     # All of the 10 % expansion goes up: the top rises by about 10 % of the depth.
     depth = np.ptp(points[:, 2]) + SPACING
     assert 0.6 * 0.1 * depth < rise < 1.2 * 0.1 * depth
