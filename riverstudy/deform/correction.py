@@ -68,7 +68,8 @@ class CorrectionSettings:
         section = config["correction"]
         return cls(
             max_iterations=int(section["max_iterations"]),
-            tolerance=float(section["tolerance"]),
+            tolerance=float(section["tolerance"] if section["tolerance"] is not None
+                            else config["simulation"]["density_tolerance"]),
             max_step=float(section["max_step"]),
             relaxation=float(section["relaxation"]),
             softness=float(section["softness"]),
