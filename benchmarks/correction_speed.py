@@ -1,14 +1,15 @@
 """Incompressibility correction cost per frame against particle count, on river-like water.
 
     PYTHONPATH=. python benchmarks/correction_speed.py [--config workflows/config/quick.yaml]
-        [--lengths 0.5 1 2 4] [--squeeze 0.85] [--threads 2] [--repeats 3]
+        [--lengths 0.5 1 2 4] [--squeeze 0.85] [--threads 2] [--repeats 3] [--grid-cell 2]
 
 For each channel length, water fills the base terrain's channel (bank to bank, to a level 60 %
 of the channel depth, on the rest lattice of spacing 2r at the high resolution), is squeezed
 across the stream by ``--squeeze`` (the too-narrow flow the paper reports for method B, about
 1/squeeze - 1 compression) and corrected. Prints particles, iterations, neighbour builds,
 milliseconds per frame (best of ``--repeats``), microseconds per particle and iteration, and the
-mean interior compression before and after. One-off setup costs (terrain boundary samples and
+mean interior compression before and after. ``--grid-cell`` turns on the grid pressure-Poisson
+first stage (``correction.grid_cell``) for comparison. One-off setup costs (terrain boundary samples and
 floor table, paid once per run, not per frame) are printed first.
 """
 
@@ -55,16 +56,20 @@ def main() -> None:
     parser.add_argument("--squeeze", type=float, default=0.85, help="lateral scale of the water (1 = no compression)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--grid-cell", type=float, default=None, help="correction.grid_cell (default: the config's)")
     args = parser.parse_args()
     set_threads(args.threads)
     config = load_config(args.config)
+    if args.grid_cell is not None:
+        config["correction"]["grid_cell"] = args.grid_cell
     terrain = RiverTerrain(config["terrain"])
     radius = config["simulation"]["resolutions"]["high"]
 
     start = time.perf_counter()
     corrector = FrameCorrector.for_terrain(config, terrain, radius)
     setup = time.perf_counter() - start
-    print(f"{args.config}: r = {radius} m, {args.threads} threads; setup (boundary {len(corrector.boundary_positions)} "
+    print(f"{args.config}: r = {radius} m, {args.threads} threads, grid stage cell {config['correction']['grid_cell']} "
+          f"spacings; setup (boundary {len(corrector.boundary_positions)} "
           f"samples + floor table) {setup:.2f} s once per run")
     level = 0.6 * config["terrain"]["channel_depth"]
     corrector.correct(squeezed(terrain, channel_water(terrain, radius, level, (0.3, 0.4)), args.squeeze))  # compile
