@@ -17,7 +17,9 @@ Position Based Fluids (Macklin & Mueller 2013) without the tensile term:
 Neighbour lists are Verlet lists (support radius plus a skin), rebuilt only once a pair may
 have closed the skin since the last build, so every kernel sum is exact. The loop stops when
 the mean compression of the interior particles (fluid + boundary neighbours >=
-``interior_min_neighbours``, the metric's definition) is at most ``tolerance``. The densities
+``interior_min_neighbours``, the metric's definition) is at most ``tolerance`` and the
+largest at most ``max_compression`` (a few particles that a method pushed deep into the
+terrain would otherwise stay squeezed once the mean is fine), or after ``max_iterations``. The densities
 and neighbour counts returned are those of the input and of the returned positions, equal to
 ``sph_density`` on them (tested), so callers need no extra density pass.
 
@@ -54,6 +56,7 @@ class CorrectionSettings:
 
     max_iterations: int
     tolerance: float  # mean interior compression to reach
+    max_compression: float  # largest interior compression to reach
     max_step: float  # largest move per iteration, particle spacings
     relaxation: float  # Jacobi factor omega
     softness: float  # epsilon, in 1 / spacing^2
@@ -70,6 +73,7 @@ class CorrectionSettings:
             max_iterations=int(section["max_iterations"]),
             tolerance=float(section["tolerance"] if section["tolerance"] is not None
                             else config["simulation"]["density_tolerance"]),
+            max_compression=float(section["max_compression"]),
             max_step=float(section["max_step"]),
             relaxation=float(section["relaxation"]),
             softness=float(section["softness"]),
@@ -89,7 +93,7 @@ class CorrectionResult:
     initial_relative_density: np.ndarray  # (N,) rho / rho_0 of the input
     initial_neighbour_count: np.ndarray  # (N,)
     iterations: int  # Jacobi position updates
-    converged: bool  # the mean interior compression reached the tolerance
+    converged: bool  # the mean and the largest interior compression reached their tolerances
     # Mean interior compression of the input, after the grid stage (if any) and after each iteration.
     compression_history: np.ndarray
     pushed_out: np.ndarray  # (N,) bool: the input particle was below the floor z = H + clearance (now above)
@@ -428,12 +432,14 @@ class _VerletLists:
             self._build(positions, fluid, boundary)
 
 
-def mean_interior_compression(relative_density: np.ndarray, neighbour_count: np.ndarray, min_neighbours: int) -> float:
-    """Mean of max(rho/rho0 - 1, 0) over particles with at least ``min_neighbours`` neighbours (0 if none)."""
+def interior_compression(relative_density: np.ndarray, neighbour_count: np.ndarray,
+                         min_neighbours: int) -> tuple[float, float]:
+    """Mean and max of max(rho/rho0 - 1, 0) over particles with at least ``min_neighbours`` neighbours (0 if none)."""
     interior = neighbour_count >= min_neighbours
     if not interior.any():
-        return 0.0
-    return float(np.maximum(relative_density[interior] - 1.0, 0.0).mean())
+        return 0.0, 0.0
+    compression = np.maximum(relative_density[interior] - 1.0, 0.0)
+    return float(compression.mean()), float(compression.max())
 
 
 # ----------------------------------------------------------------------------- API
@@ -497,14 +503,20 @@ def _correct_sorted(positions, particle_radius, settings, all_boundary_positions
     scratch = np.empty_like(positions)
     lists = _VerletLists(positions, boundary_positions, search_radius, skin)
 
+    largest = [0.0]
+
     def evaluate() -> float:
         _density_and_multipliers(positions, *lists.fluid, boundary_positions, *lists.boundary, boundary_volumes,
                                  fluid_volume, support, epsilon, relative, counts, multipliers)
-        return mean_interior_compression(relative, counts, settings.interior_min_neighbours)
+        mean, largest[0] = interior_compression(relative, counts, settings.interior_min_neighbours)
+        return mean
+
+    def satisfied() -> bool:
+        return history[-1] <= settings.tolerance and largest[0] <= settings.max_compression
 
     history = [evaluate()]
     initial_relative, initial_counts = relative.copy(), counts.copy()
-    if settings.grid_cell > 0 and history[-1] > settings.tolerance and settings.max_iterations > 0:
+    if settings.grid_cell > 0 and not satisfied() and settings.max_iterations > 0:
         solid = floor.terrain_height if floor.terrain is not None else None
         moved = positions + settings.grid_scale * grid_displacement(
             positions, np.maximum(relative - 1.0, 0.0), settings.grid_cell * spacing, solid)
@@ -517,7 +529,16 @@ def _correct_sorted(positions, particle_radius, settings, all_boundary_positions
         lists.builds += earlier_builds
         history.append(evaluate())
     iterations = 0
-    while history[-1] > settings.tolerance and iterations < settings.max_iterations:
+    while True:
+        if satisfied() or iterations >= settings.max_iterations:
+            # The table floor is exact to its bilinear error: settle the particles it could not
+            # decide on the terrain itself, and go on if that compressed anything.
+            if not len(floor.enforce_exact(positions)):
+                break
+            lists.refresh(positions)
+            history[-1] = evaluate()
+            if satisfied() or iterations >= settings.max_iterations:
+                break
         _projected_positions(positions, *lists.fluid, boundary_positions, *lists.boundary, boundary_volumes,
                              multipliers, fluid_volume, support, settings.relaxation, max_step, *floor.table,
                              scratch)
@@ -525,13 +546,7 @@ def _correct_sorted(positions, particle_radius, settings, all_boundary_positions
         iterations += 1
         lists.refresh(positions)
         history.append(evaluate())
-
-    # The table floor is exact to its bilinear error: settle the particles near it on the terrain itself.
-    lifted = floor.enforce_exact(positions)
-    if len(lifted):
-        lists.refresh(positions)
-        history[-1] = evaluate()
-    converged = history[-1] <= settings.tolerance
+    converged = satisfied()
     log.debug("correction: %d iterations, %d neighbour list builds, mean interior compression %.3g -> %.3g",
               iterations, lists.builds, history[0], history[-1])
     return CorrectionResult(positions, relative, counts, initial_relative, initial_counts, iterations, converged,

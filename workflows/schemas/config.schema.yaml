@@ -243,6 +243,7 @@ properties:
     properties:
       max_iterations: {type: integer, minimum: 0, default: 40, description: "Jacobi iterations of the unilateral density projection per frame at most (0 = only the terrain constraint)"}
       tolerance: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "stop once the mean compression max(rho/rho0 - 1, 0) of the interior particles (metrics.interior_min_neighbours) is at most this; null = simulation.density_tolerance, the average density error the simulations themselves reach"}
+      max_compression: {type: number, exclusiveMinimum: 0, default: 0.02, description: "and go on until no interior particle is compressed by more than this (the simulations stay below about 0.025)"}
       max_step: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.2, description: "largest move of a particle per iteration, in particle spacings"}
       relaxation: {type: number, exclusiveMinimum: 0, maximum: 2, default: 1.0, description: "Jacobi factor on each position update; above 1 over-expands (measured), below 1 needs more iterations"}
       softness: {type: number, minimum: 0, default: 0.0, description: "constraint softness epsilon added to the denominator of each multiplier, in 1/spacing^2; 0 = hard constraint"}
