@@ -89,6 +89,7 @@ def test_compressed_river_block_is_decompressed_above_the_terrain(river):
     after = _compression(result.positions, boundary)
     assert after["compression_mean"] * 5 <= before["compression_mean"]
     assert after["compression_mean"] <= SETTINGS.tolerance * 1.0001
+    assert after["compression_max"] <= SETTINGS.max_compression * 1.0001  # incl. the particles dug out of the bed
     assert result.converged
     height = terrain.height(result.positions[:, 0], result.positions[:, 1])
     assert (result.positions[:, 2] >= height + RADIUS - 1e-12).all()
