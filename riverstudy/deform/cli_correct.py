@@ -14,6 +14,7 @@ particles pushed out of the terrain.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import math
@@ -109,6 +110,7 @@ def run(args: argparse.Namespace) -> None:
         "method": corrected_method,
         "input_method": method,
         "correction": config["correction"],
+        "settings": dataclasses.asdict(corrector.settings),  # as used (tolerance resolved)
         "particle_radius": corrector.particle_radius,
         "boundary_samples": int(len(corrector.boundary_positions)),
         "timings": timings,

@@ -88,6 +88,7 @@ def test_correct_writes_the_corrected_sequence_and_diagnostics(study):
 
     diagnostics = json.loads((root / "B+.json").read_text())
     assert diagnostics["method"] == "B+" and diagnostics["timings"]["correct_s"] > 0
+    assert diagnostics["settings"]["tolerance"] == config["simulation"]["density_tolerance"]
     assert len(diagnostics["frames"]) == FRAMES
     frame = diagnostics["frames"][1]
     for key in ("before_compression_mean", "after_compression_mean", "before_compression_max",
