@@ -11,21 +11,26 @@ Position Based Fluids (Macklin & Mueller 2013) without the tensile term:
 - Jacobi update dx_i = omega (V sum_j (lambda_i + lambda_j) grad W_ij + lambda_i sum_b Psi_b grad W_ib):
   boundary samples add density but never move, so compressed water is pushed off the terrain;
 - every move is capped at ``max_step`` particle spacings, then the terrain is a hard
-  constraint z >= H(x, y) + clearance (bilinear lookup in a fine table of ``terrain.height``
-  inside the loop; exact ``terrain.height`` for the particles near the floor at the end).
+  constraint z >= H(x, y) + clearance (bilinear lookup in the terrain's height-field grid
+  inside the loop; exact ``terrain.height`` for the particles the grid cannot decide, at the end).
 
-Neighbour lists are Verlet lists (support radius plus a skin), rebuilt once a particle has
-moved more than half the skin since the last build, so every kernel sum is exact. The loop
-stops when the mean compression of the interior particles (fluid + boundary neighbours >=
-``interior_min_neighbours``, the metric's definition) is at most ``tolerance``. The density
-and neighbour counts returned are those of the returned positions, identical to
+Neighbour lists are Verlet lists (support radius plus a skin), rebuilt only once a pair may
+have closed the skin since the last build, so every kernel sum is exact. The loop stops when
+the mean compression of the interior particles (fluid + boundary neighbours >=
+``interior_min_neighbours``, the metric's definition) is at most ``tolerance`` and the
+largest at most ``max_compression`` (a few particles that a method pushed deep into the
+terrain would otherwise stay squeezed once the mean is fine), or after ``max_iterations``. The densities
+and neighbour counts returned are those of the input and of the returned positions, equal to
 ``sph_density`` on them (tested), so callers need no extra density pass.
 
-Why no global (grid pressure-Poisson) stage: measured on compressed blocks and river slabs,
-the particle iteration removes 5-30 % compression to below 0.1 % in 6-25 iterations, and a
-Newton-type projection (projected-Jacobi solve of J J^T lambda = -C per outer step) reached
-the same result at equal or higher cost; see the benchmark script
-``benchmarks/correction_speed.py`` and the report of issue 8.
+Optional global first stage (``grid_cell`` > 0): a pressure-Poisson projection on a grid
+(``grid_projection``) removes the smooth part of a deep, uniform compression in one solve.
+Measured: on method-B output of the quick study (thin river, 7 % mean compression) it saves
+one of ~4 iterations and costs as much as it saves, with slightly more expansion, so it is
+off by default; on deep channel water squeezed by 15 % it cuts the iterations from 21 to 11
+and the time by about 2x (``benchmarks/correction_speed.py``). A Newton-type projection on the
+particles (projected-Jacobi solve of J J^T lambda = -C per outer step) was also tried and
+reached the same result at equal or higher cost than the plain iteration.
 """
 
 from __future__ import annotations
@@ -51,6 +56,7 @@ class CorrectionSettings:
 
     max_iterations: int
     tolerance: float  # mean interior compression to reach
+    max_compression: float  # largest interior compression to reach
     max_step: float  # largest move per iteration, particle spacings
     relaxation: float  # Jacobi factor omega
     softness: float  # epsilon, in 1 / spacing^2
@@ -65,7 +71,9 @@ class CorrectionSettings:
         section = config["correction"]
         return cls(
             max_iterations=int(section["max_iterations"]),
-            tolerance=float(section["tolerance"]),
+            tolerance=float(section["tolerance"] if section["tolerance"] is not None
+                            else config["simulation"]["density_tolerance"]),
+            max_compression=float(section["max_compression"]),
             max_step=float(section["max_step"]),
             relaxation=float(section["relaxation"]),
             softness=float(section["softness"]),
@@ -85,10 +93,11 @@ class CorrectionResult:
     initial_relative_density: np.ndarray  # (N,) rho / rho_0 of the input
     initial_neighbour_count: np.ndarray  # (N,)
     iterations: int  # Jacobi position updates
-    converged: bool  # the mean interior compression reached the tolerance
-    compression_history: np.ndarray  # mean interior compression before each update and at the end
+    converged: bool  # the mean and the largest interior compression reached their tolerances
+    # Mean interior compression of the input, after the grid stage (if any) and after each iteration.
+    compression_history: np.ndarray
     pushed_out: np.ndarray  # (N,) bool: the input particle was below the floor z = H + clearance (now above)
-    neighbour_builds: int
+    neighbour_builds: int  # fluid-fluid plus fluid-boundary list builds (2 for the first)
 
 
 # ----------------------------------------------------------------------------- floor
@@ -357,15 +366,23 @@ def _inside_box(points, lower, upper):
 
 
 @njit(cache=True, parallel=True)
-def _largest_move(positions, anchor):
+def _two_largest_moves(positions, anchor):
     n = positions.shape[0]
-    moves = np.zeros(max(n, 1))
+    squared = np.empty(n)
     for i in prange(n):
         dx = positions[i, 0] - anchor[i, 0]
         dy = positions[i, 1] - anchor[i, 1]
         dz = positions[i, 2] - anchor[i, 2]
-        moves[i] = dx * dx + dy * dy + dz * dz
-    return np.sqrt(moves.max())
+        squared[i] = dx * dx + dy * dy + dz * dz
+    first = 0.0
+    second = 0.0
+    for i in range(n):
+        if squared[i] > first:
+            second = first
+            first = squared[i]
+        elif squared[i] > second:
+            second = squared[i]
+    return np.sqrt(first), np.sqrt(second)
 
 
 # ------------------------------------------------------------------------- helpers
@@ -379,23 +396,50 @@ def boundary_near(positions: np.ndarray, boundary_positions: np.ndarray, boundar
 
 
 class _VerletLists:
-    """Fluid-fluid and fluid-boundary CSR lists within support + skin, and where they were built."""
+    """Fluid-fluid and fluid-boundary CSR lists within support + skin, each rebuilt only when needed.
 
-    def __init__(self, positions: np.ndarray, boundary_positions: np.ndarray, search_radius: float):
-        grid = grid_for_points(positions, boundary_positions, cell_size=search_radius)
-        cell_start, order = sort_into_cells(positions, grid)
-        self.fluid = neighbour_lists(positions, positions, grid, cell_start, order, search_radius, True)
-        cell_start, order = sort_into_cells(boundary_positions, grid)
-        self.boundary = neighbour_lists(positions, boundary_positions, grid, cell_start, order, search_radius, False)
-        self.anchor = positions.copy()
+    A pair can only have closed the skin once the two particles together moved more than it:
+    the fluid lists are rebuilt when the two largest moves since their build add up to more than
+    the skin, the boundary lists (the boundary does not move) when the largest move does.
+    """
+
+    def __init__(self, positions: np.ndarray, boundary_positions: np.ndarray, search_radius: float, skin: float):
+        self.boundary_positions = boundary_positions
+        self.search_radius = search_radius
+        self.skin = skin
+        self.builds = 0
+        self._build(positions, fluid=True, boundary=True)
+
+    def _build(self, positions: np.ndarray, fluid: bool, boundary: bool) -> None:
+        grid = grid_for_points(positions, self.boundary_positions, cell_size=self.search_radius)
+        if fluid:
+            cell_start, order = sort_into_cells(positions, grid)
+            self.fluid = neighbour_lists(positions, positions, grid, cell_start, order, self.search_radius, True)
+            self.fluid_anchor = positions.copy()
+            self.builds += 1
+        if boundary:
+            cell_start, order = sort_into_cells(self.boundary_positions, grid)
+            self.boundary = neighbour_lists(positions, self.boundary_positions, grid, cell_start, order,
+                                            self.search_radius, False)
+            self.boundary_anchor = positions.copy()
+            self.builds += 1
+
+    def refresh(self, positions: np.ndarray) -> None:
+        first, second = _two_largest_moves(positions, self.fluid_anchor)
+        fluid = first + second > self.skin
+        boundary = _two_largest_moves(positions, self.boundary_anchor)[0] > self.skin
+        if fluid or boundary:
+            self._build(positions, fluid, boundary)
 
 
-def mean_interior_compression(relative_density: np.ndarray, neighbour_count: np.ndarray, min_neighbours: int) -> float:
-    """Mean of max(rho/rho0 - 1, 0) over particles with at least ``min_neighbours`` neighbours (0 if none)."""
+def interior_compression(relative_density: np.ndarray, neighbour_count: np.ndarray,
+                         min_neighbours: int) -> tuple[float, float]:
+    """Mean and max of max(rho/rho0 - 1, 0) over particles with at least ``min_neighbours`` neighbours (0 if none)."""
     interior = neighbour_count >= min_neighbours
     if not interior.any():
-        return 0.0
-    return float(np.maximum(relative_density[interior] - 1.0, 0.0).mean())
+        return 0.0, 0.0
+    compression = np.maximum(relative_density[interior] - 1.0, 0.0)
+    return float(compression.mean()), float(compression.max())
 
 
 # ----------------------------------------------------------------------------- API
@@ -438,7 +482,7 @@ def correct_positions(positions: np.ndarray, particle_radius: float, settings: C
         result.converged, result.compression_history, result.pushed_out[inverse], result.neighbour_builds)
 
 
-def _correct_sorted(positions, particle_radius, settings, boundary_positions, boundary_volumes, floor):
+def _correct_sorted(positions, particle_radius, settings, all_boundary_positions, all_boundary_volumes, floor):
     n = len(positions)
     spacing = SPACING_PER_RADIUS * float(particle_radius)
     support = support_radius_of(particle_radius)
@@ -447,8 +491,9 @@ def _correct_sorted(positions, particle_radius, settings, boundary_positions, bo
     max_step = settings.max_step * spacing
     fluid_volume = fluid_volume_of(particle_radius)
     epsilon = settings.softness / spacing**2
-    boundary_positions, boundary_volumes = boundary_near(
-        positions, boundary_positions, boundary_volumes, search_radius + settings.max_iterations * max_step)
+    reach = search_radius + settings.max_iterations * max_step  # no particle gets farther in the iteration
+    boundary_positions, boundary_volumes = boundary_near(positions, all_boundary_positions, all_boundary_volumes,
+                                                         reach)
     pushed_out = np.zeros(n, dtype=np.bool_)
     pushed_out[floor.below(positions)[0]] = True
 
@@ -456,46 +501,53 @@ def _correct_sorted(positions, particle_radius, settings, boundary_positions, bo
     counts = np.empty(n, dtype=np.int64)
     multipliers = np.empty(n)
     scratch = np.empty_like(positions)
-    lists = _VerletLists(positions, boundary_positions, search_radius)
-    builds = 1
+    lists = _VerletLists(positions, boundary_positions, search_radius, skin)
+
+    largest = [0.0]
 
     def evaluate() -> float:
         _density_and_multipliers(positions, *lists.fluid, boundary_positions, *lists.boundary, boundary_volumes,
                                  fluid_volume, support, epsilon, relative, counts, multipliers)
-        return mean_interior_compression(relative, counts, settings.interior_min_neighbours)
+        mean, largest[0] = interior_compression(relative, counts, settings.interior_min_neighbours)
+        return mean
+
+    def satisfied() -> bool:
+        return history[-1] <= settings.tolerance and largest[0] <= settings.max_compression
 
     history = [evaluate()]
     initial_relative, initial_counts = relative.copy(), counts.copy()
-    if settings.grid_cell > 0 and history[-1] > settings.tolerance and settings.max_iterations > 0:
+    if settings.grid_cell > 0 and not satisfied() and settings.max_iterations > 0:
         solid = floor.terrain_height if floor.terrain is not None else None
         moved = positions + settings.grid_scale * grid_displacement(
             positions, np.maximum(relative - 1.0, 0.0), settings.grid_cell * spacing, solid)
         moved[:, 2] = np.maximum(moved[:, 2], floor.table_floor(moved))
         positions[:] = moved
-        lists = _VerletLists(positions, boundary_positions, search_radius)
-        builds += 1
+        boundary_positions, boundary_volumes = boundary_near(positions, all_boundary_positions, all_boundary_volumes,
+                                                             reach)
+        earlier_builds = lists.builds
+        lists = _VerletLists(positions, boundary_positions, search_radius, skin)
+        lists.builds += earlier_builds
         history.append(evaluate())
     iterations = 0
-    while history[-1] > settings.tolerance and iterations < settings.max_iterations:
+    while True:
+        if satisfied() or iterations >= settings.max_iterations:
+            # The table floor is exact to its bilinear error: settle the particles it could not
+            # decide on the terrain itself, and go on if that compressed anything.
+            if not len(floor.enforce_exact(positions)):
+                break
+            lists.refresh(positions)
+            history[-1] = evaluate()
+            if satisfied() or iterations >= settings.max_iterations:
+                break
         _projected_positions(positions, *lists.fluid, boundary_positions, *lists.boundary, boundary_volumes,
                              multipliers, fluid_volume, support, settings.relaxation, max_step, *floor.table,
                              scratch)
         positions, scratch = scratch, positions
         iterations += 1
-        if _largest_move(positions, lists.anchor) > 0.5 * skin:
-            lists = _VerletLists(positions, boundary_positions, search_radius)
-            builds += 1
+        lists.refresh(positions)
         history.append(evaluate())
-
-    # The table floor is exact to its bilinear error: settle the particles near it on the terrain itself.
-    lifted = floor.enforce_exact(positions)
-    if len(lifted):
-        if _largest_move(positions, lists.anchor) > 0.5 * skin:
-            lists = _VerletLists(positions, boundary_positions, search_radius)
-            builds += 1
-        history[-1] = evaluate()
-    converged = history[-1] <= settings.tolerance
-    log.debug("correction: %d iterations, %d neighbour builds, mean interior compression %.3g -> %.3g",
-              iterations, builds, history[0], history[-1])
+    converged = satisfied()
+    log.debug("correction: %d iterations, %d neighbour list builds, mean interior compression %.3g -> %.3g",
+              iterations, lists.builds, history[0], history[-1])
     return CorrectionResult(positions, relative, counts, initial_relative, initial_counts, iterations, converged,
-                            np.asarray(history), pushed_out, builds)
+                            np.asarray(history), pushed_out, lists.builds)

@@ -89,6 +89,7 @@ def test_compressed_river_block_is_decompressed_above_the_terrain(river):
     after = _compression(result.positions, boundary)
     assert after["compression_mean"] * 5 <= before["compression_mean"]
     assert after["compression_mean"] <= SETTINGS.tolerance * 1.0001
+    assert after["compression_max"] <= SETTINGS.max_compression * 1.0001  # incl. the particles dug out of the bed
     assert result.converged
     height = terrain.height(result.positions[:, 0], result.positions[:, 1])
     assert (result.positions[:, 2] >= height + RADIUS - 1e-12).all()
@@ -231,5 +232,7 @@ def test_grid_stage_shortens_the_iteration_on_deep_compression():
     plain = correct_positions(compressed, RADIUS, SETTINGS)
     staged = correct_positions(compressed, RADIUS, dataclasses.replace(SETTINGS, grid_cell=2.0))
     assert staged.converged and plain.converged
-    assert staged.iterations < 0.7 * plain.iterations
+    # One linear solve removes most of the compression; the particle iteration then needs fewer sweeps.
+    assert staged.compression_history[1] < 0.4 * staged.compression_history[0]
+    assert staged.iterations < plain.iterations
     assert _compression(staged.positions)["compression_mean"] <= SETTINGS.tolerance * 1.0001

@@ -247,11 +247,12 @@ properties:
     default: {}
     properties:
       max_iterations: {type: integer, minimum: 0, default: 40, description: "Jacobi iterations of the unilateral density projection per frame at most (0 = only the terrain constraint)"}
-      tolerance: {type: number, exclusiveMinimum: 0, default: 0.001, description: "stop once the mean compression max(rho/rho0 - 1, 0) of the interior particles (metrics.interior_min_neighbours) is at most this"}
+      tolerance: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "stop once the mean compression max(rho/rho0 - 1, 0) of the interior particles (metrics.interior_min_neighbours) is at most this; null = simulation.density_tolerance, the average density error the simulations themselves reach"}
+      max_compression: {type: number, exclusiveMinimum: 0, default: 0.02, description: "and go on until no interior particle is compressed by more than this (the simulations stay below about 0.025)"}
       max_step: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.2, description: "largest move of a particle per iteration, in particle spacings"}
       relaxation: {type: number, exclusiveMinimum: 0, maximum: 2, default: 1.0, description: "Jacobi factor on each position update; above 1 over-expands (measured), below 1 needs more iterations"}
       softness: {type: number, minimum: 0, default: 0.0, description: "constraint softness epsilon added to the denominator of each multiplier, in 1/spacing^2; 0 = hard constraint"}
-      neighbour_skin: {type: number, exclusiveMinimum: 0, maximum: 2, default: 0.5, description: "Verlet skin in particle spacings: lists reach support + skin and are rebuilt once a particle moved half the skin"}
+      neighbour_skin: {type: number, exclusiveMinimum: 0, maximum: 2, default: 0.5, description: "Verlet skin in particle spacings: lists reach support + skin and are rebuilt once a pair may have closed it"}
       terrain_clearance: {type: number, minimum: 0, default: 1.0, description: "hard terrain constraint z >= H(x, y) + clearance, in particle radii"}
       grid_cell: {type: number, minimum: 0, default: 0.0, description: "optional global first stage: cell of the pressure-Poisson grid projection, in particle spacings (2 recommended); 0 = particle iteration only"}
       grid_scale: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.7, description: "fraction of the grid stage's displacement applied before the particle iteration (1 over-expands, measured)"}
