@@ -3,8 +3,9 @@
 The grid has cells of one support radius, so a point's neighbours lie in the 27 cells
 around its own. ``sort_into_cells`` is a counting sort (cell histogram, prefix sum,
 stable scatter): ``cell_start[c]:cell_start[c + 1]`` indexes ``order``, which lists the
-points of cell c in input order. ``neighbour_lists`` builds CSR lists in two parallel
-passes (count, then fill) so no capacity has to be guessed; within a list, neighbours
+points of cell c in input order. ``neighbour_lists`` builds CSR lists from one parallel
+scan into a fixed-capacity table (rescanning with a larger one if a point overflows it),
+then a parallel compaction; within a list, neighbours
 appear in a fixed cell order, which keeps every sum over them bit-for-bit reproducible
 for any thread count. Points outside the grid are clamped into its border cells, which
 keeps the search exact (clamping never separates two points by more than one cell).
@@ -93,12 +94,68 @@ def sort_into_cells(positions: np.ndarray, grid: CellGrid) -> tuple[np.ndarray, 
     return _counting_sort(cells, grid.n_cells)
 
 
+def neighbour_lists(query: np.ndarray, source: np.ndarray, grid: CellGrid, cell_start: np.ndarray,
+                    order: np.ndarray, radius: float, same_set: bool) -> tuple[np.ndarray, np.ndarray]:
+    """CSR lists of the ``source`` points strictly closer than ``radius`` to each ``query`` point.
+
+    ``cell_start``/``order`` come from ``sort_into_cells(source, grid)`` and ``radius`` must not
+    exceed ``grid.cell_size``. With ``same_set`` (query is source) a point is not its own
+    neighbour. Returns ``offsets`` (Nq + 1,) int64 and ``indices`` (offsets[-1],) int64.
+    Repeated searches (the solver) should keep a ``NeighbourSearch`` to reuse its table.
+    """
+    return NeighbourSearch()(query, source, grid, cell_start, order, radius, same_set)
+
+
 @njit(cache=True, parallel=True)
-def _scan_neighbours(query, source, cell_start, order, origin, cell_size, dims, radius, same_set,
-                     offsets, indices, fill):
-    # One kernel serves both passes: fill=False writes counts to offsets[i + 1],
-    # fill=True writes source indices into indices[offsets[i]:offsets[i + 1]].
+def _compact(table, counts, offsets):
+    indices = np.empty(offsets[-1], dtype=np.int64)
+    for i in prange(counts.shape[0]):
+        start = offsets[i]
+        for k in range(counts[i]):
+            indices[start + k] = table[i, k]
+    return indices
+
+
+class NeighbourSearch:
+    """Reusable CSR neighbour search: one scan per call while a capacity guess holds.
+
+    The scan writes each point's neighbours into a fixed-capacity table (no counting pass)
+    and compacts it to CSR; a point with more neighbours than the capacity triggers a
+    rescan with a larger table, so results are always complete.
+    """
+
+    def __init__(self, capacity: int = 48):
+        self.capacity = int(capacity)
+        self._table = np.empty((0, self.capacity), dtype=np.int64)
+
+    def __call__(self, query, source, grid: CellGrid, cell_start, order, radius: float,
+                 same_set: bool) -> tuple[np.ndarray, np.ndarray]:
+        if radius > grid.cell_size * (1 + 1e-12):
+            raise ValueError(f"search radius {radius} exceeds the grid cell size {grid.cell_size}")
+        n = len(query)
+        offsets = np.zeros(n + 1, dtype=np.int64)
+        if n == 0:
+            return offsets, np.empty(0, dtype=np.int64)
+        counts = np.empty(n, dtype=np.int64)
+        while True:
+            if self._table.shape[0] < n or self._table.shape[1] != self.capacity:
+                self._table = np.empty((int(n * 1.25) + 16, self.capacity), dtype=np.int64)
+            _scan_capped(query, source, cell_start, order, grid.origin, grid.cell_size, grid.dims, radius, same_set,
+                         self._table, counts)
+            largest = int(counts.max())
+            if largest <= self.capacity:
+                break
+            self.capacity = int(largest * 1.25) + 8
+        np.cumsum(counts, out=offsets[1:])
+        return offsets, _compact(self._table, counts, offsets)
+
+
+@njit(cache=True, parallel=True)
+def _scan_capped(query, source, cell_start, order, origin, cell_size, dims, radius, same_set, table, counts):
+    # Neighbours of query point i go to table[i, :count]; count may exceed the capacity,
+    # then the caller rescans with a larger table.
     radius2 = radius * radius
+    capacity = table.shape[1]
     for i in prange(query.shape[0]):
         xi = query[i, 0]
         yi = query[i, 1]
@@ -106,7 +163,7 @@ def _scan_neighbours(query, source, cell_start, order, origin, cell_size, dims, 
         cx = _cell_coordinate(xi, origin[0], cell_size, dims[0])
         cy = _cell_coordinate(yi, origin[1], cell_size, dims[1])
         cz = _cell_coordinate(zi, origin[2], cell_size, dims[2])
-        cursor = offsets[i] if fill else 0
+        count = 0
         for z in range(max(cz - 1, 0), min(cz + 2, dims[2])):
             for y in range(max(cy - 1, 0), min(cy + 2, dims[1])):
                 row = (z * dims[1] + y) * dims[0]
@@ -120,34 +177,10 @@ def _scan_neighbours(query, source, cell_start, order, origin, cell_size, dims, 
                     dy = yi - source[j, 1]
                     dz = zi - source[j, 2]
                     if dx * dx + dy * dy + dz * dz < radius2:
-                        if fill:
-                            indices[cursor] = j
-                        cursor += 1
-        if not fill:
-            offsets[i + 1] = cursor
-
-
-def neighbour_lists(query: np.ndarray, source: np.ndarray, grid: CellGrid, cell_start: np.ndarray,
-                    order: np.ndarray, radius: float, same_set: bool) -> tuple[np.ndarray, np.ndarray]:
-    """CSR lists of the ``source`` points strictly closer than ``radius`` to each ``query`` point.
-
-    ``cell_start``/``order`` come from ``sort_into_cells(source, grid)`` and ``radius`` must not
-    exceed ``grid.cell_size``. With ``same_set`` (query is source) a point is not its own
-    neighbour. Returns ``offsets`` (Nq + 1,) int64 and ``indices`` (offsets[-1],) int64.
-    """
-    if radius > grid.cell_size * (1 + 1e-12):
-        raise ValueError(f"search radius {radius} exceeds the grid cell size {grid.cell_size}")
-    offsets = np.zeros(len(query) + 1, dtype=np.int64)
-    indices = np.empty(0, dtype=np.int64)
-    if len(query) == 0:
-        return offsets, indices
-    _scan_neighbours(query, source, cell_start, order, grid.origin, grid.cell_size, grid.dims,
-                     radius, same_set, offsets, indices, False)
-    np.cumsum(offsets, out=offsets)
-    indices = np.empty(offsets[-1], dtype=np.int64)
-    _scan_neighbours(query, source, cell_start, order, grid.origin, grid.cell_size, grid.dims,
-                     radius, same_set, offsets, indices, True)
-    return offsets, indices
+                        if count < capacity:
+                            table[i, count] = j
+                        count += 1
+        counts[i] = count
 
 
 def find_neighbours(query: np.ndarray, source: np.ndarray, radius: float, same_set: bool = False,
