@@ -84,16 +84,20 @@ def test_river_bookkeeping_emitted_equals_alive_plus_removed():
 
 
 def test_same_seed_gives_identical_frames_and_other_seed_differs():
-    set_threads(2)
     runs = []
-    for seed in (5, 5, 6):
+    # Every reduction is serial, so even the thread count does not change the numbers.
+    for seed, threads in ((5, 2), (5, 2), (5, 1), (6, 2)):
+        set_threads(threads)
         frames = []
         _river(seed).run(lambda info: frames.append((info.ids.copy(), info.positions.copy())), disable_progress=True)
         runs.append(frames)
-    for (ids_a, pos_a), (ids_b, pos_b) in zip(runs[0], runs[1]):
-        np.testing.assert_array_equal(ids_a, ids_b)
-        np.testing.assert_allclose(pos_a, pos_b, rtol=0, atol=1e-12)
-    last_a, last_c = runs[0][-1][1], runs[2][-1][1]
+    set_threads(2)
+    for other in (runs[1], runs[2]):
+        assert len(other) == len(runs[0])
+        for (ids_a, pos_a), (ids_b, pos_b) in zip(runs[0], other):
+            np.testing.assert_array_equal(ids_a, ids_b)
+            np.testing.assert_allclose(pos_a, pos_b, rtol=0, atol=1e-12)
+    last_a, last_c = runs[0][-1][1], runs[3][-1][1]
     assert last_a.shape != last_c.shape or np.abs(last_a - last_c).max() > 1e-6
 
 
@@ -142,3 +146,31 @@ def test_simulate_cli_writes_sequence_with_provenance(tmp_path):
 
     table = pd.read_csv(tmp_path / "low.csv", comment="#")
     assert len(table) == 5 and {"density_error_avg", "kinetic_energy", "removed_outlet"} <= set(table.columns)
+
+
+# Martin & Moyce (1952), column of width a and height 2a: surge front Z = x / a against
+# T = t sqrt(2 g / a), as tabulated in the SPH/MPS validation literature.
+MARTIN_MOYCE = np.array([[1.19, 1.44], [1.43, 1.67], [1.63, 1.89], [1.83, 2.11], [1.98, 2.33], [2.20, 2.56],
+                         [2.32, 2.78], [2.51, 3.00], [2.65, 3.22], [2.83, 3.44]])
+
+
+def test_dambreak_surge_front_follows_martin_moyce(tmp_path):
+    import pandas as pd
+    import yaml
+
+    config_path = tmp_path / "dam.yaml"
+    config_path.write_text(yaml.safe_dump({"study": {"name": "dam"}, "terrain": {}, "simulation": {"scenes": {
+        "dambreak": {"box": [1.0, 0.08, 0.6], "column_width": 0.2, "particle_radius": 0.008, "frames": 31,
+                     "frame_rate": 100}}}}))
+    front_path = tmp_path / "front.csv"
+    assert main(["scene", "--config", str(config_path), "--scene", "dambreak", "--out", str(tmp_path / "dam.h5"),
+                 "--diagnostics", str(tmp_path / "dam.csv"), "--front", str(front_path)]) == 0
+    front = pd.read_csv(front_path, comment="#")
+    assert np.all(np.diff(front["front"]) >= -1e-9)  # the surge only advances
+    a = 0.2
+    scaled_time = front["time"] * np.sqrt(2 * 9.81 / a)
+    measured = np.interp(MARTIN_MOYCE[:, 0], scaled_time, front["front_over_a"])
+    # SPH without wall friction runs a little ahead of the experiment; within 20 % throughout.
+    np.testing.assert_allclose(measured, MARTIN_MOYCE[:, 1], rtol=0.2)
+    diagnostics = pd.read_csv(tmp_path / "dam.csv", comment="#")
+    assert (diagnostics["emitted"] == diagnostics["particles"] + diagnostics["removed_escaped"]).all()
