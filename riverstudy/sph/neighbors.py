@@ -100,7 +100,7 @@ def neighbour_lists(query: np.ndarray, source: np.ndarray, grid: CellGrid, cell_
 
     ``cell_start``/``order`` come from ``sort_into_cells(source, grid)`` and ``radius`` must not
     exceed ``grid.cell_size``. With ``same_set`` (query is source) a point is not its own
-    neighbour. Returns ``offsets`` (Nq + 1,) int64 and ``indices`` (offsets[-1],) int64.
+    neighbour. Returns ``offsets`` (Nq + 1,) int64 and ``indices`` (offsets[-1],) int32.
     Repeated searches (the solver) should keep a ``NeighbourSearch`` to reuse its table.
     """
     return NeighbourSearch()(query, source, grid, cell_start, order, radius, same_set)
@@ -108,7 +108,7 @@ def neighbour_lists(query: np.ndarray, source: np.ndarray, grid: CellGrid, cell_
 
 @njit(cache=True, parallel=True)
 def _compact(table, counts, offsets):
-    indices = np.empty(offsets[-1], dtype=np.int64)
+    indices = np.empty(offsets[-1], dtype=np.int32)
     for i in prange(counts.shape[0]):
         start = offsets[i]
         for k in range(counts[i]):
@@ -126,7 +126,8 @@ class NeighbourSearch:
 
     def __init__(self, capacity: int = 48):
         self.capacity = int(capacity)
-        self._table = np.empty((0, self.capacity), dtype=np.int64)
+        # int32 indices: every solver iteration streams them, half the bytes of int64.
+        self._table = np.empty((0, self.capacity), dtype=np.int32)
 
     def __call__(self, query, source, grid: CellGrid, cell_start, order, radius: float,
                  same_set: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -135,11 +136,11 @@ class NeighbourSearch:
         n = len(query)
         offsets = np.zeros(n + 1, dtype=np.int64)
         if n == 0:
-            return offsets, np.empty(0, dtype=np.int64)
+            return offsets, np.empty(0, dtype=np.int32)
         counts = np.empty(n, dtype=np.int64)
         while True:
             if self._table.shape[0] < n or self._table.shape[1] != self.capacity:
-                self._table = np.empty((int(n * 1.25) + 16, self.capacity), dtype=np.int64)
+                self._table = np.empty((int(n * 1.25) + 16, self.capacity), dtype=np.int32)
             _scan_capped(query, source, cell_start, order, grid.origin, grid.cell_size, grid.dims, radius, same_set,
                          self._table, counts)
             largest = int(counts.max())
