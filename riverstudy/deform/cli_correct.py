@@ -27,16 +27,13 @@ from riverstudy.cli import StageError
 from riverstudy.deform.correction_sequence import FrameCorrector, correct_sequence, summarize
 from riverstudy.io.atomic import write_text_atomic
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.io.provenance import provenance_attrs
+from riverstudy.io.provenance import derived_attrs, provenance_attrs
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 
 log = logging.getLogger(__name__)
 
 STAGE = "correct"
-# Input attributes this stage's provenance replaces; kept as input_<key>.
-OWN_ATTRS = ("config", "seed", "versions", "created", "stage", "method", "inputs", "timings")
-WRITER_ATTRS = ("particle_radius", "frame_rate", "n_frames")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -59,14 +56,6 @@ def input_method(attrs: dict, path: str, override: str | None) -> str:
     return method
 
 
-def output_attrs(input_attrs: dict, provenance: dict) -> dict:
-    attrs = {}
-    for key, value in input_attrs.items():
-        if key in WRITER_ATTRS:
-            continue
-        attrs[f"input_{key}" if key in OWN_ATTRS else key] = value
-    attrs.update(provenance)
-    return attrs
 
 
 def terrain_grid(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -91,7 +80,7 @@ def run(args: argparse.Namespace) -> None:
         inputs = {"input": args.input, "terrain": args.terrain}
         provenance = provenance_attrs(config, config["study"]["seed"], stage=STAGE, method=corrected_method,
                                       inputs=inputs)
-        with ParticleSequenceWriter(args.out, output_attrs(reader.attrs, provenance), reader.particle_radius,
+        with ParticleSequenceWriter(args.out, derived_attrs(reader.attrs, provenance, "input"), reader.particle_radius,
                                     reader.frame_rate) as writer:
             frames_start = time.perf_counter()
             reports = correct_sequence(reader, writer, corrector)

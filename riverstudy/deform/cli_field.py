@@ -40,7 +40,7 @@ from riverstudy.deform.vector_field import (
 )
 from riverstudy.io.atomic import atomic_output
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.io.provenance import provenance_attrs
+from riverstudy.io.provenance import derived_attrs, provenance_attrs
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.deform import sample_correspondences
 from riverstudy.terrain.generate import RiverTerrain, load_terrain
@@ -48,9 +48,6 @@ from riverstudy.terrain.generate import RiverTerrain, load_terrain
 log = logging.getLogger(__name__)
 
 METHOD = "A"
-# Root attributes of the reference that this stage's own provenance replaces; the
-# reference's values are kept under "reference_<key>".
-PROVENANCE_KEYS = ("config", "seed", "versions", "created", "stage", "method")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -125,7 +122,7 @@ def run(args: argparse.Namespace) -> None:
             diagnostics_tmp = outputs.enter_context(atomic_output(args.diagnostics))
             writer = outputs.enter_context(
                 ParticleSequenceWriter(
-                    args.out, output_attrs(reference.attrs, provenance), reference.particle_radius,
+                    args.out, derived_attrs(reference.attrs, provenance, "reference"), reference.particle_radius,
                     reference.frame_rate,
                 )
             )
@@ -220,17 +217,6 @@ def frame_box(reader: ParticleSequenceReader, index: int) -> np.ndarray:
     if len(positions) == 0:
         return np.empty((0, 3))
     return np.vstack([positions.min(axis=0), positions.max(axis=0)])
-
-
-def output_attrs(reference_attrs: dict, provenance: dict) -> dict:
-    """The reference's root attributes, its provenance renamed, plus this stage's provenance."""
-    attrs = {}
-    for key, value in reference_attrs.items():
-        if key == "n_frames":
-            continue
-        attrs[f"reference_{key}" if key in PROVENANCE_KEYS else key] = value
-    attrs.update(provenance)
-    return attrs
 
 
 def write_field(path, lattice: Lattice, field: np.ndarray, fixed_mask: np.ndarray, p0, p1, provenance: dict,

@@ -23,16 +23,13 @@ from riverstudy.deform.pca_sequence import (
 )
 from riverstudy.io.atomic import atomic_output, write_text_atomic
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.io.provenance import provenance_attrs, provenance_header
+from riverstudy.io.provenance import derived_attrs, provenance_attrs, provenance_header
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 
 log = logging.getLogger(__name__)
 
 STAGE = "deform-pca"
-# Reference attributes this stage's own provenance replaces; kept as reference_<key>.
-OWN_ATTRS = ("config", "seed", "versions", "created", "stage", "method")
-WRITER_ATTRS = ("particle_radius", "frame_rate", "n_frames")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -48,14 +45,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--diagnostics", required=True, help="timings, degenerate cases, provenance (JSON)")
 
 
-def output_attrs(reference_attrs: dict, provenance: dict) -> dict:
-    attrs = {}
-    for key, value in reference_attrs.items():
-        if key in WRITER_ATTRS:
-            continue
-        attrs[f"reference_{key}" if key in OWN_ATTRS else key] = value
-    attrs.update(provenance)
-    return attrs
 
 
 def run(args: argparse.Namespace) -> None:
@@ -76,7 +65,7 @@ def run(args: argparse.Namespace) -> None:
         table = groups_table(fitted)
         provenance = provenance_attrs(config, seed, stage=STAGE, method=method, variant=args.variant, inputs=inputs)
         apply_start = time.perf_counter()
-        with ParticleSequenceWriter(args.out, output_attrs(reference.attrs, provenance),
+        with ParticleSequenceWriter(args.out, derived_attrs(reference.attrs, provenance, "reference"),
                                     reference.particle_radius, reference.frame_rate) as writer:
             apply_sequence(reference, writer, ref_corr, fitted)
             apply_seconds = time.perf_counter() - apply_start

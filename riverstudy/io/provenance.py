@@ -44,3 +44,20 @@ def provenance_header(config: dict | None, seed: int | None, **extra) -> str:
     attrs.pop("config")
     lines = [f"# {key}: {value}" for key, value in attrs.items()]
     return "\n".join(lines) + "\n"
+
+
+# Root attributes that describe how a file was made: a derived file keeps its source's
+# under a prefix (``reference_config``, ``input_seed``, ...) and adds its own.
+PROVENANCE_KEYS = ("config", "seed", "versions", "created", "stage", "method", "inputs", "timings")
+WRITER_KEYS = ("particle_radius", "frame_rate", "n_frames")  # the sequence writer sets these itself
+
+
+def derived_attrs(source_attrs: dict, provenance: dict, prefix: str) -> dict:
+    """Root attributes of a file derived from another: the source's, its provenance renamed."""
+    attrs = {}
+    for key, value in source_attrs.items():
+        if key in WRITER_KEYS:
+            continue
+        attrs[f"{prefix}_{key}" if key in PROVENANCE_KEYS else key] = value
+    attrs.update(provenance)
+    return attrs
