@@ -55,7 +55,21 @@ class RiverTerrain:
         self.x_range = (self.origin[0], self.origin[0] + p["length"])
         self.y_range = (self.origin[1] - 0.5 * p["width"], self.origin[1] + 0.5 * p["width"])
         self._build_centerline()
+        self._check_channel_inside_domain()
         self._build_roughness()
+
+    def _check_channel_inside_domain(self) -> None:
+        """A channel whose banks leave the domain has no valid height field there."""
+        halfwidth = self.halfwidth(self.cl_s)
+        lowest = float((self.cl_points[:, 1] - halfwidth).min())
+        highest = float((self.cl_points[:, 1] + halfwidth).max())
+        if lowest < self.y_range[0] or highest > self.y_range[1]:
+            raise ValueError(
+                f"terrain: the channel's banks reach y = [{lowest:.3f}, {highest:.3f}] m, outside the domain "
+                f"y = [{self.y_range[0]:.3f}, {self.y_range[1]:.3f}] m (meander_amplitude "
+                f"{self.params['meander_amplitude']:.3f}, bends {self.params['bends']}); widen 'terrain.width' "
+                f"or reduce the deformation"
+            )
 
     # ----------------------------------------------------------------- centerline
     def centerline_y(self, x: np.ndarray) -> np.ndarray:

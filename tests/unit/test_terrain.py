@@ -130,3 +130,9 @@ def test_terrain_file_round_trip(tmp_path, base_terrain):
     x, y = _grid_points(base_terrain)
     np.testing.assert_array_equal(loaded.height(x, y), base_terrain.height(x, y))
     assert loaded.emitter.s == base_terrain.emitter.s
+
+
+def test_channel_leaving_the_domain_is_rejected(default_config):
+    spec = {"strength": 3.0, "add_bends": [{"center": 1.5, "spread": 0.3, "amplitude": 0.4}]}
+    with pytest.raises(ValueError, match=r"channel's banks reach y = .* outside the domain"):
+        RiverTerrain(deformed_params(default_config["terrain"], spec))

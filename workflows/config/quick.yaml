@@ -5,7 +5,7 @@ study:
   threads: 2
 terrain:
   length: 3.0
-  width: 1.6
+  width: 2.4
   channel_width: 0.36
   channel_depth: 0.16
   meander_amplitude: 0.2
@@ -21,7 +21,7 @@ deformations:
     strength: 1.0
     change: {channel_width: -0.08, slope: 0.02}
 simulation:
-  resolutions: {low: 0.02, medium: 0.014, high: 0.01}
+  resolutions: {low: 0.015, medium: 0.011, high: 0.0075}
   frames: 63
   frame_rate: 30
   spinup: 1.0
