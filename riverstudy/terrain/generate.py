@@ -55,8 +55,8 @@ class RiverTerrain:
         self.x_range = (self.origin[0], self.origin[0] + p["length"])
         self.y_range = (self.origin[1] - 0.5 * p["width"], self.origin[1] + 0.5 * p["width"])
         self._build_centerline()
-        self._check_channel_inside_domain()
         self._build_roughness()
+        self._check_channel_inside_domain()
 
     def _check_channel_inside_domain(self) -> None:
         """A channel whose banks leave the domain has no valid height field there."""
@@ -69,6 +69,16 @@ class RiverTerrain:
                 f"y = [{self.y_range[0]:.3f}, {self.y_range[1]:.3f}] m (meander_amplitude "
                 f"{self.params['meander_amplitude']:.3f}, bends {self.params['bends']}); widen 'terrain.width' "
                 f"or reduce the deformation"
+            )
+        emitter = self.emitter
+        corners = emitter.center[:2] + np.outer([-0.5, 0.5], emitter.lateral[:2] * emitter.width)
+        if corners[:, 0].min() < self.x_range[0] or corners[:, 1].min() < self.y_range[0] \
+                or corners[:, 1].max() > self.y_range[1]:
+            raise ValueError(
+                f"terrain: the emitter cross-section at s = {emitter.s:.3f} m spans x = [{corners[:, 0].min():.3f}, "
+                f"{corners[:, 0].max():.3f}] m, y = [{corners[:, 1].min():.3f}, {corners[:, 1].max():.3f}] m, "
+                f"outside the domain x >= {self.x_range[0]:.3f} m, y = [{self.y_range[0]:.3f}, {self.y_range[1]:.3f}] m; "
+                f"move 'terrain.emitter.s' downstream or start the meander parallel to x ('terrain.meander_phase')"
             )
 
     # ----------------------------------------------------------------- centerline

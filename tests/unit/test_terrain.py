@@ -136,3 +136,11 @@ def test_channel_leaving_the_domain_is_rejected(default_config):
     spec = {"strength": 3.0, "add_bends": [{"center": 1.5, "spread": 0.3, "amplitude": 0.4}]}
     with pytest.raises(ValueError, match=r"channel's banks reach y = .* outside the domain"):
         RiverTerrain(deformed_params(default_config["terrain"], spec))
+
+
+def test_emitter_outside_the_domain_is_rejected(default_config):
+    params = copy.deepcopy(default_config["terrain"])
+    params.update(meander_amplitude=0.9, width=3.0)  # the channel leaves the inlet wall steeply
+    params["emitter"] = dict(params["emitter"], s=0.1, width_fraction=1.0)
+    with pytest.raises(ValueError, match="emitter cross-section .* outside the domain"):
+        RiverTerrain(params)

@@ -10,6 +10,7 @@ terrain:
   channel_depth: 0.16
   meander_amplitude: 0.2
   meander_wavelength: 2.4
+  meander_phase: 1.5708   # the channel enters parallel to x, so strong meanders keep the inlet inside
   slope: 0.03
   emitter: {s: 0.15, width_fraction: 0.8, height: 0.1}
 deformations:
