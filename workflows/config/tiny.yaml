@@ -11,7 +11,7 @@ terrain:
   channel_depth: 0.1
   meander_amplitude: 0.08
   meander_wavelength: 1.2
-  emitter: {s: 0.1, width_fraction: 0.8, height: 0.06}
+  emitter: {s: 0.1, width_fraction: 0.9, height: 0.09}
   outlet_margin: 0.1
 deformations:
   bend:
@@ -22,7 +22,7 @@ simulation:
   resolutions: {low: 0.016, medium: 0.012, high: 0.008}
   frames: 6
   frame_rate: 20
-  spinup: 0.2
+  spinup: 0.4
 method_a:
   lattice_spacing: 0.04
   correspondences: 500
