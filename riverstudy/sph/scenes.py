@@ -101,19 +101,30 @@ def surge_front(positions: np.ndarray, particle_radius: float, front_height: flo
     return float(positions[touching, 0].max()) if touching.any() else 0.0
 
 
+def river_boundary(simulation: dict, terrain, particle_radius: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """The river run's boundary exactly as the solver sees it: terrain band + walls.
+
+    Returns positions (M, 3), Akinci volumes (M,) over the whole set, and the wall top height.
+    Metrics that want the solver's density (``sph_density``) should use these.
+    """
+    s = simulation
+    margin = s["boundary_margin"]
+    ground = terrain_samples(terrain, particle_radius, margin, s["boundary_spacing"])
+    top = float(ground[:, 2].max()) + s["wall_height"]
+    inlet_s = terrain.emitter.s - WALL_CLEARANCE * particle_radius
+    walls = river_walls(terrain, particle_radius, margin, top, inlet_s, s["boundary_spacing"])
+    boundary = np.concatenate([ground, walls])
+    return boundary, akinci_volumes(boundary, particle_radius), top
+
+
 def river_scene(simulation: dict, terrain, particle_radius: float, seed: int) -> Scene:
     """The river: water enters at ``terrain.emitter`` and leaves at ``terrain.outlet_s``."""
     s = simulation
     spacing = 2.0 * particle_radius
     emitter_spec = terrain.emitter
-    margin = s["boundary_margin"]
-    ground = terrain_samples(terrain, particle_radius, margin, s["boundary_spacing"])
-    top = float(ground[:, 2].max()) + s["wall_height"]
-    inlet_s = emitter_spec.s - WALL_CLEARANCE * particle_radius
-    walls = river_walls(terrain, particle_radius, margin, top, inlet_s, s["boundary_spacing"])
-    boundary = np.concatenate([ground, walls])
+    boundary, volumes, top = river_boundary(simulation, terrain, particle_radius)
     support = support_radius_of(particle_radius)
-    lower = np.array([terrain.x_range[0], terrain.y_range[0], float(ground[:, 2].min()) - 2.0 * support])
+    lower = np.array([terrain.x_range[0], terrain.y_range[0], float(boundary[:, 2].min()) - 2.0 * support])
     upper = np.array([terrain.x_range[1], terrain.y_range[1], top])
     emitter = LayerEmitter(
         emitter_spec.center, emitter_spec.tangent, emitter_spec.lateral, emitter_spec.width, emitter_spec.height,
@@ -122,9 +133,8 @@ def river_scene(simulation: dict, terrain, particle_radius: float, seed: int) ->
     )
     point, tangent, _ = terrain.centerline_frame(np.array([terrain.outlet_s]))
     return Scene(
-        name="river", particle_radius=particle_radius, boundary_positions=boundary,
-        boundary_volumes=akinci_volumes(boundary, particle_radius), lower=lower, upper=upper,
-        fluid_positions=np.zeros((0, 3)), fluid_velocities=np.zeros((0, 3)),
+        name="river", particle_radius=particle_radius, boundary_positions=boundary, boundary_volumes=volumes,
+        lower=lower, upper=upper, fluid_positions=np.zeros((0, 3)), fluid_velocities=np.zeros((0, 3)),
         start_time=s["spinup"], frame_rate=s["frame_rate"], frames=s["frames"], emitter=emitter,
         outlet_point=np.array([point[0, 0], point[0, 1], 0.0]),
         outlet_normal=np.array([tangent[0, 0], tangent[0, 1], 0.0]),

@@ -146,6 +146,16 @@ def test_simulate_cli_writes_sequence_with_provenance(tmp_path):
 
     table = pd.read_csv(tmp_path / "low.csv", comment="#")
     assert len(table) == 5 and {"density_error_avg", "kinetic_energy", "removed_outlet"} <= set(table.columns)
+    # sph_density with the run's boundary reproduces the stored (solver) densities.
+    from riverstudy.sph.density import sph_density
+    from riverstudy.sph.scenes import river_boundary
+
+    boundary, volumes, _ = river_boundary(config["simulation"], RiverTerrain(config["terrain"]), 0.012)
+    with ParticleSequenceReader(out) as reader:
+        frame = reader.frame(4)
+    density, counts = sph_density(frame.positions, 0.012, config["simulation"]["rest_density"], boundary, volumes)
+    np.testing.assert_allclose(density, frame.density, rtol=1e-9)
+    assert counts.min() >= 0 and np.median(counts) > 10
 
 
 # Martin & Moyce (1952), column of width a and height 2a: surge front Z = x / a against
