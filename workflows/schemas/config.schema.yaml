@@ -147,7 +147,7 @@ properties:
       min_iterations: {type: integer, minimum: 0, default: 2}
       max_iterations: {type: integer, minimum: 1, default: 100}
       divergence_solve: {type: boolean, default: true}
-      cfl: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.4}
+      cfl: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.4, description: "dt = cfl * 2r / max speed, clipped to [dt_min, dt_max] (SPlisHSPlasH cflMethod 1: cfl = 0.4 * cflFactor)"}
       dt_min: {type: number, exclusiveMinimum: 0, default: 0.00001}
       dt_max: {type: number, exclusiveMinimum: 0, default: 0.005}
       viscosity: {type: number, minimum: 0, default: 0.01, description: "XSPH velocity smoothing coefficient"}
