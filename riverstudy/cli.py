@@ -12,6 +12,7 @@ import logging
 import sys
 
 from riverstudy.config import ConfigError
+from riverstudy.stage import StageError
 
 # (subcommand, module, one-line help) in data-flow order
 STAGES = [
@@ -34,10 +35,6 @@ STAGES = [
     ("figure-stability", "riverstudy.viz.cli_stability", "error against deformation strength, breakdowns marked"),
     ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
 ]
-
-
-class StageError(RuntimeError):
-    """A stage failed for a reason the user can act on (bad input, unstable run)."""
 
 
 def build_parser(stage: str | None = None) -> argparse.ArgumentParser:

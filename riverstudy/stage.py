@@ -7,6 +7,14 @@ import argparse
 from riverstudy.config import ConfigError, load_config
 
 
+class StageError(RuntimeError):
+    """A stage failed for a reason the user can act on (bad input, unstable run).
+
+    Defined here, not in ``riverstudy.cli``: under ``python -m riverstudy.cli`` that module
+    is loaded twice (as ``__main__`` too), which would give two distinct classes.
+    """
+
+
 def add_config_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", required=True, help="study config YAML (validated against the schema)")
     parser.add_argument("--threads", type=int, default=None, help="Numba threads (default: study.threads)")

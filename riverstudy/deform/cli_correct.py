@@ -23,7 +23,7 @@ import time
 import h5py
 import numpy as np
 
-from riverstudy.cli import StageError
+from riverstudy.stage import StageError
 from riverstudy.deform.correction_sequence import FrameCorrector, correct_sequence, summarize
 from riverstudy.io.atomic import write_text_atomic
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import h5py
 
-from riverstudy.cli import StageError
+from riverstudy.stage import StageError
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.metrics.compare import MetricSettings, compare_sequences, volume_change_stats
 from riverstudy.metrics.density import CandidateDensity

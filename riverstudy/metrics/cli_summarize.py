@@ -13,7 +13,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from riverstudy.cli import StageError
+from riverstudy.stage import StageError
 from riverstudy.io.atomic import write_text_atomic
 from riverstudy.metrics.compare import COMPARISON_COLUMNS
 from riverstudy.metrics.summary import MARKDOWN_COLUMNS, stage_timings, summarize

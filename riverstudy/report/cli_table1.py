@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from riverstudy.cli import StageError
+from riverstudy.stage import StageError
 from riverstudy.io.provenance import provenance_header
 from riverstudy.metrics.tables import read_table
 from riverstudy.metrics.timing import read_benchmark

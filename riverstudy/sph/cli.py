@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> None:
 
 
 def run_scene(args: argparse.Namespace) -> None:
-    from riverstudy.cli import StageError
+    from riverstudy.stage import StageError
     from riverstudy.sph.scenes import dambreak_scene, surge_front, tank_scene
 
     config = load_stage_config(args)

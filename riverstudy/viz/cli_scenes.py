@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from riverstudy.cli import StageError
+from riverstudy.stage import StageError
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 from riverstudy.viz.metadata import figure_metadata
