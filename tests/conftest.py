@@ -1,4 +1,4 @@
-"""Shared fixtures: the validated configs and small terrains."""
+"""Shared fixtures: the validated configs, small terrains and the tiny study run once per session."""
 
 from __future__ import annotations
 
@@ -31,3 +31,17 @@ def default_config() -> dict:
 @pytest.fixture(scope="session")
 def base_terrain(default_config) -> RiverTerrain:
     return RiverTerrain(default_config["terrain"])
+
+
+@pytest.fixture(scope="session")
+def tiny_study(tmp_path_factory) -> Path:
+    """The whole tiny study (with its two-point sweep), run once through the Python API.
+
+    Shared by the workflow tests and the reliability tests (determinism, interrupted runs):
+    the suite pays for one tiny study, not one per folder.
+    """
+    from tests.workflow.helpers import run_workflow_api
+
+    workdir = tmp_path_factory.mktemp("tiny")
+    run_workflow_api(workdir, CONFIG_DIR / "tiny.yaml")
+    return workdir

@@ -31,12 +31,12 @@ from tqdm import tqdm
 
 from riverstudy.deform.vector_field import (
     Lattice,
+    StreamingSummary,
     assign_correspondences,
     check_spacing_resolves_channel,
     deform_frame,
     read_correspondence_csv,
     solve_laplace,
-    summarize,
 )
 from riverstudy.io.atomic import atomic_output
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
@@ -130,12 +130,17 @@ def run(args: argparse.Namespace) -> None:
                 )
             )
             apply_start = time.perf_counter()
-            clamped_per_frame, volume_changes = [], []
-            for frame in tqdm(reference, total=len(reference), desc="method A", unit="frame", disable=None):
+            particles_total = int(sum(reference.frame_size(i) for i in range(len(reference))))
+            # streamed statistics: one value per particle-frame would grow with the sequence
+            clamped_per_frame, volume_change = [], StreamingSummary(particles_total)
+            for index, frame in enumerate(tqdm(reference, total=len(reference), desc="method A", unit="frame",
+                                               disable=None)):
                 moved = deform_frame(field, lattice, frame.positions, frame.velocities)
                 writer.write(frame.with_positions(moved.positions, moved.velocities))
                 clamped_per_frame.append(int(moved.clamped.sum()))
-                volume_changes.append(moved.volume_change)
+                volume_change.add(moved.volume_change)
+                log.debug("method A frame %d/%d: %d particles, %d clamped", index + 1, len(reference), len(frame),
+                          clamped_per_frame[-1])
             timings["apply_s"] = time.perf_counter() - apply_start
 
             write_field(field_tmp, lattice, field, fixed_mask, p0, p1, provenance, solver_stats)
@@ -150,7 +155,7 @@ def run(args: argparse.Namespace) -> None:
                     "per_frame_max": int(max(clamped_per_frame)),
                     "per_frame": clamped_per_frame,
                 },
-                "volume_change": summarize(np.concatenate(volume_changes)),
+                "volume_change": volume_change.result(),
                 "lattice": {
                     "shape": list(lattice.shape),
                     "origin": lattice.origin.tolist(),
@@ -161,7 +166,7 @@ def run(args: argparse.Namespace) -> None:
                 "correspondences": {"count": len(p0), "source": source, "splat": method["splat"]},
                 "solver": solver_stats,
                 "frames": len(reference),
-                "particles_total": int(sum(reference.frame_size(i) for i in range(len(reference)))),
+                "particles_total": particles_total,
                 "provenance": {
                     "config": config,
                     "seed": seed,

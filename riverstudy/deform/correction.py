@@ -284,9 +284,11 @@ def _density_and_multipliers(positions, fluid_offsets, fluid_indices, boundary_p
         relative_density[i] = density
         neighbour_count[i] = count
         violation = density - 1.0
-        if violation > 0.0:
-            multipliers[i] = -violation / (gix * gix + giy * giy + giz * giz
-                                           + fluid_volume * fluid_volume * others + epsilon)
+        stiffness = gix * gix + giy * giy + giz * giz + fluid_volume * fluid_volume * others + epsilon
+        # No gradient (a particle on top of all its neighbours, coincident): no direction to move
+        # it in, so it stays (reported as unconverged) rather than getting an infinite multiplier.
+        if violation > 0.0 and stiffness > 0.0:
+            multipliers[i] = -violation / stiffness
         else:
             multipliers[i] = 0.0
 

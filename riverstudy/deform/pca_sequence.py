@@ -173,6 +173,7 @@ def apply_sequence(ref_reader: ParticleSequenceReader, writer: ParticleSequenceW
         fit = fitted.fit_of_frame(index)
         positions, velocities = fit.apply(frame.positions, ref_corr.coordinate(frame.positions), frame.velocities)
         writer.write(frame.with_positions(positions, velocities))
+        log.debug("method B frame %d/%d: %d particles", index + 1, len(ref_reader), len(frame))
 
 
 # ----------------------------------------------------------------------------- reports

@@ -34,6 +34,7 @@ __all__ = [
     "SOLVERS",
     "SPLAT_MODES",
     "DeformedParticles",
+    "StreamingSummary",
     "Lattice",
     "assign_correspondences",
     "check_correspondences",
@@ -87,6 +88,8 @@ def read_correspondence_csv(path: str | os.PathLike) -> tuple[np.ndarray, np.nda
         raise ValueError(f"{path}: correspondence file is empty: no correspondences") from err
     except (pd.errors.ParserError, UnicodeDecodeError) as err:
         raise ValueError(f"{path}: not a readable CSV file: {err}") from err
+    except OSError as err:  # a directory, no permission, an I/O error
+        raise ValueError(f"{path}: correspondence file is unreadable: {err}") from err
     table.columns = [str(c).strip() for c in table.columns]
     missing = [c for c in CORRESPONDENCE_COLUMNS if c not in table.columns]
     if missing:
@@ -268,6 +271,71 @@ def deform_frame(field: np.ndarray, lattice: Lattice, positions: np.ndarray, vel
     _move_particles(np.ascontiguousarray(positions), np.ascontiguousarray(velocities), displacement, gradient,
                     new_positions, new_velocities, volume_change)
     return DeformedParticles(new_positions, new_velocities, volume_change, clamped)
+
+
+class StreamingSummary:
+    """``summarize`` of values arriving frame by frame, in memory independent of the frame count.
+
+    The sample size ``total`` is known up front (the frame sizes are in the file), so the 1st
+    and 99th percentiles need only the ``1% + 2`` smallest and largest values: those are kept
+    (``np.partition`` after each frame) and the percentiles are interpolated exactly as
+    ``np.percentile`` does over the whole sample. Mean and variance are merged per frame
+    (Chan et al.'s pairwise update), so the memory is 2% of one value per particle-frame
+    instead of all of them.
+    """
+
+    def __init__(self, total: int):
+        self.total = int(total)
+        self.count = 0
+        self.mean = 0.0
+        self.m2 = 0.0  # sum of squared deviations from the mean
+        # ranks np.percentile interpolates between, for p1 (from below) and p99 (from above)
+        self._keep = min(self.total, int(np.floor(0.01 * max(self.total - 1, 0))) + 2)
+        self._low = np.empty(0)
+        self._high = np.empty(0)
+
+    def add(self, values: np.ndarray) -> None:
+        values = np.asarray(values, dtype=np.float64).ravel()
+        if values.size == 0:
+            return
+        if self.count + values.size > self.total:
+            raise ValueError(f"more values ({self.count + values.size}) than the announced total {self.total}")
+        count, mean = values.size, float(values.mean())
+        delta = mean - self.mean
+        merged = self.count + count
+        self.m2 += float(((values - mean) ** 2).sum()) + delta * delta * self.count * count / merged
+        self.mean += delta * count / merged
+        self.count = merged
+        keep = self._keep
+        low, high = np.concatenate([self._low, values]), np.concatenate([self._high, values])
+        self._low = np.partition(low, keep - 1)[:keep] if len(low) > keep else low
+        self._high = np.partition(high, len(high) - keep)[-keep:] if len(high) > keep else high
+
+    def _percentile(self, q: float) -> float:
+        position = q / 100.0 * (self.count - 1)
+        lower = int(np.floor(position))
+        if q < 50:
+            ordered = np.sort(self._low)
+            below, above = ordered[lower], ordered[min(lower + 1, len(ordered) - 1)]
+        else:
+            ordered = np.sort(self._high)
+            offset = self.count - len(ordered)
+            below, above = ordered[lower - offset], ordered[min(lower + 1 - offset, len(ordered) - 1)]
+        return float(below + (above - below) * (position - lower))
+
+    def result(self) -> dict[str, float | None]:
+        if self.count == 0:
+            return summarize(np.empty(0))
+        if self.count != self.total:
+            raise ValueError(f"{self.count} values summarised but {self.total} were announced")
+        return {
+            "mean": float(self.mean),
+            "std": float(np.sqrt(max(self.m2, 0.0) / self.count)),
+            "p1": self._percentile(1.0),
+            "p99": self._percentile(99.0),
+            "min": float(self._low.min()),
+            "max": float(self._high.max()),
+        }
 
 
 def summarize(values: np.ndarray) -> dict[str, float | None]:

@@ -65,6 +65,17 @@ def _check_frame_arrays(positions, velocities, density, ids) -> tuple[np.ndarray
     return positions, velocities, density, ids
 
 
+def _create_checked(group, name: str, data: np.ndarray) -> None:
+    """One chunk per dataset with HDF5's Fletcher-32 checksum: a corrupted block of particle data
+    fails on read (``ParticleFileError``) instead of passing as wrong numbers. Both are standard
+    HDF5 features every H5Part reader (ParaView's included) decodes; empty datasets cannot be
+    chunked and hold nothing to corrupt."""
+    if len(data):
+        group.create_dataset(name, data=data, chunks=(len(data),), fletcher32=True)
+    else:
+        group.create_dataset(name, data=data)
+
+
 class ParticleSequenceWriter:
     """Stream frames into an H5Part file; the file appears under its final name only on close.
 
@@ -87,10 +98,10 @@ class ParticleSequenceWriter:
         group = self._file.create_group(f"{STEP_PREFIX}{self.n_frames}")
         group.attrs["TimeValue"] = float(time)
         for axis, name in enumerate(("x", "y", "z")):
-            group.create_dataset(name, data=np.ascontiguousarray(positions[:, axis]))
-            group.create_dataset("v" + name, data=np.ascontiguousarray(velocities[:, axis]))
-        group.create_dataset("density", data=density)
-        group.create_dataset("id", data=ids)
+            _create_checked(group, name, np.ascontiguousarray(positions[:, axis]))
+            _create_checked(group, "v" + name, np.ascontiguousarray(velocities[:, axis]))
+        _create_checked(group, "density", density)
+        _create_checked(group, "id", ids)
         self.n_frames += 1
 
     def write(self, frame: Frame) -> None:
@@ -133,7 +144,7 @@ class ParticleSequenceReader:
             self._file = h5py.File(self.path, "r")
         except OSError as err:
             raise ParticleFileError(
-                f"{self.path}: not a readable HDF5 file (truncated or corrupted): {err}"
+                f"{self.path}: not a readable HDF5 file (unreadable, truncated or corrupted): {err}"
             ) from err
         try:
             self._validate()
@@ -177,7 +188,7 @@ class ParticleSequenceReader:
             if "TimeValue" not in group.attrs:
                 raise ParticleFileError(f"{self.path}: {name} has no 'TimeValue' attribute")
             lengths = {field: group[field].shape for field in FIELDS}
-        except (OSError, RuntimeError) as err:
+        except (OSError, RuntimeError, KeyError) as err:
             raise ParticleFileError(f"{self.path}: {name} is unreadable (corrupted?): {err}") from err
         shapes = set(lengths.values())
         if len(shapes) != 1 or len(next(iter(shapes))) != 1:
@@ -201,13 +212,27 @@ class ParticleSequenceReader:
             group = self._file[name]
             data = {field: group[field][()] for field in FIELDS}
             time = float(group.attrs["TimeValue"])
-        except (OSError, RuntimeError) as err:
+        except (OSError, RuntimeError, KeyError) as err:
             raise ParticleFileError(f"{self.path}: {name} is unreadable (corrupted?): {err}") from err
+        self._check_finite(name, data)
         positions = np.column_stack([data["x"], data["y"], data["z"]]).astype(np.float64, copy=False)
         velocities = np.column_stack([data["vx"], data["vy"], data["vz"]]).astype(np.float64, copy=False)
-        if not (np.isfinite(positions).all() and np.isfinite(velocities).all()):
-            raise ParticleFileError(f"{self.path}: {name} contains NaN or inf positions/velocities")
         return Frame(time, positions, velocities, data["density"].astype(np.float64), data["id"].astype(np.int64))
+
+    def _check_finite(self, name: str, data: dict[str, np.ndarray]) -> None:
+        """Every stage reads frames through here: NaN/inf never reaches a method or a metric."""
+        bad = {field: np.flatnonzero(~np.isfinite(data[field])) for field in FLOAT_FIELDS}
+        bad = {field: rows for field, rows in bad.items() if len(rows)}
+        if not bad:
+            return
+        field, rows = min(bad.items(), key=lambda item: item[1][0])
+        first = int(rows[0])
+        count = sum(len(rows) for rows in bad.values())
+        raise ParticleFileError(
+            f"{self.path}: {name} holds {count} NaN or inf value(s) in {', '.join(bad)}: particle {first} "
+            f"(id {int(data['id'][first])}) has {field} = {float(data[field][first])!r}; expected finite "
+            "positions, velocities and densities"
+        )
 
     def __iter__(self) -> Iterator[Frame]:
         for index in range(self.n_frames):
@@ -234,5 +259,5 @@ def check_paired(reader: ParticleSequenceReader, other: ParticleSequenceReader) 
     if len(reader) != len(other):
         raise ParticleFileError(
             f"{reader.path} holds {len(reader)} frames but {other.path}, which it is paired with, "
-            f"holds {len(other)}"
+            f"holds {len(other)}; paired sequences must hold the same number of frames"
         )

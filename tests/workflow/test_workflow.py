@@ -5,7 +5,7 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from tests.workflow.helpers import ROOT, run_snakemake_cli, run_workflow_api
+from tests.workflow.helpers import ROOT, run_snakemake_cli
 
 CONFIGS = ROOT / "workflows" / "config"
 
@@ -30,12 +30,7 @@ def test_bad_config_is_rejected_before_any_job(tmp_path):
     assert not (tmp_path / "results" / "bad" / "terrain").exists()
 
 
-@pytest.fixture(scope="module")
-def tiny_study(tmp_path_factory):
-    """The whole tiny study (with its two-point sweep), run once through the Python API."""
-    workdir = tmp_path_factory.mktemp("tiny")
-    run_workflow_api(workdir, CONFIGS / "tiny.yaml")
-    return workdir
+# ``tiny_study`` (the whole tiny study, run once per session) lives in tests/conftest.py.
 
 
 @pytest.mark.slow
