@@ -18,17 +18,13 @@ import pytest
 
 from tests.workflow.helpers import ROOT, run_workflow_api
 
-# Columns that measure the run, not the study: wall times, memory, and what is derived from them.
-MACHINE_COLUMNS = re.compile(r"wall_time|time_s$|_s$|rss|memory|speedup|speed-up|cost|time \[s\]|seconds|mem_mb",
-                             re.IGNORECASE)
-# Table 1 is all timings except its labels and the paper's own numbers.
-KEEP_IN_TIMING_TABLES = re.compile(r"^(label|method|stage|step|paper.*|what|terrain)$", re.IGNORECASE)
+# Columns that measure the run, not the study: wall times, memory, and what is derived from them
+# (Table 1's "our time [s]" and speed-ups; the paper's own numbers go with them, harmlessly).
+MACHINE_COLUMNS = re.compile(r"wall_time|_s$|rss|memory|speedup|speed-up|time \[s\]|seconds", re.IGNORECASE)
 
 
 def _comparable(path: Path) -> pd.DataFrame:
     table = pd.read_csv(path, comment="#")
-    if path.name.startswith("table1"):
-        return table[[c for c in table.columns if KEEP_IN_TIMING_TABLES.match(c)]]
     return table[[c for c in table.columns if not MACHINE_COLUMNS.search(c)]]
 
 

@@ -26,6 +26,7 @@ import numpy as np
 import psutil
 import pytest
 
+from riverstudy.cli import main
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.terrain.generate import load_terrain
 from tests.reliability.inputs import ROOT, TINY, field_argv, simulate_argv, write_config, write_water
@@ -60,7 +61,8 @@ def _kill_after_line(process: subprocess.Popen, marker: str) -> list[str]:
 
 
 def _temporaries(folder: Path) -> list[Path]:
-    return [path for path in folder.iterdir() if ".tmp-" in path.name]
+    # Snakemake removes the (then empty) output folder of a failed job
+    return [path for path in folder.iterdir() if ".tmp-" in path.name] if folder.exists() else []
 
 
 def test_killed_simulation_leaves_no_final_file(inputs, tmp_path):
@@ -72,21 +74,22 @@ def test_killed_simulation_leaves_no_final_file(inputs, tmp_path):
 
 
 def test_killed_deformation_leaves_no_final_file(inputs, tmp_path):
-    reference = write_water(tmp_path / "long.h5", load_terrain(inputs.base), 0.008, count=3000, frames=300, seed=3)
+    frames = 120  # enough that the rest of the run takes seconds after the first frame's log line
+    reference = write_water(tmp_path / "long.h5", load_terrain(inputs.base), 0.008, count=2000, frames=frames, seed=3)
     argv, outputs = field_argv(inputs, tmp_path / "out", reference=reference)
-    _kill_after_line(_start_stage(argv), "method A frame 1/300")
+    _kill_after_line(_start_stage(argv), f"method A frame 1/{frames}")
     assert not any(path.exists() for path in outputs)
     assert _temporaries(tmp_path / "out")  # it was killed while writing
-    # and the same command, run again to the end, writes every output
-    subprocess.run([sys.executable, "-m", "riverstudy.cli", *argv], check=True, cwd=ROOT, capture_output=True,
-                   env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    # and the same command, run again, writes every output in spite of the leftover
+    assert main(argv) == 0
     assert all(path.exists() for path in outputs)
     with ParticleSequenceReader(outputs[0]) as result:
-        assert len(result) == 300
+        assert len(result) == frames
 
 
 # ------------------------------------------------------------------------- workflow
 REFERENCE = Path("results/tiny/sim/base/high-seed1.h5")
+REFERENCE_LOG = Path("results/tiny/logs/simulate/base/high-seed1.log")
 TARGETS = ["results/tiny/deform/bend/A.h5"]
 
 
@@ -105,11 +108,15 @@ def _log_tail(workdir: Path) -> str:
     return (workdir / "snakemake.log").read_text()[-4000:]
 
 
-def _wait_for_temporary(process: subprocess.Popen, folder: Path, old: set[str] = frozenset()) -> None:
-    """Until the reference simulation has started writing (a new temporary file exists)."""
+def _wait_for_first_frame(process: subprocess.Popen, workdir: Path, old: set[str] = frozenset()) -> None:
+    """Until the reference simulation has written its first frame (a new temporary file, the frame logged)."""
+    folder, log = workdir / REFERENCE.parent, workdir / REFERENCE_LOG
     deadline = time.monotonic() + WAIT
     while time.monotonic() < deadline:
-        if folder.exists() and any(path.suffix == ".h5" and path.name not in old for path in _temporaries(folder)):
+        started = any(path.suffix == ".h5" and path.name not in old for path in _temporaries(folder))
+        # the job's log is truncated when it starts, so once this run's temporary file exists the
+        # line is this run's
+        if started and log.exists() and "frame 1/" in log.read_text():
             return
         assert process.poll() is None, f"snakemake exited with {process.returncode} before the simulation wrote"
         time.sleep(0.05)
@@ -131,9 +138,10 @@ def test_interrupted_workflow_resumes_to_the_same_results(tiny_study, tmp_path):
     workdir.mkdir()
     sim_folder = workdir / REFERENCE.parent
 
-    # 1. Ctrl-C while the reference simulation writes: its writer removes the temporary file.
+    # 1. Ctrl-C while the reference simulation writes (after its first frame): its writer removes
+    #    the temporary file.
     process = _snakemake(workdir, *TARGETS)
-    _wait_for_temporary(process, sim_folder)
+    _wait_for_first_frame(process, workdir)
     jobs = _descendants(process)
     os.killpg(process.pid, signal.SIGINT)  # the group of the session started above
     assert process.wait(timeout=WAIT) != 0
@@ -147,7 +155,7 @@ def test_interrupted_workflow_resumes_to_the_same_results(tiny_study, tmp_path):
     # 2. The re-run is killed outright (Snakemake and every job: a crash or a lost node).
     leftovers = {path.name for path in _temporaries(sim_folder)}
     process = _snakemake(workdir, "--rerun-incomplete", *TARGETS)
-    _wait_for_temporary(process, sim_folder, leftovers)
+    _wait_for_first_frame(process, workdir, leftovers)
     jobs = _descendants(process)
     for victim in [psutil.Process(process.pid), *jobs]:
         victim.kill()

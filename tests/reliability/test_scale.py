@@ -28,10 +28,11 @@ from tests.workflow.helpers import run_snakemake_cli
 
 SHORT, LONG = 4, 16
 BYTES_PER_PARTICLE = 8 * 8  # x y z vx vy vz density (float64) + id (int64)
+FINE = 0.004  # particle radius of the high-resolution sequences: about 18k particles per frame
 
 
 def write_slab_sequence(path, terrain, radius, frames, attrs=None):
-    """Water at rest spacing along the channel, drifting 1 mm per frame (about 20k particles)."""
+    """Water at rest spacing along the channel, drifting 1 mm per frame."""
     slab = channel_slab(terrain, radius, width=0.2, depth=0.05, s_range=(terrain.emitter.s, 0.95 * terrain.outlet_s))
     with ParticleSequenceWriter(path, attrs or {"seed": 1}, radius, 20.0) as writer:
         for index in range(frames):
@@ -53,10 +54,10 @@ def sequences(inputs, tmp_path_factory):
             "truth": root / f"truth-{frames}.h5",
             "deformed": root / f"B-{frames}.h5",
         }
-        count = write_slab_sequence(paths[frames]["reference"], base, 0.008, frames)
-        write_slab_sequence(paths[frames]["target"], bend, 0.016, frames)
-        write_slab_sequence(paths[frames]["truth"], bend, 0.008, frames)
-        write_slab_sequence(paths[frames]["deformed"], bend, 0.008, frames, {"seed": 1, "method": "B"})
+        count = write_slab_sequence(paths[frames]["reference"], base, FINE, frames)
+        write_slab_sequence(paths[frames]["target"], bend, 2 * FINE, frames)
+        write_slab_sequence(paths[frames]["truth"], bend, FINE, frames)
+        write_slab_sequence(paths[frames]["deformed"], bend, FINE, frames, {"seed": 1, "method": "B"})
     return paths, count
 
 
@@ -84,13 +85,17 @@ STAGES = {
 @pytest.mark.parametrize("stage", sorted(STAGES))
 def test_peak_memory_does_not_grow_with_the_number_of_frames(inputs, sequences, tmp_path, stage):
     paths, count = sequences
-    config = write_config(tmp_path / "config.yaml", correction={"max_iterations": 5})
+    # a coarse lattice and few correction iterations: the per-frame work, not the setup, sets the peak
+    config = write_config(tmp_path / "config.yaml", correction={"max_iterations": 5},
+                          method_a={"lattice_spacing": 0.1, "correspondences": 200})
     argv = {frames: STAGES[stage](inputs, tmp_path / f"out-{frames}", config, paths[frames])[0]
             for frames in (SHORT, LONG)}
     assert main(argv[SHORT]) == 0  # warm-up: Numba compilation and import caches are not the stage's data
     short, long = peak_bytes(argv[SHORT]), peak_bytes(argv[LONG])
     frame_bytes = count * BYTES_PER_PARTICLE
     held = (LONG - SHORT) * frame_bytes  # what holding the longer sequence would add
+    print(f"{stage}: peak {short / 1e6:.2f} MB ({SHORT} frames), {long / 1e6:.2f} MB ({LONG} frames); "
+          f"{count} particles, {frame_bytes / 1e6:.2f} MB per frame")
     assert long - short < 0.1 * held, (
         f"{stage}: peak {short / 1e6:.1f} MB for {SHORT} frames, {long / 1e6:.1f} MB for {LONG} "
         f"({count} particles, {frame_bytes / 1e6:.2f} MB per frame)")
