@@ -1,7 +1,7 @@
 """Peak memory (max RSS) of the streaming stages at the size of ``paper.yaml``.
 
     PYTHONPATH=. python benchmarks/peak_memory.py [--config workflows/config/paper.yaml] [--frames 63 8]
-                                                  [--workdir DIR] [--threads 2]
+                                                  [--workdir DIR] [--threads 2] [--stages ...]
 
 Builds the config's base and first deformed terrain with ``riverstudy terrain`` and, instead of
 simulating (hours at this resolution), channel water filling the emitter's cross-section
@@ -98,6 +98,8 @@ def main_(args: argparse.Namespace) -> None:
                             "--out", str(folder / "B.csv")],
         }
         for stage, argv in stages.items():
+            if args.stages and argv[0] not in args.stages:
+                continue
             peak, seconds = measure(argv)
             rows.append((stage, frames, counts["reference"], peak, seconds))
             print(f"{stage:18s} {frames:4d} frames x {counts['reference']:7d} particles: "
@@ -113,4 +115,6 @@ if __name__ == "__main__":
     parser.add_argument("--frames", type=int, nargs="+", default=[8, 63])
     parser.add_argument("--workdir", help="keep the inputs and outputs here (default: a new temporary folder)")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--stages", nargs="+", help="only these stages (deform-field deform-pca correct metrics); "
+                                                    "correct and metrics read deform-pca's output")
     main_(parser.parse_args())

@@ -3,13 +3,15 @@
 Layout: root attributes hold provenance (config YAML, seed, versions, particle radius,
 frame rate, ...); groups ``Step#0``, ``Step#1``, ... each hold the 1-D datasets
 ``x, y, z, vx, vy, vz, density`` (float64) and ``id`` (int64) of equal length, with the
-attribute ``TimeValue``. Frames are streamed: the writer appends one step at a time and
+attributes ``TimeValue`` and ``crc32`` (the CRC-32 of each dataset's bytes in that order,
+checked on every read when present). Frames are streamed: the writer appends one step at a time and
 the reader loads one step at a time, so no sequence is ever held whole in memory.
 """
 
 from __future__ import annotations
 
 import os
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -65,15 +67,12 @@ def _check_frame_arrays(positions, velocities, density, ids) -> tuple[np.ndarray
     return positions, velocities, density, ids
 
 
-def _create_checked(group, name: str, data: np.ndarray) -> None:
-    """One chunk per dataset with HDF5's Fletcher-32 checksum: a corrupted block of particle data
-    fails on read (``ParticleFileError``) instead of passing as wrong numbers. Both are standard
-    HDF5 features every H5Part reader (ParaView's included) decodes; empty datasets cannot be
-    chunked and hold nothing to corrupt."""
-    if len(data):
-        group.create_dataset(name, data=data, chunks=(len(data),), fletcher32=True)
-    else:
-        group.create_dataset(name, data=data)
+CHECKSUM_ATTR = "crc32"  # per step: CRC-32 of each dataset's little-endian bytes, in FIELDS order
+
+
+def _crc32(values: np.ndarray) -> int:
+    little = np.ascontiguousarray(values, dtype=values.dtype.newbyteorder("<"))
+    return zlib.crc32(memoryview(little).cast("B"))
 
 
 class ParticleSequenceWriter:
@@ -97,11 +96,17 @@ class ParticleSequenceWriter:
         positions, velocities, density, ids = _check_frame_arrays(positions, velocities, density, ids)
         group = self._file.create_group(f"{STEP_PREFIX}{self.n_frames}")
         group.attrs["TimeValue"] = float(time)
+        columns = {}
         for axis, name in enumerate(("x", "y", "z")):
-            _create_checked(group, name, np.ascontiguousarray(positions[:, axis]))
-            _create_checked(group, "v" + name, np.ascontiguousarray(velocities[:, axis]))
-        _create_checked(group, "density", density)
-        _create_checked(group, "id", ids)
+            columns[name] = np.ascontiguousarray(positions[:, axis])
+            columns["v" + name] = np.ascontiguousarray(velocities[:, axis])
+        columns.update(density=density, id=ids)
+        for name in FIELDS:
+            group.create_dataset(name, data=columns[name])
+        # A checksum per dataset: a corrupted block of particle data fails on read instead of
+        # passing as wrong numbers (HDF5's own Fletcher-32 filter needs chunked storage, whose
+        # per-dataset bookkeeping made a reader's memory grow with every frame read).
+        group.attrs[CHECKSUM_ATTR] = np.array([_crc32(columns[name]) for name in FIELDS], dtype=np.uint32)
         self.n_frames += 1
 
     def write(self, frame: Frame) -> None:
@@ -133,6 +138,28 @@ class ParticleSequenceWriter:
             self.abort()
 
 
+METADATA_CACHE_BYTES = 4 * 2**20
+
+
+def bound_metadata_cache(handle: h5py.File, size: int = METADATA_CACHE_BYTES) -> None:
+    """Fix the HDF5 metadata cache of an open file at ``size`` bytes.
+
+    HDF5's adaptive cache grows with every group and dataset touched and its memory stays with
+    the process while the file is open (measured: ~100 kB per frame read), so a pass over a
+    long sequence would grow with its frame count. Frames are read once, in order: a small
+    fixed cache costs nothing.
+    """
+    config = handle.id.get_mdc_config()
+    config.set_initial_size = True
+    config.initial_size = size
+    config.min_size = min(size, config.min_size)
+    config.max_size = size
+    config.incr_mode = 0  # H5C_incr__off (h5py does not export the enum)
+    config.flash_incr_mode = 0  # H5C_flash_incr__off
+    config.decr_mode = 0  # H5C_decr__off
+    handle.id.set_mdc_config(config)
+
+
 class ParticleSequenceReader:
     """Read an H5Part particle sequence frame by frame, validating its layout on open."""
 
@@ -146,6 +173,7 @@ class ParticleSequenceReader:
             raise ParticleFileError(
                 f"{self.path}: not a readable HDF5 file (unreadable, truncated or corrupted): {err}"
             ) from err
+        bound_metadata_cache(self._file)
         try:
             self._validate()
         except BaseException:
@@ -212,12 +240,28 @@ class ParticleSequenceReader:
             group = self._file[name]
             data = {field: group[field][()] for field in FIELDS}
             time = float(group.attrs["TimeValue"])
+            stored = group.attrs.get(CHECKSUM_ATTR)  # absent in files of other writers: not checked
         except (OSError, RuntimeError, KeyError) as err:
             raise ParticleFileError(f"{self.path}: {name} is unreadable (corrupted?): {err}") from err
+        if stored is not None:
+            self._check_checksums(name, data, stored)
         self._check_finite(name, data)
         positions = np.column_stack([data["x"], data["y"], data["z"]]).astype(np.float64, copy=False)
         velocities = np.column_stack([data["vx"], data["vy"], data["vz"]]).astype(np.float64, copy=False)
         return Frame(time, positions, velocities, data["density"].astype(np.float64), data["id"].astype(np.int64))
+
+    def _check_checksums(self, name: str, data: dict[str, np.ndarray], stored) -> None:
+        stored = np.asarray(stored).ravel()
+        if len(stored) != len(FIELDS):
+            raise ParticleFileError(f"{self.path}: {name} attribute '{CHECKSUM_ATTR}' holds {len(stored)} values; "
+                                    f"expected one per dataset ({len(FIELDS)})")
+        for field, expected in zip(FIELDS, stored):
+            actual = _crc32(data[field])
+            if actual != int(expected):
+                raise ParticleFileError(
+                    f"{self.path}: {name} dataset '{field}' is corrupted: its CRC-32 is {actual:#010x} but the "
+                    f"file recorded {int(expected):#010x} when it was written"
+                )
 
     def _check_finite(self, name: str, data: dict[str, np.ndarray]) -> None:
         """Every stage reads frames through here: NaN/inf never reaches a method or a metric."""

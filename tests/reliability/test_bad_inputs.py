@@ -117,18 +117,21 @@ def _spoil(kind: str, valid: Path, bad: Path, inputs) -> list[str]:
         return [name, "not a readable HDF5 file"]
     if kind == "corrupted data":
         with h5py.File(valid) as handle:  # where the particle data of one frame lies in the file
-            chunk = handle["Step#1"]["x"].id.get_chunk_info(0)
+            dataset = handle["Step#1"]["x"].id
+            offset, size = dataset.get_offset(), dataset.get_storage_size()
         data = bytearray(valid.read_bytes())
-        middle = chunk.byte_offset + chunk.size // 2
-        data[middle:middle + 16] = b"\xde\xad\xbe\xef" * 4
+        middle = offset + size // 2
+        data[middle:middle + 8] = np.float64(0.123).tobytes()  # a plausible, finite, wrong value
         bad.write_bytes(bytes(data))
-        return [name, r"Step#1 is unreadable \(corrupted\?\)"]
+        return [name, r"Step#1 dataset 'x' is corrupted: its CRC-32 is 0x[0-9a-f]{8} but the file recorded"]
     if kind == "not a particle file":
         copy(inputs.base, bad)
         return [name, "root attribute 'particle_radius' is missing"]
     copy(valid, bad)
     with h5py.File(bad, "a") as handle:
         last = f"Step#{FRAMES - 1}"
+        for step in handle.values():  # as written by another tool: no checksums to fail first
+            del step.attrs["crc32"]
         if kind == "NaN position":
             handle[last]["y"][5] = np.nan
             return [name, last, r"particle 5 \(id \d+\)", "y = nan", "expected finite"]

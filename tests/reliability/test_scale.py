@@ -12,9 +12,13 @@ Measured peak memory of the full paper study is in the README (benchmarks/peak_m
 
 from __future__ import annotations
 
+import os
 import re
+import subprocess
+import sys
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -99,6 +103,40 @@ def test_peak_memory_does_not_grow_with_the_number_of_frames(inputs, sequences, 
     assert long - short < 0.1 * held, (
         f"{stage}: peak {short / 1e6:.1f} MB for {SHORT} frames, {long / 1e6:.1f} MB for {LONG} "
         f"({count} particles, {frame_bytes / 1e6:.2f} MB per frame)")
+
+
+READ_ALL = """
+import ctypes, sys
+import psutil
+from riverstudy.io.particles import ParticleSequenceReader
+trim = ctypes.CDLL("libc.so.6").malloc_trim
+process = psutil.Process()
+with ParticleSequenceReader(sys.argv[1]) as reader:
+    for index, frame in enumerate(reader):
+        if index % 50 == 49:
+            trim(0)
+            print(process.memory_info().rss)
+"""
+
+
+@pytest.mark.skipif(not Path("/lib/x86_64-linux-gnu/libc.so.6").exists() and not Path("/usr/lib/libc.so.6").exists(),
+                    reason="needs glibc's malloc_trim")
+def test_reading_a_long_sequence_keeps_the_library_memory_flat(tmp_path):
+    """What tracemalloc cannot see: memory HDF5 keeps per object read while a file is open (its
+    adaptive metadata cache; the bookkeeping of chunked, checksummed datasets). Reading 400 frames
+    must not grow the process (after returning freed memory) by more than a few MB."""
+    path = tmp_path / "long.h5"
+    rng = np.random.default_rng(0)
+    points = rng.random((5000, 3))
+    with ParticleSequenceWriter(path, {}, 0.01, 20.0) as writer:
+        for index in range(400):
+            count = 5000 - int(rng.integers(0, 500))  # frame sizes vary, as in a simulation
+            writer.write_frame(index / 20.0, points[:count], points[:count], np.ones(count), np.arange(count))
+    result = subprocess.run([sys.executable, "-c", READ_ALL, str(path)], capture_output=True, text=True,
+                            env=dict(os.environ, PYTHONPATH=str(ROOT)), check=True)
+    rss = np.array([int(line) for line in result.stdout.split()]) / 1e6
+    assert len(rss) == 8
+    assert rss[-1] - rss[0] < 4.0, f"RSS after every 50 frames [MB]: {np.round(rss, 1).tolist()}"
 
 
 # ---------------------------------------------------------------------------- sweeps
