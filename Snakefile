@@ -45,3 +45,9 @@ rule all:
         RESULTS / "figures" / "speed_accuracy.png",
         expand(RESULTS / "figures" / "{kind}_{deformation}.png", kind=FIGURE_KINDS, deformation=DEFORMATIONS),
         [RESULTS / "figures" / "sweep.png", RESULTS / "figures" / "stability.png"] if SWEEP else [],
+
+
+# The solver's validation scenes (hydrostatic tank, dam break): `snakemake validation`.
+rule validation:
+    input:
+        expand(RESULTS / "validation" / "{scene}.h5", scene=["tank", "dambreak"]),

@@ -29,3 +29,46 @@ rule simulate:
         "riverstudy simulate --config {params.config} {params.overrides} --threads {threads} "
         "--terrain {input.terrain} --resolution {params.resolution} --seed {wildcards.seed} "
         "--out {output.run} --diagnostics {output.diagnostics} > {log} 2>&1"
+
+
+rule validation_tank:
+    output:
+        run=RESULTS / "validation" / "tank.h5",
+        diagnostics=RESULTS / "validation" / "tank.csv",
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("simulation"),
+    log:
+        log_path("validation", "tank"),
+    benchmark:
+        benchmark_path("validation", "tank")
+    threads: THREADS
+    resources:
+        mem_mb=4000,
+    conda:
+        ENV
+    shell:
+        "riverstudy scene --config {params.config} --threads {threads} --scene tank "
+        "--out {output.run} --diagnostics {output.diagnostics} > {log} 2>&1"
+
+
+rule validation_dambreak:
+    output:
+        run=RESULTS / "validation" / "dambreak.h5",
+        diagnostics=RESULTS / "validation" / "dambreak.csv",
+        front=RESULTS / "validation" / "dambreak_front.csv",
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("simulation"),
+    log:
+        log_path("validation", "dambreak"),
+    benchmark:
+        benchmark_path("validation", "dambreak")
+    threads: THREADS
+    resources:
+        mem_mb=4000,
+    conda:
+        ENV
+    shell:
+        "riverstudy scene --config {params.config} --threads {threads} --scene dambreak "
+        "--out {output.run} --diagnostics {output.diagnostics} --front {output.front} > {log} 2>&1"
