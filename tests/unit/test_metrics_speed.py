@@ -14,7 +14,7 @@ from riverstudy.stage import set_threads, terrain_params
 from riverstudy.terrain.generate import RiverTerrain
 
 PARTICLES = 100_000
-RADIUS = 0.0025  # small enough that a slab in the tiny channel holds 10^5 particles
+RADIUS = 0.0023  # small enough that a slab in the tiny channel holds 10^5 particles
 
 
 def _write(path, positions):
