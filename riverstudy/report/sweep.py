@@ -18,13 +18,25 @@ from riverstudy.metrics.summary import FLOOR_COLUMNS
 from riverstudy.metrics.tables import read_table, write_table
 from riverstudy.stage import add_config_argument, load_stage_config
 
-SWEEP_DEFAULT_KEYS = {
-    "strength": lambda c, d: c["deformations"][d]["strength"],
-    "target_radius": lambda c, d: c["simulation"]["resolutions"]["low"],
-    "groups": lambda c, d: c["method_b"]["groups"],
-    "lattice_spacing": lambda c, d: c["method_a"]["lattice_spacing"],
-    "correspondences": lambda c, d: c["method_a"]["correspondences"],
+# Swept key -> the config key it sets (one table for the workflow and this module).
+SWEEP_KEYS = {
+    "strength": "deformations.{deformation}.strength",
+    "target_radius": "simulation.resolutions.low",
+    "groups": "method_b.groups",
+    "lattice_spacing": "method_a.lattice_spacing",
+    "correspondences": "method_a.correspondences",
 }
+
+
+def sweep_defaults(config: dict, deformation: str) -> dict[str, float]:
+    """The study config's value of every swept key (a sweep point differs from these)."""
+    defaults = {}
+    for key, dotted in SWEEP_KEYS.items():
+        node = config
+        for part in dotted.format(deformation=deformation).split("."):
+            node = node[part]
+        defaults[key] = float(node)
+    return defaults
 
 
 def point_parameters(path: Path, root: Path) -> dict[str, float]:
@@ -52,7 +64,7 @@ def breakdown_reason(row: pd.Series, multiple: float) -> str:
 
 
 def sweep_table(summaries: list[Path], root: Path, config: dict, deformation: str) -> pd.DataFrame:
-    defaults = {key: float(get(config, deformation)) for key, get in SWEEP_DEFAULT_KEYS.items()}
+    defaults = sweep_defaults(config, deformation)
     multiple = config["metrics"]["breakdown_multiple"]
     frames = []
     for path in summaries:

@@ -10,6 +10,7 @@ from snakemake.utils import Paramspace, validate
 
 from riverstudy.config import validate_config
 from riverstudy.io.atomic import write_text_atomic
+from riverstudy.report.sweep import SWEEP_KEYS, sweep_defaults
 
 # Our validator first: its errors name the key, the value and what is allowed.
 _validated = validate_config(dict(config), source="snakemake config")
@@ -71,13 +72,6 @@ BASELINE_LABELS = {"low": "low-res", "medium": "medium-res", "floor": "noise flo
 # changed (sweeps). Each key is carried only by the products that depend on it, so sweep
 # points share every product they can: the terrain carries the strength, the target run
 # its radius, method A its lattice, method B its target radius and groups.
-SWEEP_KEYS = {
-    "strength": "deformations.{deformation}.strength",
-    "target_radius": "simulation.resolutions.low",
-    "groups": "method_b.groups",
-    "lattice_spacing": "method_a.lattice_spacing",
-    "correspondences": "method_a.correspondences",
-}
 VARIANT = r"(@[a-z_]+=[-+0-9.eE]+)*"  # wildcard pattern of the '@key=value' parts
 PRODUCT_KEYS = {
     "terrain": ("strength",),
@@ -251,13 +245,7 @@ def repository_path(path):
 SWEEP_TABLE = repository_path(config["sweeps"]["table"])
 SWEEP = Paramspace(pd.read_csv(SWEEP_TABLE, sep="\t")) if SWEEP_TABLE else None
 SWEEP_DEFORMATION = config["sweeps"]["deformation"] or DEFORMATIONS[0]
-SWEEP_DEFAULTS = {
-    "strength": config["deformations"][SWEEP_DEFORMATION]["strength"],
-    "target_radius": config["simulation"]["resolutions"]["low"],
-    "groups": config["method_b"]["groups"],
-    "lattice_spacing": config["method_a"]["lattice_spacing"],
-    "correspondences": config["method_a"]["correspondences"],
-}
+SWEEP_DEFAULTS = sweep_defaults(config, SWEEP_DEFORMATION)
 if SWEEP is not None:
     unknown_columns = sorted(set(SWEEP.dataframe.columns) - set(SWEEP_DEFAULTS))
     if unknown_columns:
