@@ -69,7 +69,7 @@ def main() -> None:
     corrector = FrameCorrector.for_terrain(config, terrain, radius)
     setup = time.perf_counter() - start
     print(f"{args.config}: r = {radius} m, {args.threads} threads, grid stage cell {config['correction']['grid_cell']} "
-          f"spacings; setup (boundary {len(corrector.boundary_positions)} "
+          f"spacings; setup (boundary {len(corrector.boundary.positions)} "
           f"samples + floor table) {setup:.2f} s once per run")
     level = 0.6 * config["terrain"]["channel_depth"]
     corrector.correct(squeezed(terrain, channel_water(terrain, radius, level, (0.3, 0.4)), args.squeeze))  # compile

@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> None:
         "correction": config["correction"],
         "settings": dataclasses.asdict(corrector.settings),  # as used (tolerance resolved)
         "particle_radius": corrector.particle_radius,
-        "boundary_samples": int(len(corrector.boundary_positions)),
+        "boundary_samples": int(len(corrector.boundary.positions)),
         "timings": timings,
         "overall": summary,
         "frames": reports,

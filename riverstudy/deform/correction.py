@@ -43,7 +43,7 @@ from numba import njit, prange
 
 from riverstudy.deform.grid_projection import grid_displacement
 from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, support_radius_of
-from riverstudy.sph.neighbors import grid_for_points, neighbour_lists, sort_into_cells
+from riverstudy.sph.neighbors import CellGrid, NeighbourSearch, grid_for_points, sort_into_cells
 
 log = logging.getLogger(__name__)
 
@@ -359,15 +359,6 @@ def _projected_positions(positions, fluid_offsets, fluid_indices, boundary_posit
 
 
 @njit(cache=True, parallel=True)
-def _inside_box(points, lower, upper):
-    inside = np.empty(points.shape[0], dtype=np.bool_)
-    for k in prange(points.shape[0]):
-        inside[k] = (lower[0] <= points[k, 0] <= upper[0] and lower[1] <= points[k, 1] <= upper[1]
-                     and lower[2] <= points[k, 2] <= upper[2])
-    return inside
-
-
-@njit(cache=True, parallel=True)
 def _two_largest_moves(positions, anchor):
     n = positions.shape[0]
     squared = np.empty(n)
@@ -388,13 +379,39 @@ def _two_largest_moves(positions, anchor):
 
 
 # ------------------------------------------------------------------------- helpers
-def boundary_near(positions: np.ndarray, boundary_positions: np.ndarray, boundary_volumes: np.ndarray,
-                  reach: float) -> tuple[np.ndarray, np.ndarray]:
-    """Boundary samples within the fluid's bounding box grown by ``reach`` (the rest only enlarge the grid)."""
-    if len(positions) == 0 or len(boundary_positions) == 0:
-        return np.zeros((0, 3)), np.zeros(0)
-    keep = _inside_box(boundary_positions, positions.min(axis=0) - reach, positions.max(axis=0) + reach)
-    return boundary_positions[keep], boundary_volumes[keep]
+@dataclass(frozen=True)
+class BoundaryIndex:
+    """Static terrain samples sorted once into a cell grid, shared by every frame and iteration.
+
+    The boundary never moves, so its counting sort is paid once per terrain instead of at
+    every neighbour-list build. Fluid outside the grid is clamped into its border cells, which
+    keeps the search exact (``sph.neighbors``).
+    """
+
+    positions: np.ndarray  # (M, 3)
+    volumes: np.ndarray  # (M,) Akinci volumes Psi_b
+    grid: CellGrid
+    cell_start: np.ndarray
+    order: np.ndarray
+
+    @classmethod
+    def build(cls, positions: np.ndarray, volumes: np.ndarray, search_radius: float) -> "BoundaryIndex":
+        positions = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 3)
+        volumes = np.ascontiguousarray(volumes, dtype=np.float64).ravel()
+        if len(positions) != len(volumes):
+            raise ValueError(f"{len(positions)} boundary positions but {len(volumes)} volumes")
+        grid = grid_for_points(positions, cell_size=search_radius)
+        cell_start, order = sort_into_cells(positions, grid)
+        return cls(positions, volumes, grid, cell_start, order)
+
+    @property
+    def search_radius(self) -> float:
+        return self.grid.cell_size
+
+
+def search_radius_of(particle_radius: float, settings: CorrectionSettings) -> float:
+    """Verlet list reach: the support radius plus the skin."""
+    return support_radius_of(particle_radius) + settings.neighbour_skin * SPACING_PER_RADIUS * float(particle_radius)
 
 
 class _VerletLists:
@@ -405,24 +422,27 @@ class _VerletLists:
     the skin, the boundary lists (the boundary does not move) when the largest move does.
     """
 
-    def __init__(self, positions: np.ndarray, boundary_positions: np.ndarray, search_radius: float, skin: float):
-        self.boundary_positions = boundary_positions
-        self.search_radius = search_radius
+    def __init__(self, positions: np.ndarray, boundary: BoundaryIndex, skin: float):
+        self.boundary_index = boundary
+        self.search_radius = boundary.search_radius
         self.skin = skin
         self.builds = 0
+        # Kept across builds: their table capacity adapts once, not at every build.
+        self._fluid_search = NeighbourSearch(capacity=96)
+        self._boundary_search = NeighbourSearch(capacity=96)
         self._build(positions, fluid=True, boundary=True)
 
     def _build(self, positions: np.ndarray, fluid: bool, boundary: bool) -> None:
-        grid = grid_for_points(positions, self.boundary_positions, cell_size=self.search_radius)
         if fluid:
+            grid = grid_for_points(positions, cell_size=self.search_radius)
             cell_start, order = sort_into_cells(positions, grid)
-            self.fluid = neighbour_lists(positions, positions, grid, cell_start, order, self.search_radius, True)
+            self.fluid = self._fluid_search(positions, positions, grid, cell_start, order, self.search_radius, True)
             self.fluid_anchor = positions.copy()
             self.builds += 1
         if boundary:
-            cell_start, order = sort_into_cells(self.boundary_positions, grid)
-            self.boundary = neighbour_lists(positions, self.boundary_positions, grid, cell_start, order,
-                                            self.search_radius, False)
+            index = self.boundary_index
+            self.boundary = self._boundary_search(positions, index.positions, index.grid, index.cell_start,
+                                                  index.order, self.search_radius, False)
             self.boundary_anchor = positions.copy()
             self.builds += 1
 
@@ -447,24 +467,28 @@ def interior_compression(relative_density: np.ndarray, neighbour_count: np.ndarr
 # ----------------------------------------------------------------------------- API
 def correct_positions(positions: np.ndarray, particle_radius: float, settings: CorrectionSettings,
                       boundary_positions: np.ndarray | None = None, boundary_volumes: np.ndarray | None = None,
-                      floor: TerrainFloor | None = None) -> CorrectionResult:
+                      floor: TerrainFloor | None = None, boundary: BoundaryIndex | None = None) -> CorrectionResult:
     """Move ``positions`` (N, 3) until no interior particle is denser than rest, keeping them above the floor.
 
     ``boundary_positions`` (M, 3) / ``boundary_volumes`` (M,) are Akinci samples of the terrain
     (``riverstudy.sph.boundary.terrain_boundary``) and ``floor`` its ``TerrainFloor``; omit
-    them for fluid in free space. The input array is not modified; every returned per-particle
+    them for fluid in free space. Callers correcting many frames on one terrain pass the
+    samples once indexed instead (``boundary=BoundaryIndex.build(...)`` with
+    ``search_radius_of``). The input array is not modified; every returned per-particle
     array is in input order. Deterministic for any number of threads (every sum runs over
     neighbours in a fixed order).
     """
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     if not np.isfinite(positions).all():
         raise ValueError("positions contain NaN or inf")
-    if boundary_positions is None:
-        boundary_positions, boundary_volumes = np.zeros((0, 3)), np.zeros(0)
-    boundary_positions = np.ascontiguousarray(boundary_positions, dtype=np.float64).reshape(-1, 3)
-    boundary_volumes = np.ascontiguousarray(boundary_volumes, dtype=np.float64).ravel()
-    if len(boundary_positions) != len(boundary_volumes):
-        raise ValueError(f"{len(boundary_positions)} boundary positions but {len(boundary_volumes)} volumes")
+    search_radius = search_radius_of(particle_radius, settings)
+    if boundary is None:
+        if boundary_positions is None:
+            boundary_positions, boundary_volumes = np.zeros((0, 3)), np.zeros(0)
+        boundary = BoundaryIndex.build(boundary_positions, boundary_volumes, search_radius)
+    elif abs(boundary.search_radius - search_radius) > 1e-12 * search_radius:
+        raise ValueError(f"boundary index built for search radius {boundary.search_radius}, "
+                         f"the correction needs {search_radius}")
     floor = floor or TerrainFloor(None, 0.0)
     if len(positions) == 0:
         empty, none = np.zeros(0), np.zeros(0, dtype=np.int64)
@@ -474,8 +498,7 @@ def correct_positions(positions: np.ndarray, particle_radius: float, settings: C
     # for inputs in arbitrary (e.g. emission) order.
     support = support_radius_of(particle_radius)
     _, order = sort_into_cells(positions, grid_for_points(positions, cell_size=support))
-    result = _correct_sorted(np.ascontiguousarray(positions[order]), particle_radius, settings, boundary_positions,
-                             boundary_volumes, floor)
+    result = _correct_sorted(np.ascontiguousarray(positions[order]), particle_radius, settings, boundary, floor)
     inverse = np.empty_like(order)
     inverse[order] = np.arange(len(order))
     return CorrectionResult(
@@ -484,18 +507,15 @@ def correct_positions(positions: np.ndarray, particle_radius: float, settings: C
         result.converged, result.compression_history, result.pushed_out[inverse], result.neighbour_builds)
 
 
-def _correct_sorted(positions, particle_radius, settings, all_boundary_positions, all_boundary_volumes, floor):
+def _correct_sorted(positions, particle_radius, settings, boundary, floor):
     n = len(positions)
     spacing = SPACING_PER_RADIUS * float(particle_radius)
     support = support_radius_of(particle_radius)
     skin = settings.neighbour_skin * spacing
-    search_radius = support + skin
     max_step = settings.max_step * spacing
     fluid_volume = fluid_volume_of(particle_radius)
     epsilon = settings.softness / spacing**2
-    reach = search_radius + settings.max_iterations * max_step  # no particle gets farther in the iteration
-    boundary_positions, boundary_volumes = boundary_near(positions, all_boundary_positions, all_boundary_volumes,
-                                                         reach)
+    boundary_positions, boundary_volumes = boundary.positions, boundary.volumes
     pushed_out = np.zeros(n, dtype=np.bool_)
     pushed_out[floor.below(positions)[0]] = True
 
@@ -503,7 +523,7 @@ def _correct_sorted(positions, particle_radius, settings, all_boundary_positions
     counts = np.empty(n, dtype=np.int64)
     multipliers = np.empty(n)
     scratch = np.empty_like(positions)
-    lists = _VerletLists(positions, boundary_positions, search_radius, skin)
+    lists = _VerletLists(positions, boundary, skin)
 
     largest = [0.0]
 
@@ -524,10 +544,8 @@ def _correct_sorted(positions, particle_radius, settings, all_boundary_positions
             positions, np.maximum(relative - 1.0, 0.0), settings.grid_cell * spacing, solid)
         moved[:, 2] = np.maximum(moved[:, 2], floor.table_floor(moved))
         positions[:] = moved
-        boundary_positions, boundary_volumes = boundary_near(positions, all_boundary_positions, all_boundary_volumes,
-                                                             reach)
         earlier_builds = lists.builds
-        lists = _VerletLists(positions, boundary_positions, search_radius, skin)
+        lists = _VerletLists(positions, boundary, skin)
         lists.builds += earlier_builds
         history.append(evaluate())
     iterations = 0

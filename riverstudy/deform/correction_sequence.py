@@ -21,7 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from riverstudy.deform.correction import CorrectionResult, CorrectionSettings, TerrainFloor, correct_positions
+from riverstudy.deform.correction import (BoundaryIndex, CorrectionResult, CorrectionSettings, TerrainFloor,
+                                          correct_positions, search_radius_of)
 from riverstudy.io.particles import Frame, ParticleSequenceReader, ParticleSequenceWriter
 from riverstudy.metrics.density import DENSITY_METRICS, density_statistics
 from riverstudy.metrics.shape import SPACING_PER_RADIUS, shape_distances
@@ -42,8 +43,7 @@ class FrameCorrector:
     settings: CorrectionSettings
     particle_radius: float
     rest_density: float
-    boundary_positions: np.ndarray
-    boundary_volumes: np.ndarray
+    boundary: BoundaryIndex  # terrain samples with Akinci volumes, sorted into cells once
     floor: TerrainFloor
     density_excess: float  # metrics.density_excess
     hausdorff_percentile: float  # metrics.hausdorff_percentile
@@ -64,13 +64,14 @@ class FrameCorrector:
         boundary_positions, boundary_volumes = terrain_boundary(
             terrain, particle_radius, simulation["boundary_margin"], simulation.get("boundary_spacing"))
         floor = TerrainFloor(terrain, settings.terrain_clearance * particle_radius, grid)
-        return cls(settings, float(particle_radius), float(simulation["rest_density"]), boundary_positions,
-                   boundary_volumes, floor, float(config["metrics"]["density_excess"]),
+        boundary = BoundaryIndex.build(boundary_positions, boundary_volumes,
+                                       search_radius_of(particle_radius, settings))
+        return cls(settings, float(particle_radius), float(simulation["rest_density"]), boundary, floor, float(config["metrics"]["density_excess"]),
                    float(config["metrics"]["hausdorff_percentile"]), int(workers))
 
     def correct(self, positions: np.ndarray) -> CorrectionResult:
-        return correct_positions(positions, self.particle_radius, self.settings, self.boundary_positions,
-                                 self.boundary_volumes, self.floor)
+        return correct_positions(positions, self.particle_radius, self.settings, floor=self.floor,
+                                 boundary=self.boundary)
 
     def __call__(self, frame: Frame) -> tuple[Frame, dict]:
         """The corrected frame (same ids and velocities, new positions and SPH densities) and its report."""
