@@ -3,6 +3,8 @@
 Each point's summary lies under a Paramspace path ``key~value/key~value/...``; the keys
 become columns, so a row is (sweep point, label). ``varied`` names the parameter a
 one-at-a-time row changes from the study config (``default`` for the study's own point).
+An optional ``deformation`` column names the terrain family a row varies (default
+``sweeps.deformation``): strength rows of several families give one stability curve each.
 """
 
 from __future__ import annotations
@@ -28,6 +30,37 @@ SWEEP_KEYS = {
 }
 
 
+FAMILY_COLUMN = "deformation"  # optional sweep-table column: the deformation a row varies
+
+
+def sweep_deformation(config: dict) -> str:
+    """The deformation the sweep rows vary unless they name one (``sweeps.deformation``, else the first)."""
+    return config["sweeps"]["deformation"] or sorted(config["deformations"])[0]
+
+
+def check_sweep_columns(columns, families, config: dict, source: str) -> None:
+    """Reject unknown sweep columns and deformation names, naming what is allowed."""
+    unknown = sorted(set(columns) - set(SWEEP_KEYS) - {FAMILY_COLUMN})
+    if unknown:
+        raise ValueError(f"{source}: unknown sweep column(s) {unknown}; allowed: {sorted(SWEEP_KEYS)} "
+                         f"and {FAMILY_COLUMN!r}")
+    unknown = sorted(set(families) - set(config["deformations"]))
+    if unknown:
+        raise ValueError(f"{source}: column {FAMILY_COLUMN!r} names unknown deformation(s) {unknown}; "
+                         f"allowed: {sorted(config['deformations'])}")
+
+
+def point_deformation(point: dict, config: dict) -> str:
+    return str(point.get(FAMILY_COLUMN, sweep_deformation(config)))
+
+
+def varied_values(point: dict, config: dict) -> dict[str, float]:
+    """The swept values of ``point`` that differ from the study config (its deformation's, for strength)."""
+    defaults = sweep_defaults(config, point_deformation(point, config))
+    return {key: float(value) for key, value in point.items()
+            if key != FAMILY_COLUMN and not math.isclose(float(value), defaults[key], rel_tol=1e-9)}
+
+
 def sweep_defaults(config: dict, deformation: str) -> dict[str, float]:
     """The study config's value of every swept key (a sweep point differs from these)."""
     defaults = {}
@@ -39,14 +72,17 @@ def sweep_defaults(config: dict, deformation: str) -> dict[str, float]:
     return defaults
 
 
-def point_parameters(path: Path, root: Path) -> dict[str, float]:
-    """``root/strength~1.0/groups~8/summary.csv`` -> {'strength': 1.0, 'groups': 8.0}."""
+def point_parameters(path: Path, root: Path) -> dict[str, float | str]:
+    """``root/strength~1.0/groups~8/summary.csv`` -> {'strength': 1.0, 'groups': 8.0}.
+
+    The ``deformation`` component, if any, stays a name.
+    """
     parameters = {}
     for part in path.relative_to(root).parent.parts:
         key, sep, value = part.partition("~")
         if not sep:
             raise ValueError(f"{path}: path component {part!r} is not key~value (not a Paramspace path)")
-        parameters[key] = float(value)
+        parameters[key] = value if key == FAMILY_COLUMN else float(value)
     return parameters
 
 
@@ -63,17 +99,17 @@ def breakdown_reason(row: pd.Series, multiple: float) -> str:
     return ""
 
 
-def sweep_table(summaries: list[Path], root: Path, config: dict, deformation: str) -> pd.DataFrame:
-    defaults = sweep_defaults(config, deformation)
+def sweep_table(summaries: list[Path], root: Path, config: dict) -> pd.DataFrame:
     multiple = config["metrics"]["breakdown_multiple"]
     frames = []
     for path in summaries:
         parameters = point_parameters(Path(path), root)
-        unknown = sorted(set(parameters) - set(defaults))
-        if unknown:
-            raise ValueError(f"{path}: unknown sweep parameter(s) {unknown}; allowed: {sorted(defaults)}")
+        family = [parameters[FAMILY_COLUMN]] if FAMILY_COLUMN in parameters else []
+        check_sweep_columns(parameters, family, config, str(path))
+        parameters = {FAMILY_COLUMN: point_deformation(parameters, config),
+                      **{k: v for k, v in parameters.items() if k != FAMILY_COLUMN}}
         summary = read_table(path)
-        varied = [k for k, v in parameters.items() if not math.isclose(v, defaults[k], rel_tol=1e-9)]
+        varied = list(varied_values(parameters, config))
         summary.insert(0, "varied", "+".join(varied) if varied else "default")
         for position, (key, value) in enumerate(parameters.items()):
             summary.insert(position, key, value)
@@ -94,6 +130,5 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
-    deformation = config["sweeps"]["deformation"] or sorted(config["deformations"])[0]
-    table = sweep_table([Path(p) for p in args.summaries], Path(args.root), config, deformation)
+    table = sweep_table([Path(p) for p in args.summaries], Path(args.root), config)
     write_table(args.out, table, config, inputs=[str(p) for p in args.summaries])

@@ -80,17 +80,28 @@ class LayerEmitter:
 
 
 @njit(cache=True, parallel=True)
-def removal_codes(positions, lower, upper, outlet_point, outlet_normal):
-    """KEEP, OUTLET (beyond the outlet plane, normal pointing downstream) or ESCAPED (outside the box)."""
+def removal_codes(positions, lower, upper, outlet_point, outlet_normal, outlet_reach):
+    """KEEP, OUTLET (beyond the outlet plane, normal pointing downstream, and within ``outlet_reach``
+    of the outlet point across the plane) or ESCAPED (outside the box).
+
+    The reach matters for channels that bend back: an upstream reach can lie beyond the outlet's
+    plane far to its side, and its water must stay.
+    """
     n = positions.shape[0]
     codes = np.zeros(n, dtype=np.int8)
+    reach2 = outlet_reach * outlet_reach
     for i in prange(n):
         x = positions[i, 0]
         y = positions[i, 1]
         z = positions[i, 2]
-        beyond = ((x - outlet_point[0]) * outlet_normal[0] + (y - outlet_point[1]) * outlet_normal[1]
-                  + (z - outlet_point[2]) * outlet_normal[2])
-        if beyond > 0.0:
+        ox = x - outlet_point[0]
+        oy = y - outlet_point[1]
+        oz = z - outlet_point[2]
+        beyond = ox * outlet_normal[0] + oy * outlet_normal[1] + oz * outlet_normal[2]
+        across_x = ox - beyond * outlet_normal[0]
+        across_y = oy - beyond * outlet_normal[1]
+        across_z = oz - beyond * outlet_normal[2]
+        if beyond > 0.0 and across_x * across_x + across_y * across_y + across_z * across_z <= reach2:
             codes[i] = OUTLET
         elif not (lower[0] <= x <= upper[0] and lower[1] <= y <= upper[1] and lower[2] <= z <= upper[2]):
             codes[i] = ESCAPED

@@ -138,4 +138,6 @@ def river_scene(simulation: dict, terrain, particle_radius: float, seed: int) ->
         start_time=s["spinup"], frame_rate=s["frame_rate"], frames=s["frames"], emitter=emitter,
         outlet_point=np.array([point[0, 0], point[0, 1], 0.0]),
         outlet_normal=np.array([tangent[0, 0], tangent[0, 1], 0.0]),
+        # the channel's cross-section at the outlet with its boundary band
+        outlet_reach=float(terrain.halfwidth(np.array([terrain.outlet_s]))[0]) + s["boundary_margin"],
     )

@@ -17,6 +17,7 @@ The loop is Python; every per-particle loop is a Numba kernel. A step:
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -100,6 +101,9 @@ class Scene:
     emitter: LayerEmitter | None = None
     outlet_point: np.ndarray = field(default_factory=lambda: np.zeros(3))
     outlet_normal: np.ndarray = field(default_factory=lambda: np.zeros(3))  # zero: no outlet
+    # Beyond the plane, only water within this distance of the outlet point (across the plane)
+    # leaves: the rest of the half-space may hold an upstream reach of a channel that bends back.
+    outlet_reach: float = math.inf
 
     @property
     def end_time(self) -> float:
@@ -163,7 +167,7 @@ class Simulation:
         if not len(self.positions):
             return
         codes = removal_codes(self.positions, self.scene.lower, self.scene.upper, self.scene.outlet_point,
-                              self.scene.outlet_normal)
+                              self.scene.outlet_normal, self.scene.outlet_reach)
         keep = codes == KEEP
         if not keep.all():
             escaped = int(np.count_nonzero(codes == ESCAPED))

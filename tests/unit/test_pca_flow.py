@@ -40,8 +40,11 @@ def channel_water(terrain, rng, count, s=None, n_fraction=None, lift=None):
     return points, (s, n_fraction, lift)
 
 
-def test_bendback_config_heads_back_toward_the_emitter(terrains):
-    base, deformed = terrains
+@pytest.mark.parametrize("config_name", ["bendback.yaml", "quick.yaml"])
+def test_bendback_config_heads_back_toward_the_emitter(config_name):
+    """The bend-back family of the tests and of the default study's sweeps really bends back."""
+    config = load_config(CONFIG.parent / config_name)
+    base, deformed = (RiverTerrain(terrain_params(config, name)) for name in ("base", "bendback"))
     assert np.all(np.diff(emitter_distance_along_centerline(base)) > 0)  # the reference is clean
     distance = emitter_distance_along_centerline(deformed)
     decreasing = np.diff(distance) < 0

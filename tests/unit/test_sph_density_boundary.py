@@ -93,3 +93,21 @@ def test_terrain_boundary_has_no_holes_on_steep_banks(terrain):
     probes = terrain.surface_point(s, n)
     distance, _ = cKDTree(positions).query(probes)
     assert distance.max() < 1.5 * 1.5 * RADIUS
+
+
+def test_outlet_removes_only_water_at_the_outlet_not_an_upstream_reach_beyond_its_plane():
+    """A channel that bends back puts upstream water beyond the outlet plane, far to its side."""
+    from riverstudy.sph.emitter import ESCAPED, KEEP, OUTLET, removal_codes
+
+    lower, upper = np.array([-5.0, -5.0, -1.0]), np.array([5.0, 5.0, 1.0])
+    point, normal = np.array([1.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    positions = np.array([
+        [1.1, 0.2, 0.0],   # just past the outlet, within the reach: leaves
+        [0.9, 0.2, 0.0],   # before the plane: stays
+        [2.0, 3.0, 0.0],   # beyond the plane but 3 m to the side (an upstream reach): stays
+        [1.1, 0.0, 3.0],   # within reach horizontally but outside the box: escaped
+    ])
+    codes = removal_codes(positions, lower, upper, point, normal, 0.5)
+    assert codes.tolist() == [OUTLET, KEEP, KEEP, ESCAPED]
+    # an unbounded reach is the plain half-space
+    assert removal_codes(positions, lower, upper, point, normal, np.inf).tolist() == [OUTLET, KEEP, OUTLET, OUTLET]

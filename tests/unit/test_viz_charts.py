@@ -241,7 +241,7 @@ def test_figures_read_the_table_of_sweep_table(tmp_path, tiny):
             point.loc[~point["is_noise_floor"], column] *= scale
         write_csv(folder / "summary.csv", point)
         paths.append(folder / "summary.csv")
-    table = sweep_plot.prepare(sweep_table(paths, tmp_path, config, "bend"))
+    table = sweep_plot.prepare(sweep_table(paths, tmp_path, config))
     assert sweep_plot.swept_parameters(table) == ["strength"]
     points = sweep_plot.stability_figure(tmp_path / "stability.png", table, "chamfer_x_floor", 4.0)
     a = points[points["method"] == "A"].set_index("strength")
@@ -251,3 +251,40 @@ def test_figures_read_the_table_of_sweep_table(tmp_path, tiny):
     assert b["broken"].tolist() == [False, True, True]
     sweep_plot.sweep_figure(tmp_path / "sweep.png", table, ["chamfer_x_floor"], 4.0)
     _png(tmp_path / "sweep.png")
+
+
+def test_sweep_rows_of_two_deformation_families_give_one_stability_line_each(tmp_path, tiny):
+    """A ``deformation`` column: each family's strength is compared with its own default."""
+    import copy
+
+    from riverstudy.report.sweep import sweep_table
+
+    _, config = tiny
+    config = copy.deepcopy(config)
+    config["deformations"]["narrow"] = {"strength": 2.0, "change": {"channel_width": -0.04}}
+    summary = synthetic_summary()
+    paths = []
+    for family, strength in (("bend", 1.0), ("bend", 2.0), ("narrow", 2.0), ("narrow", 3.0)):
+        folder = tmp_path / f"deformation~{family}" / f"strength~{strength}"
+        folder.mkdir(parents=True)
+        point = summary[summary["terrain"] == family].copy()
+        default = config["deformations"][family]["strength"]
+        suffix = "" if strength == default else f"@strength={strength:g}"
+        point["terrain"] = family + suffix
+        point["label"] = point["label"].str.replace(f"{family}/", f"{family}{suffix}/", regex=False)
+        write_csv(folder / "summary.csv", point)
+        paths.append(folder / "summary.csv")
+    table = sweep_table(paths, tmp_path, config)
+    methods = table[~table["is_noise_floor"]]
+    assert set(zip(methods["deformation"], methods["strength"], methods["varied"])) == {
+        ("bend", 1.0, "default"), ("bend", 2.0, "strength"), ("narrow", 2.0, "default"), ("narrow", 3.0, "strength")}
+    points = sweep_plot.stability_figure(tmp_path / "stability.png", sweep_plot.prepare(table), "chamfer_x_floor", 4.0)
+    _png(tmp_path / "stability.png")
+    assert {(t, m) for t, m in zip(points["terrain"], points["method"])} >= {("bend", "A"), ("narrow", "A")}
+    assert sorted(points[(points["terrain"] == "narrow") & (points["method"] == "A")]["strength"]) == [2.0, 3.0]
+
+    bad = tmp_path / "deformation~wiggle" / "strength~1.0"
+    bad.mkdir(parents=True)
+    write_csv(bad / "summary.csv", summary)
+    with pytest.raises(ValueError, match="unknown deformation.*wiggle.*allowed"):
+        sweep_table([bad / "summary.csv"], tmp_path, config)

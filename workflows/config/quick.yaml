@@ -1,4 +1,5 @@
-# The default study: every method on two deformed terrains, on 2 cores in about 20 minutes.
+# The default study: every method on two deformed terrains (the paper's new bend, and a channel
+# that bends back toward its emitter), on 2 cores in about 20 minutes.
 study:
   name: quick
   seed: 1
@@ -18,9 +19,9 @@ deformations:
     strength: 1.0
     change: {meander_amplitude: 0.12}
     add_bends: [{center: 1.6, spread: 0.25, amplitude: 0.15}]
-  narrow:        # a width and slope change
-    strength: 1.0
-    change: {channel_width: -0.08, slope: 0.02}
+  bendback:      # beyond the paper: the channel bends back toward the emitter (A 0.2 -> 0.9), so
+    strength: 1.0  # straight-line grouping mixes distant reaches; steeper so the water keeps moving
+    change: {meander_amplitude: 0.7, slope: 0.05}
 simulation:
   resolutions: {low: 0.015, medium: 0.011, high: 0.0075}
   frames: 63

@@ -1,7 +1,6 @@
 # Helpers shared by all rule files (config, result paths, fingerprints)
 import hashlib
 import json
-import math
 from pathlib import Path
 
 import pandas as pd
@@ -10,7 +9,8 @@ from snakemake.utils import Paramspace, validate
 
 from riverstudy.config import validate_config
 from riverstudy.io.atomic import write_text_atomic
-from riverstudy.report.sweep import SWEEP_KEYS, sweep_defaults
+from riverstudy.report.sweep import (FAMILY_COLUMN, SWEEP_KEYS, check_sweep_columns, point_deformation,
+                                     sweep_deformation, varied_values)
 
 # Our validator first: its errors name the key, the value and what is allowed.
 _validated = validate_config(dict(config), source="snakemake config")
@@ -244,28 +244,21 @@ def repository_path(path):
 
 SWEEP_TABLE = repository_path(config["sweeps"]["table"])
 SWEEP = Paramspace(pd.read_csv(SWEEP_TABLE, sep="\t")) if SWEEP_TABLE else None
-SWEEP_DEFORMATION = config["sweeps"]["deformation"] or DEFORMATIONS[0]
-SWEEP_DEFAULTS = sweep_defaults(config, SWEEP_DEFORMATION)
+SWEEP_DEFORMATION = sweep_deformation(config)
 if SWEEP is not None:
-    unknown_columns = sorted(set(SWEEP.dataframe.columns) - set(SWEEP_DEFAULTS))
-    if unknown_columns:
-        raise ValueError(
-            f"sweep table {SWEEP_TABLE}: unknown column(s) {unknown_columns}; allowed: {sorted(SWEEP_DEFAULTS)}"
-        )
+    check_sweep_columns(SWEEP.dataframe.columns, SWEEP.dataframe.get(FAMILY_COLUMN, []), config,
+                        f"sweep table {SWEEP_TABLE}")
 
 
 def sweep_values(point):
     """The sweep point's values that differ from the study config (the rest is shared)."""
-    return {
-        key: format(float(value), "g")
-        for key, value in point.items()
-        if not math.isclose(float(value), float(SWEEP_DEFAULTS[key]), rel_tol=1e-9)
-    }
+    return {key: format(value, "g") for key, value in varied_values(point, config).items()}
 
 
 def sweep_comparisons(wildcards):
-    values = sweep_values(SWEEP.instance(wildcards))
-    terrain = variant(SWEEP_DEFORMATION, values, "terrain")
+    point = SWEEP.instance(wildcards)
+    values = sweep_values(point)
+    terrain = variant(point_deformation(point, config), values, "terrain")
     stems = []
     for method in config["sweeps"]["methods"]:
         core = method.rstrip("+")

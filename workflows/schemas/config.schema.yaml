@@ -308,8 +308,8 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      table: {type: ["string", "null"], default: null, description: "TSV of sweep points, columns strength, target_radius, groups, lattice_spacing, correspondences (any subset); the strength rows are the stability map; null = no sweep"}
-      deformation: {type: ["string", "null"], default: null, description: "the deformation the sweep varies (null = the first by name)"}
+      table: {type: ["string", "null"], default: null, description: "TSV of sweep points, columns strength, target_radius, groups, lattice_spacing, correspondences (any subset) and optionally deformation (the terrain family a row varies, default sweeps.deformation); the strength rows are the stability map, one curve per family; null = no sweep"}
+      deformation: {type: ["string", "null"], default: null, description: "the deformation the sweep rows vary unless they name one (null = the first by name)"}
       methods:
         type: array
         items: {enum: ["A", "B", "A+", "B+", "B-flow"]}
