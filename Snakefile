@@ -40,6 +40,7 @@ rule all:
         expand(RESULTS / "terrain" / "{terrain}.h5", terrain=TERRAINS),
         expand(RESULTS / "figures" / "terrain_{terrain}.png", terrain=TERRAINS),
         RESULTS / "report" / "study.html",
+        [RESULTS / "report" / "study.pdf"] if REPORT_PDF else [],
         RESULTS / "tables" / "summary.csv",
         RESULTS / "tables" / "table1.csv",
         RESULTS / "figures" / "speed_accuracy.png",

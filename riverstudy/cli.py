@@ -34,6 +34,7 @@ STAGES = [
     ("figure-sweep", "riverstudy.viz.cli_sweep", "error and wall time of each method against each swept parameter"),
     ("figure-stability", "riverstudy.viz.cli_stability", "error against deformation strength, breakdowns marked"),
     ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
+    ("report-pdf", "riverstudy.report.pdf", "print the study write-up's HTML to PDF (WeasyPrint, optional extra 'pdf')"),
 ]
 
 

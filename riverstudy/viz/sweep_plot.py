@@ -38,7 +38,7 @@ PARAMETER_NAMES = {
 VARIED = "varied"
 DEFAULT_POINT = "default"
 LINE_STYLES = ["-", "--", "-.", ":"]
-BROKEN_COLOR = "#c44e52"
+BROKEN_COLOR = "black"  # not a method colour: the marks stay readable on every line
 
 
 def read_sweep(path, columns=()) -> pd.DataFrame:
@@ -166,17 +166,19 @@ def sweep_figure(path, table: pd.DataFrame, errors: list[str], breakdown_multipl
 
 
 # ------------------------------------------------------------------------------- stability
-def breakdown_points(rows: pd.DataFrame, error: str, threshold: float, parameter: str = "strength") -> pd.DataFrame:
+def breakdown_points(rows: pd.DataFrame, error: str, threshold: float, parameter: str = "strength",
+                     own_error_only: bool = False) -> pd.DataFrame:
     """Per row: whether the method broke down there, and why.
 
     In order: a non-empty ``reason`` (e.g. degenerate groups) given by the sweep; no result
     (NaN error); an infinite error; the error above ``threshold`` noise floors; the summary's
-    ``breaks_down`` (another error above the threshold).
+    ``breaks_down`` (another error above the threshold). With ``own_error_only`` only the
+    error itself decides (NaN, infinite, above the threshold): one panel per error.
     """
     out = []
     for row in rows.to_dict("records"):
         value = float(row[error]) if row[error] is not None else float("nan")
-        if row["reason"]:
+        if row["reason"] and not own_error_only:
             reason = row["reason"]
         elif math.isnan(value):
             reason = "no result (NaN error)"
@@ -184,67 +186,99 @@ def breakdown_points(rows: pd.DataFrame, error: str, threshold: float, parameter
             reason = "infinite error"
         elif value > threshold:
             reason = f"{error_name(error)} > {threshold:g} x floor"
-        elif row["breaks_down"]:
+        elif row["breaks_down"] and not own_error_only:
             reason = f"another error > {threshold:g} x floor"
         else:
             reason = ""
         out.append({"label": row["label"], "terrain": row["terrain"], "method": row["method"],
-                    parameter: row[parameter], "error": value, "broken": bool(reason), "reason": reason})
-    return pd.DataFrame(out, columns=["label", "terrain", "method", parameter, "error", "broken", "reason"])
+                    parameter: row[parameter], "error_name": error, "error": value, "broken": bool(reason),
+                    "reason": reason})
+    return pd.DataFrame(out, columns=["label", "terrain", "method", parameter, "error_name", "error", "broken",
+                                      "reason"])
 
 
 def first_breakdown(points: pd.DataFrame, parameter: str = "strength") -> dict[str, float]:
-    """Smallest ``parameter`` value at which each 'terrain/method' broke down (never: absent)."""
+    """Smallest ``parameter`` value at which each 'terrain/method' (per error, if several) broke down."""
     broken = points[points["broken"]]
-    return {f"{terrain}/{method}": float(group[parameter].min())
-            for (terrain, method), group in broken.groupby(["terrain", "method"])}
+    several = "error_name" in points.columns and points["error_name"].nunique() > 1
+    keys = ["terrain", "method"] + (["error_name"] if several else [])
+    return {"/".join(str(k) for k in key): float(group[parameter].min()) for key, group in broken.groupby(keys)}
 
 
-def stability_figure(path, table: pd.DataFrame, error: str, breakdown_multiple: float, title: str = "",
-                     metadata: dict | None = None) -> pd.DataFrame:
-    """Error (x floor, log) of each method against deformation strength, breakdowns marked. Returns the points."""
-    if error not in table.columns:
-        raise ValueError(f"sweep table lacks column {error!r} (render.stability_error)")
-    rows = sweep_rows(table, "strength")
-    if rows.empty:
-        raise ValueError("sweep table has no deformation-strength rows")
-    points = breakdown_points(rows, error, breakdown_multiple)
-    onsets = first_breakdown(points)
-    colors, styles, many = _styles(rows)
-    fig, ax = plt.subplots(figsize=(8.0, 5.0))
+def breakdown_onsets(points: pd.DataFrame, parameter: str = "strength") -> pd.DataFrame:
+    """One row per (terrain family, method), one column per error: the smallest ``parameter`` at
+    which that error broke down, or 'holds to <largest tested>'."""
+    rows = []
+    for (terrain, method), group in points.groupby(["terrain", "method"], sort=False):
+        row = {"terrain": terrain, "method": method}
+        for error, panel in group.groupby("error_name", sort=False):
+            broken = panel.loc[panel["broken"], parameter]
+            row[error] = f"{broken.min():g}" if len(broken) else f"holds to {panel[parameter].max():g}"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _stability_panel(ax, points: pd.DataFrame, error: str, breakdown_multiple: float, colors, styles, many: bool,
+                     legend: bool) -> None:
     shown = points["error"].to_numpy(dtype=float)
     finite = shown[np.isfinite(shown) & (shown > 0)]
     top = max(float(finite.max()) if len(finite) else 1.0, breakdown_multiple) * 3.0
     bottom = min(float(finite.min()) if len(finite) else 1.0, 1.0) / 3.0
     for (terrain, method), line in points.groupby(["terrain", "method"], sort=False):
         line = line.sort_values("strength")
-        name = f"{method} ({terrain})" if many else method
-        if f"{terrain}/{method}" in onsets:
-            name += f": breaks down at strength {onsets[f'{terrain}/{method}']:g}"
         values = line["error"].to_numpy(dtype=float)
         plotted = np.where(np.isfinite(values) & (values > 0), values, np.nan)
-        ax.plot(line["strength"], plotted, styles[terrain], marker="o", ms=4, color=colors[method], label=name)
+        ax.plot(line["strength"], plotted, styles[terrain], marker="o", ms=4, color=colors[method],
+                label=(f"{method} ({terrain})" if many else method) if legend else None)
         broken = line[line["broken"]]
         y = np.where(np.isfinite(broken["error"]) & (broken["error"] > 0), broken["error"], top / 1.5)
-        ax.scatter(broken["strength"], y, marker="X", s=70, color=BROKEN_COLOR, zorder=4)
-        previous = None
+        ax.scatter(broken["strength"], y, marker="x", s=36, linewidths=1.2, color=BROKEN_COLOR, zorder=4)
         for x_value, y_value, reason in zip(broken["strength"], y, broken["reason"]):
-            if reason != previous:  # one annotation per change of reason along the line
+            if reason.startswith("no result") or reason == "infinite error":
                 ax.annotate(reason, (x_value, y_value), textcoords="offset points", xytext=(4, 6), fontsize=6,
                             color=BROKEN_COLOR, rotation=20)
-            previous = reason
-    ax.axhline(breakdown_multiple, **BREAKDOWN_STYLE, label=f"breakdown: {breakdown_multiple:g} x floor")
-    ax.axhline(1.0, **FLOOR_STYLE, label="noise floor")
-    ax.scatter([], [], marker="X", s=70, color=BROKEN_COLOR, label="broken down (no result: drawn at the top)")
+    ax.axhline(breakdown_multiple, **BREAKDOWN_STYLE,
+               label=f"breakdown: {breakdown_multiple:g} x floor" if legend else None)
+    ax.axhline(1.0, **FLOOR_STYLE, label="noise floor" if legend else None)
+    if legend:
+        ax.scatter([], [], marker="x", s=36, linewidths=1.2, color=BROKEN_COLOR,
+                   label="broken down (no result: drawn at the top)")
     ax.set_yscale("log")
     plain_log_ticks(ax, "y")
     ax.set_ylim(bottom, top)
     ax.set_xlabel(PARAMETER_NAMES["strength"])
     ax.set_ylabel(f"{error_name(error)} [x noise floor]")
+    ax.set_title(error_name(error), fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
+
+
+def stability_figure(path, table: pd.DataFrame, errors: list[str] | str, breakdown_multiple: float, title: str = "",
+                     metadata: dict | None = None) -> pd.DataFrame:
+    """One panel per error (x floor, log) against deformation strength, one line per (family, method),
+    breakdowns marked by that error alone. Returns the points of every panel (column ``error_name``)."""
+    errors = [errors] if isinstance(errors, str) else list(errors)
+    missing = [error for error in errors if error not in table.columns]
+    if missing:
+        raise ValueError(f"sweep table lacks column(s) {missing} (render.stability_errors)")
+    rows = sweep_rows(table, "strength")
+    if rows.empty:
+        raise ValueError("sweep table has no deformation-strength rows")
+    colors, styles, many = _styles(rows)
+    columns = min(len(errors), 2)
+    panel_rows = math.ceil(len(errors) / columns)
+    fig, axes = plt.subplots(panel_rows, columns, figsize=(6.2 * columns, 4.2 * panel_rows), squeeze=False)
+    panels = []
+    for index, (ax, error) in enumerate(zip(axes.flat, errors)):
+        points = breakdown_points(rows, error, breakdown_multiple, own_error_only=True)
+        _stability_panel(ax, points, error, breakdown_multiple, colors, styles, many, legend=index == 0)
+        panels.append(points)
+    for ax in list(axes.flat)[len(errors):]:
+        ax.set_visible(False)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=min(len(labels), 5), frameon=False)
     if title:
-        ax.set_title(title)
-    fig.tight_layout()
+        fig.suptitle(title)
+    legend_rows = math.ceil(len(labels) / 5)
+    fig.tight_layout(rect=(0, 0.035 * legend_rows + 0.02, 1, 1))
     save_figure(fig, path, metadata=metadata)
-    return points
+    return pd.concat(panels, ignore_index=True)

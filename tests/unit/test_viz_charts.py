@@ -193,10 +193,22 @@ def test_sweep_and_stability_cli(tmp_path):
                  "--out", str(tmp_path / "sweep.png")]) == 0
     _png(tmp_path / "sweep.png")
     assert main(["figure-stability", "--config", str(TINY), "--sweep", str(tmp_path / "sweep.csv"),
-                 "--out", str(tmp_path / "stability.png"), "--points", str(tmp_path / "points.csv")]) == 0
+                 "--out", str(tmp_path / "stability.png"), "--points", str(tmp_path / "points.csv"),
+                 "--onsets", str(tmp_path / "onsets.csv")]) == 0
     _png(tmp_path / "stability.png")
     points = pd.read_csv(tmp_path / "points.csv", comment="#")
-    assert points["broken"].sum() == 4
+    # one panel per render.stability_errors, each error deciding alone: A crosses 4 x floor by its
+    # worst error at strength 2, by the others (0.6-0.8 of it) only at 3; B has no result at 3
+    broken = points[points["broken"]].groupby("error_name")["label"].apply(sorted).to_dict()
+    assert broken == {"worst_x_floor": ["bend@strength=2/A", "bend@strength=3/A", "bend@strength=3/B"],
+                      "chamfer_x_floor": ["bend@strength=3/A", "bend@strength=3/B"],
+                      "width_ratio_mad_x_floor": ["bend@strength=3/A", "bend@strength=3/B"],
+                      "iou_time_averaged_error_x_floor": ["bend@strength=3/A", "bend@strength=3/B"]}
+    onsets = pd.read_csv(tmp_path / "onsets.csv", comment="#", dtype=str).set_index("method")
+    assert onsets.loc["A", "worst_x_floor"] == "2" and onsets.loc["A", "chamfer_x_floor"] == "3"
+    assert onsets.loc["B", "worst_x_floor"] == "3"  # no result there
+    held = sweep_plot.breakdown_onsets(points[points["strength"] <= 1.0])
+    assert held.set_index("method").loc["A", "chamfer_x_floor"] == "holds to 1"
     write_csv(tmp_path / "flat.csv", synthetic_sweep().drop(columns=["strength", "groups"]))
     assert main(["figure-sweep", "--config", str(TINY), "--sweep", str(tmp_path / "flat.csv"),
                  "--out", str(tmp_path / "flat.png")]) == 2

@@ -49,6 +49,10 @@ def test_tiny_study_produces_tables_figures_and_report(tiny_study):
         assert (results / "figures" / f"{name}.png").stat().st_size > 10_000, name
     html = (results / "report" / "study.html").read_text()
     assert "Table 1 reproduced" in html and html.count("data:image/png;base64,") >= 8
+    from riverstudy.report.pdf import toolchain_problem
+
+    if toolchain_problem() is None:  # render.report_pdf: auto
+        assert (results / "report" / "study.pdf").read_bytes()[:5] == b"%PDF-"
     assert (results / "logs" / "simulate" / "base" / "high-seed1.log").exists()
     assert (results / "benchmarks" / "simulate" / "base" / "high-seed1.tsv").exists()
 

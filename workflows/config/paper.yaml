@@ -1,4 +1,4 @@
-# The full-resolution reproduction: a longer river at about 4x the particle count of quick.
+# The paper-scale reproduction: a 5 m river (quick: 3 m) at r = 8 mm, about twice the particles of quick.
 study:
   name: paper
   seed: 1

@@ -6,5 +6,6 @@ channels:
 dependencies:
   - python=3.11
   - pip
+  - pango   # WeasyPrint (the PDF report) prints through it
   - pip:
-      - -e ../..
+      - -e ../..[pdf]

@@ -21,6 +21,7 @@ config.update(_validated)
 STUDY = config["study"]["name"]
 RESULTS = Path("results") / STUDY
 THREADS = config["study"]["threads"]
+METRICS_THREADS = config["study"]["metrics_threads"]
 DEFORMATIONS = sorted(config["deformations"])
 TERRAINS = ["base"] + DEFORMATIONS
 
@@ -298,7 +299,8 @@ FIGURE_KINDS = ["width"] + (["fig6", "fig7"] if {"A", "B"} <= set(METHODS) else 
 def report_tables():
     tables = {"summary": RESULTS / "tables" / "summary.csv", "table1": RESULTS / "tables" / "table1.csv"}
     if SWEEP:
-        tables |= {"sweep": RESULTS / "tables" / "sweep.csv", "stability": RESULTS / "tables" / "stability.csv"}
+        tables |= {"sweep": RESULTS / "tables" / "sweep.csv", "stability": RESULTS / "tables" / "stability.csv",
+                   "stability_onsets": RESULTS / "tables" / "stability_onsets.csv"}
     return tables
 
 
@@ -313,3 +315,20 @@ def report_figures():
 
 
 REPORT_TEMPLATE = Path(workflow.basedir) / "paper" / "study.md.j2"
+
+
+def report_pdf_wanted():
+    """Whether `all` includes the PDF report (render.report_pdf; auto = where WeasyPrint works)."""
+    from riverstudy.report.pdf import toolchain_problem
+
+    setting = config["render"]["report_pdf"]
+    if setting == "never":
+        return False
+    problem = toolchain_problem()
+    if problem and setting == "always":
+        raise ValueError(f"render.report_pdf = 'always', but no PDF can be made here: {problem}; "
+                         "allowed: auto, always, never")
+    return problem is None
+
+
+REPORT_PDF = report_pdf_wanted()

@@ -163,6 +163,7 @@ rule figure_stability:
     output:
         figure=report(RESULTS / "figures" / "stability.png", caption="../report/stability.rst", category="Sweeps"),
         points=RESULTS / "tables" / "stability.csv",
+        onsets=RESULTS / "tables" / "stability_onsets.csv",
     params:
         config=STUDY_CONFIG,
         fingerprint=config_hash("render", "metrics"),
@@ -178,7 +179,7 @@ rule figure_stability:
     shell:
         "riverstudy figure-stability --config {params.config} --sweep {input} "
         "--title 'stability map: error against deformation strength' "
-        "--out {output.figure} --points {output.points} > {log} 2>&1"
+        "--out {output.figure} --points {output.points} --onsets {output.onsets} > {log} 2>&1"
 
 
 rule report:
@@ -207,3 +208,23 @@ rule report:
         "riverstudy report --config {params.config} --template {input.template} "
         "--table {params.tables} --figure {params.figures} "
         "--out-markdown {output.markdown} --out-html {output.html} > {log} 2>&1"
+
+
+rule report_pdf:
+    input:
+        RESULTS / "report" / "study.html",
+    output:
+        RESULTS / "report" / "study.pdf",
+    params:
+        config=STUDY_CONFIG,
+    log:
+        log_path("report_pdf", "study"),
+    benchmark:
+        benchmark_path("report_pdf", "study")
+    threads: 1
+    resources:
+        mem_mb=1500,
+    conda:
+        ENV
+    shell:
+        "riverstudy report-pdf --config {params.config} --html {input} --out {output} > {log} 2>&1"

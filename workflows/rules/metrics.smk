@@ -21,7 +21,7 @@ rule metrics:
         log_path("metrics", "{deformation}/{label}"),
     benchmark:
         benchmark_path("metrics", "{deformation}/{label}")
-    threads: THREADS
+    threads: METRICS_THREADS
     resources:
         mem_mb=4000,
     conda:

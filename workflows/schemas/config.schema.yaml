@@ -14,7 +14,8 @@ properties:
     properties:
       name: {type: string, minLength: 1, pattern: "^[A-Za-z0-9_.-]+$", description: "results land under results/<name>/"}
       seed: {type: integer, minimum: 0, default: 1, description: "base seed; every random choice derives from it"}
-      threads: {type: integer, minimum: 1, default: 2, description: "Numba threads per job"}
+      threads: {type: integer, minimum: 1, default: 2, description: "Numba threads per job of the timed stages (simulations, methods, correction): each runs alone on its cores, so its wall time is its own"}
+      metrics_threads: {type: integer, minimum: 1, default: 1, description: "threads per metrics job (not timed): on small frames one thread is faster, and single-thread jobs run side by side"}
       methods:
         type: array
         items: {enum: ["A", "B", "A+", "B+", "B-flow"]}
@@ -297,11 +298,15 @@ properties:
         minItems: 1
         default: ["chamfer_x_floor", "width_ratio_mad_x_floor", "iou_time_averaged_error_x_floor"]
         description: "summary columns (noise-floor multiples) plotted against wall time, one panel each, and against the sweep parameters"
-      stability_error:
-        enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "worst_x_floor"]
-        default: "worst_x_floor"
-        description: "error plotted against deformation strength in the stability figure (breakdown above metrics.breakdown_multiple)"
+      stability_errors:
+        type: array
+        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "worst_x_floor"]}
+        minItems: 1
+        uniqueItems: true
+        default: ["chamfer_x_floor", "width_ratio_mad_x_floor", "iou_time_averaged_error_x_floor", "worst_x_floor"]
+        description: "stability map panels: each error against deformation strength; a method breaks down in a panel where that error is above metrics.breakdown_multiple noise floors (or has no result)"
       target_style: {enum: ["particles", "surface"], default: "particles", description: "Figure 6(d): the low-res target drawn as its particles (at their radius) or as its reconstructed surface"}
+      report_pdf: {enum: ["auto", "always", "never"], default: "auto", description: "also print the report to PDF (WeasyPrint, extra 'pdf'): auto = where the toolchain is installed, always = fail up front where it is not"}
 
   sweeps:
     type: object
