@@ -19,6 +19,19 @@ def test_dry_run_of_quick_builds_the_dag(tmp_path):
     result = run_snakemake_cli("--configfile", str(CONFIGS / "quick.yaml"), "-n", "--directory", str(tmp_path))
     out = result.stdout + result.stderr
     assert "terrain" in out and "render_terrain" in out
+    # the bend-back family joins the sweeps (stability map) next to the paper's bend
+    assert "sweep/deformation~bendback/strength~0.5" in out and "sweep/deformation~bend/strength~3.0" in out
+
+
+def test_sweep_row_naming_an_unknown_deformation_is_rejected(tmp_path):
+    table = tmp_path / "sweep.tsv"
+    table.write_text("deformation\tstrength\nbend\t0.5\nwiggle\t1.0\n")
+    config = tmp_path / "config.yaml"
+    config.write_text((CONFIGS / "tiny.yaml").read_text().replace("table: workflows/config/sweeps/tiny.tsv",
+                                                                  f"table: {table}"))
+    result = run_snakemake_cli("--configfile", str(config), "-n", "--directory", str(tmp_path), check=False)
+    assert result.returncode != 0
+    assert "unknown deformation(s) ['wiggle']; allowed: ['bend']" in result.stdout + result.stderr
 
 
 def test_bad_config_is_rejected_before_any_job(tmp_path):
