@@ -82,10 +82,11 @@ class LayerEmitter:
 @njit(cache=True, parallel=True)
 def removal_codes(positions, lower, upper, outlet_point, outlet_normal, outlet_reach):
     """KEEP, OUTLET (beyond the outlet plane, normal pointing downstream, and within ``outlet_reach``
-    of the outlet point across the plane) or ESCAPED (outside the box).
+    of the outlet point horizontally across the plane) or ESCAPED (outside the box).
 
     The reach matters for channels that bend back: an upstream reach can lie beyond the outlet's
-    plane far to its side, and its water must stay.
+    plane far to its side, and its water must stay. Only the horizontal offset counts: the
+    outlet point's height is arbitrary (the river scene puts it at z = 0).
     """
     n = positions.shape[0]
     codes = np.zeros(n, dtype=np.int8)
@@ -100,8 +101,7 @@ def removal_codes(positions, lower, upper, outlet_point, outlet_normal, outlet_r
         beyond = ox * outlet_normal[0] + oy * outlet_normal[1] + oz * outlet_normal[2]
         across_x = ox - beyond * outlet_normal[0]
         across_y = oy - beyond * outlet_normal[1]
-        across_z = oz - beyond * outlet_normal[2]
-        if beyond > 0.0 and across_x * across_x + across_y * across_y + across_z * across_z <= reach2:
+        if beyond > 0.0 and across_x * across_x + across_y * across_y <= reach2:
             codes[i] = OUTLET
         elif not (lower[0] <= x <= upper[0] and lower[1] <= y <= upper[1] and lower[2] <= z <= upper[2]):
             codes[i] = ESCAPED

@@ -105,9 +105,11 @@ def test_outlet_removes_only_water_at_the_outlet_not_an_upstream_reach_beyond_it
         [1.1, 0.2, 0.0],   # just past the outlet, within the reach: leaves
         [0.9, 0.2, 0.0],   # before the plane: stays
         [2.0, 3.0, 0.0],   # beyond the plane but 3 m to the side (an upstream reach): stays
-        [1.1, 0.0, 3.0],   # within reach horizontally but outside the box: escaped
+        [1.1, 0.0, 3.0],   # beyond the outlet within reach (above the box): counted at the outlet
+        [1.1, 0.1, 0.9],   # high above the outlet point, within reach horizontally: leaves
     ])
     codes = removal_codes(positions, lower, upper, point, normal, 0.5)
-    assert codes.tolist() == [OUTLET, KEEP, KEEP, ESCAPED]
+    assert codes.tolist() == [OUTLET, KEEP, KEEP, OUTLET, OUTLET]
     # an unbounded reach is the plain half-space
-    assert removal_codes(positions, lower, upper, point, normal, np.inf).tolist() == [OUTLET, KEEP, OUTLET, OUTLET]
+    assert removal_codes(positions, lower, upper, point, normal, np.inf).tolist() == [OUTLET, KEEP, OUTLET, OUTLET,
+                                                                                       OUTLET]
