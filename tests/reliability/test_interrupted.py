@@ -99,9 +99,15 @@ def _snakemake(workdir: Path, *extra: str) -> subprocess.Popen:
     with open(workdir / "snakemake.log", "a") as log:
         log.write(f"\n$ {' '.join(command)}\n")
         log.flush()
-        # its own session, as in a terminal: Ctrl-C reaches Snakemake and its jobs, nothing else
+        # its own session, as in a terminal: Ctrl-C reaches Snakemake and its jobs, nothing else.
+        # SIGINT restored to its default: a test run started in the background (e.g. `.ci/run &`)
+        # inherits it ignored, and Ctrl-C would then never reach Snakemake.
         return subprocess.Popen(command, cwd=workdir, env=snakemake_env(), stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+                                start_new_session=True, preexec_fn=_default_interrupt)
+
+
+def _default_interrupt() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _log_tail(workdir: Path) -> str:
