@@ -27,7 +27,7 @@ from riverstudy.stage import StageError
 from riverstudy.deform.correction_sequence import FrameCorrector, correct_sequence, summarize
 from riverstudy.io.atomic import write_text_atomic
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.io.provenance import derived_attrs, provenance_attrs
+from riverstudy.io.provenance import derived_attrs, provenance_attrs, provenance_json
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 
@@ -105,8 +105,7 @@ def run(args: argparse.Namespace) -> None:
         "timings": timings,
         "overall": summary,
         "frames": reports,
-        "provenance": {key: (json.loads(value) if key in ("versions", "inputs") else value)
-                       for key, value in provenance.items() if key != "config"},
+        "provenance": provenance_json(provenance),
     }
     write_text_atomic(args.diagnostics, json.dumps(_finite(diagnostics), indent=2, sort_keys=True) + "\n")
 

@@ -23,7 +23,7 @@ from riverstudy.deform.pca_sequence import (
 )
 from riverstudy.io.atomic import atomic_output, write_text_atomic
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.io.provenance import derived_attrs, provenance_attrs, provenance_header
+from riverstudy.io.provenance import derived_attrs, provenance_attrs, provenance_header, provenance_json
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 
@@ -93,8 +93,7 @@ def run(args: argparse.Namespace) -> None:
         "fits": len(fitted.fits),
         "det_S": {str(frame): fit.det_s.tolist() for frame, fit in zip(fitted.frame_labels, fitted.fits)},
         "degenerate": degenerate_reports(fitted),
-        "provenance": {key: (json.loads(value) if key in ("versions", "inputs") else value)
-                       for key, value in provenance.items() if key != "config"},
+        "provenance": provenance_json(provenance),
     }
     write_text_atomic(args.diagnostics, json.dumps(diagnostics, indent=2, sort_keys=True, default=_plain) + "\n")
 

@@ -38,6 +38,16 @@ def provenance_attrs(config: dict | None, seed: int | None, **extra) -> dict[str
     return attrs
 
 
+JSON_ENCODED_KEYS = ("versions", "inputs")  # provenance_attrs values that are JSON text
+
+
+def provenance_json(attrs: dict) -> dict:
+    """``provenance_attrs`` as an object for a JSON diagnostics file: JSON-text values decoded,
+    the config left out (the result file it describes holds it)."""
+    return {key: (json.loads(value) if key in JSON_ENCODED_KEYS else value)
+            for key, value in attrs.items() if key != "config"}
+
+
 def provenance_header(config: dict | None, seed: int | None, **extra) -> str:
     """Comment lines (``# key: value``) for text outputs such as CSV tables."""
     attrs = provenance_attrs(config, seed, **extra)
