@@ -43,7 +43,7 @@ from numba import njit, prange
 
 from riverstudy.deform.grid_projection import grid_displacement
 from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, support_radius_of
-from riverstudy.sph.neighbors import CellGrid, NeighbourSearch, grid_for_points, sort_into_cells
+from riverstudy.sph.neighbors import NeighbourSearch, SortedPoints, grid_for_points, sort_into_cells
 
 log = logging.getLogger(__name__)
 
@@ -381,18 +381,14 @@ def _two_largest_moves(positions, anchor):
 # ------------------------------------------------------------------------- helpers
 @dataclass(frozen=True)
 class BoundaryIndex:
-    """Static terrain samples sorted once into a cell grid, shared by every frame and iteration.
+    """Terrain samples and their Akinci volumes, sorted into cells once for every frame and iteration.
 
-    The boundary never moves, so its counting sort is paid once per terrain instead of at
-    every neighbour-list build. Fluid outside the grid is clamped into its border cells, which
-    keeps the search exact (``sph.neighbors``).
+    Fluid outside the samples' grid is clamped into its border cells, which keeps the search
+    exact (``sph.neighbors``).
     """
 
-    positions: np.ndarray  # (M, 3)
+    samples: SortedPoints
     volumes: np.ndarray  # (M,) Akinci volumes Psi_b
-    grid: CellGrid
-    cell_start: np.ndarray
-    order: np.ndarray
 
     @classmethod
     def build(cls, positions: np.ndarray, volumes: np.ndarray, search_radius: float) -> "BoundaryIndex":
@@ -400,13 +396,15 @@ class BoundaryIndex:
         volumes = np.ascontiguousarray(volumes, dtype=np.float64).ravel()
         if len(positions) != len(volumes):
             raise ValueError(f"{len(positions)} boundary positions but {len(volumes)} volumes")
-        grid = grid_for_points(positions, cell_size=search_radius)
-        cell_start, order = sort_into_cells(positions, grid)
-        return cls(positions, volumes, grid, cell_start, order)
+        return cls(SortedPoints.sort(positions, grid_for_points(positions, cell_size=search_radius)), volumes)
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self.samples.positions
 
     @property
     def search_radius(self) -> float:
-        return self.grid.cell_size
+        return self.samples.grid.cell_size
 
 
 def search_radius_of(particle_radius: float, settings: CorrectionSettings) -> float:
@@ -440,9 +438,8 @@ class _VerletLists:
             self.fluid_anchor = positions.copy()
             self.builds += 1
         if boundary:
-            index = self.boundary_index
-            self.boundary = self._boundary_search(positions, index.positions, index.grid, index.cell_start,
-                                                  index.order, self.search_radius, False)
+            self.boundary = self.boundary_index.samples.neighbours(positions, self.search_radius,
+                                                                   self._boundary_search)
             self.boundary_anchor = positions.copy()
             self.builds += 1
 

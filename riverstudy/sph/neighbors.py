@@ -94,6 +94,27 @@ def sort_into_cells(positions: np.ndarray, grid: CellGrid) -> tuple[np.ndarray, 
     return _counting_sort(cells, grid.n_cells)
 
 
+@dataclass(frozen=True)
+class SortedPoints:
+    """Points that stay put (boundary samples), counting-sorted into ``grid`` once and then
+    searched against as often as needed: the sort is not repeated at every list build."""
+
+    positions: np.ndarray  # (M, 3)
+    grid: CellGrid
+    cell_start: np.ndarray
+    order: np.ndarray
+
+    @classmethod
+    def sort(cls, positions: np.ndarray, grid: CellGrid) -> "SortedPoints":
+        positions = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 3)
+        cell_start, order = sort_into_cells(positions, grid)
+        return cls(positions, grid, cell_start, order)
+
+    def neighbours(self, query: np.ndarray, radius: float, search: "NeighbourSearch") -> tuple[np.ndarray, np.ndarray]:
+        """CSR lists of these points strictly within ``radius`` of each query point (``search`` keeps its table)."""
+        return search(query, self.positions, self.grid, self.cell_start, self.order, radius, False)
+
+
 def neighbour_lists(query: np.ndarray, source: np.ndarray, grid: CellGrid, cell_start: np.ndarray,
                     order: np.ndarray, radius: float, same_set: bool) -> tuple[np.ndarray, np.ndarray]:
     """CSR lists of the ``source`` points strictly closer than ``radius`` to each ``query`` point.

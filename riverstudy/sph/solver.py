@@ -29,7 +29,7 @@ from riverstudy.sph.dfsph import DENSITY, DIVERGENCE, advect, factor_and_gradien
     non_pressure_velocities
 from riverstudy.sph.emitter import ESCAPED, KEEP, OUTLET, LayerEmitter, removal_codes
 from riverstudy.sph.kernels import fluid_volume_of, support_radius_of
-from riverstudy.sph.neighbors import NeighbourSearch, make_grid, sort_into_cells
+from riverstudy.sph.neighbors import NeighbourSearch, SortedPoints, make_grid, sort_into_cells
 
 log = logging.getLogger(__name__)
 
@@ -132,9 +132,9 @@ class Simulation:
         self.volume = fluid_volume_of(self.radius)
         self.mass = self.volume * settings.rest_density
         self.grid = make_grid(scene.lower, scene.upper, self.support)
-        self.boundary_positions = np.ascontiguousarray(scene.boundary_positions, dtype=np.float64).reshape(-1, 3)
+        self.boundary = SortedPoints.sort(scene.boundary_positions, self.grid)
+        self.boundary_positions = self.boundary.positions
         self.boundary_volumes = np.ascontiguousarray(scene.boundary_volumes, dtype=np.float64)
-        self.boundary_cells = sort_into_cells(self.boundary_positions, self.grid)
         self._fluid_search = NeighbourSearch()
         self._boundary_search = NeighbourSearch()
         self.positions = np.ascontiguousarray(scene.fluid_positions, dtype=np.float64).reshape(-1, 3)
@@ -204,9 +204,8 @@ class Simulation:
             cell_start, order = sort_into_cells(self.positions, self.grid)
         self.fluid_offsets, self.fluid_indices = self._fluid_search(
             self.positions, self.positions, self.grid, cell_start, order, self.support, True)
-        b_start, b_order = self.boundary_cells
-        self.boundary_offsets, self.boundary_indices = self._boundary_search(
-            self.positions, self.boundary_positions, self.grid, b_start, b_order, self.support, False)
+        self.boundary_offsets, self.boundary_indices = self.boundary.neighbours(self.positions, self.support,
+                                                                               self._boundary_search)
         self.neighbour_counts = np.diff(self.fluid_offsets) + np.diff(self.boundary_offsets)
         self.density = relative_density(self.positions, self.fluid_offsets, self.fluid_indices,
                                         self.boundary_positions, self.boundary_offsets, self.boundary_indices,
