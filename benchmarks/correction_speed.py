@@ -6,7 +6,7 @@
 For each channel length, water fills the base terrain's channel (bank to bank, to a level 60 %
 of the channel depth, on the rest lattice of spacing 2r at the high resolution), is squeezed
 across the stream by ``--squeeze`` (the too-narrow flow the paper reports for method B, about
-1/squeeze - 1 compression) and corrected. Prints particles, iterations, neighbour builds,
+1/squeeze - 1 compression) and corrected. Prints particles, iterations, density evaluations per particle,
 milliseconds per frame (best of ``--repeats``), microseconds per particle and iteration, and the
 mean interior compression before and after. ``--grid-cell`` turns on the grid pressure-Poisson
 first stage (``correction.grid_cell``) for comparison. One-off setup costs (terrain boundary samples and
@@ -73,7 +73,7 @@ def main() -> None:
           f"samples + floor table) {setup:.2f} s once per run")
     level = 0.6 * config["terrain"]["channel_depth"]
     corrector.correct(squeezed(terrain, channel_water(terrain, radius, level, (0.3, 0.4)), args.squeeze))  # compile
-    print(f"{'particles':>9} {'iters':>5} {'builds':>6} {'ms/frame':>9} {'us/(particle*iter)':>19} "
+    print(f"{'particles':>9} {'iters':>5} {'evals':>6} {'ms/frame':>9} {'us/(particle*iter)':>19} "
           f"{'compression before':>18} {'after':>8}")
     for length in args.lengths:
         points = squeezed(terrain, channel_water(terrain, radius, level, (0.3, 0.3 + length)), args.squeeze)
@@ -84,7 +84,7 @@ def main() -> None:
             best = min(best, time.perf_counter() - begin)
         history = result.compression_history
         per = best / (len(points) * max(result.iterations, 1)) * 1e6
-        print(f"{len(points):9d} {result.iterations:5d} {result.neighbour_builds:6d} {best * 1e3:9.1f} {per:19.2f} "
+        print(f"{len(points):9d} {result.iterations:5d} {result.evaluations:6.2f} {best * 1e3:9.1f} {per:19.2f} "
               f"{history[0]:18.4f} {history[-1]:8.5f}")
 
 

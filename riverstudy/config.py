@@ -130,6 +130,14 @@ def _check_cross_fields(config: dict, source: str) -> None:
             f"{source}: key 'method_a.lattice_spacing': value {lattice} is too coarse to place a node "
             f"inside the water; allowed: < channel width {terrain['channel_width']}"
         )
+    correction = config["correction"]
+    tolerance = correction["tolerance"] if correction["tolerance"] is not None else sim["density_tolerance"]
+    if correction["dead_band"] is not None and correction["dead_band"] > tolerance:
+        raise ConfigError(
+            f"{source}: key 'correction.dead_band': value {correction['dead_band']} exceeds the correction "
+            f"tolerance {tolerance} ('correction.tolerance', or 'simulation.density_tolerance' when that is "
+            "null); allowed: 0 <= dead_band <= tolerance, or null for the tolerance itself"
+        )
     correspondence_file = config["method_a"].get("correspondence_file")
     if correspondence_file and not os.path.exists(correspondence_file):
         raise ConfigError(

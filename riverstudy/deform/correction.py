@@ -6,16 +6,24 @@ Position Based Fluids (Macklin & Mueller 2013) without the tensile term:
 - constraint per particle C_i = rho_i / rho_0 - 1, with exactly the SPH density of
   ``riverstudy.sph.density`` (cubic kernel, fluid volume V, Akinci terrain samples Psi_b);
 - multiplier lambda_i = -max(C_i, 0) / (sum_k |grad_k C_i|^2 + epsilon): only compressed
-  particles act, so free-surface particles (which read low densities) are never pulled
-  inward and gaps are never closed;
+  particles act (compressed by more than ``dead_band``, at most the tolerance), so
+  free-surface particles (which read low densities) are never pulled inward and gaps are
+  never closed;
 - Jacobi update dx_i = omega (V sum_j (lambda_i + lambda_j) grad W_ij + lambda_i sum_b Psi_b grad W_ib):
   boundary samples add density but never move, so compressed water is pushed off the terrain;
 - every move is capped at ``max_step`` particle spacings, then the terrain is a hard
   constraint z >= H(x, y) + clearance (bilinear lookup in the terrain's height-field grid
   inside the loop; exact ``terrain.height`` for the particles the grid cannot decide, at the end).
+  Particles the method put below the floor move in the first update too, with the push the
+  terrain samples around them give, and end on the floor.
 
-Neighbour lists are Verlet lists (support radius plus a skin), rebuilt only once a pair may
-have closed the skin since the last build, so every kernel sum is exact. The loop stops when
+Only what can have changed is computed again. An update moves the compressed particles and
+their neighbours; afterwards only particles in the cells around a mover's old or new cell are
+evaluated again (their neighbours are those within one support radius), and a particle's
+terrain part only when it moved itself. Kernels search cells of one support radius directly:
+with a few iterations per frame and most water never moving, neighbour lists would cost more
+to build than they save (Verlet lists with a skin were measured 1.7x slower on the quick
+study's method-B output). The loop stops when
 the mean compression of the interior particles (fluid + boundary neighbours >=
 ``interior_min_neighbours``, the metric's definition) is at most ``tolerance`` and the
 largest at most ``max_compression`` (a few particles that a method pushed deep into the
@@ -43,7 +51,7 @@ from numba import njit, prange
 
 from riverstudy.deform.grid_projection import grid_displacement
 from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, support_radius_of
-from riverstudy.sph.neighbors import NeighbourSearch, SortedPoints, grid_for_points, sort_into_cells
+from riverstudy.sph.neighbors import SortedPoints, cell_indices, grid_for_points, sort_into_cells
 
 log = logging.getLogger(__name__)
 
@@ -60,28 +68,31 @@ class CorrectionSettings:
     max_step: float  # largest move per iteration, particle spacings
     relaxation: float  # Jacobi factor omega
     softness: float  # epsilon, in 1 / spacing^2
-    neighbour_skin: float  # Verlet skin, particle spacings
     terrain_clearance: float  # z >= H + clearance, particle radii
     grid_cell: float  # cell of the global grid stage in particle spacings; 0 = no grid stage
     grid_scale: float  # fraction of the grid stage's displacement applied
     interior_min_neighbours: int  # metrics.interior_min_neighbours
+    dead_band: float = 0.0  # compression rho/rho0 - 1 up to which a particle does not act (<= tolerance)
 
     @classmethod
     def from_config(cls, config: dict) -> "CorrectionSettings":
         section = config["correction"]
+        tolerance = float(section["tolerance"] if section["tolerance"] is not None
+                          else config["simulation"]["density_tolerance"])
+        # validate_config keeps the band within the tolerance
+        dead_band = tolerance if section["dead_band"] is None else float(section["dead_band"])
         return cls(
             max_iterations=int(section["max_iterations"]),
-            tolerance=float(section["tolerance"] if section["tolerance"] is not None
-                            else config["simulation"]["density_tolerance"]),
+            tolerance=tolerance,
             max_compression=float(section["max_compression"]),
             max_step=float(section["max_step"]),
             relaxation=float(section["relaxation"]),
             softness=float(section["softness"]),
-            neighbour_skin=float(section["neighbour_skin"]),
             terrain_clearance=float(section["terrain_clearance"]),
             grid_cell=float(section["grid_cell"]),
             grid_scale=float(section["grid_scale"]),
             interior_min_neighbours=int(config["metrics"]["interior_min_neighbours"]),
+            dead_band=dead_band,
         )
 
 
@@ -97,7 +108,7 @@ class CorrectionResult:
     # Mean interior compression of the input, after the grid stage (if any) and after each iteration.
     compression_history: np.ndarray
     pushed_out: np.ndarray  # (N,) bool: the input particle was below the floor z = H + clearance (now above)
-    neighbour_builds: int  # fluid-fluid plus fluid-boundary list builds (2 for the first)
+    evaluations: float  # density evaluations per particle (1 for the input; moves add only those affected)
 
 
 # ----------------------------------------------------------------------------- floor
@@ -118,20 +129,20 @@ def _table_height(heights, origin_x, origin_y, spacing_x, spacing_y, x, y):
     return bottom + fv * (top - bottom)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _table_heights(heights, origin_x, origin_y, spacing_x, spacing_y, xy):
     out = np.empty(xy.shape[0])
-    for k in prange(xy.shape[0]):
+    for k in range(xy.shape[0]):
         out[k] = _table_height(heights, origin_x, origin_y, spacing_x, spacing_y, xy[k, 0], xy[k, 1])
     return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _cell_values(values, origin_x, origin_y, spacing_x, spacing_y, xy):
     # Value of the table cell holding each point (border cells continue outwards).
     out = np.empty(xy.shape[0])
     rows, columns = values.shape
-    for k in prange(xy.shape[0]):
+    for k in range(xy.shape[0]):
         i = min(max(int(np.floor((xy[k, 0] - origin_x) / spacing_x)), 0), columns - 1)
         j = min(max(int(np.floor((xy[k, 1] - origin_y) / spacing_y)), 0), rows - 1)
         out[k] = values[j, i]
@@ -241,74 +252,168 @@ class TerrainFloor:
 
 
 # ----------------------------------------------------------------------------- kernels
+# Every kernel searches cells of one support radius directly (no neighbour lists): the
+# iteration touches only the particles near compressed water, and a list build would cost
+# as much as evaluating all of them. Fluid cells index ``positions`` through ``order``;
+# boundary samples are stored in cell order, so their cells are contiguous ranges.
+@njit(cache=True, inline="always")
+def _cell_bounds(value, origin, cell_size, count, reach):
+    c = int(np.floor((value - origin) / cell_size))
+    c = min(max(c, 0), count - 1)
+    return max(c - reach, 0), min(c + reach + 1, count)
+
+
+@njit(cache=True, inline="always")
+def _boundary_sums(xi, yi, zi, boundary_positions, boundary_start, origin, cell_size, dims, boundary_volumes,
+                   support_radius):
+    # Akinci boundary density and neighbour count of a point.
+    support_squared = support_radius * support_radius
+    density = 0.0
+    count = 0
+    x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
+    y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
+    z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
+    for z in range(z0, z1):
+        for y in range(y0, y1):
+            row = (z * dims[1] + y) * dims[0]
+            for b in range(boundary_start[row + x0], boundary_start[row + x1]):
+                rx = xi - boundary_positions[b, 0]
+                ry = yi - boundary_positions[b, 1]
+                rz = zi - boundary_positions[b, 2]
+                squared = rx * rx + ry * ry + rz * rz
+                if squared < support_squared:
+                    count += 1
+                    density += boundary_volumes[b] * cubic_kernel(np.sqrt(squared), support_radius)
+    return density, count
+
+
 @njit(cache=True, parallel=True, fastmath=True)
-def _density_and_multipliers(positions, fluid_offsets, fluid_indices, boundary_positions, boundary_offsets,
-                             boundary_indices, boundary_volumes, fluid_volume, support_radius, epsilon,
-                             relative_density, neighbour_count, multipliers):
-    # Verlet lists reach support + skin; the support radius cuts here, strictly as in the search.
-    n = positions.shape[0]
+def _evaluate(selected, positions, cell_start, order, origin, cell_size, dims, boundary_positions, boundary_start,
+              boundary_origin, boundary_cell, boundary_dims, boundary_volumes, fluid_volume, support_radius, epsilon,
+              dead_band, boundary_stale, boundary_density, boundary_count, relative_density, neighbour_count, multipliers):
+    # Density, neighbour count and multiplier of the ``selected`` particles; the boundary part
+    # depends on the particle's own position only and is recomputed where ``boundary_stale``.
     self_term = fluid_volume * cubic_kernel(0.0, support_radius)
-    for i in prange(n):
+    support_squared = support_radius * support_radius
+    for s in prange(selected.shape[0]):
+        i = selected[s]
         xi = positions[i, 0]
         yi = positions[i, 1]
         zi = positions[i, 2]
+        if boundary_stale[i]:
+            boundary_density[i], boundary_count[i] = _boundary_sums(
+                xi, yi, zi, boundary_positions, boundary_start, boundary_origin, boundary_cell, boundary_dims,
+                boundary_volumes, support_radius)
+        x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
+        y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
+        z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
         fluid = 0.0
-        boundary = 0.0
+        count = 0
+        for z in range(z0, z1):
+            for y in range(y0, y1):
+                row = (z * dims[1] + y) * dims[0]
+                for k in range(cell_start[row + x0], cell_start[row + x1]):
+                    j = order[k]
+                    if j == i:
+                        continue
+                    rx = xi - positions[j, 0]
+                    ry = yi - positions[j, 1]
+                    rz = zi - positions[j, 2]
+                    squared = rx * rx + ry * ry + rz * rz
+                    if squared < support_squared:
+                        count += 1
+                        fluid += cubic_kernel(np.sqrt(squared), support_radius)
+        density = self_term + fluid_volume * fluid + boundary_density[i]
+        relative_density[i] = density
+        neighbour_count[i] = count + boundary_count[i]
+        violation = density - 1.0
+        multipliers[i] = 0.0
+        if violation <= dead_band:
+            continue  # only compressed particles act; most are not, and need no gradients
         gix = 0.0
         giy = 0.0
         giz = 0.0
         others = 0.0  # sum over moving neighbours j of |grad_j C_i|^2 / V^2
-        count = 0
-        for k in range(fluid_offsets[i], fluid_offsets[i + 1]):
-            j = fluid_indices[k]
-            rx = xi - positions[j, 0]
-            ry = yi - positions[j, 1]
-            rz = zi - positions[j, 2]
-            distance = np.sqrt(rx * rx + ry * ry + rz * rz)
-            if distance >= support_radius:
-                continue
-            count += 1
-            fluid += cubic_kernel(distance, support_radius)
-            gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
-            gix += fluid_volume * gx
-            giy += fluid_volume * gy
-            giz += fluid_volume * gz
-            others += gx * gx + gy * gy + gz * gz
-        for k in range(boundary_offsets[i], boundary_offsets[i + 1]):
-            b = boundary_indices[k]
-            rx = xi - boundary_positions[b, 0]
-            ry = yi - boundary_positions[b, 1]
-            rz = zi - boundary_positions[b, 2]
-            distance = np.sqrt(rx * rx + ry * ry + rz * rz)
-            if distance >= support_radius:
-                continue
-            count += 1
-            boundary += boundary_volumes[b] * cubic_kernel(distance, support_radius)
-            gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
-            gix += boundary_volumes[b] * gx
-            giy += boundary_volumes[b] * gy
-            giz += boundary_volumes[b] * gz
-        # Same summation order as sph.density.relative_density, so both agree to rounding.
-        density = self_term + fluid_volume * fluid + boundary
-        relative_density[i] = density
-        neighbour_count[i] = count
-        violation = density - 1.0
+        for z in range(z0, z1):
+            for y in range(y0, y1):
+                row = (z * dims[1] + y) * dims[0]
+                for k in range(cell_start[row + x0], cell_start[row + x1]):
+                    j = order[k]
+                    gx, gy, gz = cubic_kernel_gradient(xi - positions[j, 0], yi - positions[j, 1],
+                                                       zi - positions[j, 2], support_radius)
+                    gix += fluid_volume * gx
+                    giy += fluid_volume * gy
+                    giz += fluid_volume * gz
+                    others += gx * gx + gy * gy + gz * gz
+        bx0, bx1 = _cell_bounds(xi, boundary_origin[0], boundary_cell, boundary_dims[0], 1)
+        by0, by1 = _cell_bounds(yi, boundary_origin[1], boundary_cell, boundary_dims[1], 1)
+        bz0, bz1 = _cell_bounds(zi, boundary_origin[2], boundary_cell, boundary_dims[2], 1)
+        for z in range(bz0, bz1):
+            for y in range(by0, by1):
+                row = (z * boundary_dims[1] + y) * boundary_dims[0]
+                for b in range(boundary_start[row + bx0], boundary_start[row + bx1]):
+                    gx, gy, gz = cubic_kernel_gradient(xi - boundary_positions[b, 0], yi - boundary_positions[b, 1],
+                                                       zi - boundary_positions[b, 2], support_radius)
+                    gix += boundary_volumes[b] * gx
+                    giy += boundary_volumes[b] * gy
+                    giz += boundary_volumes[b] * gz
         stiffness = gix * gix + giy * giy + giz * giz + fluid_volume * fluid_volume * others + epsilon
         # No gradient (a particle on top of all its neighbours, coincident): no direction to move
         # it in, so it stays (reported as unconverged) rather than getting an infinite multiplier.
-        if violation > 0.0 and stiffness > 0.0:
+        if stiffness > 0.0:
             multipliers[i] = -violation / stiffness
-        else:
-            multipliers[i] = 0.0
+
+
+@njit(cache=True, parallel=True)
+def _mark_near(centres, positions, cell_start, order, origin, cell_size, dims, radius, flags):
+    # flags[j] = True for every particle j within ``radius`` (at most the cell size) of a centre,
+    # itself included. Every write stores the same value, so the result does not depend on the
+    # threads' interleaving.
+    radius_squared = radius * radius
+    for c in prange(centres.shape[0]):
+        i = centres[c]
+        xi = positions[i, 0]
+        yi = positions[i, 1]
+        zi = positions[i, 2]
+        x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
+        y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
+        z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
+        for z in range(z0, z1):
+            for y in range(y0, y1):
+                row = (z * dims[1] + y) * dims[0]
+                for k in range(cell_start[row + x0], cell_start[row + x1]):
+                    j = order[k]
+                    rx = xi - positions[j, 0]
+                    ry = yi - positions[j, 1]
+                    rz = zi - positions[j, 2]
+                    if rx * rx + ry * ry + rz * rz < radius_squared:
+                        flags[j] = True
+
+
+@njit(cache=True)
+def _mark_cells(particles, cells, dims, flags):
+    # flags[c] = True for the cell of each particle and its 26 neighbours: every particle within
+    # one support radius of those particles lies in them.
+    layer = dims[0] * dims[1]
+    for p in range(particles.shape[0]):
+        cell = cells[particles[p]]
+        cz = cell // layer
+        cy = (cell - cz * layer) // dims[0]
+        cx = cell - cz * layer - cy * dims[0]
+        for z in range(max(cz - 1, 0), min(cz + 2, dims[2])):
+            for y in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+                row = (z * dims[1] + y) * dims[0]
+                for x in range(max(cx - 1, 0), min(cx + 2, dims[0])):
+                    flags[row + x] = True
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def _projected_positions(positions, fluid_offsets, fluid_indices, boundary_positions, boundary_offsets,
-                         boundary_indices, boundary_volumes, multipliers, fluid_volume, support_radius,
-                         relaxation, max_step, floor_heights, floor_x, floor_y, floor_dx, floor_dy, out):
-    # Jacobi: reads `positions`, writes `out`.
-    n = positions.shape[0]
-    for i in prange(n):
+def _project(selected, positions, cell_start, order, origin, cell_size, dims, boundary_positions, boundary_start,
+             boundary_origin, boundary_cell, boundary_dims, boundary_volumes, multipliers, fluid_volume,
+             support_radius, relaxation, max_step, floor_heights, floor_x, floor_y, floor_dx, floor_dy, out):
+    # Jacobi: reads `positions`, writes the ``selected`` particles of `out` (the rest is a copy).
+    for s in prange(selected.shape[0]):
+        i = selected[s]
         xi = positions[i, 0]
         yi = positions[i, 1]
         zi = positions[i, 2]
@@ -316,28 +421,40 @@ def _projected_positions(positions, fluid_offsets, fluid_indices, boundary_posit
         dx = 0.0
         dy = 0.0
         dz = 0.0
-        for k in range(fluid_offsets[i], fluid_offsets[i + 1]):
-            j = fluid_indices[k]
-            weight = own + multipliers[j]
-            if weight == 0.0:
-                continue
-            gx, gy, gz = cubic_kernel_gradient(xi - positions[j, 0], yi - positions[j, 1], zi - positions[j, 2],
-                                               support_radius)
-            dx += weight * gx
-            dy += weight * gy
-            dz += weight * gz
+        x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
+        y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
+        z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
+        for z in range(z0, z1):
+            for y in range(y0, y1):
+                row = (z * dims[1] + y) * dims[0]
+                for k in range(cell_start[row + x0], cell_start[row + x1]):
+                    j = order[k]
+                    weight = own + multipliers[j]
+                    if weight == 0.0 or j == i:
+                        continue
+                    gx, gy, gz = cubic_kernel_gradient(xi - positions[j, 0], yi - positions[j, 1],
+                                                       zi - positions[j, 2], support_radius)
+                    dx += weight * gx
+                    dy += weight * gy
+                    dz += weight * gz
         dx *= fluid_volume
         dy *= fluid_volume
         dz *= fluid_volume
         if own != 0.0:
-            for k in range(boundary_offsets[i], boundary_offsets[i + 1]):
-                b = boundary_indices[k]
-                gx, gy, gz = cubic_kernel_gradient(xi - boundary_positions[b, 0], yi - boundary_positions[b, 1],
-                                                   zi - boundary_positions[b, 2], support_radius)
-                weight = own * boundary_volumes[b]
-                dx += weight * gx
-                dy += weight * gy
-                dz += weight * gz
+            bx0, bx1 = _cell_bounds(xi, boundary_origin[0], boundary_cell, boundary_dims[0], 1)
+            by0, by1 = _cell_bounds(yi, boundary_origin[1], boundary_cell, boundary_dims[1], 1)
+            bz0, bz1 = _cell_bounds(zi, boundary_origin[2], boundary_cell, boundary_dims[2], 1)
+            for z in range(bz0, bz1):
+                for y in range(by0, by1):
+                    row = (z * boundary_dims[1] + y) * boundary_dims[0]
+                    for b in range(boundary_start[row + bx0], boundary_start[row + bx1]):
+                        gx, gy, gz = cubic_kernel_gradient(xi - boundary_positions[b, 0],
+                                                           yi - boundary_positions[b, 1],
+                                                           zi - boundary_positions[b, 2], support_radius)
+                        weight = own * boundary_volumes[b]
+                        dx += weight * gx
+                        dy += weight * gy
+                        dz += weight * gz
         dx *= relaxation
         dy *= relaxation
         dz *= relaxation
@@ -358,24 +475,14 @@ def _projected_positions(positions, fluid_offsets, fluid_indices, boundary_posit
         out[i, 2] = z
 
 
-@njit(cache=True, parallel=True)
-def _two_largest_moves(positions, anchor):
+@njit(cache=True)
+def _moved_flags(positions, previous):
     n = positions.shape[0]
-    squared = np.empty(n)
-    for i in prange(n):
-        dx = positions[i, 0] - anchor[i, 0]
-        dy = positions[i, 1] - anchor[i, 1]
-        dz = positions[i, 2] - anchor[i, 2]
-        squared[i] = dx * dx + dy * dy + dz * dz
-    first = 0.0
-    second = 0.0
+    moved = np.empty(n, dtype=np.bool_)
     for i in range(n):
-        if squared[i] > first:
-            second = first
-            first = squared[i]
-        elif squared[i] > second:
-            second = squared[i]
-    return np.sqrt(first), np.sqrt(second)
+        moved[i] = (positions[i, 0] != previous[i, 0] or positions[i, 1] != previous[i, 1]
+                    or positions[i, 2] != previous[i, 2])
+    return moved
 
 
 # ------------------------------------------------------------------------- helpers
@@ -383,12 +490,13 @@ def _two_largest_moves(positions, anchor):
 class BoundaryIndex:
     """Terrain samples and their Akinci volumes, sorted into cells once for every frame and iteration.
 
-    Fluid outside the samples' grid is clamped into its border cells, which keeps the search
-    exact (``sph.neighbors``).
+    The samples are stored in cell order, so a search reads them contiguously. Fluid outside
+    the samples' grid is clamped into its border cells, which keeps the search exact
+    (``sph.neighbors``).
     """
 
     samples: SortedPoints
-    volumes: np.ndarray  # (M,) Akinci volumes Psi_b
+    volumes: np.ndarray  # (M,) Akinci volumes Psi_b, in the order of ``positions``
 
     @classmethod
     def build(cls, positions: np.ndarray, volumes: np.ndarray, search_radius: float) -> "BoundaryIndex":
@@ -396,7 +504,10 @@ class BoundaryIndex:
         volumes = np.ascontiguousarray(volumes, dtype=np.float64).ravel()
         if len(positions) != len(volumes):
             raise ValueError(f"{len(positions)} boundary positions but {len(volumes)} volumes")
-        return cls(SortedPoints.sort(positions, grid_for_points(positions, cell_size=search_radius)), volumes)
+        grid = grid_for_points(positions, cell_size=search_radius)
+        _, order = sort_into_cells(positions, grid)
+        return cls(SortedPoints.sort(np.ascontiguousarray(positions[order]), grid),
+                   np.ascontiguousarray(volumes[order]))
 
     @property
     def positions(self) -> np.ndarray:
@@ -405,50 +516,6 @@ class BoundaryIndex:
     @property
     def search_radius(self) -> float:
         return self.samples.grid.cell_size
-
-
-def search_radius_of(particle_radius: float, settings: CorrectionSettings) -> float:
-    """Verlet list reach: the support radius plus the skin."""
-    return support_radius_of(particle_radius) + settings.neighbour_skin * SPACING_PER_RADIUS * float(particle_radius)
-
-
-class _VerletLists:
-    """Fluid-fluid and fluid-boundary CSR lists within support + skin, each rebuilt only when needed.
-
-    A pair can only have closed the skin once the two particles together moved more than it:
-    the fluid lists are rebuilt when the two largest moves since their build add up to more than
-    the skin, the boundary lists (the boundary does not move) when the largest move does.
-    """
-
-    def __init__(self, positions: np.ndarray, boundary: BoundaryIndex, skin: float):
-        self.boundary_index = boundary
-        self.search_radius = boundary.search_radius
-        self.skin = skin
-        self.builds = 0
-        # Kept across builds: their table capacity adapts once, not at every build.
-        self._fluid_search = NeighbourSearch(capacity=96)
-        self._boundary_search = NeighbourSearch(capacity=96)
-        self._build(positions, fluid=True, boundary=True)
-
-    def _build(self, positions: np.ndarray, fluid: bool, boundary: bool) -> None:
-        if fluid:
-            grid = grid_for_points(positions, cell_size=self.search_radius)
-            cell_start, order = sort_into_cells(positions, grid)
-            self.fluid = self._fluid_search(positions, positions, grid, cell_start, order, self.search_radius, True)
-            self.fluid_anchor = positions.copy()
-            self.builds += 1
-        if boundary:
-            self.boundary = self.boundary_index.samples.neighbours(positions, self.search_radius,
-                                                                   self._boundary_search)
-            self.boundary_anchor = positions.copy()
-            self.builds += 1
-
-    def refresh(self, positions: np.ndarray) -> None:
-        first, second = _two_largest_moves(positions, self.fluid_anchor)
-        fluid = first + second > self.skin
-        boundary = _two_largest_moves(positions, self.boundary_anchor)[0] > self.skin
-        if fluid or boundary:
-            self._build(positions, fluid, boundary)
 
 
 def interior_compression(relative_density: np.ndarray, neighbour_count: np.ndarray,
@@ -470,101 +537,185 @@ def correct_positions(positions: np.ndarray, particle_radius: float, settings: C
     ``boundary_positions`` (M, 3) / ``boundary_volumes`` (M,) are Akinci samples of the terrain
     (``riverstudy.sph.boundary.terrain_boundary``) and ``floor`` its ``TerrainFloor``; omit
     them for fluid in free space. Callers correcting many frames on one terrain pass the
-    samples once indexed instead (``boundary=BoundaryIndex.build(...)`` with
-    ``search_radius_of``). The input array is not modified; every returned per-particle
-    array is in input order. Deterministic for any number of threads (every sum runs over
-    neighbours in a fixed order).
+    samples once indexed instead (``boundary=BoundaryIndex.build(...)`` with the support
+    radius). The input array is not modified; every returned per-particle array is in input
+    order. Deterministic for any number of threads (every sum runs over neighbours in a
+    fixed order).
     """
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     if not np.isfinite(positions).all():
         raise ValueError("positions contain NaN or inf")
-    search_radius = search_radius_of(particle_radius, settings)
+    support = support_radius_of(particle_radius)
     if boundary is None:
         if boundary_positions is None:
             boundary_positions, boundary_volumes = np.zeros((0, 3)), np.zeros(0)
-        boundary = BoundaryIndex.build(boundary_positions, boundary_volumes, search_radius)
-    elif abs(boundary.search_radius - search_radius) > 1e-12 * search_radius:
+        boundary = BoundaryIndex.build(boundary_positions, boundary_volumes, support)
+    elif abs(boundary.search_radius - support) > 1e-12 * support:
         raise ValueError(f"boundary index built for search radius {boundary.search_radius}, "
-                         f"the correction needs {search_radius}")
+                         f"the correction needs the support radius {support}")
     floor = floor or TerrainFloor(None, 0.0)
     if len(positions) == 0:
         empty, none = np.zeros(0), np.zeros(0, dtype=np.int64)
         return CorrectionResult(np.zeros((0, 3)), empty, none, empty, none, 0, True, np.zeros(1),
-                                np.zeros(0, dtype=bool), 0)
-    # Work in cell order: neighbours then sit close in memory, which halves the kernel time
-    # for inputs in arbitrary (e.g. emission) order.
-    support = support_radius_of(particle_radius)
-    _, order = sort_into_cells(positions, grid_for_points(positions, cell_size=support))
-    result = _correct_sorted(np.ascontiguousarray(positions[order]), particle_radius, settings, boundary, floor)
+                                np.zeros(0, dtype=bool), 0.0)
+    # Work in the order of the search grid's cells: neighbours then sit close in memory,
+    # which halves the kernel time for inputs in arbitrary (e.g. emission) order.
+    grid = grid_for_points(positions, cell_size=support)
+    _, order = sort_into_cells(positions, grid)
+    result = _Iteration(np.ascontiguousarray(positions[order]), particle_radius, settings, boundary, floor,
+                        grid).run()
     inverse = np.empty_like(order)
     inverse[order] = np.arange(len(order))
     return CorrectionResult(
         result.positions[inverse], result.relative_density[inverse], result.neighbour_count[inverse],
         result.initial_relative_density[inverse], result.initial_neighbour_count[inverse], result.iterations,
-        result.converged, result.compression_history, result.pushed_out[inverse], result.neighbour_builds)
+        result.converged, result.compression_history, result.pushed_out[inverse], result.evaluations)
 
 
-def _correct_sorted(positions, particle_radius, settings, boundary, floor):
-    n = len(positions)
-    spacing = SPACING_PER_RADIUS * float(particle_radius)
-    support = support_radius_of(particle_radius)
-    skin = settings.neighbour_skin * spacing
-    max_step = settings.max_step * spacing
-    fluid_volume = fluid_volume_of(particle_radius)
-    epsilon = settings.softness / spacing**2
-    boundary_positions, boundary_volumes = boundary.positions, boundary.volumes
-    pushed_out = np.zeros(n, dtype=np.bool_)
-    pushed_out[floor.below(positions)[0]] = True
+class _Iteration:
+    """The state of one correction: positions, their cells, densities and multipliers.
 
-    relative = np.empty(n)
-    counts = np.empty(n, dtype=np.int64)
-    multipliers = np.empty(n)
-    scratch = np.empty_like(positions)
-    lists = _VerletLists(positions, boundary, skin)
+    After any move only the particles whose density can have changed are evaluated again:
+    those within the support radius plus the move of a particle that moved.
+    """
 
-    largest = [0.0]
+    def __init__(self, positions, particle_radius, settings, boundary, floor, grid):
+        n = len(positions)
+        self.settings = settings
+        self.floor = floor
+        self.grid = grid
+        self.spacing = SPACING_PER_RADIUS * float(particle_radius)
+        self.support = support_radius_of(particle_radius)
+        self.max_step = settings.max_step * self.spacing
+        self.fluid_volume = fluid_volume_of(particle_radius)
+        self.epsilon = settings.softness / self.spacing**2
+        samples = boundary.samples
+        self.boundary = (samples.positions, samples.cell_start, samples.grid.origin, samples.grid.cell_size,
+                         samples.grid.dims, boundary.volumes)
+        self.positions = positions
+        self.scratch = np.empty_like(positions)
+        self.relative = np.empty(n)
+        self.counts = np.empty(n, dtype=np.int64)
+        self.multipliers = np.zeros(n)
+        self.boundary_density = np.empty(n)
+        self.boundary_count = np.empty(n, dtype=np.int64)
+        self.ever_moved = np.zeros(n, dtype=np.bool_)
+        self.evaluated = 0  # particle evaluations
+        self._sort()
+        self.largest = 0.0
 
-    def evaluate() -> float:
-        _density_and_multipliers(positions, *lists.fluid, boundary_positions, *lists.boundary, boundary_volumes,
-                                 fluid_volume, support, epsilon, relative, counts, multipliers)
-        mean, largest[0] = interior_compression(relative, counts, settings.interior_min_neighbours)
+    # --------------------------------------------------------------- pieces
+    def _sort(self) -> None:
+        self.cells = cell_indices(self.positions, self.grid)
+        self.cell_start, self.order = sort_into_cells(self.positions, self.grid, self.cells)
+
+    @property
+    def _cells(self) -> tuple:
+        return self.cell_start, self.order, self.grid.origin, self.grid.cell_size, self.grid.dims
+
+    def _evaluate(self, selected: np.ndarray, stale: np.ndarray) -> float:
+        """Evaluate the ``selected`` particles (boundary part where ``stale``); the mean interior compression."""
+        _evaluate(selected, self.positions, *self._cells, *self.boundary, self.fluid_volume, self.support,
+                  self.epsilon, self.settings.dead_band, stale, self.boundary_density, self.boundary_count, self.relative, self.counts,
+                  self.multipliers)
+        self.evaluated += len(selected)
+        mean, self.largest = interior_compression(self.relative, self.counts, self.settings.interior_min_neighbours)
         return mean
 
-    def satisfied() -> bool:
-        return history[-1] <= settings.tolerance and largest[0] <= settings.max_compression
+    def _evaluate_all(self) -> float:
+        n = len(self.positions)
+        return self._evaluate(np.arange(n), np.ones(n, dtype=np.bool_))
 
-    history = [evaluate()]
-    initial_relative, initial_counts = relative.copy(), counts.copy()
-    if settings.grid_cell > 0 and not satisfied() and settings.max_iterations > 0:
+    def _near(self, centres: np.ndarray) -> np.ndarray:
+        """Flags of the particles within the support radius of the ``centres``."""
+        flags = np.zeros(len(self.positions), dtype=np.bool_)
+        _mark_near(centres, self.positions, *self._cells, self.support, flags)
+        return flags
+
+    def _moved(self, previous: np.ndarray) -> float:
+        """Re-sort, then evaluate again every particle a move since ``previous`` can have changed."""
+        movers = np.flatnonzero(_moved_flags(self.positions, previous))
+        self.ever_moved[movers] = True
+        # Densities change where a mover was within the support before the move or is after it:
+        # in the cells around its old and new cell (a superset, found without distances).
+        dirty_cells = np.zeros(self.grid.n_cells, dtype=np.bool_)
+        _mark_cells(movers, self.cells, self.grid.dims, dirty_cells)
+        self._sort()
+        _mark_cells(movers, self.cells, self.grid.dims, dirty_cells)
+        dirty = np.flatnonzero(dirty_cells[self.cells])
+        stale = np.zeros(len(self.positions), dtype=np.bool_)
+        stale[movers] = True
+        return self._evaluate(dirty, stale)
+
+    def _lift(self, candidates: np.ndarray) -> tuple[int, float]:
+        """Lift the ``candidates`` below the exact floor onto it: how many, and the mean compression after."""
+        below, height = self.floor.below(self.positions[candidates])
+        if not len(below):
+            return 0, float("nan")
+        previous = self.positions.copy()
+        self.positions[candidates[below], 2] = height
+        return len(below), self._moved(previous)
+
+    def _step(self, also: np.ndarray) -> float:
+        """One Jacobi update of the particles that have a compressed neighbour (or are compressed)
+        and of ``also``; every one of them ends above the table floor."""
+        compressed = np.flatnonzero(self.multipliers != 0.0)
+        flags = self._near(compressed)
+        flags[also] = True
+        movers = np.flatnonzero(flags)
+        out = self.scratch
+        out[:] = self.positions
+        _project(movers, self.positions, *self._cells, *self.boundary, self.multipliers, self.fluid_volume,
+                 self.support, self.settings.relaxation, self.max_step, *self.floor.table, out)
+        previous, self.positions, self.scratch = self.positions, out, self.positions
+        return self._moved(previous)
+
+    def _grid_stage(self) -> float:
+        settings, floor = self.settings, self.floor
         solid = floor.terrain_height if floor.terrain is not None else None
-        moved = positions + settings.grid_scale * grid_displacement(
-            positions, np.maximum(relative - 1.0, 0.0), settings.grid_cell * spacing, solid)
+        moved = self.positions + settings.grid_scale * grid_displacement(
+            self.positions, np.maximum(self.relative - 1.0, 0.0), settings.grid_cell * self.spacing, solid)
         moved[:, 2] = np.maximum(moved[:, 2], floor.table_floor(moved))
-        positions[:] = moved
-        earlier_builds = lists.builds
-        lists = _VerletLists(positions, boundary, skin)
-        lists.builds += earlier_builds
-        history.append(evaluate())
-    iterations = 0
-    while True:
-        if satisfied() or iterations >= settings.max_iterations:
-            # The table floor is exact to its bilinear error: settle the particles it could not
-            # decide on the terrain itself, and go on if that compressed anything.
-            if not len(floor.enforce_exact(positions)):
-                break
-            lists.refresh(positions)
-            history[-1] = evaluate()
+        self.positions = np.ascontiguousarray(moved)
+        self.ever_moved[:] = True
+        self._sort()
+        return self._evaluate_all()
+
+    # --------------------------------------------------------------- run
+    def run(self) -> CorrectionResult:
+        n = len(self.positions)
+        settings = self.settings
+        history = [self._evaluate_all()]
+        initial_relative, initial_counts = self.relative.copy(), self.counts.copy()
+        # Particles the method put into the terrain move in the first update with the density
+        # push they feel there (from the terrain samples around them) and end on the floor: that
+        # undoes a squeeze better than lifting them straight up first (measured on a squeezed
+        # block: Chamfer distance to the unsqueezed water 0.79 against 0.90 of the squeezed one).
+        pushed_out = np.zeros(n, dtype=np.bool_)
+        pushed_out[self.floor.below(self.positions)[0]] = True
+        self.ever_moved |= pushed_out
+        first_movers = np.flatnonzero(pushed_out)
+
+        def satisfied() -> bool:
+            return history[-1] <= settings.tolerance and self.largest <= settings.max_compression
+
+        if settings.grid_cell > 0 and not satisfied() and settings.max_iterations > 0:
+            history.append(self._grid_stage())
+        iterations = 0
+        while True:
             if satisfied() or iterations >= settings.max_iterations:
-                break
-        _projected_positions(positions, *lists.fluid, boundary_positions, *lists.boundary, boundary_volumes,
-                             multipliers, fluid_volume, support, settings.relaxation, max_step, *floor.table,
-                             scratch)
-        positions, scratch = scratch, positions
-        iterations += 1
-        lists.refresh(positions)
-        history.append(evaluate())
-    converged = satisfied()
-    log.debug("correction: %d iterations, %d neighbour list builds, mean interior compression %.3g -> %.3g",
-              iterations, lists.builds, history[0], history[-1])
-    return CorrectionResult(positions, relative, counts, initial_relative, initial_counts, iterations, converged,
-                            np.asarray(history), pushed_out, lists.builds)
+                # The table floor is exact to its bilinear error: settle the particles it could
+                # not decide on the terrain itself (only moved particles can have gone below
+                # it), and go on if that compressed anything.
+                lifted, mean = self._lift(np.flatnonzero(self.ever_moved))
+                if not lifted:
+                    break
+                history[-1] = mean
+                if satisfied() or iterations >= settings.max_iterations:
+                    break
+            history.append(self._step(first_movers if iterations == 0 else first_movers[:0]))
+            iterations += 1
+        log.debug("correction: %d iterations, %.2f evaluations per particle, mean interior compression %.3g -> %.3g",
+                  iterations, self.evaluated / n, history[0], history[-1])
+        return CorrectionResult(self.positions, self.relative, self.counts, initial_relative, initial_counts,
+                                iterations, satisfied(), np.asarray(history), pushed_out, self.evaluated / n)

@@ -22,10 +22,11 @@ import numpy as np
 from tqdm import tqdm
 
 from riverstudy.deform.correction import (BoundaryIndex, CorrectionResult, CorrectionSettings, TerrainFloor,
-                                          correct_positions, search_radius_of)
+                                          correct_positions)
 from riverstudy.io.particles import Frame, ParticleSequenceReader, ParticleSequenceWriter
 from riverstudy.metrics.density import DENSITY_METRICS, density_statistics
 from riverstudy.metrics.shape import SPACING_PER_RADIUS, shape_distances
+from riverstudy.sph.kernels import support_radius_of
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +66,7 @@ class FrameCorrector:
             terrain, particle_radius, simulation["boundary_margin"], simulation.get("boundary_spacing"))
         floor = TerrainFloor(terrain, settings.terrain_clearance * particle_radius, grid)
         boundary = BoundaryIndex.build(boundary_positions, boundary_volumes,
-                                       search_radius_of(particle_radius, settings))
+                                       support_radius_of(particle_radius))
         return cls(settings, float(particle_radius), float(simulation["rest_density"]), boundary, floor, float(config["metrics"]["density_excess"]),
                    float(config["metrics"]["hausdorff_percentile"]), int(workers))
 
@@ -86,7 +87,7 @@ class FrameCorrector:
         spacing = SPACING_PER_RADIUS * self.particle_radius
         count = len(before)
         row = {"particles": count, "iterations": result.iterations, "unconverged": int(not result.converged),
-               "neighbour_builds": result.neighbour_builds, "seconds": seconds,
+               "evaluations": result.evaluations, "seconds": seconds,
                "pushed_out": int(result.pushed_out.sum())}
         minimum = self.settings.interior_min_neighbours
         for stage, density, neighbours in (("before", result.initial_relative_density, result.initial_neighbour_count),

@@ -60,11 +60,13 @@ def _cell_coordinate(value, origin, cell_size, count):
     return c
 
 
-@njit(cache=True, parallel=True)
+# Serial: at the sizes searched here (10^3 - 10^5 points) starting the threads costs more
+# than the loop (5,900 points: 53 us on one thread, 133 us on two).
+@njit(cache=True)
 def _cell_indices(positions, origin, cell_size, dims):
     n = positions.shape[0]
     cells = np.empty(n, dtype=np.int64)
-    for i in prange(n):
+    for i in range(n):
         cx = _cell_coordinate(positions[i, 0], origin[0], cell_size, dims[0])
         cy = _cell_coordinate(positions[i, 1], origin[1], cell_size, dims[1])
         cz = _cell_coordinate(positions[i, 2], origin[2], cell_size, dims[2])
@@ -88,9 +90,19 @@ def _counting_sort(cells, n_cells):
     return cell_start, order
 
 
-def sort_into_cells(positions: np.ndarray, grid: CellGrid) -> tuple[np.ndarray, np.ndarray]:
-    """Counting sort of points into the grid's cells -> (cell_start (n_cells + 1,), order (N,))."""
-    cells = _cell_indices(positions, grid.origin, grid.cell_size, grid.dims)
+def cell_indices(positions: np.ndarray, grid: CellGrid) -> np.ndarray:
+    """Linear index (z * ny + y) * nx + x of each point's cell (N,), outside points clamped in."""
+    return _cell_indices(positions, grid.origin, grid.cell_size, grid.dims)
+
+
+def sort_into_cells(positions: np.ndarray, grid: CellGrid, cells: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Counting sort of points into the grid's cells -> (cell_start (n_cells + 1,), order (N,)).
+
+    ``cells`` are the points' ``cell_indices`` if already at hand.
+    """
+    if cells is None:
+        cells = cell_indices(positions, grid)
     return _counting_sort(cells, grid.n_cells)
 
 

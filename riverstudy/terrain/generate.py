@@ -24,6 +24,7 @@ from riverstudy.io.provenance import provenance_attrs
 from riverstudy.terrain.projection import project_to_centerline
 
 ROUGHNESS_MODES = 8  # random plane waves summed for the seeded bed roughness
+PARALLEL_QUERY_POINTS = 20000
 PROJECTION_MAX_REFINEMENTS = 60
 PROJECTION_TOLERANCE = 1e-12  # metres
 
@@ -121,7 +122,9 @@ class RiverTerrain:
         Points beyond the ends get s < 0 or s > L along the end tangents.
         """
         xy = np.column_stack([np.ravel(x), np.ravel(y)]).astype(np.float64)
-        _, nearest = self._tree.query(xy, workers=-1)
+        # Threads pay off only for large queries: starting them costs about 0.5 ms, as much as
+        # a thousand single-thread lookups (the correction asks for a few hundred per call).
+        _, nearest = self._tree.query(xy, workers=-1 if len(xy) > PARALLEL_QUERY_POINTS else 1)
         # The refinement makes the round trip point -> (s, n) -> point exact to rounding
         # against the smooth frame that from_channel uses.
         s, n = project_to_centerline(

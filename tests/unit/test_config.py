@@ -84,6 +84,14 @@ def test_lattice_too_coarse_for_the_channel():
         validate_config(_config(method_a={"lattice_spacing": 0.5}))
 
 
+def test_correction_dead_band_must_stay_within_the_tolerance():
+    with pytest.raises(ConfigError, match=r"correction.dead_band': value 0.002 exceeds the correction tolerance 0.001"):
+        validate_config(_config(correction={"tolerance": 0.001, "dead_band": 0.002}))
+    with pytest.raises(ConfigError, match=r"dead_band': value 0.001 exceeds the correction tolerance 0.0005"):
+        validate_config(_config(correction={"dead_band": 0.001}))  # tolerance null: simulation.density_tolerance
+    validate_config(_config(correction={"tolerance": 0.001, "dead_band": 0.001}))
+
+
 def test_missing_correspondence_file_is_named(tmp_path):
     missing = str(tmp_path / "pairs.csv")
     with pytest.raises(ConfigError, match="method_a.correspondence_file': file .*pairs.csv' does not exist"):

@@ -17,6 +17,22 @@ def test_kernel_integrates_to_one():
     assert value == pytest.approx(1.0, rel=1e-9)
 
 
+def test_kernel_equals_the_textbook_two_piece_spline():
+    # The kernel is evaluated branch-free (kernels.py); it must be the cubic spline of
+    # SPlisHSPlasH's CubicKernel, piece by piece, and so must its derivative.
+    k = 8.0 / (math.pi * SUPPORT**3)
+    l = 48.0 / (math.pi * SUPPORT**4)
+    for q in np.concatenate([np.linspace(0.0, 1.2, 121), [0.5 - 1e-12, 0.5 + 1e-12, 1.0]]):
+        if q <= 0.5:
+            value, slope = k * (6 * q * q * (q - 1) + 1), l * q * (3 * q - 2)
+        elif q <= 1.0:
+            value, slope = 2 * k * (1 - q) ** 3, -l * (1 - q) ** 2
+        else:
+            value, slope = 0.0, 0.0
+        assert cubic_kernel(q * SUPPORT, SUPPORT) == pytest.approx(value, rel=1e-12, abs=1e-9 * k)
+        assert cubic_kernel_derivative(q * SUPPORT, SUPPORT) == pytest.approx(slope, rel=1e-12, abs=1e-9 * l)
+
+
 def test_kernel_is_compact_and_continuous():
     assert cubic_kernel(SUPPORT, SUPPORT) == pytest.approx(0.0, abs=1e-12)
     assert cubic_kernel(1.01 * SUPPORT, SUPPORT) == 0.0
