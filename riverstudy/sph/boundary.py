@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, prange
 
 from riverstudy.sph.kernels import cubic_kernel, support_radius_of
-from riverstudy.sph.neighbors import find_neighbours
+from riverstudy.sph.neighbors import NeighbourSearch, grid_for_points, sort_into_cells
 
 DEFAULT_SPACING_FACTOR = 1.5  # boundary sample spacing in particle radii
 MAX_BANK_SUBDIVISION = 8
@@ -48,7 +48,11 @@ def akinci_volumes(positions: np.ndarray, particle_radius: float) -> np.ndarray:
     if len(positions) == 0:
         return np.zeros(0)
     support = support_radius_of(particle_radius)
-    offsets, indices = find_neighbours(positions, positions, support, same_set=True)
+    grid = grid_for_points(positions, cell_size=support)
+    cell_start, order = sort_into_cells(positions, grid)
+    # A terrain sample has about 50 others within the support (up to about 75 on steep banks):
+    # a table that fits them at once saves the rescan the default capacity would need.
+    offsets, indices = NeighbourSearch(capacity=96)(positions, positions, grid, cell_start, order, support, True)
     return _inverse_kernel_sums(positions, offsets, indices, support)
 
 
@@ -69,8 +73,11 @@ def terrain_samples(terrain, particle_radius: float, margin: float, spacing_fact
     gx, gy = np.meshgrid(x0 + (np.arange(nx) + 0.5) * step_x, y0 + (np.arange(ny) + 0.5) * step_y)
     inside = terrain.band_mask(gx, gy, margin)
     cx, cy = gx[inside], gy[inside]
+    # One tree search per cell for the four difference points of its gradient, which only
+    # picks how finely the cell is split (the heights below search exactly).
+    near = terrain.nearest_sample(cx, cy)
     # Split cells on steep banks so samples along the surface stay about one spacing apart.
-    hx, hy = terrain.gradient(cx, cy)
+    hx, hy = terrain.gradient(cx, cy, near=near)
     kx = np.clip(np.ceil(np.sqrt(1.0 + hx**2) - 1e-9), 1, MAX_BANK_SUBDIVISION).astype(int)
     ky = np.clip(np.ceil(np.sqrt(1.0 + hy**2) - 1e-9), 1, MAX_BANK_SUBDIVISION).astype(int)
     xs, ys = [], []

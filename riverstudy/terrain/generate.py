@@ -116,15 +116,25 @@ class RiverTerrain:
         fraction = np.clip(np.asarray(s, dtype=np.float64) / self.length, 0.0, 1.0)
         return 0.5 * p["channel_width"] * (1.0 + p["width_change"] * fraction)
 
-    def to_channel(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Channel coordinates (s, n) of points (x, y): foot point on the centerline polyline.
-
-        Points beyond the ends get s < 0 or s > L along the end tangents.
-        """
+    def nearest_sample(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Index of the centerline sample nearest to each point (x, y), flattened."""
         xy = np.column_stack([np.ravel(x), np.ravel(y)]).astype(np.float64)
         # Threads pay off only for large queries: starting them costs about 0.5 ms, as much as
         # a thousand single-thread lookups (the correction asks for a few hundred per call).
         _, nearest = self._tree.query(xy, workers=-1 if len(xy) > PARALLEL_QUERY_POINTS else 1)
+        return nearest
+
+    def to_channel(self, x: np.ndarray, y: np.ndarray, near: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Channel coordinates (s, n) of points (x, y): foot point on the centerline polyline.
+
+        Points beyond the ends get s < 0 or s > L along the end tangents. ``near`` (flattened,
+        one per point) is the ``nearest_sample`` of points within a few millimetres, if known:
+        the refinement below reaches the same foot point from it, and the tree search, most
+        of the cost, is saved.
+        """
+        xy = np.column_stack([np.ravel(x), np.ravel(y)]).astype(np.float64)
+        nearest = self.nearest_sample(x, y) if near is None else np.ravel(near)
         # The refinement makes the round trip point -> (s, n) -> point exact to rounding
         # against the smooth frame that from_channel uses.
         s, n = project_to_centerline(
@@ -180,18 +190,20 @@ class RiverTerrain:
         p = self.params
         return self.origin[2] + p["plain_height"] - p["slope"] * (np.asarray(x) - self.origin[0])
 
-    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Terrain height H(x, y), vectorised."""
+    def height(self, x: np.ndarray, y: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
+        """Terrain height H(x, y), vectorised (``near``: see ``to_channel``)."""
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
-        s, n = self.to_channel(x, y)
+        s, n = self.to_channel(x, y, near)
         return self.plain(x) - self.carve(s, n) + self.roughness(s, n)
 
-    def gradient(self, x: np.ndarray, y: np.ndarray, step: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def gradient(self, x: np.ndarray, y: np.ndarray, step: float | None = None,
+                 near: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(dH/dx, dH/dy) by central differences (the height field is smooth in the band)."""
         h = step if step is not None else 0.25 * self.params["grid_spacing"]
-        dx = (self.height(x + h, y) - self.height(x - h, y)) / (2 * h)
-        dy = (self.height(x, y + h) - self.height(x, y - h)) / (2 * h)
+        near = self.nearest_sample(x, y) if near is None else near  # one search for all four points
+        dx = (self.height(x + h, y, near) - self.height(x - h, y, near)) / (2 * h)
+        dy = (self.height(x, y + h, near) - self.height(x, y - h, near)) / (2 * h)
         return dx, dy
 
     def surface_point(self, s: np.ndarray, n: np.ndarray) -> np.ndarray:
