@@ -6,30 +6,24 @@ the rest density (unilateral position-based density projection with the terrain 
 and ids with corrected positions, the method's velocities and the SPH densities at the
 corrected positions. Root attributes: the input's, plus this stage's provenance and
 ``method = <input method> + "+"`` (the input's own config/seed/... are kept as ``input_<key>``).
-The diagnostics JSON holds timings, per-frame and overall compression before/after, the
-Chamfer distance between the frames before and after, displacements, iterations and the
-particles pushed out of the terrain.
+The diagnostics JSON holds timings (``correct_s``: the correction's own work, setup and frames;
+``stage_s``: the whole stage after start-up), per-frame and overall compression before/after,
+how far particles moved, iterations and the particles pushed out of the terrain. The method
+stages correct in their own process with ``--correct`` (A+ and B+ of the study) and write the
+same diagnostics.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import logging
-import math
 import time
 
-import h5py
-import numpy as np
-
-from riverstudy.stage import StageError
-from riverstudy.deform.correction_sequence import FrameCorrector, correct_sequence, summarize
-from riverstudy.io.atomic import write_text_atomic
+from riverstudy.deform.correction_sequence import FrameCorrector, correct_sequence, write_correction_diagnostics
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.io.provenance import derived_attrs, provenance_attrs, provenance_json
-from riverstudy.stage import add_config_argument, load_stage_config
-from riverstudy.terrain.generate import load_terrain
+from riverstudy.io.provenance import derived_attrs, provenance_attrs
+from riverstudy.stage import StageError, add_config_argument, load_stage_config
 
 log = logging.getLogger(__name__)
 
@@ -56,68 +50,20 @@ def input_method(attrs: dict, path: str, override: str | None) -> str:
     return method
 
 
-
-
-def terrain_grid(path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """The height-field grid stored in the terrain file (x, y, height), or None if absent."""
-    with h5py.File(path, "r") as handle:
-        if not all(name in handle for name in ("x", "y", "height")):
-            return None
-        return handle["x"][()], handle["y"][()], handle["height"][()]
-
-
 def run(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     config = load_stage_config(args)
-    threads = args.threads or config["study"]["threads"]
-    terrain = load_terrain(args.terrain)
     with ParticleSequenceReader(args.input) as reader:
         method = input_method(reader.attrs, args.input, args.method)
         corrected_method = f"{method}+"
-        corrector = FrameCorrector.for_terrain(config, terrain, reader.particle_radius, terrain_grid(args.terrain),
-                                               workers=threads)
-        setup_seconds = time.perf_counter() - start
+        corrector = FrameCorrector.for_terrain_file(config, args.terrain, reader.particle_radius)
         inputs = {"input": args.input, "terrain": args.terrain}
         provenance = provenance_attrs(config, config["study"]["seed"], stage=STAGE, method=corrected_method,
                                       inputs=inputs)
         with ParticleSequenceWriter(args.out, derived_attrs(reader.attrs, provenance, "input"), reader.particle_radius,
                                     reader.frame_rate) as writer:
-            frames_start = time.perf_counter()
-            reports = correct_sequence(reader, writer, corrector)
-            timings = {"setup_s": setup_seconds, "frames_s": time.perf_counter() - frames_start,
-                       "iterate_s": float(sum(row["seconds"] for row in reports))}
-            timings["correct_s"] = time.perf_counter() - start
+            front = correct_sequence(reader, writer, corrector)
+            timings = dict(front.timings, stage_s=time.perf_counter() - start)
             writer.set_attrs(timings=json.dumps(timings))
-        frames = len(reader)
-    summary = summarize(reports)
-    log.info("%s: %d frames, mean interior compression %.4g -> %.4g, %d iterations in total, %.2f s -> %s",
-             corrected_method, frames, summary.get("mean", {}).get("before_compression_mean", float("nan")),
-             summary.get("mean", {}).get("after_compression_mean", float("nan")),
-             summary.get("total", {}).get("iterations", 0), timings["correct_s"], args.out)
-    diagnostics = {
-        "stage": STAGE,
-        "method": corrected_method,
-        "input_method": method,
-        "correction": config["correction"],
-        "settings": dataclasses.asdict(corrector.settings),  # as used (tolerance resolved)
-        "particle_radius": corrector.particle_radius,
-        "boundary_samples": int(len(corrector.boundary.positions)),
-        "timings": timings,
-        "overall": summary,
-        "frames": reports,
-        "provenance": provenance_json(provenance),
-    }
-    write_text_atomic(args.diagnostics, json.dumps(_finite(diagnostics), indent=2, sort_keys=True) + "\n")
-
-
-def _finite(value):
-    """Plain JSON: numpy scalars to Python, NaN/inf to null."""
-    if isinstance(value, dict):
-        return {key: _finite(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(item) for item in value]
-    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+    write_correction_diagnostics(args.diagnostics, front, config, corrected_method, method, provenance, STAGE, None,
+                                 args.out, timings)

@@ -5,6 +5,8 @@ with the study seed) or from ``method_a.correspondence_file`` (CSV x0,y0,z0,x1,y
 the terrain files are optional). Writes the deformed sequence, the field on its lattice
 (HDF5, optionally .vti for ParaView) and a diagnostics JSON (timings, clamped particles,
 volume change det(I + grad v) - 1). All outputs appear together, only on success.
+With ``--correct`` every frame is corrected for incompressibility before it is written
+(variant A+, in this process; see ``riverstudy.deform.cli_pca``).
 
 The lattice encloses both terrains, the correspondence points and every stored particle
 (plus ``method_a.lattice_padding``), so the stage itself never clamps; the clamped counts
@@ -29,6 +31,7 @@ import h5py
 import numpy as np
 from tqdm import tqdm
 
+from riverstudy.deform.correction_sequence import add_correct_argument, correcting_writer, write_correction_diagnostics
 from riverstudy.deform.vector_field import (
     Lattice,
     StreamingSummary,
@@ -59,6 +62,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--field", required=True, help="the displacement field on its lattice (HDF5)")
     parser.add_argument("--field-vti", help="also write the field as VTK image data (.vti) for ParaView")
     parser.add_argument("--diagnostics", required=True, help="diagnostics JSON (timings, clamping, volume change)")
+    add_correct_argument(parser)
 
 
 def run(args: argparse.Namespace) -> None:
@@ -110,7 +114,7 @@ def run(args: argparse.Namespace) -> None:
             config,
             seed,
             stage="deform-field",
-            method=METHOD,
+            method=f"{METHOD}+" if args.correct else METHOD,
             reference_file=str(args.reference),
             base_terrain_file=str(args.base_terrain or ""),
             deformed_terrain_file=str(args.deformed_terrain or ""),
@@ -126,6 +130,8 @@ def run(args: argparse.Namespace) -> None:
                     reference.frame_rate,
                 )
             )
+            front = correcting_writer(args, config, writer, args.deformed_terrain,
+                                      terrains[-1] if args.deformed_terrain else None)
             apply_start = time.perf_counter()
             particles_total = int(sum(reference.frame_size(i) for i in range(len(reference))))
             # streamed statistics: one value per particle-frame would grow with the sequence
@@ -133,12 +139,12 @@ def run(args: argparse.Namespace) -> None:
             for index, frame in enumerate(tqdm(reference, total=len(reference), desc="method A", unit="frame",
                                                disable=None)):
                 moved = deform_frame(field, lattice, frame.positions, frame.velocities)
-                writer.write(frame.with_positions(moved.positions, moved.velocities))
+                (front or writer).write(frame.with_positions(moved.positions, moved.velocities))
                 clamped_per_frame.append(int(moved.clamped.sum()))
                 volume_change.add(moved.volume_change)
                 log.debug("method A frame %d/%d: %d particles, %d clamped", index + 1, len(reference), len(frame),
                           clamped_per_frame[-1])
-            timings["apply_s"] = time.perf_counter() - apply_start
+            timings["apply_s"] = time.perf_counter() - apply_start - (front.timings["correct_s"] if front else 0.0)
 
             write_field(field_tmp, lattice, field, fixed_mask, p0, p1, provenance, solver_stats)
             if vti_tmp is not None:
@@ -172,7 +178,12 @@ def run(args: argparse.Namespace) -> None:
                 },
             }
             writer.set_attrs(method_a_diagnostics=json.dumps({k: diagnostics[k] for k in ("timings", "volume_change")}))
-            diagnostics_tmp.write_text(json.dumps(diagnostics, indent=2, sort_keys=True) + "\n")
+            if front:
+                writer.set_attrs(timings=json.dumps(dict(timings, correction=front.timings)))
+                write_correction_diagnostics(diagnostics_tmp, front, config, f"{METHOD}+", METHOD,
+                                             provenance, "deform-field", diagnostics, args.out)
+            else:
+                diagnostics_tmp.write_text(json.dumps(diagnostics, indent=2, sort_keys=True) + "\n")
     log.info(
         "method A: %d frames, field %.2f s, apply %.2f s, %d clamped -> %s",
         len(clamped_per_frame), timings["field_build_s"], timings["apply_s"], sum(clamped_per_frame), args.out,

@@ -4,6 +4,11 @@ Groups both sets along the flow (straight-line distance from the emitter, or cha
 with ``--variant flow``), fits per-group PCA transforms (paper equation 2), blends them and
 writes the deformed sequence, a per-group table (CSV) and diagnostics (JSON: timings,
 degenerate cases, provenance). The target simulation time is measured by the workflow.
+
+With ``--correct`` every frame is corrected for incompressibility before it is written
+(``riverstudy.deform.correction``; variant B+), in this process: the output is the corrected
+sequence, the diagnostics are the correction's (as the ``correct`` stage writes them) with the
+method's own under ``method_diagnostics``.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from riverstudy.deform.pca_sequence import (
     fit_sequence,
     groups_table,
 )
+from riverstudy.deform.correction_sequence import add_correct_argument, correcting_writer, write_correction_diagnostics
 from riverstudy.io.atomic import atomic_output, write_text_atomic
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
 from riverstudy.io.provenance import derived_attrs, provenance_attrs, provenance_header, provenance_json
@@ -43,6 +49,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="deformed particle sequence (H5Part)")
     parser.add_argument("--groups", required=True, help="per-group table (CSV)")
     parser.add_argument("--diagnostics", required=True, help="timings, degenerate cases, provenance (JSON)")
+    add_correct_argument(parser)
 
 
 
@@ -51,6 +58,7 @@ def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     method_b = config["method_b"]
     method = VARIANTS[args.variant]
+    written_method = f"{method}+" if args.correct else method
     start = time.perf_counter()
     base, deformed = load_terrain(args.base_terrain), load_terrain(args.deformed_terrain)
     ref_corr = Correspondence(args.variant, base)
@@ -63,20 +71,24 @@ def run(args: argparse.Namespace) -> None:
         fit_seconds = time.perf_counter() - start
         log.info("%s fit: %d fit(s) of %d groups in %.2f s", method, len(fitted.fits), method_b["groups"], fit_seconds)
         table = groups_table(fitted)
-        provenance = provenance_attrs(config, seed, stage=STAGE, method=method, variant=args.variant, inputs=inputs)
+        provenance = provenance_attrs(config, seed, stage=STAGE, method=written_method, variant=args.variant,
+                                      inputs=inputs)
         apply_start = time.perf_counter()
         with ParticleSequenceWriter(args.out, derived_attrs(reference.attrs, provenance, "reference"),
                                     reference.particle_radius, reference.frame_rate) as writer:
-            apply_sequence(reference, writer, ref_corr, fitted)
-            apply_seconds = time.perf_counter() - apply_start
+            front = correcting_writer(args, config, writer, args.deformed_terrain, deformed)
+            apply_sequence(reference, front or writer, ref_corr, fitted)
+            apply_seconds = time.perf_counter() - apply_start - (front.timings["correct_s"] if front else 0.0)
             timings = {"fit_s": fit_seconds, "apply_s": apply_seconds,
                        "total_s": time.perf_counter() - start}
+            if front:
+                timings["correction"] = front.timings
             writer.set_attrs(timings=json.dumps(timings))
         frames = {"reference": len(reference), "target": len(target)}
         radii = {"reference": reference.particle_radius, "target": target.particle_radius}
     log.info("%s applied to %d frames in %.2f s -> %s", method, frames["reference"], apply_seconds, args.out)
 
-    header = provenance_header(config, seed, stage=STAGE, method=method, variant=args.variant)
+    header = provenance_header(config, seed, stage=STAGE, method=written_method, variant=args.variant)
     with atomic_output(args.groups) as tmp:
         with open(tmp, "w") as handle:
             handle.write(header)
@@ -95,7 +107,11 @@ def run(args: argparse.Namespace) -> None:
         "degenerate": degenerate_reports(fitted),
         "provenance": provenance_json(provenance),
     }
-    write_text_atomic(args.diagnostics, json.dumps(diagnostics, indent=2, sort_keys=True, default=_plain) + "\n")
+    if front:
+        write_correction_diagnostics(args.diagnostics, front, config, written_method, method, provenance, STAGE,
+                                     diagnostics, args.out)
+    else:
+        write_text_atomic(args.diagnostics, json.dumps(diagnostics, indent=2, sort_keys=True, default=_plain) + "\n")
 
 
 def _plain(value):

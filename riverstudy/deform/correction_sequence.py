@@ -3,9 +3,13 @@
 ``FrameCorrector`` holds what every frame on one terrain shares (terrain boundary samples with
 Akinci volumes, the terrain floor, the settings) and corrects one frame's positions, returning
 the corrected frame and its report: compression before/after (``metrics.density`` statistics
-of the SPH density with the terrain boundary), the Chamfer/Hausdorff distance between the set
-before and after (``metrics.shape.shape_distances``: how far the correction moved the shape),
-displacements, iterations and particles pushed out of the terrain.
+of the SPH density with the terrain boundary), how far particles moved (mean, 95th percentile,
+largest: each bounds how far the shape moved, since a particle's nearest neighbour in the other
+set is at most its own move away), iterations and particles pushed out of the terrain.
+
+``CorrectingWriter`` corrects every frame on its way into a sequence writer: the method stages
+use it to produce A+ / B+ in their own process (``--correct``), the ``correct`` stage to
+correct any stored sequence; ``correction_diagnostics`` is the JSON both write.
 
 Velocities are kept as the method produced them: the correction moves particles by fractions
 of a spacing and does not know the flow, so re-deriving velocities from the moves would add
@@ -14,6 +18,7 @@ a non-physical impulse; densities are the SPH densities at the corrected positio
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass
@@ -25,17 +30,17 @@ from riverstudy.deform.correction import (BoundaryIndex, CorrectionResult, Corre
                                           correct_positions)
 from riverstudy.io.particles import Frame, ParticleSequenceReader, ParticleSequenceWriter
 from riverstudy.metrics.density import DENSITY_METRICS, density_statistics
-from riverstudy.metrics.shape import SPACING_PER_RADIUS, shape_distances
+from riverstudy.metrics.shape import SPACING_PER_RADIUS
 from riverstudy.sph.kernels import support_radius_of
 
 log = logging.getLogger(__name__)
 
 # Per-frame report keys summarised over the sequence (frames with particles): mean, max or sum.
 MEAN_KEYS = tuple(f"{stage}_{name}" for stage in ("before", "after") for name in DENSITY_METRICS) + (
-    "chamfer_m", "chamfer_spacing", "hausdorff_m", "hausdorff_spacing", "displacement_mean_m",
-    "displacement_mean_spacing", "iterations", "seconds")
+    "displacement_mean_m", "displacement_mean_spacing", "displacement_p95_m", "displacement_p95_spacing",
+    "iterations", "evaluations", "seconds")
 MAX_KEYS = ("before_compression_max", "after_compression_max", "displacement_max_m", "displacement_max_spacing",
-            "hausdorff_spacing", "iterations", "seconds")
+            "displacement_p95_spacing", "iterations", "seconds")
 SUM_KEYS = ("particles", "pushed_out", "unconverged", "iterations", "seconds")
 
 
@@ -47,12 +52,10 @@ class FrameCorrector:
     boundary: BoundaryIndex  # terrain samples with Akinci volumes, sorted into cells once
     floor: TerrainFloor
     density_excess: float  # metrics.density_excess
-    hausdorff_percentile: float  # metrics.hausdorff_percentile
-    workers: int = 1  # KD-tree threads for the shape distance
+    setup_seconds: float = 0.0  # terrain samples, floor table and index
 
     @classmethod
-    def for_terrain(cls, config: dict, terrain, particle_radius: float, grid: tuple | None = None,
-                    workers: int = 1) -> "FrameCorrector":
+    def for_terrain(cls, config: dict, terrain, particle_radius: float, grid: tuple | None = None) -> "FrameCorrector":
         """Boundary samples and floor of ``terrain`` for particles of ``particle_radius``.
 
         ``grid = (xs, ys, heights)`` is the terrain's height-field grid if already at hand
@@ -60,6 +63,7 @@ class FrameCorrector:
         """
         from riverstudy.sph.boundary import terrain_boundary
 
+        start = time.perf_counter()
         simulation = config["simulation"]
         settings = CorrectionSettings.from_config(config)
         boundary_positions, boundary_volumes = terrain_boundary(
@@ -67,8 +71,17 @@ class FrameCorrector:
         floor = TerrainFloor(terrain, settings.terrain_clearance * particle_radius, grid)
         boundary = BoundaryIndex.build(boundary_positions, boundary_volumes,
                                        support_radius_of(particle_radius))
-        return cls(settings, float(particle_radius), float(simulation["rest_density"]), boundary, floor, float(config["metrics"]["density_excess"]),
-                   float(config["metrics"]["hausdorff_percentile"]), int(workers))
+        return cls(settings, float(particle_radius), float(simulation["rest_density"]), boundary, floor,
+                   float(config["metrics"]["density_excess"]), time.perf_counter() - start)
+
+    @classmethod
+    def for_terrain_file(cls, config: dict, path, particle_radius: float, terrain=None) -> "FrameCorrector":
+        """As ``for_terrain`` for the terrain file ``path`` (``terrain``: the same terrain, if already loaded);
+        the floor table is the height-field grid stored in the file."""
+        from riverstudy.terrain.generate import load_terrain
+
+        return cls.for_terrain(config, terrain if terrain is not None else load_terrain(path), particle_radius,
+                               terrain_grid(path))
 
     def correct(self, positions: np.ndarray) -> CorrectionResult:
         return correct_positions(positions, self.particle_radius, self.settings, floor=self.floor,
@@ -87,8 +100,7 @@ class FrameCorrector:
         spacing = SPACING_PER_RADIUS * self.particle_radius
         count = len(before)
         row = {"particles": count, "iterations": result.iterations, "unconverged": int(not result.converged),
-               "evaluations": result.evaluations, "seconds": seconds,
-               "pushed_out": int(result.pushed_out.sum())}
+               "evaluations": result.evaluations, "seconds": seconds, "pushed_out": int(result.pushed_out.sum())}
         minimum = self.settings.interior_min_neighbours
         for stage, density, neighbours in (("before", result.initial_relative_density, result.initial_neighbour_count),
                                            ("after", result.relative_density, result.neighbour_count)):
@@ -96,35 +108,93 @@ class FrameCorrector:
                                        self.density_excess)
             row.update({f"{stage}_{name}": value for name, value in stats.items()})
         if count:
-            distances = shape_distances(result.positions, before, self.hausdorff_percentile, self.workers)
             moved = np.linalg.norm(result.positions - before, axis=1)
-            lengths = {"chamfer": distances.chamfer, "hausdorff": distances.hausdorff,
-                       "displacement_mean": float(moved.mean()), "displacement_max": float(moved.max())}
+            lengths = {"displacement_mean": float(moved.mean()), "displacement_p95": float(np.percentile(moved, 95)),
+                       "displacement_max": float(moved.max())}
         else:
-            lengths = dict.fromkeys(("chamfer", "hausdorff", "displacement_mean", "displacement_max"), float("nan"))
+            lengths = dict.fromkeys(("displacement_mean", "displacement_p95", "displacement_max"), float("nan"))
         for name, value in lengths.items():
             row[f"{name}_m"] = value
             row[f"{name}_spacing"] = value / spacing
         return row
 
 
-def correct_sequence(reader: ParticleSequenceReader, writer: ParticleSequenceWriter,
-                     corrector: FrameCorrector) -> list[dict]:
-    """Correct every frame of ``reader`` into ``writer`` (streamed); the per-frame reports."""
-    if abs(reader.particle_radius - corrector.particle_radius) > 1e-12 * corrector.particle_radius:
-        raise ValueError(f"{reader.path}: particle radius {reader.particle_radius} differs from the corrector's "
-                         f"{corrector.particle_radius}")
-    reports = []
-    for index in tqdm(range(len(reader)), desc="correct", unit="frame", disable=None):
-        frame = reader.frame(index)
-        corrected, row = corrector(frame)
-        writer.write(corrected)
-        row = {"frame": index, "time": frame.time, **row}
-        reports.append(row)
+def terrain_grid(path) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The height-field grid stored in a terrain file (x, y, height), or None if absent."""
+    import h5py
+
+    with h5py.File(path, "r") as handle:
+        if not all(name in handle for name in ("x", "y", "height")):
+            return None
+        return handle["x"][()], handle["y"][()], handle["height"][()]
+
+
+class CorrectingWriter:
+    """A ``ParticleSequenceWriter`` front that corrects every frame before it is written.
+
+    ``reports`` collects each frame's report (``FrameCorrector.report`` plus frame index and
+    time); ``seconds`` the time spent correcting and reporting, not writing.
+    """
+
+    def __init__(self, writer: ParticleSequenceWriter, corrector: FrameCorrector):
+        if abs(writer.particle_radius - corrector.particle_radius) > 1e-12 * corrector.particle_radius:
+            raise ValueError(f"particle radius {writer.particle_radius} of the sequence differs from the "
+                             f"corrector's {corrector.particle_radius}")
+        self.writer = writer
+        self.corrector = corrector
+        self.reports: list[dict] = []
+        self.seconds = 0.0
+
+    def write(self, frame: Frame) -> None:
+        start = time.perf_counter()
+        corrected, row = self.corrector(frame)
+        self.seconds += time.perf_counter() - start
+        index = len(self.reports)
+        self.reports.append({"frame": index, "time": frame.time, **row})
         log.debug("frame %d: %d particles, compression %.3g -> %.3g in %d iterations (%.3f s)", index,
                   row["particles"], row["before_compression_mean"], row["after_compression_mean"], row["iterations"],
                   row["seconds"])
-    return reports
+        self.writer.write(corrected)
+
+    def set_attrs(self, **attrs) -> None:
+        self.writer.set_attrs(**attrs)
+
+    @property
+    def timings(self) -> dict:
+        """The correction's own cost: setup (terrain samples, floor) plus correcting and reporting the frames."""
+        setup = self.corrector.setup_seconds
+        return {"setup_s": setup, "frames_s": self.seconds,
+                "iterate_s": float(sum(row["seconds"] for row in self.reports)), "correct_s": setup + self.seconds}
+
+
+def correct_sequence(reader: ParticleSequenceReader, writer: ParticleSequenceWriter,
+                     corrector: FrameCorrector) -> CorrectingWriter:
+    """Correct every frame of ``reader`` into ``writer`` (streamed); the front holds reports and timings."""
+    front = CorrectingWriter(writer, corrector)
+    for index in tqdm(range(len(reader)), desc="correct", unit="frame", disable=None):
+        front.write(reader.frame(index))
+    return front
+
+
+def correction_diagnostics(front: CorrectingWriter, config: dict, method: str, input_method: str,
+                           provenance: dict, **extra) -> dict:
+    """The diagnostics JSON of a corrected sequence (``extra`` entries are added as they are)."""
+    from riverstudy.io.provenance import provenance_json
+
+    corrector = front.corrector
+    return {
+        "method": method,
+        "input_method": input_method,
+        "correction": config["correction"],
+        "settings": dataclasses.asdict(corrector.settings),  # as used (tolerance and dead band resolved)
+        "particle_radius": corrector.particle_radius,
+        "boundary_samples": int(len(corrector.boundary.positions)),
+        "timings": front.timings,
+        "overall": summarize(front.reports),
+        "frames": front.reports,
+        "provenance": provenance_json(provenance),
+        **extra,
+    }
 
 
 def summarize(reports: list[dict]) -> dict:
@@ -146,3 +216,39 @@ def summarize(reports: list[dict]) -> dict:
     before, after = summary["mean"]["before_compression_mean"], summary["mean"]["after_compression_mean"]
     summary["compression_reduction"] = before / after if after > 0 else None  # None: nothing left
     return summary
+
+
+# ------------------------------------------------------------- in a method stage (A+, B+)
+def add_correct_argument(parser) -> None:
+    parser.add_argument("--correct", action="store_true",
+                        help="correct every frame for incompressibility before it is written, in this process "
+                             "(variants A+ / B+; terrain: the deformed one); the diagnostics are then the "
+                             "correction's, with the method's under 'method_diagnostics'")
+
+
+def correcting_writer(args, config: dict, writer: ParticleSequenceWriter, terrain_path, terrain):
+    """A ``CorrectingWriter`` in front of ``writer`` if the stage was asked to ``--correct``, else None."""
+    if not args.correct:
+        return None
+    if not terrain_path:
+        raise ValueError("--correct needs the deformed terrain file (--deformed-terrain)")
+    return CorrectingWriter(writer, FrameCorrector.for_terrain_file(config, terrain_path, writer.particle_radius,
+                                                                    terrain))
+
+
+def write_correction_diagnostics(path, front: CorrectingWriter, config: dict, method: str, input_method: str,
+                                 provenance: dict, stage: str, method_diagnostics: dict | None, out,
+                                 timings: dict | None = None) -> None:
+    """Write ``correction_diagnostics`` (``timings`` replace the front's) and log their summary."""
+    from riverstudy.io.atomic import write_json_atomic
+
+    extra = {"method_diagnostics": method_diagnostics} if method_diagnostics is not None else {}
+    diagnostics = correction_diagnostics(front, config, method, input_method, provenance, stage=stage, **extra)
+    if timings is not None:
+        diagnostics["timings"] = timings
+    overall = diagnostics["overall"]
+    log.info("%s: %d frames, mean interior compression %.4g -> %.4g, %d iterations in total, correction %.2f s -> %s",
+             method, overall["frames"], overall.get("mean", {}).get("before_compression_mean", float("nan")),
+             overall.get("mean", {}).get("after_compression_mean", float("nan")),
+             overall.get("total", {}).get("iterations", 0), diagnostics["timings"]["correct_s"], out)
+    write_json_atomic(path, diagnostics)

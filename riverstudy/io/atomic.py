@@ -7,6 +7,8 @@ the final name, so Snakemake (and users) never mistake a partial result for a co
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 from pathlib import Path
 from typing import Iterator
@@ -43,3 +45,23 @@ def write_csv_atomic(path: str | os.PathLike, frame, **kwargs) -> None:
     kwargs.setdefault("index", False)
     with atomic_output(path) as tmp:
         frame.to_csv(tmp, **kwargs)
+
+
+def json_ready(value):
+    """Plain JSON values: numpy scalars and arrays to Python, NaN and inf to null."""
+    if isinstance(value, dict):
+        return {key: json_ready(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(item) for item in value]
+    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
+        value = value.tolist()
+        if isinstance(value, list):
+            return json_ready(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json_atomic(path: str | os.PathLike, data: dict) -> None:
+    """``data`` as indented, key-sorted strict JSON (``json_ready``), atomically."""
+    write_text_atomic(path, json.dumps(json_ready(data), indent=2, sort_keys=True) + "\n")

@@ -90,6 +90,7 @@ class ParticleSequenceWriter:
             self._file.attrs[key] = value
         self._file.attrs["particle_radius"] = float(particle_radius)
         self._file.attrs["frame_rate"] = float(frame_rate)
+        self.particle_radius = float(particle_radius)
         self.n_frames = 0
 
     def write_frame(self, time: float, positions, velocities, density, ids) -> None:

@@ -36,12 +36,14 @@ STAGE_NAMES = [
     ("sim_high_", "high-res simulation"),
     ("field_", "vector field: build and apply"),
     ("pca_", "per-group PCA fit and apply"),
-    ("correct_", "incompressibility correction"),
 ]
+# corrected variant -> the method it corrects; the difference of their times is the correction's cost
+CORRECTED = {"A+": "A", "B+": "B"}
+COST_REFERENCE = "B"  # the correction's cost goal is stated against method B's total cost
 EXTRA_NAMES = {
     "B-flow": "method B-flow (groups by arc length)",
-    "A+": "method A + correction",
-    "B+": "method B + correction",
+    "A+": "method A + correction (in A's process)",
+    "B+": "method B + correction (in B's process)",
     "low-res": "low-res simulation as is",
     "medium-res": "medium-res re-simulation",
 }
@@ -115,6 +117,12 @@ def table1(summary: pd.DataFrame, stage_timings: pd.DataFrame | None, terrain: s
         if method in {m for m, _, _ in PAPER_ROWS}:
             continue
         add(EXTRA_NAMES.get(method, method), row["label"], float(row["wall_time_s"]), row=row)
+        corrected = CORRECTED.get(method)
+        if corrected in by_method and COST_REFERENCE in by_method:
+            cost = float(row["wall_time_s"]) - float(by_method[corrected]["wall_time_s"])
+            share = cost / float(by_method[COST_REFERENCE]["wall_time_s"])
+            add(f"of which: the correction ({method} - {corrected}), {100 * share:.0f} % of method {COST_REFERENCE}",
+                f"{terrain}/{method} - {corrected}", cost, with_speedup=False, row=row)
     return pd.DataFrame(table, columns=COLUMNS)
 
 

@@ -51,14 +51,14 @@ SUMMARY_METHODS = [
     ("A", 4.0, 6.0, 5.0, 7.0, "field_{t}"),
     ("B", 40.0, 2.5, 3.0, 2.0, "sim_low_{t}+pca_B_{t}"),
     ("B-flow", 41.0, 2.0, 1.5, 1.8, "sim_low_{t}+pca_B-flow_{t}"),
-    ("A+", 9.0, 4.0, 4.5, 5.0, "field_{t}+correct_A_{t}"),
-    ("B+", 46.0, 1.8, 2.0, 1.6, "sim_low_{t}+pca_B_{t}+correct_B_{t}"),
+    ("A+", 9.0, 4.0, 4.5, 5.0, "field_A-plus_{t}"),
+    ("B+", 46.0, 1.8, 2.0, 1.6, "sim_low_{t}+pca_B-plus_{t}"),
     ("low-res", 30.0, 8.0, float("inf"), 9.0, "sim_low_{t}"),
     ("medium-res", 70.0, 1.5, 1.4, 1.3, "sim_medium_{t}"),
 ]
 TRUTH_SECONDS = {"bend": 160.0, "narrow": 150.0}
-STAGE_SECONDS = {"sim_low": 30.0, "pca_B": 10.0, "pca_B-flow": 11.0, "field": 4.0, "correct_A": 5.0,
-                 "correct_B": 6.0, "sim_medium": 70.0}
+STAGE_SECONDS = {"sim_low": 30.0, "pca_B": 10.0, "pca_B-flow": 11.0, "field": 4.0, "field_A-plus": 9.0,
+                 "pca_B-plus": 16.0, "sim_medium": 70.0}
 
 
 def synthetic_summary(breakdown_multiple: float = 4.0) -> "pd.DataFrame":

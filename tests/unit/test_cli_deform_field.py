@@ -173,3 +173,26 @@ def test_bad_inputs_fail_clearly_and_write_nothing(study, tmp_path, capsys):
                  "--out", str(tmp_path / "o.h5"), "--field", str(tmp_path / "f.h5"),
                  "--diagnostics", str(tmp_path / "d.json")])
     assert code == 2 and "--base-terrain and --deformed-terrain" in capsys.readouterr().err
+
+
+def test_correct_in_the_stage_equals_the_correct_stage_on_its_output(study, tmp_path):
+    """A+ made in method A's process (--correct) is A corrected by the ``correct`` stage, frame by frame."""
+    from riverstudy.io.particles import read_sequence
+
+    code, plain = run_stage(study, tmp_path / "plain")
+    assert code == 0
+    code, fused = run_stage(study, tmp_path / "fused", extra=["--correct"])
+    assert code == 0
+    separate = tmp_path / "separate.h5"
+    assert main(["correct", "--config", str(study["config"]), "--input", str(plain["out"]),
+                 "--terrain", str(study["bend"]), "--out", str(separate),
+                 "--diagnostics", str(tmp_path / "separate.json")]) == 0
+    for one, other in zip(read_sequence(fused["out"]), read_sequence(separate), strict=True):
+        np.testing.assert_array_equal(one.ids, other.ids)
+        np.testing.assert_allclose(one.positions, other.positions, rtol=0, atol=1e-12)
+    with ParticleSequenceReader(fused["out"]) as reader:
+        assert reader.attrs["method"] == "A+"
+    diagnostics = json.loads(fused["diagnostics"].read_text())
+    assert diagnostics["method"] == "A+" and diagnostics["input_method"] == "A"
+    assert diagnostics["method_diagnostics"]["volume_change"]["max"] >= diagnostics["method_diagnostics"]["volume_change"]["min"]
+    assert diagnostics["overall"]["frames"] == FRAMES and diagnostics["timings"]["correct_s"] > 0

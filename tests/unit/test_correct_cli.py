@@ -92,13 +92,14 @@ def test_correct_writes_the_corrected_sequence_and_diagnostics(study):
     assert len(diagnostics["frames"]) == FRAMES
     frame = diagnostics["frames"][1]
     for key in ("before_compression_mean", "after_compression_mean", "before_compression_max",
-                "after_compression_fraction", "chamfer_m", "chamfer_spacing", "displacement_mean_m",
-                "displacement_max_m", "iterations", "pushed_out"):
+                "after_compression_fraction", "displacement_mean_m", "displacement_p95_spacing",
+                "displacement_max_m", "iterations", "evaluations", "pushed_out"):
         assert key in frame
     overall = diagnostics["overall"]
     assert overall["mean"]["before_compression_mean"] > 0.1
     assert overall["mean"]["after_compression_mean"] * 5 < overall["mean"]["before_compression_mean"]
-    assert 0 < overall["mean"]["chamfer_spacing"] < 2
+    assert 0 < overall["mean"]["displacement_mean_spacing"] <= overall["mean"]["displacement_p95_spacing"] < 2
+    assert overall["max"]["displacement_max_spacing"] >= overall["max"]["displacement_p95_spacing"]
     assert overall["total"]["iterations"] == sum(row["iterations"] for row in diagnostics["frames"])
     assert overall["total"]["particles"] == sum(len(frame) for frame in before)
 

@@ -161,3 +161,31 @@ def test_bad_input_is_an_error_and_writes_nothing(study, case, capsys):
     assert "error" in capsys.readouterr().err
     assert not any(path.exists() for path in outputs)
     assert not list(root.glob(f"{tag}*"))
+
+
+def test_correct_in_the_stage_equals_the_correct_stage_on_its_output(study):
+    """B+ made in method B's process (--correct) is B corrected by the ``correct`` stage, frame by frame."""
+    root, _ = study
+    code, (plain, _, _) = run_stage(root, TINY, tag="fused_plain")
+    assert code == 0
+    assert main(["deform-pca", "--config", str(TINY), "--reference", str(root / "ref.h5"),
+                 "--target", str(root / "target.h5"), "--base-terrain", str(root / "T0.h5"),
+                 "--deformed-terrain", str(root / "T1.h5"), "--out", str(root / "fused+.h5"),
+                 "--groups", str(root / "fused+.csv"), "--diagnostics", str(root / "fused+.json"), "--correct"]) == 0
+    assert main(["correct", "--config", str(TINY), "--input", str(plain), "--terrain", str(root / "T1.h5"),
+                 "--out", str(root / "separate+.h5"), "--diagnostics", str(root / "separate+.json")]) == 0
+    together, apart = read_sequence(root / "fused+.h5"), read_sequence(root / "separate+.h5")
+    assert len(together) == len(apart) == FRAMES
+    for one, other in zip(together, apart):
+        np.testing.assert_array_equal(one.ids, other.ids)
+        np.testing.assert_allclose(one.positions, other.positions, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(one.density, other.density, rtol=1e-12)
+    assert any(np.abs(one.positions - old.positions).max() > 0 for one, old in zip(together, read_sequence(plain)))
+    fused_diagnostics = json.loads((root / "fused+.json").read_text())
+    separate = json.loads((root / "separate+.json").read_text())
+    assert fused_diagnostics["method"] == separate["method"] == "B+"
+    assert fused_diagnostics["stage"] == "deform-pca" and fused_diagnostics["method_diagnostics"]["method"] == "B"
+    assert fused_diagnostics["overall"]["total"]["iterations"] == separate["overall"]["total"]["iterations"]
+    assert fused_diagnostics["timings"]["correct_s"] > 0
+    with pytest.raises(KeyError):
+        fused_diagnostics["volume_change"]  # the method's entries stay under method_diagnostics

@@ -57,6 +57,15 @@ def test_extras_follow_with_our_numbers_only():
                                            "narrow/ground truth"]
 
 
+def test_the_corrections_cost_is_the_corrected_variant_minus_its_method():
+    rows = _by_label(t1.table1(synthetic_summary(), synthetic_stage_timings(), "bend"))
+    for corrected, method, wall in (("A+", "A", 9.0), ("B+", "B", 46.0)):
+        row = rows[f"bend/{corrected} - {method}"]
+        cost = wall - rows[f"bend/{method}"]["time_s"]
+        assert row["time_s"] == pytest.approx(cost) and np.isnan(row["speedup"])
+        assert f"{100 * cost / 40.0:.0f} % of method B" in row["result"]  # against B's 40 s
+
+
 def test_missing_labels_and_stages():
     summary = synthetic_summary()
     without_a = summary[summary["label"] != "bend/A"]

@@ -128,12 +128,27 @@ def deform_path(deformation, stem, suffix=".h5"):
 
 
 def is_method(stem):
-    return split_variant(stem.removesuffix("-plus"))[0] in METHOD_STEMS.values()
+    return split_variant(core_stem(stem))[0] in METHOD_STEMS.values()
+
+
+def core_stem(stem):
+    """The method a corrected variant ('<stem>-plus') runs before correcting."""
+    return stem.removesuffix("-plus")
+
+
+def correct_option(stem):
+    return "--correct" if stem.endswith("-plus") else ""
+
+
+def method_fingerprint(stem, section):
+    """A method stage depends on its section; its corrected variant also on what the correction reads."""
+    extra = ("simulation", "correction", "metrics") if stem.endswith("-plus") else ()
+    return config_hash("study", section, *extra)
 
 
 def target_of(stem):
     """The low-res target run a method-B variant (or the low baseline) was fitted to."""
-    return variant("low", split_variant(stem.removesuffix("-plus"))[1], "low")
+    return variant("low", split_variant(core_stem(stem))[1], "low")
 
 
 # ------------------------------------------------------------- comparisons and costs
@@ -148,7 +163,7 @@ def display(name):
 def label_of(deformation, stem):
     """Display label in tables: '<terrain>/<method or baseline>[@key~value]'."""
     plus = stem.endswith("-plus")
-    base, values = split_variant(stem.removesuffix("-plus"))
+    base, values = split_variant(core_stem(stem))
     name = base + ("+" if plus else "") if is_method(stem) else BASELINE_LABELS[base]
     return display(f"{deformation}/{name}" + "".join(f"@{k}={v}" for k, v in values.items()))
 
@@ -175,20 +190,18 @@ def metrics_table(deformation, stem):
 def stage_costs(deformation, stem):
     """Benchmark files whose wall times add up to the cost of one label (the reference is stored, free)."""
     d = deformation
-    core = stem.removesuffix("-plus")
+    core = core_stem(stem)
     base, _ = split_variant(core)
-    if base == "A":
-        stages = [benchmark_path("deform_field", f"{d}/{core}")]
+    if base == "A":  # a corrected variant corrects in the method's own stage
+        stages = [benchmark_path("deform_field", f"{d}/{stem}")]
     elif base in ("B", "B-flow"):
         target = target_of(core)
         stages = [benchmark_path("simulate", f"{d}/{target}-seed{TARGET_SEED}"),
-                  benchmark_path("deform_pca", f"{d}/{core}")]
+                  benchmark_path("deform_pca", f"{d}/{stem}")]
     elif base == "medium":
         stages = [benchmark_path("simulate", f"{d}/medium-seed{TARGET_SEED}")]
     else:  # the low-res baseline: the target run as it is
         stages = [benchmark_path("simulate", f"{d}/{stem}-seed{TARGET_SEED}")]
-    if stem.endswith("-plus"):
-        stages.append(benchmark_path("correct", f"{d}/{core}"))
     return stages
 
 
@@ -207,9 +220,9 @@ def stage_name(path):
     if stage == "simulate":
         terrain, run = parts
         return f"sim_{run.split('-seed')[0]}_{terrain}"
-    prefix = {"deform_field": "field", "deform_pca": "pca", "correct": "correct"}[stage]
+    prefix = {"deform_field": "field", "deform_pca": "pca"}[stage]
     terrain, stem = parts
-    return f"{prefix}_{terrain}" if stage == "deform_field" else f"{prefix}_{stem}_{terrain}"
+    return f"{prefix}_{terrain}" if stage == "deform_field" and stem == "A" else f"{prefix}_{stem}_{terrain}"
 
 
 def summarize_arguments(comparisons):

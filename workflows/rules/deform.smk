@@ -1,6 +1,8 @@
 # Stage 3: deform the stored reference run onto each deformed terrain —
 # method A (vector field), method B and B-flow (PCA fit to the low-res target),
-# and the incompressibility-corrected variants A+ and B+.
+# and the incompressibility-corrected variants A+ and B+ ('<stem>-plus': the same method
+# with every frame corrected in its own process, so their cost is the method's plus the
+# correction's own work, as a user producing A+ or B+ would pay it).
 
 
 rule deform_field:
@@ -13,11 +15,12 @@ rule deform_field:
         field=RESULTS / "deform" / "{deformation}" / "{stem}-field.h5",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
-        stem=rf"A{VARIANT}",
+        stem=rf"A{VARIANT}(-plus)?",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("study", "method_a"),
-        overrides=lambda wc: set_arguments(wc.stem),
+        fingerprint=lambda wc: method_fingerprint(wc.stem, "method_a"),
+        overrides=lambda wc: set_arguments(core_stem(wc.stem)),
+        correct=lambda wc: correct_option(wc.stem),
     log:
         log_path("deform_field", "{deformation}/{stem}"),
     benchmark:
@@ -30,7 +33,7 @@ rule deform_field:
     shell:
         "riverstudy deform-field --config {params.config} {params.overrides} --threads {threads} "
         "--reference {input.reference} --base-terrain {input.base} --deformed-terrain {input.deformed} "
-        "--out {output.run} --field {output.field} --diagnostics {output.diagnostics} > {log} 2>&1"
+        "--out {output.run} --field {output.field} --diagnostics {output.diagnostics} {params.correct} > {log} 2>&1"
 
 
 rule deform_pca:
@@ -44,12 +47,13 @@ rule deform_pca:
         groups=RESULTS / "deform" / "{deformation}" / "{stem}-groups.csv",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
-        stem=rf"(B|B-flow){VARIANT}",
+        stem=rf"(B|B-flow){VARIANT}(-plus)?",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("study", "method_b"),
-        variant=lambda wc: {"B": "standard", "B-flow": "flow"}[split_variant(wc.stem)[0]],
-        overrides=lambda wc: set_arguments(wc.stem),
+        fingerprint=lambda wc: method_fingerprint(wc.stem, "method_b"),
+        variant=lambda wc: {"B": "standard", "B-flow": "flow"}[split_variant(core_stem(wc.stem))[0]],
+        overrides=lambda wc: set_arguments(core_stem(wc.stem)),
+        correct=lambda wc: correct_option(wc.stem),
     log:
         log_path("deform_pca", "{deformation}/{stem}"),
     benchmark:
@@ -63,31 +67,5 @@ rule deform_pca:
         "riverstudy deform-pca --config {params.config} {params.overrides} --threads {threads} "
         "--reference {input.reference} --target {input.target} "
         "--base-terrain {input.base} --deformed-terrain {input.deformed} --variant {params.variant} "
-        "--out {output.run} --groups {output.groups} --diagnostics {output.diagnostics} > {log} 2>&1"
+        "--out {output.run} --groups {output.groups} --diagnostics {output.diagnostics} {params.correct} > {log} 2>&1"
 
-
-rule correct:
-    input:
-        run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
-        deformed=RESULTS / "terrain" / "{deformation}.h5",
-    output:
-        run=RESULTS / "deform" / "{deformation}" / "{stem}-plus.h5",
-        diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}-plus.json",
-    wildcard_constraints:
-        stem=rf"(A|B){VARIANT}",
-    params:
-        config=STUDY_CONFIG,
-        fingerprint=config_hash("study", "simulation", "correction", "metrics"),
-    log:
-        log_path("correct", "{deformation}/{stem}"),
-    benchmark:
-        benchmark_path("correct", "{deformation}/{stem}")
-    threads: THREADS
-    resources:
-        mem_mb=4000,
-    conda:
-        ENV
-    shell:
-        "riverstudy correct --config {params.config} --threads {threads} "
-        "--input {input.run} --terrain {input.deformed} "
-        "--out {output.run} --diagnostics {output.diagnostics} > {log} 2>&1"
