@@ -31,7 +31,7 @@ import h5py
 import numpy as np
 from tqdm import tqdm
 
-from riverstudy.deform.correction_sequence import add_correct_argument, correcting_writer, write_correction_diagnostics
+from riverstudy.deform.cli_pca import add_correct_argument, correcting_writer
 from riverstudy.deform.vector_field import (
     Lattice,
     StreamingSummary,
@@ -180,6 +180,8 @@ def run(args: argparse.Namespace) -> None:
             writer.set_attrs(method_a_diagnostics=json.dumps({k: diagnostics[k] for k in ("timings", "volume_change")}))
             if front:
                 writer.set_attrs(timings=json.dumps(dict(timings, correction=front.timings)))
+                from riverstudy.deform.correction_sequence import write_correction_diagnostics
+
                 write_correction_diagnostics(diagnostics_tmp, front, config, f"{METHOD}+", METHOD,
                                              provenance, "deform-field", diagnostics, args.out)
             else:

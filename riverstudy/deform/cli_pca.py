@@ -26,7 +26,6 @@ from riverstudy.deform.pca_sequence import (
     fit_sequence,
     groups_table,
 )
-from riverstudy.deform.correction_sequence import add_correct_argument, correcting_writer, write_correction_diagnostics
 from riverstudy.io.atomic import atomic_output, write_text_atomic
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
 from riverstudy.io.provenance import derived_attrs, provenance_attrs, provenance_header, provenance_json
@@ -50,6 +49,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--groups", required=True, help="per-group table (CSV)")
     parser.add_argument("--diagnostics", required=True, help="timings, degenerate cases, provenance (JSON)")
     add_correct_argument(parser)
+
+
+def add_correct_argument(parser: argparse.ArgumentParser) -> None:
+    """``--correct`` of the method stages (here, not in the correction's module: a method run
+    without it must not pay for importing the correction)."""
+    parser.add_argument("--correct", action="store_true",
+                        help="correct every frame for incompressibility before it is written, in this process "
+                             "(variants A+ / B+; terrain: the deformed one); the diagnostics are then the "
+                             "correction's, with the method's under 'method_diagnostics'")
 
 
 
@@ -77,6 +85,7 @@ def run(args: argparse.Namespace) -> None:
         with ParticleSequenceWriter(args.out, derived_attrs(reference.attrs, provenance, "reference"),
                                     reference.particle_radius, reference.frame_rate) as writer:
             front = correcting_writer(args, config, writer, args.deformed_terrain, deformed)
+
             apply_sequence(reference, front or writer, ref_corr, fitted)
             apply_seconds = time.perf_counter() - apply_start - (front.timings["correct_s"] if front else 0.0)
             timings = {"fit_s": fit_seconds, "apply_s": apply_seconds,
@@ -108,10 +117,21 @@ def run(args: argparse.Namespace) -> None:
         "provenance": provenance_json(provenance),
     }
     if front:
+        from riverstudy.deform.correction_sequence import write_correction_diagnostics
+
         write_correction_diagnostics(args.diagnostics, front, config, written_method, method, provenance, STAGE,
                                      diagnostics, args.out)
     else:
         write_text_atomic(args.diagnostics, json.dumps(diagnostics, indent=2, sort_keys=True, default=_plain) + "\n")
+
+
+def correcting_writer(args, config: dict, writer, terrain_path, terrain):
+    """The correction in front of ``writer`` if the stage runs with ``--correct``, else None."""
+    if not args.correct:
+        return None
+    from riverstudy.deform.correction_sequence import correcting_writer as correction_front
+
+    return correction_front(config, writer, terrain_path, terrain)
 
 
 def _plain(value):

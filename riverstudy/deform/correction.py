@@ -49,7 +49,6 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from riverstudy.deform.grid_projection import grid_displacement
 from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, support_radius_of
 from riverstudy.sph.neighbors import SortedPoints, cell_indices, grid_for_points, sort_into_cells
 
@@ -671,6 +670,8 @@ class _Iteration:
         return self._moved(previous)
 
     def _grid_stage(self) -> float:
+        from riverstudy.deform.grid_projection import grid_displacement  # scipy.sparse: only when asked for
+
         settings, floor = self.settings, self.floor
         solid = floor.terrain_height if floor.terrain is not None else None
         moved = self.positions + settings.grid_scale * grid_displacement(

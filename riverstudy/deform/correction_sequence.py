@@ -219,17 +219,8 @@ def summarize(reports: list[dict]) -> dict:
 
 
 # ------------------------------------------------------------- in a method stage (A+, B+)
-def add_correct_argument(parser) -> None:
-    parser.add_argument("--correct", action="store_true",
-                        help="correct every frame for incompressibility before it is written, in this process "
-                             "(variants A+ / B+; terrain: the deformed one); the diagnostics are then the "
-                             "correction's, with the method's under 'method_diagnostics'")
-
-
-def correcting_writer(args, config: dict, writer: ParticleSequenceWriter, terrain_path, terrain):
-    """A ``CorrectingWriter`` in front of ``writer`` if the stage was asked to ``--correct``, else None."""
-    if not args.correct:
-        return None
+def correcting_writer(config: dict, writer: ParticleSequenceWriter, terrain_path, terrain) -> CorrectingWriter:
+    """A ``CorrectingWriter`` for a method stage's ``writer`` onto the deformed terrain (file ``terrain_path``)."""
     if not terrain_path:
         raise ValueError("--correct needs the deformed terrain file (--deformed-terrain)")
     return CorrectingWriter(writer, FrameCorrector.for_terrain_file(config, terrain_path, writer.particle_radius,

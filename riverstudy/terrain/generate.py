@@ -10,6 +10,7 @@ with the channel and the correspondence map through (s, n) is exact.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from dataclasses import dataclass
@@ -25,6 +26,7 @@ from riverstudy.terrain.projection import project_to_centerline
 
 ROUGHNESS_MODES = 8  # random plane waves summed for the seeded bed roughness
 PARALLEL_QUERY_POINTS = 20000
+BAND_SEARCH_FACTOR = 1.5
 PROJECTION_MAX_REFINEMENTS = 60
 PROJECTION_TOLERANCE = 1e-12  # metres
 
@@ -225,8 +227,10 @@ class RiverTerrain:
         gx, gy = np.meshgrid(xs, ys)
         return xs, ys, self.height(gx, gy)
 
-    @property
+    @functools.cached_property
     def emitter(self) -> Emitter:
+        # Cached: every method-B grouping call asks for the emitter's centre, and computing
+        # it (a centerline search for one point) cost 0.5 s over a 63-frame sequence.
         e = self.params["emitter"]
         s = float(e["s"])
         point, tangent, normal = self.centerline_frame(np.array([s]))
@@ -257,8 +261,26 @@ class RiverTerrain:
 
     def band_mask(self, x: np.ndarray, y: np.ndarray, margin: float) -> np.ndarray:
         """Points within the channel (bank to bank) plus ``margin``: where water can reach."""
-        s, n = self.to_channel(x, y)
-        return np.abs(n) <= self.halfwidth(s) + margin
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        xy = np.column_stack([x.ravel(), y.ravel()])
+        # A point in the band lies about its |n| <= half-width + margin from its foot point, so
+        # near a centerline sample: a search bounded by a generous multiple of that reach
+        # rejects most of a domain-wide grid without projecting it. (n is measured in the
+        # smooth interpolated frame, which in tight bends puts points a few per cent farther
+        # from every sample than |n|: hence the factor, checked to keep every terrain of the
+        # shipped studies' bands unchanged.) Points beyond either end are measured along the
+        # end tangents, away from every sample: they are always projected.
+        reach = BAND_SEARCH_FACTOR * (float(self.halfwidth(self.cl_s).max()) + margin) + float(self._seg_length.max())
+        distance, _ = self._tree.query(xy, distance_upper_bound=reach,
+                                       workers=-1 if len(xy) > PARALLEL_QUERY_POINTS else 1)
+        before = (xy - self.cl_points[0]) @ self.cl_tangent[0] < 0.0
+        after = (xy - self.cl_points[-1]) @ self.cl_tangent[-1] > 0.0
+        candidates = np.flatnonzero(np.isfinite(distance) | before | after)
+        s, n = self.to_channel(xy[candidates, 0], xy[candidates, 1])
+        inside = np.zeros(len(xy), dtype=bool)
+        inside[candidates] = np.abs(n) <= self.halfwidth(s) + margin
+        return inside.reshape(x.shape)
 
 
 def save_terrain(terrain: RiverTerrain, path: str | os.PathLike, config: dict | None = None, seed: int | None = None,

@@ -144,3 +144,25 @@ def test_emitter_outside_the_domain_is_rejected(default_config):
     params["emitter"] = dict(params["emitter"], s=0.1, width_fraction=1.0)
     with pytest.raises(ValueError, match="emitter cross-section .* outside the domain"):
         RiverTerrain(params)
+
+
+@pytest.mark.parametrize("deformation", ["base", "bend", "bendback"])
+def test_band_mask_search_bound_keeps_every_band_point(deformation):
+    """The bounded tree search in band_mask only skips work: the band is the |n| criterion itself,
+    also on the quick study's terrain that bends back toward its emitter."""
+    from riverstudy.config import load_config
+    from riverstudy.stage import terrain_params
+
+    from tests.conftest import CONFIG_DIR
+
+    terrain = RiverTerrain(terrain_params(load_config(CONFIG_DIR / "quick.yaml"), deformation))
+    rng = np.random.default_rng(5)
+    x = rng.uniform(*terrain.x_range, 60000)
+    y = rng.uniform(*terrain.y_range, 60000)
+    for margin in (0.0, 0.1, 0.3):
+        s, n = terrain.to_channel(x, y)
+        np.testing.assert_array_equal(terrain.band_mask(x, y, margin), np.abs(n) <= terrain.halfwidth(s) + margin)
+
+
+def test_emitter_is_computed_once(base_terrain):
+    assert base_terrain.emitter is base_terrain.emitter
