@@ -55,6 +55,7 @@ from riverstudy.sph.neighbors import SortedPoints, cell_indices, grid_for_points
 log = logging.getLogger(__name__)
 
 SPACING_PER_RADIUS = 2.0
+LATE_BAND = 0.5  # band, in units of max_compression, once only the largest compression is not met
 
 
 @dataclass(frozen=True)
@@ -338,8 +339,12 @@ def _evaluate(selected, positions, cell_start, order, origin, cell_size, dims, b
                 row = (z * dims[1] + y) * dims[0]
                 for k in range(cell_start[row + x0], cell_start[row + x1]):
                     j = order[k]
-                    gx, gy, gz = cubic_kernel_gradient(xi - positions[j, 0], yi - positions[j, 1],
-                                                       zi - positions[j, 2], support_radius)
+                    rx = xi - positions[j, 0]
+                    ry = yi - positions[j, 1]
+                    rz = zi - positions[j, 2]
+                    if rx * rx + ry * ry + rz * rz >= support_squared:
+                        continue  # most candidates of the 27 cells lie beyond the support
+                    gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
                     gix += fluid_volume * gx
                     giy += fluid_volume * gy
                     giz += fluid_volume * gz
@@ -351,8 +356,12 @@ def _evaluate(selected, positions, cell_start, order, origin, cell_size, dims, b
             for y in range(by0, by1):
                 row = (z * boundary_dims[1] + y) * boundary_dims[0]
                 for b in range(boundary_start[row + bx0], boundary_start[row + bx1]):
-                    gx, gy, gz = cubic_kernel_gradient(xi - boundary_positions[b, 0], yi - boundary_positions[b, 1],
-                                                       zi - boundary_positions[b, 2], support_radius)
+                    rx = xi - boundary_positions[b, 0]
+                    ry = yi - boundary_positions[b, 1]
+                    rz = zi - boundary_positions[b, 2]
+                    if rx * rx + ry * ry + rz * rz >= support_squared:
+                        continue
+                    gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
                     gix += boundary_volumes[b] * gx
                     giy += boundary_volumes[b] * gy
                     giz += boundary_volumes[b] * gz
@@ -411,6 +420,7 @@ def _project(selected, positions, cell_start, order, origin, cell_size, dims, bo
              boundary_origin, boundary_cell, boundary_dims, boundary_volumes, multipliers, fluid_volume,
              support_radius, relaxation, max_step, floor_heights, floor_x, floor_y, floor_dx, floor_dy, out):
     # Jacobi: reads `positions`, writes the ``selected`` particles of `out` (the rest is a copy).
+    support_squared = support_radius * support_radius
     for s in prange(selected.shape[0]):
         i = selected[s]
         xi = positions[i, 0]
@@ -431,8 +441,12 @@ def _project(selected, positions, cell_start, order, origin, cell_size, dims, bo
                     weight = own + multipliers[j]
                     if weight == 0.0 or j == i:
                         continue
-                    gx, gy, gz = cubic_kernel_gradient(xi - positions[j, 0], yi - positions[j, 1],
-                                                       zi - positions[j, 2], support_radius)
+                    rx = xi - positions[j, 0]
+                    ry = yi - positions[j, 1]
+                    rz = zi - positions[j, 2]
+                    if rx * rx + ry * ry + rz * rz >= support_squared:
+                        continue
+                    gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
                     dx += weight * gx
                     dy += weight * gy
                     dz += weight * gz
@@ -447,9 +461,12 @@ def _project(selected, positions, cell_start, order, origin, cell_size, dims, bo
                 for y in range(by0, by1):
                     row = (z * boundary_dims[1] + y) * boundary_dims[0]
                     for b in range(boundary_start[row + bx0], boundary_start[row + bx1]):
-                        gx, gy, gz = cubic_kernel_gradient(xi - boundary_positions[b, 0],
-                                                           yi - boundary_positions[b, 1],
-                                                           zi - boundary_positions[b, 2], support_radius)
+                        rx = xi - boundary_positions[b, 0]
+                        ry = yi - boundary_positions[b, 1]
+                        rz = zi - boundary_positions[b, 2]
+                        if rx * rx + ry * ry + rz * rz >= support_squared:
+                            continue
+                        gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
                         weight = own * boundary_volumes[b]
                         dx += weight * gx
                         dy += weight * gy
@@ -602,6 +619,7 @@ class _Iteration:
         self.evaluated = 0  # particle evaluations
         self._sort()
         self.largest = 0.0
+        self.band = settings.dead_band  # compression up to which a particle does not act, now
 
     # --------------------------------------------------------------- pieces
     def _sort(self) -> None:
@@ -615,7 +633,7 @@ class _Iteration:
     def _evaluate(self, selected: np.ndarray, stale: np.ndarray) -> float:
         """Evaluate the ``selected`` particles (boundary part where ``stale``); the mean interior compression."""
         _evaluate(selected, self.positions, *self._cells, *self.boundary, self.fluid_volume, self.support,
-                  self.epsilon, self.settings.dead_band, stale, self.boundary_density, self.boundary_count, self.relative, self.counts,
+                  self.epsilon, self.band, stale, self.boundary_density, self.boundary_count, self.relative, self.counts,
                   self.multipliers)
         self.evaluated += len(selected)
         mean, self.largest = interior_compression(self.relative, self.counts, self.settings.interior_min_neighbours)
@@ -654,6 +672,16 @@ class _Iteration:
         previous = self.positions.copy()
         self.positions[candidates[below], 2] = height
         return len(below), self._moved(previous)
+
+    def _set_band(self, band: float) -> None:
+        """Let only particles compressed by more than ``band`` act from now on."""
+        if band > self.band:
+            self.multipliers[self.relative - 1.0 <= band] = 0.0
+        elif band < self.band:  # those between the bands need their multipliers now
+            between = np.flatnonzero((self.relative - 1.0 > band) & (self.relative - 1.0 <= self.band))
+            self.band = band
+            self._evaluate(between, np.zeros(len(self.positions), dtype=np.bool_))
+        self.band = band
 
     def _step(self, also: np.ndarray) -> float:
         """One Jacobi update of the particles that have a compressed neighbour (or are compressed)
@@ -714,6 +742,11 @@ class _Iteration:
                 history[-1] = mean
                 if satisfied() or iterations >= settings.max_iterations:
                     break
+            # Once the mean is met, only the particles above the largest compression allowed need
+            # to move; moving everyone above the dead band as well cost 3-10 % more evaluations
+            # (quick study's B, A and ground-truth frames) for no gain in the criteria.
+            self._set_band(settings.dead_band if history[-1] > settings.tolerance
+                           else max(settings.dead_band, LATE_BAND * settings.max_compression))
             history.append(self._step(first_movers if iterations == 0 else first_movers[:0]))
             iterations += 1
         log.debug("correction: %d iterations, %.2f evaluations per particle, mean interior compression %.3g -> %.3g",
