@@ -281,9 +281,10 @@ def _boundary_sums(xi, yi, zi, boundary_positions, boundary_start, origin, cell_
                 ry = yi - boundary_positions[b, 1]
                 rz = zi - boundary_positions[b, 2]
                 squared = rx * rx + ry * ry + rz * rz
-                if squared < support_squared:
-                    count += 1
-                    density += boundary_volumes[b] * cubic_kernel(np.sqrt(squared), support_radius)
+                # Branch-free: beyond the support the kernel is exactly 0 (adding it changes
+                # nothing), and whether a candidate is a neighbour is unpredictable (about 30 %).
+                count += squared < support_squared
+                density += boundary_volumes[b] * cubic_kernel(np.sqrt(squared), support_radius)
     return density, count
 
 
@@ -320,9 +321,8 @@ def _evaluate(selected, positions, cell_start, order, origin, cell_size, dims, b
                     ry = yi - positions[j, 1]
                     rz = zi - positions[j, 2]
                     squared = rx * rx + ry * ry + rz * rz
-                    if squared < support_squared:
-                        count += 1
-                        fluid += cubic_kernel(np.sqrt(squared), support_radius)
+                    count += squared < support_squared  # branch-free, as in _boundary_sums
+                    fluid += cubic_kernel(np.sqrt(squared), support_radius)
         density = self_term + fluid_volume * fluid + boundary_density[i]
         relative_density[i] = density
         neighbour_count[i] = count + boundary_count[i]
