@@ -7,7 +7,7 @@ Builds the config's base and first deformed terrain with ``riverstudy terrain`` 
 simulating (hours at this resolution), channel water filling the emitter's cross-section
 (``emitter.width_fraction`` of the channel, ``emitter.height`` deep) from the emitter to the
 outlet at the rest spacing of each resolution: about the high-resolution particle count of a
-run in steady state. Then each stage (methods A and B, the correction of B, the metrics of B)
+run in steady state. Then each stage (methods A and B, B+ (B corrected in its own process), the metrics of B)
 runs as ``riverstudy <stage>`` in its own process, for each ``--frames`` count, and the process's
 peak RSS (``getrusage``, interpreter, Numba and libraries included) is printed as a table.
 Equal peaks for 8 and 63 frames show that the stages stream (tests/reliability/test_scale.py
@@ -90,9 +90,10 @@ def main_(args: argparse.Namespace) -> None:
             "deform-pca (B)": ["deform-pca", *common, "--reference", str(folder / "reference.h5"),
                                "--target", str(folder / "target.h5"), *terrains, "--out", str(folder / "B.h5"),
                                "--groups", str(folder / "B-groups.csv"), "--diagnostics", str(folder / "B.json")],
-            "correct (B+)": ["correct", *common, "--input", str(folder / "B.h5"),
-                             "--terrain", str(root / f"{deformation}.h5"), "--out", str(folder / "B-plus.h5"),
-                             "--diagnostics", str(folder / "B-plus.json")],
+            "deform-pca --correct (B+)": ["deform-pca", *common, "--reference", str(folder / "reference.h5"),
+                                          "--target", str(folder / "target.h5"), *terrains,
+                                          "--out", str(folder / "B-plus.h5"), "--groups", str(folder / "B-plus-groups.csv"),
+                                          "--diagnostics", str(folder / "B-plus.json"), "--correct"],
             "metrics (B)": ["metrics", *common, "--candidate", str(folder / "B.h5"), "--truth", str(folder / "truth.h5"),
                             "--terrain", str(root / f"{deformation}.h5"), "--label", f"{deformation}/B",
                             "--out", str(folder / "B.csv")],
@@ -115,6 +116,6 @@ if __name__ == "__main__":
     parser.add_argument("--frames", type=int, nargs="+", default=[8, 63])
     parser.add_argument("--workdir", help="keep the inputs and outputs here (default: a new temporary folder)")
     parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--stages", nargs="+", help="only these stages (deform-field deform-pca correct metrics); "
-                                                    "correct and metrics read deform-pca's output")
+    parser.add_argument("--stages", nargs="+", help="only these stages (deform-field deform-pca metrics; deform-pca "
+                                                    "runs B and B+); metrics reads deform-pca's output")
     main_(parser.parse_args())

@@ -291,7 +291,8 @@ def _boundary_sums(xi, yi, zi, boundary_positions, boundary_start, origin, cell_
 @njit(cache=True, parallel=True, fastmath=True)
 def _evaluate(selected, positions, cell_start, order, origin, cell_size, dims, boundary_positions, boundary_start,
               boundary_origin, boundary_cell, boundary_dims, boundary_volumes, fluid_volume, support_radius, epsilon,
-              dead_band, boundary_stale, boundary_density, boundary_count, relative_density, neighbour_count, multipliers):
+              dead_band, boundary_stale, boundary_density, boundary_count, relative_density, neighbour_count, multipliers,
+              boundary_gradient):
     # Density, neighbour count and multiplier of the ``selected`` particles; the boundary part
     # depends on the particle's own position only and is recomputed where ``boundary_stale``.
     self_term = fluid_volume * cubic_kernel(0.0, support_radius)
@@ -349,6 +350,10 @@ def _evaluate(selected, positions, cell_start, order, origin, cell_size, dims, b
                     giy += fluid_volume * gy
                     giz += fluid_volume * gz
                     others += gx * gx + gy * gy + gz * gz
+        # The terrain's part of grad_i C_i; the update pushes particle i along it too (_project).
+        bgx = 0.0
+        bgy = 0.0
+        bgz = 0.0
         bx0, bx1 = _cell_bounds(xi, boundary_origin[0], boundary_cell, boundary_dims[0], 1)
         by0, by1 = _cell_bounds(yi, boundary_origin[1], boundary_cell, boundary_dims[1], 1)
         bz0, bz1 = _cell_bounds(zi, boundary_origin[2], boundary_cell, boundary_dims[2], 1)
@@ -362,9 +367,15 @@ def _evaluate(selected, positions, cell_start, order, origin, cell_size, dims, b
                     if rx * rx + ry * ry + rz * rz >= support_squared:
                         continue
                     gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
-                    gix += boundary_volumes[b] * gx
-                    giy += boundary_volumes[b] * gy
-                    giz += boundary_volumes[b] * gz
+                    bgx += boundary_volumes[b] * gx
+                    bgy += boundary_volumes[b] * gy
+                    bgz += boundary_volumes[b] * gz
+        boundary_gradient[i, 0] = bgx
+        boundary_gradient[i, 1] = bgy
+        boundary_gradient[i, 2] = bgz
+        gix += bgx
+        giy += bgy
+        giz += bgz
         stiffness = gix * gix + giy * giy + giz * giz + fluid_volume * fluid_volume * others + epsilon
         # No gradient (a particle on top of all its neighbours, coincident): no direction to move
         # it in, so it stays (reported as unconverged) rather than getting an infinite multiplier.
@@ -416,9 +427,9 @@ def _mark_cells(particles, cells, dims, flags):
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def _project(selected, positions, cell_start, order, origin, cell_size, dims, boundary_positions, boundary_start,
-             boundary_origin, boundary_cell, boundary_dims, boundary_volumes, multipliers, fluid_volume,
-             support_radius, relaxation, max_step, floor_heights, floor_x, floor_y, floor_dx, floor_dy, out):
+def _project(selected, positions, cell_start, order, origin, cell_size, dims, boundary_gradient, multipliers,
+             fluid_volume, support_radius, relaxation, max_step, floor_heights, floor_x, floor_y, floor_dx, floor_dy,
+             out):
     # Jacobi: reads `positions`, writes the ``selected`` particles of `out` (the rest is a copy).
     support_squared = support_radius * support_radius
     for s in prange(selected.shape[0]):
@@ -453,24 +464,10 @@ def _project(selected, positions, cell_start, order, origin, cell_size, dims, bo
         dx *= fluid_volume
         dy *= fluid_volume
         dz *= fluid_volume
-        if own != 0.0:
-            bx0, bx1 = _cell_bounds(xi, boundary_origin[0], boundary_cell, boundary_dims[0], 1)
-            by0, by1 = _cell_bounds(yi, boundary_origin[1], boundary_cell, boundary_dims[1], 1)
-            bz0, bz1 = _cell_bounds(zi, boundary_origin[2], boundary_cell, boundary_dims[2], 1)
-            for z in range(bz0, bz1):
-                for y in range(by0, by1):
-                    row = (z * boundary_dims[1] + y) * boundary_dims[0]
-                    for b in range(boundary_start[row + bx0], boundary_start[row + bx1]):
-                        rx = xi - boundary_positions[b, 0]
-                        ry = yi - boundary_positions[b, 1]
-                        rz = zi - boundary_positions[b, 2]
-                        if rx * rx + ry * ry + rz * rz >= support_squared:
-                            continue
-                        gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
-                        weight = own * boundary_volumes[b]
-                        dx += weight * gx
-                        dy += weight * gy
-                        dz += weight * gz
+        if own != 0.0:  # its terrain gradient, from the evaluation that gave it its multiplier
+            dx += own * boundary_gradient[i, 0]
+            dy += own * boundary_gradient[i, 1]
+            dz += own * boundary_gradient[i, 2]
         dx *= relaxation
         dy *= relaxation
         dz *= relaxation
@@ -615,6 +612,7 @@ class _Iteration:
         self.multipliers = np.zeros(n)
         self.boundary_density = np.empty(n)
         self.boundary_count = np.empty(n, dtype=np.int64)
+        self.boundary_gradient = np.empty((n, 3))  # sum_b Psi_b grad W_ib, where the multiplier is not 0
         self.ever_moved = np.zeros(n, dtype=np.bool_)
         self.evaluated = 0  # particle evaluations
         self._sort()
@@ -634,7 +632,7 @@ class _Iteration:
         """Evaluate the ``selected`` particles (boundary part where ``stale``); the mean interior compression."""
         _evaluate(selected, self.positions, *self._cells, *self.boundary, self.fluid_volume, self.support,
                   self.epsilon, self.band, stale, self.boundary_density, self.boundary_count, self.relative, self.counts,
-                  self.multipliers)
+                  self.multipliers, self.boundary_gradient)
         self.evaluated += len(selected)
         mean, self.largest = interior_compression(self.relative, self.counts, self.settings.interior_min_neighbours)
         return mean
@@ -692,7 +690,7 @@ class _Iteration:
         movers = np.flatnonzero(flags)
         out = self.scratch
         out[:] = self.positions
-        _project(movers, self.positions, *self._cells, *self.boundary, self.multipliers, self.fluid_volume,
+        _project(movers, self.positions, *self._cells, self.boundary_gradient, self.multipliers, self.fluid_volume,
                  self.support, self.settings.relaxation, self.max_step, *self.floor.table, out)
         previous, self.positions, self.scratch = self.positions, out, self.positions
         return self._moved(previous)
