@@ -47,7 +47,8 @@ EXTRA_NAMES = {
     "low-res": "low-res simulation as is",
     "medium-res": "medium-res re-simulation",
 }
-COLUMNS = ["result", "label", "time_s", "speedup", "paper_time_s", "paper_speedup", "frames", "paper_frames"]
+COLUMNS = ["result", "label", "time_s", "speedup", "share_of_b_percent", "paper_time_s", "paper_speedup", "frames",
+           "paper_frames"]
 
 
 def stage_name(stage: str) -> str:
@@ -89,10 +90,10 @@ def table1(summary: pd.DataFrame, stage_timings: pd.DataFrame | None, terrain: s
 
     table = []
 
-    def add(result, label, time, paper_time=float("nan"), with_speedup=True, row=None):
+    def add(result, label, time, paper_time=float("nan"), with_speedup=True, row=None, share=float("nan")):
         table.append({
             "result": result, "label": label, "time_s": time,
-            "speedup": speedup(truth_time, time) if with_speedup else float("nan"),
+            "speedup": speedup(truth_time, time) if with_speedup else float("nan"), "share_of_b_percent": share,
             "paper_time_s": paper_time,
             "paper_speedup": speedup(paper_truth, paper_time) if with_speedup else float("nan"),
             "frames": our_frames(row), "paper_frames": PAPER_FRAMES if np.isfinite(paper_time) else float("nan"),
@@ -120,9 +121,9 @@ def table1(summary: pd.DataFrame, stage_timings: pd.DataFrame | None, terrain: s
         corrected = CORRECTED.get(method)
         if corrected in by_method and COST_REFERENCE in by_method:
             cost = float(row["wall_time_s"]) - float(by_method[corrected]["wall_time_s"])
-            share = cost / float(by_method[COST_REFERENCE]["wall_time_s"])
-            add(f"of which: the correction ({method} - {corrected}), {100 * share:.0f} % of method {COST_REFERENCE}",
-                f"{terrain}/{method} - {corrected}", cost, with_speedup=False, row=row)
+            share = 100.0 * cost / float(by_method[COST_REFERENCE]["wall_time_s"])
+            add(f"of which: the correction ({method} - {corrected})", f"{terrain}/{method} - {corrected}", cost,
+                with_speedup=False, row=row, share=share)
     return pd.DataFrame(table, columns=COLUMNS)
 
 
@@ -141,6 +142,7 @@ def _named_stages(row: dict, stage_timings, timings: dict[str, float], label: st
 
 DISPLAY_COLUMNS = {
     "result": "result", "label": "label", "time_s": "our time [s]", "speedup": "our speed-up",
+    "share_of_b_percent": "share of method B [%]",
     "paper_time_s": "paper time [s]", "paper_speedup": "paper speed-up", "frames": "our frames",
     "paper_frames": "paper frames",
 }

@@ -19,8 +19,9 @@ import pytest
 from tests.workflow.helpers import ROOT, run_workflow_api
 
 # Columns that measure the run, not the study: wall times, memory, and what is derived from them
-# (Table 1's "our time [s]" and speed-ups; the paper's own numbers go with them, harmlessly).
-MACHINE_COLUMNS = re.compile(r"wall_time|_s$|rss|memory|speedup|speed-up|time \[s\]|seconds", re.IGNORECASE)
+# (Table 1's "our time [s]", speed-ups and the correction's share of method B's time; the
+# paper's own numbers go with them, harmlessly).
+MACHINE_COLUMNS = re.compile(r"wall_time|_s$|rss|memory|speedup|speed-up|time \[s\]|seconds|share", re.IGNORECASE)
 
 
 def _comparable(path: Path) -> pd.DataFrame:

@@ -63,7 +63,9 @@ def test_the_corrections_cost_is_the_corrected_variant_minus_its_method():
         row = rows[f"bend/{corrected} - {method}"]
         cost = wall - rows[f"bend/{method}"]["time_s"]
         assert row["time_s"] == pytest.approx(cost) and np.isnan(row["speedup"])
-        assert f"{100 * cost / 40.0:.0f} % of method B" in row["result"]  # against B's 40 s
+        assert row["share_of_b_percent"] == pytest.approx(100 * cost / 40.0)  # against B's 40 s
+        assert row["result"] == f"of which: the correction ({corrected} - {method})"  # no machine numbers in text
+    assert np.isnan(rows["bend/B"]["share_of_b_percent"])
 
 
 def test_missing_labels_and_stages():
