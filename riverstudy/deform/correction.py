@@ -55,7 +55,6 @@ from riverstudy.sph.neighbors import SortedPoints, cell_indices, grid_for_points
 log = logging.getLogger(__name__)
 
 SPACING_PER_RADIUS = 2.0
-LATE_BAND = 0.5  # band, in units of max_compression, once only the largest compression is not met
 
 
 @dataclass(frozen=True)
@@ -73,6 +72,7 @@ class CorrectionSettings:
     grid_scale: float  # fraction of the grid stage's displacement applied
     interior_min_neighbours: int  # metrics.interior_min_neighbours
     dead_band: float = 0.0  # compression rho/rho0 - 1 up to which a particle does not act (<= tolerance)
+    late_band: float = 0.5  # once the mean is met, the band in units of max_compression
 
     @classmethod
     def from_config(cls, config: dict) -> "CorrectionSettings":
@@ -93,6 +93,7 @@ class CorrectionSettings:
             grid_scale=float(section["grid_scale"]),
             interior_min_neighbours=int(config["metrics"]["interior_min_neighbours"]),
             dead_band=dead_band,
+            late_band=float(section["late_band"]),
         )
 
 
@@ -744,7 +745,7 @@ class _Iteration:
             # to move; moving everyone above the dead band as well cost 3-10 % more evaluations
             # (quick study's B, A and ground-truth frames) for no gain in the criteria.
             self._set_band(settings.dead_band if history[-1] > settings.tolerance
-                           else max(settings.dead_band, LATE_BAND * settings.max_compression))
+                           else max(settings.dead_band, settings.late_band * settings.max_compression))
             history.append(self._step(first_movers if iterations == 0 else first_movers[:0]))
             iterations += 1
         log.debug("correction: %d iterations, %.2f evaluations per particle, mean interior compression %.3g -> %.3g",

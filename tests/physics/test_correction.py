@@ -236,3 +236,19 @@ def test_grid_stage_shortens_the_iteration_on_deep_compression():
     assert staged.compression_history[1] < 0.4 * staged.compression_history[0]
     assert staged.iterations < plain.iterations
     assert _compression(staged.positions)["compression_mean"] <= SETTINGS.tolerance * 1.0001
+
+
+def test_late_band_meets_both_criteria_with_no_more_work(river):
+    """Once the mean is met only strongly compressed particles act: the criteria still hold
+    at the end, and the work is at most that of letting every particle above the dead band act."""
+    terrain, boundary, floor = river
+    rng = np.random.default_rng(12)
+    compressed = _squeeze(terrain, _river_block(terrain, rng), lateral=0.85, vertical=0.8, sink=1.5 * RADIUS)
+    results = {band: correct_positions(compressed, RADIUS, dataclasses.replace(SETTINGS, late_band=band),
+                                       *boundary, floor) for band in (0.0, 0.5)}
+    for result in results.values():
+        after = _compression(result.positions, boundary)
+        assert result.converged
+        assert after["compression_mean"] <= SETTINGS.tolerance * 1.0001
+        assert after["compression_max"] <= SETTINGS.max_compression * 1.0001
+    assert results[0.5].evaluations <= results[0.0].evaluations
