@@ -144,7 +144,7 @@ def run(args: argparse.Namespace) -> None:
                 volume_change.add(moved.volume_change)
                 log.debug("method A frame %d/%d: %d particles, %d clamped", index + 1, len(reference), len(frame),
                           clamped_per_frame[-1])
-            timings["apply_s"] = time.perf_counter() - apply_start - (front.timings["correct_s"] if front else 0.0)
+            timings["apply_s"] = time.perf_counter() - apply_start - (front.seconds if front else 0.0)
 
             write_field(field_tmp, lattice, field, fixed_mask, p0, p1, provenance, solver_stats)
             if vti_tmp is not None:

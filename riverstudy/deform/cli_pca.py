@@ -60,8 +60,6 @@ def add_correct_argument(parser: argparse.ArgumentParser) -> None:
                              "correction's, with the method's under 'method_diagnostics'")
 
 
-
-
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     method_b = config["method_b"]
@@ -81,13 +79,13 @@ def run(args: argparse.Namespace) -> None:
         table = groups_table(fitted)
         provenance = provenance_attrs(config, seed, stage=STAGE, method=written_method, variant=args.variant,
                                       inputs=inputs)
-        apply_start = time.perf_counter()
         with ParticleSequenceWriter(args.out, derived_attrs(reference.attrs, provenance, "reference"),
                                     reference.particle_radius, reference.frame_rate) as writer:
             front = correcting_writer(args, config, writer, args.deformed_terrain, deformed)
-
+            apply_start = time.perf_counter()
             apply_sequence(reference, front or writer, ref_corr, fitted)
-            apply_seconds = time.perf_counter() - apply_start - (front.timings["correct_s"] if front else 0.0)
+            # the method's own part: the front's time correcting the frames is the correction's
+            apply_seconds = time.perf_counter() - apply_start - (front.seconds if front else 0.0)
             timings = {"fit_s": fit_seconds, "apply_s": apply_seconds,
                        "total_s": time.perf_counter() - start}
             if front:
@@ -129,9 +127,9 @@ def correcting_writer(args, config: dict, writer, terrain_path, terrain):
     """The correction in front of ``writer`` if the stage runs with ``--correct``, else None."""
     if not args.correct:
         return None
-    from riverstudy.deform.correction_sequence import correcting_writer as correction_front
+    from riverstudy.deform.correction_sequence import CorrectingWriter
 
-    return correction_front(config, writer, terrain_path, terrain)
+    return CorrectingWriter.for_terrain_file(config, writer, terrain_path, terrain)
 
 
 def _plain(value):

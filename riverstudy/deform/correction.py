@@ -50,7 +50,7 @@ import numpy as np
 from numba import njit, prange
 
 from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, support_radius_of
-from riverstudy.sph.neighbors import SortedPoints, cell_indices, grid_for_points, sort_into_cells
+from riverstudy.sph.neighbors import SortedPoints, cell_coordinate, cell_indices, grid_for_points, sort_into_cells
 
 log = logging.getLogger(__name__)
 
@@ -259,8 +259,7 @@ class TerrainFloor:
 # boundary samples are stored in cell order, so their cells are contiguous ranges.
 @njit(cache=True, inline="always")
 def _cell_bounds(value, origin, cell_size, count, reach):
-    c = int(np.floor((value - origin) / cell_size))
-    c = min(max(c, 0), count - 1)
+    c = cell_coordinate(value, origin, cell_size, count)
     return max(c - reach, 0), min(c + reach + 1, count)
 
 
@@ -590,7 +589,8 @@ class _Iteration:
     """The state of one correction: positions, their cells, densities and multipliers.
 
     After any move only the particles whose density can have changed are evaluated again:
-    those within the support radius plus the move of a particle that moved.
+    those in the cells around a mover's cell before and after the move (cells are one support
+    radius wide), and a particle's terrain part only if it moved itself.
     """
 
     def __init__(self, positions, particle_radius, settings, boundary, floor, grid):
@@ -674,13 +674,12 @@ class _Iteration:
 
     def _set_band(self, band: float) -> None:
         """Let only particles compressed by more than ``band`` act from now on."""
-        if band > self.band:
+        previous, self.band = self.band, band
+        if band > previous:
             self.multipliers[self.relative - 1.0 <= band] = 0.0
-        elif band < self.band:  # those between the bands need their multipliers now
-            between = np.flatnonzero((self.relative - 1.0 > band) & (self.relative - 1.0 <= self.band))
-            self.band = band
+        elif band < previous:  # those between the bands need their multipliers now
+            between = np.flatnonzero((self.relative - 1.0 > band) & (self.relative - 1.0 <= previous))
             self._evaluate(between, np.zeros(len(self.positions), dtype=np.bool_))
-        self.band = band
 
     def _step(self, also: np.ndarray) -> float:
         """One Jacobi update of the particles that have a compressed neighbour (or are compressed)

@@ -159,6 +159,14 @@ class CorrectingWriter:
     def set_attrs(self, **attrs) -> None:
         self.writer.set_attrs(**attrs)
 
+    @classmethod
+    def for_terrain_file(cls, config: dict, writer: ParticleSequenceWriter, terrain_path, terrain=None
+                         ) -> "CorrectingWriter":
+        """In front of a method stage's ``writer``, onto the deformed terrain (file ``terrain_path``)."""
+        if not terrain_path:
+            raise ValueError("--correct needs the deformed terrain file (--deformed-terrain)")
+        return cls(writer, FrameCorrector.for_terrain_file(config, terrain_path, writer.particle_radius, terrain))
+
     @property
     def timings(self) -> dict:
         """The correction's own cost: setup (terrain samples, floor) plus correcting and reporting the frames."""
@@ -216,15 +224,6 @@ def summarize(reports: list[dict]) -> dict:
     before, after = summary["mean"]["before_compression_mean"], summary["mean"]["after_compression_mean"]
     summary["compression_reduction"] = before / after if after > 0 else None  # None: nothing left
     return summary
-
-
-# ------------------------------------------------------------- in a method stage (A+, B+)
-def correcting_writer(config: dict, writer: ParticleSequenceWriter, terrain_path, terrain) -> CorrectingWriter:
-    """A ``CorrectingWriter`` for a method stage's ``writer`` onto the deformed terrain (file ``terrain_path``)."""
-    if not terrain_path:
-        raise ValueError("--correct needs the deformed terrain file (--deformed-terrain)")
-    return CorrectingWriter(writer, FrameCorrector.for_terrain_file(config, terrain_path, writer.particle_radius,
-                                                                    terrain))
 
 
 def write_correction_diagnostics(path, front: CorrectingWriter, config: dict, method: str, input_method: str,

@@ -51,7 +51,8 @@ def grid_for_points(*point_sets: np.ndarray, cell_size: float) -> CellGrid:
 
 
 @njit(cache=True, inline="always")
-def _cell_coordinate(value, origin, cell_size, count):
+def cell_coordinate(value, origin, cell_size, count):
+    # The cell along one axis, points outside the grid clamped into its border cells.
     c = int(np.floor((value - origin) / cell_size))
     if c < 0:
         return 0
@@ -67,9 +68,9 @@ def _cell_indices(positions, origin, cell_size, dims):
     n = positions.shape[0]
     cells = np.empty(n, dtype=np.int64)
     for i in range(n):
-        cx = _cell_coordinate(positions[i, 0], origin[0], cell_size, dims[0])
-        cy = _cell_coordinate(positions[i, 1], origin[1], cell_size, dims[1])
-        cz = _cell_coordinate(positions[i, 2], origin[2], cell_size, dims[2])
+        cx = cell_coordinate(positions[i, 0], origin[0], cell_size, dims[0])
+        cy = cell_coordinate(positions[i, 1], origin[1], cell_size, dims[1])
+        cz = cell_coordinate(positions[i, 2], origin[2], cell_size, dims[2])
         cells[i] = (cz * dims[1] + cy) * dims[0] + cx
     return cells
 
@@ -194,9 +195,9 @@ def _scan_capped(query, source, cell_start, order, origin, cell_size, dims, radi
         xi = query[i, 0]
         yi = query[i, 1]
         zi = query[i, 2]
-        cx = _cell_coordinate(xi, origin[0], cell_size, dims[0])
-        cy = _cell_coordinate(yi, origin[1], cell_size, dims[1])
-        cz = _cell_coordinate(zi, origin[2], cell_size, dims[2])
+        cx = cell_coordinate(xi, origin[0], cell_size, dims[0])
+        cy = cell_coordinate(yi, origin[1], cell_size, dims[1])
+        cz = cell_coordinate(zi, origin[2], cell_size, dims[2])
         count = 0
         for z in range(max(cz - 1, 0), min(cz + 2, dims[2])):
             for y in range(max(cy - 1, 0), min(cy + 2, dims[1])):

@@ -118,13 +118,15 @@ class RiverTerrain:
         fraction = np.clip(np.asarray(s, dtype=np.float64) / self.length, 0.0, 1.0)
         return 0.5 * p["channel_width"] * (1.0 + p["width_change"] * fraction)
 
-    def nearest_sample(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Index of the centerline sample nearest to each point (x, y), flattened."""
-        xy = np.column_stack([np.ravel(x), np.ravel(y)]).astype(np.float64)
+    def _query(self, xy: np.ndarray, **options) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest centerline sample (distance, index) of points xy (N, 2)."""
         # Threads pay off only for large queries: starting them costs about 0.5 ms, as much as
         # a thousand single-thread lookups (the correction asks for a few hundred per call).
-        _, nearest = self._tree.query(xy, workers=-1 if len(xy) > PARALLEL_QUERY_POINTS else 1)
-        return nearest
+        return self._tree.query(xy, workers=-1 if len(xy) > PARALLEL_QUERY_POINTS else 1, **options)
+
+    def nearest_sample(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Index of the centerline sample nearest to each point (x, y), flattened."""
+        return self._query(np.column_stack([np.ravel(x), np.ravel(y)]).astype(np.float64))[1]
 
     def to_channel(self, x: np.ndarray, y: np.ndarray, near: np.ndarray | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -272,8 +274,7 @@ class RiverTerrain:
         # shipped studies' bands unchanged.) Points beyond either end are measured along the
         # end tangents, away from every sample: they are always projected.
         reach = BAND_SEARCH_FACTOR * (float(self.halfwidth(self.cl_s).max()) + margin) + float(self._seg_length.max())
-        distance, _ = self._tree.query(xy, distance_upper_bound=reach,
-                                       workers=-1 if len(xy) > PARALLEL_QUERY_POINTS else 1)
+        distance, _ = self._query(xy, distance_upper_bound=reach)
         before = (xy - self.cl_points[0]) @ self.cl_tangent[0] < 0.0
         after = (xy - self.cl_points[-1]) @ self.cl_tangent[-1] > 0.0
         candidates = np.flatnonzero(np.isfinite(distance) | before | after)
