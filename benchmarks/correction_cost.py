@@ -13,13 +13,16 @@ alike, the three stage commands the workflow runs for method B and B+:
 
 each as its own process (start-up included, as Snakemake's ``benchmark:`` measures them), and
 prints the median wall time of each, method B's total (1 + 2), the correction's cost (3 - 2)
-and that cost as a share of method B's total: the issue's goal is at most 20 %. Outputs go to
-a temporary folder; the study's results are only read.
+and that cost as a share of method B's total: the issue's goal is at most 20 %. Also the
+median of the per-repeat differences (3 - 2, run back to back) and the correction's own timer
+from B+'s diagnostics (``timings.correct_s``). Outputs go to a temporary folder; the study's
+results are only read.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import subprocess
 import sys
@@ -61,6 +64,7 @@ def main() -> None:
     config_path = ROOT / "workflows" / "config" / f"{args.study}.yaml"
     seeds = load_config(config_path)["simulation"]["seeds"]
     times: dict[str, list[float]] = {}
+    own: list[float] = []  # the correction's own timer (setup + frames) in B+'s diagnostics
     with tempfile.TemporaryDirectory() as folder:
         runs = commands(study, config_path, args.terrain, seeds, args.threads, Path(folder))
         for repeat in range(args.repeats):
@@ -68,9 +72,11 @@ def main() -> None:
                 start = time.perf_counter()
                 subprocess.run(argv, check=True, cwd=ROOT, capture_output=True)
                 times.setdefault(name, []).append(time.perf_counter() - start)
+            own.append(json.loads((Path(folder) / "B+.json").read_text())["timings"]["correct_s"])
             print(f"repeat {repeat + 1}/{args.repeats}: " + ", ".join(f"{t[-1]:.2f}" for t in times.values()),
                   flush=True)
     median = {name: statistics.median(values) for name, values in times.items()}
+    names = list(median)
     simulation, plain, corrected = median.values()
     method_b = simulation + plain
     cost = corrected - plain
@@ -79,6 +85,12 @@ def main() -> None:
         print(f"  {name:34s} {value:6.2f} s   (runs: {', '.join(f'{t:.2f}' for t in times[name])})")
     print(f"  {'method B total (simulation + fit)':34s} {method_b:6.2f} s")
     print(f"  {'correction (B+ - B)':34s} {cost:6.2f} s = {100 * cost / method_b:.0f} % of method B (goal: <= 20 %)")
+    # B and B+ of one repeat ran back to back: their difference cancels slow drifts of the machine.
+    paired = statistics.median(c - p for p, c in zip(times[names[1]], times[names[2]]))
+    print(f"  {'median of the repeats (B+ - B)':34s} {paired:6.2f} s = {100 * paired / method_b:.0f} %")
+    timer = statistics.median(own)
+    print(f"  {'the correction by its own timer':34s} {timer:6.2f} s = {100 * timer / method_b:.0f} %   "
+          "(setup + frames; the rest of B+ - B is start-up: imports, cached kernels)")
 
 
 if __name__ == "__main__":

@@ -55,6 +55,11 @@ from riverstudy.sph.neighbors import SortedPoints, cell_coordinate, cell_indices
 log = logging.getLogger(__name__)
 
 SPACING_PER_RADIUS = 2.0
+# The fluid grid spans the points' 0.1 % - 99.9 % quantiles (the rest is clamped into its
+# border cells, exactly): a method's stray particles (method B on the bend-back terrain throws
+# a few particles a metre off) made a 100x larger grid, and re-sorting it after every move
+# took 20 % of the correction's time there.
+GRID_OUTSIDE_FRACTION = 1e-3
 
 
 @dataclass(frozen=True)
@@ -180,8 +185,8 @@ class TerrainFloor:
 
     The table is the terrain's height-field grid (``terrain.grid()``, or the same grid read
     from the terrain file and passed as ``grid=(xs, ys, heights)``, which costs nothing):
-    bilinear lookups in it drive the iteration, and ``enforce_exact`` settles the particles
-    near the table floor on the exact ``terrain.height``. ``terrain=None`` means no floor.
+    bilinear lookups in it drive the iteration, and ``below`` finds the particles under
+    the exact ``terrain.height`` (evaluated only where the table cannot decide). ``terrain=None`` means no floor.
     """
 
     def __init__(self, terrain, clearance: float, grid: tuple | None = None):
@@ -229,34 +234,41 @@ class TerrainFloor:
             return np.full(len(positions), -np.inf)
         return self.terrain.height(positions[:, 0], positions[:, 1]) + self.clearance
 
-    def below(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Indices of the particles below the exact floor, and the exact floor there.
+    def below(self, positions: np.ndarray, floors: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """Indices of the particles below the exact floor, and (``floors``) the exact floor there.
 
         The exact height is evaluated only where the table cannot decide: within the table's
-        error bound of the table floor (on curved banks; on planar patches the table is exact).
+        error bound of the table floor (on curved banks; on planar patches the table is exact),
+        and, if ``floors`` are asked for, at the particles found below it.
         """
         if self.terrain is None or len(positions) == 0:
-            return np.zeros(0, dtype=np.int64), np.zeros(0)
+            return np.zeros(0, dtype=np.int64), (np.zeros(0) if floors else None)
         z = positions[:, 2]
         table = self.table_floor(positions)
         error = self.table_error(positions)
-        candidates = np.flatnonzero(z < table + error)
-        floor = self.exact_floor(positions[candidates])
-        below = z[candidates] < floor
-        return candidates[below], floor[below]
-
-    def enforce_exact(self, positions: np.ndarray) -> np.ndarray:
-        """Lift particles below the exact floor onto it (in place); returns the indices lifted."""
-        lifted, floor = self.below(positions)
-        positions[lifted, 2] = floor
-        return lifted
+        # A method can put many particles deep into the terrain (method B on the bend-back
+        # terrain: nine in ten of those below the table's reach): they need no exact height
+        # to be known below it.
+        below = z < table - error
+        undecided = np.flatnonzero(~below & (z < table + error))
+        floor = np.empty(len(positions))
+        floor[undecided] = self.exact_floor(positions[undecided])
+        below[undecided] = z[undecided] < floor[undecided]
+        if not floors:
+            return np.flatnonzero(below), None
+        certain = np.flatnonzero(z < table - error)
+        floor[certain] = self.exact_floor(positions[certain])
+        indices = np.flatnonzero(below)
+        return indices, floor[indices]
 
 
 # ----------------------------------------------------------------------------- kernels
 # Every kernel searches cells of one support radius directly (no neighbour lists): the
 # iteration touches only the particles near compressed water, and a list build would cost
-# as much as evaluating all of them. Fluid cells index ``positions`` through ``order``;
-# boundary samples are stored in cell order, so their cells are contiguous ranges.
+# as much as evaluating all of them. Fluid and boundary samples are both stored in the order
+# of their grid's cells, one array per coordinate: a cell's points are a contiguous range
+# that ``cell_start`` indexes, and the inner loops over them vectorise (a density sweep ran
+# 1.3x faster than through an index array into (N, 3) positions).
 @njit(cache=True, inline="always")
 def _cell_bounds(value, origin, cell_size, count, reach):
     c = cell_coordinate(value, origin, cell_size, count)
@@ -264,8 +276,7 @@ def _cell_bounds(value, origin, cell_size, count, reach):
 
 
 @njit(cache=True, inline="always")
-def _boundary_sums(xi, yi, zi, boundary_positions, boundary_start, origin, cell_size, dims, boundary_volumes,
-                   support_radius):
+def _boundary_sums(xi, yi, zi, bx, by, bz, boundary_start, origin, cell_size, dims, boundary_volumes, support_radius):
     # Akinci boundary density and neighbour count of a point.
     support_squared = support_radius * support_radius
     density = 0.0
@@ -273,13 +284,13 @@ def _boundary_sums(xi, yi, zi, boundary_positions, boundary_start, origin, cell_
     x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
     y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
     z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
-    for z in range(z0, z1):
-        for y in range(y0, y1):
-            row = (z * dims[1] + y) * dims[0]
+    for layer in range(z0, z1):
+        for column in range(y0, y1):
+            row = (layer * dims[1] + column) * dims[0]
             for b in range(boundary_start[row + x0], boundary_start[row + x1]):
-                rx = xi - boundary_positions[b, 0]
-                ry = yi - boundary_positions[b, 1]
-                rz = zi - boundary_positions[b, 2]
+                rx = xi - bx[b]
+                ry = yi - by[b]
+                rz = zi - bz[b]
                 squared = rx * rx + ry * ry + rz * rz
                 # Branch-free: beyond the support the kernel is exactly 0 (adding it changes
                 # nothing), and whether a candidate is a neighbour is unpredictable (about 30 %).
@@ -289,44 +300,40 @@ def _boundary_sums(xi, yi, zi, boundary_positions, boundary_start, origin, cell_
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def _evaluate(selected, positions, cell_start, order, origin, cell_size, dims, boundary_positions, boundary_start,
-              boundary_origin, boundary_cell, boundary_dims, boundary_volumes, fluid_volume, support_radius, epsilon,
-              dead_band, boundary_stale, boundary_density, boundary_count, relative_density, neighbour_count, multipliers,
+def _evaluate(selected, px, py, pz, cell_start, origin, cell_size, dims, bx, by, bz, boundary_start, boundary_origin,
+              boundary_cell, boundary_dims, boundary_volumes, fluid_volume, support_radius, epsilon, dead_band,
+              boundary_stale, boundary_density, boundary_count, relative_density, neighbour_count, multipliers,
               boundary_gradient):
     # Density, neighbour count and multiplier of the ``selected`` particles; the boundary part
     # depends on the particle's own position only and is recomputed where ``boundary_stale``.
-    self_term = fluid_volume * cubic_kernel(0.0, support_radius)
     support_squared = support_radius * support_radius
     for s in prange(selected.shape[0]):
         i = selected[s]
-        xi = positions[i, 0]
-        yi = positions[i, 1]
-        zi = positions[i, 2]
+        xi = px[i]
+        yi = py[i]
+        zi = pz[i]
         if boundary_stale[i]:
             boundary_density[i], boundary_count[i] = _boundary_sums(
-                xi, yi, zi, boundary_positions, boundary_start, boundary_origin, boundary_cell, boundary_dims,
+                xi, yi, zi, bx, by, bz, boundary_start, boundary_origin, boundary_cell, boundary_dims,
                 boundary_volumes, support_radius)
         x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
         y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
         z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
-        fluid = 0.0
-        count = 0
-        for z in range(z0, z1):
-            for y in range(y0, y1):
-                row = (z * dims[1] + y) * dims[0]
-                for k in range(cell_start[row + x0], cell_start[row + x1]):
-                    j = order[k]
-                    if j == i:
-                        continue
-                    rx = xi - positions[j, 0]
-                    ry = yi - positions[j, 1]
-                    rz = zi - positions[j, 2]
+        fluid = 0.0  # includes the particle's own W(0)
+        count = 0  # and counts it
+        for layer in range(z0, z1):
+            for column in range(y0, y1):
+                row = (layer * dims[1] + column) * dims[0]
+                for j in range(cell_start[row + x0], cell_start[row + x1]):
+                    rx = xi - px[j]
+                    ry = yi - py[j]
+                    rz = zi - pz[j]
                     squared = rx * rx + ry * ry + rz * rz
                     count += squared < support_squared  # branch-free, as in _boundary_sums
                     fluid += cubic_kernel(np.sqrt(squared), support_radius)
-        density = self_term + fluid_volume * fluid + boundary_density[i]
+        density = fluid_volume * fluid + boundary_density[i]
         relative_density[i] = density
-        neighbour_count[i] = count + boundary_count[i]
+        neighbour_count[i] = count - 1 + boundary_count[i]
         violation = density - 1.0
         multipliers[i] = 0.0
         if violation <= dead_band:
@@ -335,17 +342,16 @@ def _evaluate(selected, positions, cell_start, order, origin, cell_size, dims, b
         giy = 0.0
         giz = 0.0
         others = 0.0  # sum over moving neighbours j of |grad_j C_i|^2 / V^2
-        for z in range(z0, z1):
-            for y in range(y0, y1):
-                row = (z * dims[1] + y) * dims[0]
-                for k in range(cell_start[row + x0], cell_start[row + x1]):
-                    j = order[k]
-                    rx = xi - positions[j, 0]
-                    ry = yi - positions[j, 1]
-                    rz = zi - positions[j, 2]
+        for layer in range(z0, z1):
+            for column in range(y0, y1):
+                row = (layer * dims[1] + column) * dims[0]
+                for j in range(cell_start[row + x0], cell_start[row + x1]):
+                    rx = xi - px[j]
+                    ry = yi - py[j]
+                    rz = zi - pz[j]
                     if rx * rx + ry * ry + rz * rz >= support_squared:
                         continue  # most candidates of the 27 cells lie beyond the support
-                    gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
+                    gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)  # 0 for j = i
                     gix += fluid_volume * gx
                     giy += fluid_volume * gy
                     giz += fluid_volume * gz
@@ -357,13 +363,13 @@ def _evaluate(selected, positions, cell_start, order, origin, cell_size, dims, b
         bx0, bx1 = _cell_bounds(xi, boundary_origin[0], boundary_cell, boundary_dims[0], 1)
         by0, by1 = _cell_bounds(yi, boundary_origin[1], boundary_cell, boundary_dims[1], 1)
         bz0, bz1 = _cell_bounds(zi, boundary_origin[2], boundary_cell, boundary_dims[2], 1)
-        for z in range(bz0, bz1):
-            for y in range(by0, by1):
-                row = (z * boundary_dims[1] + y) * boundary_dims[0]
+        for layer in range(bz0, bz1):
+            for column in range(by0, by1):
+                row = (layer * boundary_dims[1] + column) * boundary_dims[0]
                 for b in range(boundary_start[row + bx0], boundary_start[row + bx1]):
-                    rx = xi - boundary_positions[b, 0]
-                    ry = yi - boundary_positions[b, 1]
-                    rz = zi - boundary_positions[b, 2]
+                    rx = xi - bx[b]
+                    ry = yi - by[b]
+                    rz = zi - bz[b]
                     if rx * rx + ry * ry + rz * rz >= support_squared:
                         continue
                     gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
@@ -384,27 +390,26 @@ def _evaluate(selected, positions, cell_start, order, origin, cell_size, dims, b
 
 
 @njit(cache=True, parallel=True)
-def _mark_near(centres, positions, cell_start, order, origin, cell_size, dims, radius, flags):
+def _mark_near(centres, px, py, pz, cell_start, origin, cell_size, dims, radius, flags):
     # flags[j] = True for every particle j within ``radius`` (at most the cell size) of a centre,
     # itself included. Every write stores the same value, so the result does not depend on the
     # threads' interleaving.
     radius_squared = radius * radius
     for c in prange(centres.shape[0]):
         i = centres[c]
-        xi = positions[i, 0]
-        yi = positions[i, 1]
-        zi = positions[i, 2]
+        xi = px[i]
+        yi = py[i]
+        zi = pz[i]
         x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
         y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
         z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
-        for z in range(z0, z1):
-            for y in range(y0, y1):
-                row = (z * dims[1] + y) * dims[0]
-                for k in range(cell_start[row + x0], cell_start[row + x1]):
-                    j = order[k]
-                    rx = xi - positions[j, 0]
-                    ry = yi - positions[j, 1]
-                    rz = zi - positions[j, 2]
+        for layer in range(z0, z1):
+            for column in range(y0, y1):
+                row = (layer * dims[1] + column) * dims[0]
+                for j in range(cell_start[row + x0], cell_start[row + x1]):
+                    rx = xi - px[j]
+                    ry = yi - py[j]
+                    rz = zi - pz[j]
                     if rx * rx + ry * ry + rz * rz < radius_squared:
                         flags[j] = True
 
@@ -413,30 +418,30 @@ def _mark_near(centres, positions, cell_start, order, origin, cell_size, dims, r
 def _mark_cells(particles, cells, dims, flags):
     # flags[c] = True for the cell of each particle and its 26 neighbours: every particle within
     # one support radius of those particles lies in them.
-    layer = dims[0] * dims[1]
+    layer_size = dims[0] * dims[1]
     for p in range(particles.shape[0]):
         cell = cells[particles[p]]
-        cz = cell // layer
-        cy = (cell - cz * layer) // dims[0]
-        cx = cell - cz * layer - cy * dims[0]
-        for z in range(max(cz - 1, 0), min(cz + 2, dims[2])):
-            for y in range(max(cy - 1, 0), min(cy + 2, dims[1])):
-                row = (z * dims[1] + y) * dims[0]
+        cz = cell // layer_size
+        cy = (cell - cz * layer_size) // dims[0]
+        cx = cell - cz * layer_size - cy * dims[0]
+        for layer in range(max(cz - 1, 0), min(cz + 2, dims[2])):
+            for column in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+                row = (layer * dims[1] + column) * dims[0]
                 for x in range(max(cx - 1, 0), min(cx + 2, dims[0])):
                     flags[row + x] = True
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def _project(selected, positions, cell_start, order, origin, cell_size, dims, boundary_gradient, multipliers,
-             fluid_volume, support_radius, relaxation, max_step, floor_heights, floor_x, floor_y, floor_dx, floor_dy,
-             out):
-    # Jacobi: reads `positions`, writes the ``selected`` particles of `out` (the rest is a copy).
+def _project(selected, px, py, pz, cell_start, origin, cell_size, dims, boundary_gradient, multipliers, fluid_volume,
+             support_radius, relaxation, max_step, floor_heights, floor_x, floor_y, floor_dx, floor_dy, out_x, out_y,
+             out_z):
+    # Jacobi: reads px, py, pz, writes the ``selected`` particles of out_* (the rest is a copy).
     support_squared = support_radius * support_radius
     for s in prange(selected.shape[0]):
         i = selected[s]
-        xi = positions[i, 0]
-        yi = positions[i, 1]
-        zi = positions[i, 2]
+        xi = px[i]
+        yi = py[i]
+        zi = pz[i]
         own = multipliers[i]
         dx = 0.0
         dy = 0.0
@@ -444,20 +449,19 @@ def _project(selected, positions, cell_start, order, origin, cell_size, dims, bo
         x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
         y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
         z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
-        for z in range(z0, z1):
-            for y in range(y0, y1):
-                row = (z * dims[1] + y) * dims[0]
-                for k in range(cell_start[row + x0], cell_start[row + x1]):
-                    j = order[k]
+        for layer in range(z0, z1):
+            for column in range(y0, y1):
+                row = (layer * dims[1] + column) * dims[0]
+                for j in range(cell_start[row + x0], cell_start[row + x1]):
                     weight = own + multipliers[j]
-                    if weight == 0.0 or j == i:
+                    if weight == 0.0:
                         continue
-                    rx = xi - positions[j, 0]
-                    ry = yi - positions[j, 1]
-                    rz = zi - positions[j, 2]
+                    rx = xi - px[j]
+                    ry = yi - py[j]
+                    rz = zi - pz[j]
                     if rx * rx + ry * ry + rz * rz >= support_squared:
                         continue
-                    gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)
+                    gx, gy, gz = cubic_kernel_gradient(rx, ry, rz, support_radius)  # 0 for j = i
                     dx += weight * gx
                     dy += weight * gy
                     dz += weight * gz
@@ -483,18 +487,17 @@ def _project(selected, positions, cell_start, order, origin, cell_size, dims, bo
         floor = _table_height(floor_heights, floor_x, floor_y, floor_dx, floor_dy, x, y)
         if z < floor:
             z = floor
-        out[i, 0] = x
-        out[i, 1] = y
-        out[i, 2] = z
+        out_x[i] = x
+        out_y[i] = y
+        out_z[i] = z
 
 
 @njit(cache=True)
-def _moved_flags(positions, previous):
-    n = positions.shape[0]
+def _moved_flags(px, py, pz, previous_x, previous_y, previous_z):
+    n = px.shape[0]
     moved = np.empty(n, dtype=np.bool_)
     for i in range(n):
-        moved[i] = (positions[i, 0] != previous[i, 0] or positions[i, 1] != previous[i, 1]
-                    or positions[i, 2] != previous[i, 2])
+        moved[i] = px[i] != previous_x[i] or py[i] != previous_y[i] or pz[i] != previous_z[i]
     return moved
 
 
@@ -503,13 +506,14 @@ def _moved_flags(positions, previous):
 class BoundaryIndex:
     """Terrain samples and their Akinci volumes, sorted into cells once for every frame and iteration.
 
-    The samples are stored in cell order, so a search reads them contiguously. Fluid outside
-    the samples' grid is clamped into its border cells, which keeps the search exact
-    (``sph.neighbors``).
+    The samples are stored in cell order, one array per coordinate (``columns``), so a search
+    reads a cell's samples contiguously. Fluid outside the samples' grid is clamped into its
+    border cells, which keeps the search exact (``sph.neighbors``).
     """
 
     samples: SortedPoints
     volumes: np.ndarray  # (M,) Akinci volumes Psi_b, in the order of ``positions``
+    columns: tuple[np.ndarray, np.ndarray, np.ndarray]  # x, y, z of ``positions``, each contiguous
 
     @classmethod
     def build(cls, positions: np.ndarray, volumes: np.ndarray, search_radius: float) -> "BoundaryIndex":
@@ -519,8 +523,9 @@ class BoundaryIndex:
             raise ValueError(f"{len(positions)} boundary positions but {len(volumes)} volumes")
         grid = grid_for_points(positions, cell_size=search_radius)
         _, order = sort_into_cells(positions, grid)
-        return cls(SortedPoints.sort(np.ascontiguousarray(positions[order]), grid),
-                   np.ascontiguousarray(volumes[order]))
+        ordered = np.ascontiguousarray(positions[order])
+        return cls(SortedPoints.sort(ordered, grid), np.ascontiguousarray(volumes[order]),
+                   tuple(np.ascontiguousarray(ordered[:, axis]) for axis in range(3)))
 
     @property
     def positions(self) -> np.ndarray:
@@ -531,14 +536,20 @@ class BoundaryIndex:
         return self.samples.grid.cell_size
 
 
-def interior_compression(relative_density: np.ndarray, neighbour_count: np.ndarray,
-                         min_neighbours: int) -> tuple[float, float]:
+@njit(cache=True)
+def interior_compression(relative_density, neighbour_count, min_neighbours):
     """Mean and max of max(rho/rho0 - 1, 0) over particles with at least ``min_neighbours`` neighbours (0 if none)."""
-    interior = neighbour_count >= min_neighbours
-    if not interior.any():
-        return 0.0, 0.0
-    compression = np.maximum(relative_density[interior] - 1.0, 0.0)
-    return float(compression.mean()), float(compression.max())
+    # One pass: run after every evaluation, where numpy's masks and reductions cost more than the sweep.
+    total = 0.0
+    largest = 0.0
+    interior = 0
+    for i in range(relative_density.shape[0]):
+        if neighbour_count[i] >= min_neighbours:
+            compression = max(relative_density[i] - 1.0, 0.0)
+            total += compression
+            largest = max(largest, compression)
+            interior += 1
+    return (total / interior if interior else 0.0), largest
 
 
 # ----------------------------------------------------------------------------- API
@@ -571,27 +582,23 @@ def correct_positions(positions: np.ndarray, particle_radius: float, settings: C
         empty, none = np.zeros(0), np.zeros(0, dtype=np.int64)
         return CorrectionResult(np.zeros((0, 3)), empty, none, empty, none, 0, True, np.zeros(1),
                                 np.zeros(0, dtype=bool), 0.0)
-    # Work in the order of the search grid's cells: neighbours then sit close in memory,
-    # which halves the kernel time for inputs in arbitrary (e.g. emission) order.
-    grid = grid_for_points(positions, cell_size=support)
-    _, order = sort_into_cells(positions, grid)
-    result = _Iteration(np.ascontiguousarray(positions[order]), particle_radius, settings, boundary, floor,
-                        grid).run()
-    inverse = np.empty_like(order)
-    inverse[order] = np.arange(len(order))
-    return CorrectionResult(
-        result.positions[inverse], result.relative_density[inverse], result.neighbour_count[inverse],
-        result.initial_relative_density[inverse], result.initial_neighbour_count[inverse], result.iterations,
-        result.converged, result.compression_history, result.pushed_out[inverse], result.evaluations)
+    grid = grid_for_points(positions, cell_size=support, outside_fraction=GRID_OUTSIDE_FRACTION)
+    return _Iteration(positions, particle_radius, settings, boundary, floor, grid).run()
 
 
 class _Iteration:
     """The state of one correction: positions, their cells, densities and multipliers.
 
-    After any move only the particles whose density can have changed are evaluated again:
-    those in the cells around a mover's cell before and after the move (cells are one support
-    radius wide), and a particle's terrain part only if it moved itself.
+    Every per-particle array is kept in the order of the particles' cells (slot k holds input
+    particle ``index[k]``) and re-sorted when a move takes a particle into another cell. After
+    any move only the particles whose density can have changed are evaluated again: those in
+    the cells around a mover's cell before and after the move (cells are one support radius
+    wide), and a particle's terrain part only if it moved itself.
     """
+
+    # Per-particle state, permuted together whenever the cell order changes.
+    SLOTTED = ("px", "py", "pz", "index", "relative", "counts", "multipliers", "boundary_density", "boundary_count",
+               "boundary_gradient", "ever_moved")
 
     def __init__(self, positions, particle_radius, settings, boundary, floor, grid):
         n = len(positions)
@@ -604,10 +611,13 @@ class _Iteration:
         self.fluid_volume = fluid_volume_of(particle_radius)
         self.epsilon = settings.softness / self.spacing**2
         samples = boundary.samples
-        self.boundary = (samples.positions, samples.cell_start, samples.grid.origin, samples.grid.cell_size,
+        self.boundary = (*boundary.columns, samples.cell_start, samples.grid.origin, samples.grid.cell_size,
                          samples.grid.dims, boundary.volumes)
-        self.positions = positions
-        self.scratch = np.empty_like(positions)
+        cells = cell_indices(positions, grid)
+        self.cell_start, self.index = sort_into_cells(positions, grid, cells)
+        self.cells = cells[self.index]
+        self.px, self.py, self.pz = (np.ascontiguousarray(positions[self.index, axis]) for axis in range(3))
+        self.scratch = tuple(np.empty(n) for _ in range(3))
         self.relative = np.empty(n)
         self.counts = np.empty(n, dtype=np.int64)
         self.multipliers = np.zeros(n)
@@ -616,22 +626,38 @@ class _Iteration:
         self.boundary_gradient = np.empty((n, 3))  # sum_b Psi_b grad W_ib, where the multiplier is not 0
         self.ever_moved = np.zeros(n, dtype=np.bool_)
         self.evaluated = 0  # particle evaluations
-        self._sort()
         self.largest = 0.0
         self.band = settings.dead_band  # compression up to which a particle does not act, now
 
     # --------------------------------------------------------------- pieces
-    def _sort(self) -> None:
-        self.cells = cell_indices(self.positions, self.grid)
-        self.cell_start, self.order = sort_into_cells(self.positions, self.grid, self.cells)
+    @property
+    def positions(self) -> np.ndarray:
+        """(N, 3) positions in slot order."""
+        return np.column_stack([self.px, self.py, self.pz])
+
+    def in_input_order(self, values: np.ndarray) -> np.ndarray:
+        out = np.empty_like(values)
+        out[self.index] = values
+        return out
 
     @property
     def _cells(self) -> tuple:
-        return self.cell_start, self.order, self.grid.origin, self.grid.cell_size, self.grid.dims
+        return self.cell_start, self.grid.origin, self.grid.cell_size, self.grid.dims
+
+    def _resort(self) -> np.ndarray | None:
+        """Bring the slots back into cell order after a move; the permutation applied (None: none needed)."""
+        cells = cell_indices(self.positions, self.grid)
+        if np.array_equal(cells, self.cells):
+            return None
+        self.cell_start, order = sort_into_cells(None, self.grid, cells)
+        self.cells = cells[order]
+        for name in self.SLOTTED:
+            setattr(self, name, getattr(self, name)[order])
+        return order
 
     def _evaluate(self, selected: np.ndarray, stale: np.ndarray) -> float:
-        """Evaluate the ``selected`` particles (boundary part where ``stale``); the mean interior compression."""
-        _evaluate(selected, self.positions, *self._cells, *self.boundary, self.fluid_volume, self.support,
+        """Evaluate the ``selected`` slots (boundary part where ``stale``); the mean interior compression."""
+        _evaluate(selected, self.px, self.py, self.pz, *self._cells, *self.boundary, self.fluid_volume, self.support,
                   self.epsilon, self.band, stale, self.boundary_density, self.boundary_count, self.relative, self.counts,
                   self.multipliers, self.boundary_gradient)
         self.evaluated += len(selected)
@@ -639,37 +665,37 @@ class _Iteration:
         return mean
 
     def _evaluate_all(self) -> float:
-        n = len(self.positions)
+        n = len(self.px)
         return self._evaluate(np.arange(n), np.ones(n, dtype=np.bool_))
 
     def _near(self, centres: np.ndarray) -> np.ndarray:
-        """Flags of the particles within the support radius of the ``centres``."""
-        flags = np.zeros(len(self.positions), dtype=np.bool_)
-        _mark_near(centres, self.positions, *self._cells, self.support, flags)
+        """Flags of the slots within the support radius of the ``centres``."""
+        flags = np.zeros(len(self.px), dtype=np.bool_)
+        _mark_near(centres, self.px, self.py, self.pz, *self._cells, self.support, flags)
         return flags
 
-    def _moved(self, previous: np.ndarray) -> float:
-        """Re-sort, then evaluate again every particle a move since ``previous`` can have changed."""
-        movers = np.flatnonzero(_moved_flags(self.positions, previous))
-        self.ever_moved[movers] = True
+    def _moved(self, previous: tuple) -> float:
+        """Re-sort, then evaluate again every particle a move since ``previous`` (x, y, z in the
+        current slot order) can have changed."""
+        moved = _moved_flags(self.px, self.py, self.pz, *previous)
+        self.ever_moved |= moved
         # Densities change where a mover was within the support before the move or is after it:
         # in the cells around its old and new cell (a superset, found without distances).
         dirty_cells = np.zeros(self.grid.n_cells, dtype=np.bool_)
-        _mark_cells(movers, self.cells, self.grid.dims, dirty_cells)
-        self._sort()
-        _mark_cells(movers, self.cells, self.grid.dims, dirty_cells)
-        dirty = np.flatnonzero(dirty_cells[self.cells])
-        stale = np.zeros(len(self.positions), dtype=np.bool_)
-        stale[movers] = True
-        return self._evaluate(dirty, stale)
+        _mark_cells(np.flatnonzero(moved), self.cells, self.grid.dims, dirty_cells)
+        order = self._resort()
+        if order is not None:
+            moved = moved[order]
+            _mark_cells(np.flatnonzero(moved), self.cells, self.grid.dims, dirty_cells)
+        return self._evaluate(np.flatnonzero(dirty_cells[self.cells]), moved)
 
     def _lift(self, candidates: np.ndarray) -> tuple[int, float]:
-        """Lift the ``candidates`` below the exact floor onto it: how many, and the mean compression after."""
+        """Lift the ``candidates`` (slots) below the exact floor onto it: how many, and the mean compression after."""
         below, height = self.floor.below(self.positions[candidates])
         if not len(below):
             return 0, float("nan")
-        previous = self.positions.copy()
-        self.positions[candidates[below], 2] = height
+        previous = (self.px, self.py, self.pz.copy())
+        self.pz[candidates[below]] = height
         return len(below), self._moved(previous)
 
     def _set_band(self, band: float) -> None:
@@ -679,20 +705,22 @@ class _Iteration:
             self.multipliers[self.relative - 1.0 <= band] = 0.0
         elif band < previous:  # those between the bands need their multipliers now
             between = np.flatnonzero((self.relative - 1.0 > band) & (self.relative - 1.0 <= previous))
-            self._evaluate(between, np.zeros(len(self.positions), dtype=np.bool_))
+            self._evaluate(between, np.zeros(len(self.px), dtype=np.bool_))
 
     def _step(self, also: np.ndarray) -> float:
         """One Jacobi update of the particles that have a compressed neighbour (or are compressed)
-        and of ``also``; every one of them ends above the table floor."""
+        and of ``also`` (slots); every one of them ends above the table floor."""
         compressed = np.flatnonzero(self.multipliers != 0.0)
         flags = self._near(compressed)
         flags[also] = True
         movers = np.flatnonzero(flags)
         out = self.scratch
-        out[:] = self.positions
-        _project(movers, self.positions, *self._cells, self.boundary_gradient, self.multipliers, self.fluid_volume,
-                 self.support, self.settings.relaxation, self.max_step, *self.floor.table, out)
-        previous, self.positions, self.scratch = self.positions, out, self.positions
+        for target, source in zip(out, (self.px, self.py, self.pz)):
+            target[:] = source
+        _project(movers, self.px, self.py, self.pz, *self._cells, self.boundary_gradient, self.multipliers,
+                 self.fluid_volume, self.support, self.settings.relaxation, self.max_step, *self.floor.table, *out)
+        previous = (self.px, self.py, self.pz)
+        (self.px, self.py, self.pz), self.scratch = out, previous
         return self._moved(previous)
 
     def _grid_stage(self) -> float:
@@ -700,28 +728,29 @@ class _Iteration:
 
         settings, floor = self.settings, self.floor
         solid = floor.terrain_height if floor.terrain is not None else None
-        moved = self.positions + settings.grid_scale * grid_displacement(
-            self.positions, np.maximum(self.relative - 1.0, 0.0), settings.grid_cell * self.spacing, solid)
+        positions = self.positions
+        moved = positions + settings.grid_scale * grid_displacement(
+            positions, np.maximum(self.relative - 1.0, 0.0), settings.grid_cell * self.spacing, solid)
         moved[:, 2] = np.maximum(moved[:, 2], floor.table_floor(moved))
-        self.positions = np.ascontiguousarray(moved)
+        self.px, self.py, self.pz = (np.ascontiguousarray(moved[:, axis]) for axis in range(3))
         self.ever_moved[:] = True
-        self._sort()
+        self._resort()
         return self._evaluate_all()
 
     # --------------------------------------------------------------- run
     def run(self) -> CorrectionResult:
-        n = len(self.positions)
+        n = len(self.px)
         settings = self.settings
         history = [self._evaluate_all()]
-        initial_relative, initial_counts = self.relative.copy(), self.counts.copy()
+        initial_relative, initial_counts = self.in_input_order(self.relative), self.in_input_order(self.counts)
         # Particles the method put into the terrain move in the first update with the density
         # push they feel there (from the terrain samples around them) and end on the floor: that
         # undoes a squeeze better than lifting them straight up first (measured on a squeezed
         # block: Chamfer distance to the unsqueezed water 0.79 against 0.90 of the squeezed one).
-        pushed_out = np.zeros(n, dtype=np.bool_)
-        pushed_out[self.floor.below(self.positions)[0]] = True
-        self.ever_moved |= pushed_out
-        first_movers = np.flatnonzero(pushed_out)
+        below = np.zeros(n, dtype=np.bool_)
+        below[self.floor.below(self.positions, floors=False)[0]] = True
+        self.ever_moved |= below
+        pushed_out = self.in_input_order(below)
 
         def satisfied() -> bool:
             return history[-1] <= settings.tolerance and self.largest <= settings.max_compression
@@ -745,9 +774,11 @@ class _Iteration:
             # (quick study's B, A and ground-truth frames) for no gain in the criteria.
             self._set_band(settings.dead_band if history[-1] > settings.tolerance
                            else max(settings.dead_band, settings.late_band * settings.max_compression))
-            history.append(self._step(first_movers if iterations == 0 else first_movers[:0]))
+            first = np.flatnonzero(pushed_out[self.index]) if iterations == 0 else np.zeros(0, dtype=np.int64)
+            history.append(self._step(first))
             iterations += 1
         log.debug("correction: %d iterations, %.2f evaluations per particle, mean interior compression %.3g -> %.3g",
                   iterations, self.evaluated / n, history[0], history[-1])
-        return CorrectionResult(self.positions, self.relative, self.counts, initial_relative, initial_counts,
-                                iterations, satisfied(), np.asarray(history), pushed_out, self.evaluated / n)
+        return CorrectionResult(self.in_input_order(self.positions), self.in_input_order(self.relative),
+                                self.in_input_order(self.counts), initial_relative, initial_counts, iterations,
+                                satisfied(), np.asarray(history), pushed_out, self.evaluated / n)

@@ -19,25 +19,36 @@ import numpy as np
 from numba import njit, prange
 
 from riverstudy.sph.kernels import cubic_kernel, support_radius_of
-from riverstudy.sph.neighbors import NeighbourSearch, grid_for_points, sort_into_cells
+from riverstudy.sph.neighbors import cell_coordinate, grid_for_points, sort_into_cells
 
 DEFAULT_SPACING_FACTOR = 1.5  # boundary sample spacing in particle radii
 MAX_BANK_SUBDIVISION = 8
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def _inverse_kernel_sums(positions, offsets, indices, support_radius):
+def _inverse_kernel_sums(positions, cell_start, origin, cell_size, dims, support_radius):
+    # positions in the order of the grid's cells (cell_start indexes them directly).
     n = positions.shape[0]
     volumes = np.empty(n)
     self_term = cubic_kernel(0.0, support_radius)
     for i in prange(n):
+        xi = positions[i, 0]
+        yi = positions[i, 1]
+        zi = positions[i, 2]
+        cx = cell_coordinate(xi, origin[0], cell_size, dims[0])
+        cy = cell_coordinate(yi, origin[1], cell_size, dims[1])
+        cz = cell_coordinate(zi, origin[2], cell_size, dims[2])
         total = self_term
-        for k in range(offsets[i], offsets[i + 1]):
-            j = indices[k]
-            dx = positions[i, 0] - positions[j, 0]
-            dy = positions[i, 1] - positions[j, 1]
-            dz = positions[i, 2] - positions[j, 2]
-            total += cubic_kernel(np.sqrt(dx * dx + dy * dy + dz * dz), support_radius)
+        for z in range(max(cz - 1, 0), min(cz + 2, dims[2])):
+            for y in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+                row = (z * dims[1] + y) * dims[0]
+                for k in range(cell_start[row + max(cx - 1, 0)], cell_start[row + min(cx + 2, dims[0])]):
+                    if k == i:
+                        continue
+                    dx = xi - positions[k, 0]
+                    dy = yi - positions[k, 1]
+                    dz = zi - positions[k, 2]
+                    total += cubic_kernel(np.sqrt(dx * dx + dy * dy + dz * dz), support_radius)
         volumes[i] = 1.0 / total
     return volumes
 
@@ -50,10 +61,12 @@ def akinci_volumes(positions: np.ndarray, particle_radius: float) -> np.ndarray:
     support = support_radius_of(particle_radius)
     grid = grid_for_points(positions, cell_size=support)
     cell_start, order = sort_into_cells(positions, grid)
-    # A terrain sample has about 50 others within the support (up to about 75 on steep banks):
-    # a table that fits them at once saves the rescan the default capacity would need.
-    offsets, indices = NeighbourSearch(capacity=96)(positions, positions, grid, cell_start, order, support, True)
-    return _inverse_kernel_sums(positions, offsets, indices, support)
+    # One pass over the samples in cell order, summing over the 27 cells around each: the
+    # sums are needed once, so neighbour lists would cost their build for nothing (2x slower).
+    volumes = np.empty(len(positions))
+    volumes[order] = _inverse_kernel_sums(np.ascontiguousarray(positions[order]), cell_start, grid.origin,
+                                          grid.cell_size, grid.dims, support)
+    return volumes
 
 
 def _spacing(particle_radius: float, spacing_factor: float | None) -> float:
@@ -71,11 +84,11 @@ def terrain_samples(terrain, particle_radius: float, margin: float, spacing_fact
     ny = max(int(np.ceil((y1 - y0) / spacing)), 1)
     step_x, step_y = (x1 - x0) / nx, (y1 - y0) / ny
     gx, gy = np.meshgrid(x0 + (np.arange(nx) + 0.5) * step_x, y0 + (np.arange(ny) + 0.5) * step_y)
-    inside = terrain.band_mask(gx, gy, margin)
+    inside, nearest = terrain.band(gx, gy, margin)
     cx, cy = gx[inside], gy[inside]
-    # One tree search per cell for the four difference points of its gradient, which only
-    # picks how finely the cell is split (the heights below search exactly).
-    near = terrain.nearest_sample(cx, cy)
+    # The cell centre's nearest sample serves the four difference points of its gradient,
+    # which only picks how finely the cell is split (the heights below search exactly).
+    near = nearest[inside.ravel()]
     # Split cells on steep banks so samples along the surface stay about one spacing apart.
     hx, hy = terrain.gradient(cx, cy, near=near)
     kx = np.clip(np.ceil(np.sqrt(1.0 + hx**2) - 1e-9), 1, MAX_BANK_SUBDIVISION).astype(int)

@@ -40,11 +40,21 @@ def make_grid(lower, upper, cell_size: float) -> CellGrid:
     return CellGrid(lower, float(cell_size), dims)
 
 
-def grid_for_points(*point_sets: np.ndarray, cell_size: float) -> CellGrid:
-    """Grid over the bounding box of all given (N, 3) point sets."""
+def grid_for_points(*point_sets: np.ndarray, cell_size: float, outside_fraction: float = 0.0) -> CellGrid:
+    """Grid over the bounding box of all given (N, 3) point sets.
+
+    ``outside_fraction`` > 0 lets up to that fraction of the points on each side of each axis
+    lie outside the grid (the box spans the quantiles instead of the extremes): they are
+    clamped into its border cells, which keeps every search exact, and a few stray points
+    far from the rest no longer inflate the grid (and every sort into it) by orders of magnitude.
+    """
     stacked = [p for p in point_sets if len(p)]
     if not stacked:
         return make_grid(np.zeros(3), np.zeros(3), cell_size)
+    if outside_fraction > 0.0:
+        points = np.concatenate(stacked) if len(stacked) > 1 else stacked[0]
+        lower, upper = np.quantile(points, [outside_fraction, 1.0 - outside_fraction], axis=0)
+        return make_grid(lower, upper, cell_size)
     lower = np.min([p.min(axis=0) for p in stacked], axis=0)
     upper = np.max([p.max(axis=0) for p in stacked], axis=0)
     return make_grid(lower, upper, cell_size)
@@ -77,17 +87,21 @@ def _cell_indices(positions, origin, cell_size, dims):
 
 @njit(cache=True)
 def _counting_sort(cells, n_cells):
+    # Counts, their running sum (the end of each cell), then a backward scatter that moves
+    # each end down to its cell's start: stable, and no cursor copy of the (often mostly
+    # empty) cell array.
+    n = cells.shape[0]
     cell_start = np.zeros(n_cells + 1, dtype=np.int64)
-    for i in range(cells.shape[0]):
-        cell_start[cells[i] + 1] += 1
-    for c in range(n_cells):
-        cell_start[c + 1] += cell_start[c]
-    cursor = cell_start[:-1].copy()
-    order = np.empty(cells.shape[0], dtype=np.int64)
-    for i in range(cells.shape[0]):
+    for i in range(n):
+        cell_start[cells[i]] += 1
+    for c in range(1, n_cells):
+        cell_start[c] += cell_start[c - 1]
+    cell_start[n_cells] = n
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n - 1, -1, -1):
         c = cells[i]
-        order[cursor[c]] = i
-        cursor[c] += 1
+        cell_start[c] -= 1
+        order[cell_start[c]] = i
     return cell_start, order
 
 

@@ -263,6 +263,11 @@ class RiverTerrain:
 
     def band_mask(self, x: np.ndarray, y: np.ndarray, margin: float) -> np.ndarray:
         """Points within the channel (bank to bank) plus ``margin``: where water can reach."""
+        return self.band(x, y, margin)[0]
+
+    def band(self, x: np.ndarray, y: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+        """``band_mask`` and, flattened, the ``nearest_sample`` of every point in the band (-1 elsewhere):
+        the search that decides the band finds them anyway."""
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
         xy = np.column_stack([x.ravel(), y.ravel()])
@@ -274,14 +279,19 @@ class RiverTerrain:
         # shipped studies' bands unchanged.) Points beyond either end are measured along the
         # end tangents, away from every sample: they are always projected.
         reach = BAND_SEARCH_FACTOR * (float(self.halfwidth(self.cl_s).max()) + margin) + float(self._seg_length.max())
-        distance, _ = self._query(xy, distance_upper_bound=reach)
+        distance, nearest = self._query(xy, distance_upper_bound=reach)
         before = (xy - self.cl_points[0]) @ self.cl_tangent[0] < 0.0
         after = (xy - self.cl_points[-1]) @ self.cl_tangent[-1] > 0.0
-        candidates = np.flatnonzero(np.isfinite(distance) | before | after)
-        s, n = self.to_channel(xy[candidates, 0], xy[candidates, 1])
+        found = np.isfinite(distance)
+        candidates = np.flatnonzero(found | before | after)
+        # The bounded search found the nearest sample of the points within its reach; the
+        # others (beyond the ends) need a search of their own.
+        unbounded = candidates[~found[candidates]]
+        nearest[unbounded] = self._query(xy[unbounded])[1]
+        s, n = self.to_channel(xy[candidates, 0], xy[candidates, 1], near=nearest[candidates])
         inside = np.zeros(len(xy), dtype=bool)
         inside[candidates] = np.abs(n) <= self.halfwidth(s) + margin
-        return inside.reshape(x.shape)
+        return inside.reshape(x.shape), np.where(inside, nearest, -1)
 
 
 def save_terrain(terrain: RiverTerrain, path: str | os.PathLike, config: dict | None = None, seed: int | None = None,

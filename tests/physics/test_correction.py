@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from riverstudy.config import validate_config
-from riverstudy.deform.correction import CorrectionSettings, TerrainFloor, correct_positions
+from riverstudy.deform.correction import CorrectionSettings, TerrainFloor, correct_positions, interior_compression
 from riverstudy.metrics.density import density_statistics
 from riverstudy.metrics.shape import shape_distances
 from riverstudy.metrics.synthetic import box_lattice, channel_slab
@@ -216,6 +216,9 @@ def test_floor_table_error_bound_holds(river):
     below, heights = floor.below(points)
     np.testing.assert_array_equal(np.sort(below), np.flatnonzero(points[:, 2] < exact))
     np.testing.assert_allclose(heights, exact[below])
+    flagged, no_heights = floor.below(points, floors=False)
+    np.testing.assert_array_equal(flagged, np.flatnonzero(points[:, 2] < exact))
+    assert no_heights is None
 
 
 def test_bad_input_is_rejected():
@@ -252,3 +255,15 @@ def test_late_band_meets_both_criteria_with_no_more_work(river):
         assert after["compression_mean"] <= SETTINGS.tolerance * 1.0001
         assert after["compression_max"] <= SETTINGS.max_compression * 1.0001
     assert results[0.5].evaluations <= results[0.0].evaluations
+
+
+def test_interior_compression_is_the_mean_and_max_over_the_interior():
+    rng = np.random.default_rng(14)
+    relative = rng.uniform(0.9, 1.1, 1000)
+    counts = rng.integers(0, 50, 1000)
+    interior = counts >= 25
+    compression = np.maximum(relative[interior] - 1.0, 0.0)
+    mean, largest = interior_compression(relative, counts, 25)
+    assert mean == pytest.approx(compression.mean(), rel=1e-12)
+    assert largest == compression.max()
+    assert interior_compression(relative, counts, 100) == (0.0, 0.0)

@@ -45,6 +45,16 @@ def test_density_equals_brute_force_with_boundary():
     np.testing.assert_array_equal(counts, expected_counts)
 
 
+def test_akinci_volumes_equal_brute_force():
+    # Psi_b = 1 / sum_k W(x_b - x_k) over all samples, b itself included; samples in arbitrary order.
+    rng = np.random.default_rng(8)
+    samples = rng.uniform(-0.05, 0.1, (600, 3)) * np.array([1.0, 1.0, 0.3])
+    h = support_radius_of(RADIUS)
+    kernel = np.vectorize(lambda d: cubic_kernel(d, h))
+    expected = 1.0 / kernel(np.linalg.norm(samples[:, None] - samples[None], axis=-1)).sum(1)
+    np.testing.assert_allclose(akinci_volumes(samples, RADIUS), expected, rtol=1e-12)
+
+
 def test_akinci_volumes_make_the_wall_contribution_independent_of_sampling():
     contributions = []
     probe = np.array([[0.0, 0.0, 2 * RADIUS]])

@@ -7,7 +7,7 @@ import pytest
 from scipy import integrate
 
 from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_derivative, cubic_kernel_gradient
-from riverstudy.sph.neighbors import find_neighbours, make_grid, sort_into_cells
+from riverstudy.sph.neighbors import find_neighbours, grid_for_points, make_grid, sort_into_cells
 
 SUPPORT = 0.04
 
@@ -102,6 +102,22 @@ def test_neighbours_on_cell_boundaries_and_outside_the_grid():
     points = np.concatenate([lattice, outside])
     grid = make_grid(lattice.min(0), lattice.max(0), SUPPORT)  # excludes the `outside` points
     offsets, indices = find_neighbours(points, points, SUPPORT, same_set=True, grid=grid)
+    assert _lists(offsets, indices) == _brute(points, points, SUPPORT, True)
+
+
+def test_quantile_grid_ignores_stray_points_and_stays_exact():
+    # A block of points and two strays a metre off: the quantile box keeps the grid the
+    # block's size, the strays are clamped into its border cells, and the search stays exact.
+    rng = np.random.default_rng(6)
+    block = rng.uniform(0.0, 0.2, (2000, 3))
+    strays = np.array([[1.2, 0.1, 0.1], [1.2 + 0.5 * SUPPORT, 0.1, 0.1], [0.1, -0.9, 0.8]])
+    points = np.concatenate([block, strays])
+    full = grid_for_points(points, cell_size=SUPPORT)
+    bulk = grid_for_points(points, cell_size=SUPPORT, outside_fraction=1e-3)
+    assert bulk.n_cells * 20 < full.n_cells
+    assert np.all(bulk.origin < block.min(0) + SUPPORT)
+    assert np.all(bulk.origin + bulk.dims * SUPPORT > block.max(0) - SUPPORT)
+    offsets, indices = find_neighbours(points, points, SUPPORT, same_set=True, grid=bulk)
     assert _lists(offsets, indices) == _brute(points, points, SUPPORT, True)
 
 

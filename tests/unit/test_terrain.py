@@ -159,9 +159,25 @@ def test_band_mask_search_bound_keeps_every_band_point(deformation):
     rng = np.random.default_rng(5)
     x = rng.uniform(*terrain.x_range, 60000)
     y = rng.uniform(*terrain.y_range, 60000)
+    # and points up to 2 m before the start and beyond the end of the centerline (outside the
+    # search's reach: the band there comes from the end tangents)
+    start, end = terrain.cl_points[0], terrain.cl_points[-1]
+    along = rng.uniform(0.0, 2.0, (2, 2000))
+    across = rng.uniform(-0.5, 0.5, (2, 2000))
+    ends = [point[:, None] + sign * t * tangent[:, None] + a * np.array([-tangent[1], tangent[0]])[:, None]
+            for point, tangent, sign, t, a in ((start, terrain.cl_tangent[0], -1.0, along[0], across[0]),
+                                               (end, terrain.cl_tangent[-1], 1.0, along[1], across[1]))]
+    x = np.concatenate([x, ends[0][0], ends[1][0]])
+    y = np.concatenate([y, ends[0][1], ends[1][1]])
     for margin in (0.0, 0.1, 0.3):
         s, n = terrain.to_channel(x, y)
-        np.testing.assert_array_equal(terrain.band_mask(x, y, margin), np.abs(n) <= terrain.halfwidth(s) + margin)
+        expected = np.abs(n) <= terrain.halfwidth(s) + margin
+        assert expected[-4000:].any()
+        np.testing.assert_array_equal(terrain.band_mask(x, y, margin), expected)
+        # the nearest samples it hands on are those a search of their own finds
+        inside, nearest = terrain.band(x, y, margin)
+        np.testing.assert_array_equal(nearest[inside], terrain.nearest_sample(x[inside], y[inside]))
+        assert (nearest[~inside] == -1).all()
 
 
 def test_emitter_is_computed_once(base_terrain):
