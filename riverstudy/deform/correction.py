@@ -230,7 +230,7 @@ class TerrainFloor:
         return self.table_floor(points) - self.clearance
 
     def exact_floor(self, positions: np.ndarray) -> np.ndarray:
-        if self.terrain is None:
+        if self.terrain is None or len(positions) == 0:
             return np.full(len(positions), -np.inf)
         return self.terrain.height(positions[:, 0], positions[:, 1]) + self.clearance
 

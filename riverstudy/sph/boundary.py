@@ -23,6 +23,12 @@ from riverstudy.sph.neighbors import cell_coordinate, grid_for_points, sort_into
 
 DEFAULT_SPACING_FACTOR = 1.5  # boundary sample spacing in particle radii
 MAX_BANK_SUBDIVISION = 8
+# A cell is split along an axis only where the surface across it is more than this many
+# spacings long. Splitting at any slope at all (the rule before) split every cell of the
+# gently sloping plain and bed in two or four: three times the samples the spacing asks for,
+# which every density sum of the solver and the correction paid for. Akinci volumes make a
+# surface spacing up to 1.25 x 1.5 r = 1.9 r (still under the 2 r of the fluid) count right.
+MAX_SURFACE_STRETCH = 1.25
 
 
 @njit(cache=True, parallel=True, fastmath=True)
@@ -89,10 +95,11 @@ def terrain_samples(terrain, particle_radius: float, margin: float, spacing_fact
     # The cell centre's nearest sample serves the four difference points of its gradient,
     # which only picks how finely the cell is split (the heights below search exactly).
     near = nearest[inside.ravel()]
-    # Split cells on steep banks so samples along the surface stay about one spacing apart.
+    # Split cells on steep banks so samples along the surface stay about one spacing apart
+    # (at most MAX_SURFACE_STRETCH spacings).
     hx, hy = terrain.gradient(cx, cy, near=near)
-    kx = np.clip(np.ceil(np.sqrt(1.0 + hx**2) - 1e-9), 1, MAX_BANK_SUBDIVISION).astype(int)
-    ky = np.clip(np.ceil(np.sqrt(1.0 + hy**2) - 1e-9), 1, MAX_BANK_SUBDIVISION).astype(int)
+    kx = np.clip(np.ceil(np.sqrt(1.0 + hx**2) / MAX_SURFACE_STRETCH), 1, MAX_BANK_SUBDIVISION).astype(int)
+    ky = np.clip(np.ceil(np.sqrt(1.0 + hy**2) / MAX_SURFACE_STRETCH), 1, MAX_BANK_SUBDIVISION).astype(int)
     xs, ys = [], []
     for sx, sy in sorted(set(zip(kx.tolist(), ky.tolist()))):
         pick = (kx == sx) & (ky == sy)

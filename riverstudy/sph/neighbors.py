@@ -91,7 +91,7 @@ def _counting_sort(cells, n_cells):
     # each end down to its cell's start: stable, and no cursor copy of the (often mostly
     # empty) cell array.
     n = cells.shape[0]
-    cell_start = np.zeros(n_cells + 1, dtype=np.int64)
+    cell_start = np.zeros(n_cells + 1, dtype=np.int32)  # half the bytes: the grid is often mostly empty
     for i in range(n):
         cell_start[cells[i]] += 1
     for c in range(1, n_cells):

@@ -105,6 +105,15 @@ def test_terrain_boundary_has_no_holes_on_steep_banks(terrain):
     assert distance.max() < 1.5 * 1.5 * RADIUS
 
 
+def test_terrain_boundary_splits_only_steep_cells(terrain):
+    # Most of the band is gently sloping plain and bed: one sample per cell there, so samples
+    # sit one spacing (1.5 r) from their nearest neighbour; splitting every sloped cell (as
+    # once) put most of them half a spacing apart.
+    positions, _ = terrain_boundary(terrain, RADIUS, 0.05)
+    distance, _ = cKDTree(positions).query(positions, k=2)
+    assert np.median(distance[:, 1]) > 0.9 * 1.5 * RADIUS
+
+
 def test_outlet_removes_only_water_at_the_outlet_not_an_upstream_reach_beyond_its_plane():
     """A channel that bends back puts upstream water beyond the outlet plane, far to its side."""
     from riverstudy.sph.emitter import ESCAPED, KEEP, OUTLET, removal_codes
