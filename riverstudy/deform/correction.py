@@ -50,7 +50,7 @@ import numpy as np
 from numba import njit, prange
 
 from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, support_radius_of
-from riverstudy.sph.neighbors import SortedPoints, cell_coordinate, cell_indices, grid_for_points, sort_into_cells
+from riverstudy.sph.neighbors import SortedPoints, cell_indices, cell_span, grid_for_points, sort_into_cells
 
 log = logging.getLogger(__name__)
 
@@ -270,20 +270,14 @@ class TerrainFloor:
 # that ``cell_start`` indexes, and the inner loops over them vectorise (a density sweep ran
 # 1.3x faster than through an index array into (N, 3) positions).
 @njit(cache=True, inline="always")
-def _cell_bounds(value, origin, cell_size, count, reach):
-    c = cell_coordinate(value, origin, cell_size, count)
-    return max(c - reach, 0), min(c + reach + 1, count)
-
-
-@njit(cache=True, inline="always")
 def _boundary_sums(xi, yi, zi, bx, by, bz, boundary_start, origin, cell_size, dims, boundary_volumes, support_radius):
     # Akinci boundary density and neighbour count of a point.
     support_squared = support_radius * support_radius
     density = 0.0
     count = 0
-    x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
-    y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
-    z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
+    x0, x1 = cell_span(xi, origin[0], cell_size, dims[0])
+    y0, y1 = cell_span(yi, origin[1], cell_size, dims[1])
+    z0, z1 = cell_span(zi, origin[2], cell_size, dims[2])
     for layer in range(z0, z1):
         for column in range(y0, y1):
             row = (layer * dims[1] + column) * dims[0]
@@ -316,9 +310,9 @@ def _evaluate(selected, px, py, pz, cell_start, origin, cell_size, dims, bx, by,
             boundary_density[i], boundary_count[i] = _boundary_sums(
                 xi, yi, zi, bx, by, bz, boundary_start, boundary_origin, boundary_cell, boundary_dims,
                 boundary_volumes, support_radius)
-        x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
-        y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
-        z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
+        x0, x1 = cell_span(xi, origin[0], cell_size, dims[0])
+        y0, y1 = cell_span(yi, origin[1], cell_size, dims[1])
+        z0, z1 = cell_span(zi, origin[2], cell_size, dims[2])
         fluid = 0.0  # includes the particle's own W(0)
         count = 0  # and counts it
         for layer in range(z0, z1):
@@ -360,9 +354,9 @@ def _evaluate(selected, px, py, pz, cell_start, origin, cell_size, dims, bx, by,
         bgx = 0.0
         bgy = 0.0
         bgz = 0.0
-        bx0, bx1 = _cell_bounds(xi, boundary_origin[0], boundary_cell, boundary_dims[0], 1)
-        by0, by1 = _cell_bounds(yi, boundary_origin[1], boundary_cell, boundary_dims[1], 1)
-        bz0, bz1 = _cell_bounds(zi, boundary_origin[2], boundary_cell, boundary_dims[2], 1)
+        bx0, bx1 = cell_span(xi, boundary_origin[0], boundary_cell, boundary_dims[0])
+        by0, by1 = cell_span(yi, boundary_origin[1], boundary_cell, boundary_dims[1])
+        bz0, bz1 = cell_span(zi, boundary_origin[2], boundary_cell, boundary_dims[2])
         for layer in range(bz0, bz1):
             for column in range(by0, by1):
                 row = (layer * boundary_dims[1] + column) * boundary_dims[0]
@@ -400,9 +394,9 @@ def _mark_near(centres, px, py, pz, cell_start, origin, cell_size, dims, radius,
         xi = px[i]
         yi = py[i]
         zi = pz[i]
-        x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
-        y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
-        z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
+        x0, x1 = cell_span(xi, origin[0], cell_size, dims[0])
+        y0, y1 = cell_span(yi, origin[1], cell_size, dims[1])
+        z0, z1 = cell_span(zi, origin[2], cell_size, dims[2])
         for layer in range(z0, z1):
             for column in range(y0, y1):
                 row = (layer * dims[1] + column) * dims[0]
@@ -446,9 +440,9 @@ def _project(selected, px, py, pz, cell_start, origin, cell_size, dims, boundary
         dx = 0.0
         dy = 0.0
         dz = 0.0
-        x0, x1 = _cell_bounds(xi, origin[0], cell_size, dims[0], 1)
-        y0, y1 = _cell_bounds(yi, origin[1], cell_size, dims[1], 1)
-        z0, z1 = _cell_bounds(zi, origin[2], cell_size, dims[2], 1)
+        x0, x1 = cell_span(xi, origin[0], cell_size, dims[0])
+        y0, y1 = cell_span(yi, origin[1], cell_size, dims[1])
+        z0, z1 = cell_span(zi, origin[2], cell_size, dims[2])
         for layer in range(z0, z1):
             for column in range(y0, y1):
                 row = (layer * dims[1] + column) * dims[0]

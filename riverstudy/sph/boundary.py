@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, prange
 
 from riverstudy.sph.kernels import cubic_kernel, support_radius_of
-from riverstudy.sph.neighbors import cell_coordinate, grid_for_points, sort_into_cells
+from riverstudy.sph.neighbors import cell_span, grid_for_points, sort_into_cells
 
 DEFAULT_SPACING_FACTOR = 1.5  # boundary sample spacing in particle radii
 MAX_BANK_SUBDIVISION = 8
@@ -41,14 +41,14 @@ def _inverse_kernel_sums(positions, cell_start, origin, cell_size, dims, support
         xi = positions[i, 0]
         yi = positions[i, 1]
         zi = positions[i, 2]
-        cx = cell_coordinate(xi, origin[0], cell_size, dims[0])
-        cy = cell_coordinate(yi, origin[1], cell_size, dims[1])
-        cz = cell_coordinate(zi, origin[2], cell_size, dims[2])
+        x0, x1 = cell_span(xi, origin[0], cell_size, dims[0])
+        y0, y1 = cell_span(yi, origin[1], cell_size, dims[1])
+        z0, z1 = cell_span(zi, origin[2], cell_size, dims[2])
         total = self_term
-        for z in range(max(cz - 1, 0), min(cz + 2, dims[2])):
-            for y in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+        for z in range(z0, z1):
+            for y in range(y0, y1):
                 row = (z * dims[1] + y) * dims[0]
-                for k in range(cell_start[row + max(cx - 1, 0)], cell_start[row + min(cx + 2, dims[0])]):
+                for k in range(cell_start[row + x0], cell_start[row + x1]):
                     if k == i:
                         continue
                     dx = xi - positions[k, 0]

@@ -71,6 +71,14 @@ def cell_coordinate(value, origin, cell_size, count):
     return c
 
 
+@njit(cache=True, inline="always")
+def cell_span(value, origin, cell_size, count):
+    # The cells [first, last) along one axis that hold every point within one cell size of
+    # ``value``: its own (clamped) cell and the two beside it, clipped to the grid.
+    c = cell_coordinate(value, origin, cell_size, count)
+    return max(c - 1, 0), min(c + 2, count)
+
+
 # Serial: at the sizes searched here (10^3 - 10^5 points) starting the threads costs more
 # than the loop (5,900 points: 53 us on one thread, 133 us on two).
 @njit(cache=True)
@@ -209,16 +217,14 @@ def _scan_capped(query, source, cell_start, order, origin, cell_size, dims, radi
         xi = query[i, 0]
         yi = query[i, 1]
         zi = query[i, 2]
-        cx = cell_coordinate(xi, origin[0], cell_size, dims[0])
-        cy = cell_coordinate(yi, origin[1], cell_size, dims[1])
-        cz = cell_coordinate(zi, origin[2], cell_size, dims[2])
+        x0, x1 = cell_span(xi, origin[0], cell_size, dims[0])
+        y0, y1 = cell_span(yi, origin[1], cell_size, dims[1])
+        z0, z1 = cell_span(zi, origin[2], cell_size, dims[2])
         count = 0
-        for z in range(max(cz - 1, 0), min(cz + 2, dims[2])):
-            for y in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+        for z in range(z0, z1):
+            for y in range(y0, y1):
                 row = (z * dims[1] + y) * dims[0]
-                first = cell_start[row + max(cx - 1, 0)]
-                last = cell_start[row + min(cx + 2, dims[0])]
-                for k in range(first, last):
+                for k in range(cell_start[row + x0], cell_start[row + x1]):
                     j = order[k]
                     if same_set and j == i:
                         continue
