@@ -50,7 +50,7 @@ import numpy as np
 from numba import njit, prange
 
 from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, support_radius_of
-from riverstudy.sph.neighbors import SortedPoints, cell_indices, cell_span, grid_for_points, sort_into_cells
+from riverstudy.sph.neighbors import SortedPoints, cell_indices, cell_span, grid_for_points, sort_cells, sort_into_cells
 
 log = logging.getLogger(__name__)
 
@@ -608,7 +608,7 @@ class _Iteration:
         self.boundary = (*boundary.columns, samples.cell_start, samples.grid.origin, samples.grid.cell_size,
                          samples.grid.dims, boundary.volumes)
         cells = cell_indices(positions, grid)
-        self.cell_start, self.index = sort_into_cells(positions, grid, cells)
+        self.cell_start, self.index = sort_cells(cells, grid)
         self.cells = cells[self.index]
         self.px, self.py, self.pz = (np.ascontiguousarray(positions[self.index, axis]) for axis in range(3))
         self.scratch = tuple(np.empty(n) for _ in range(3))
@@ -643,7 +643,7 @@ class _Iteration:
         cells = cell_indices(self.positions, self.grid)
         if np.array_equal(cells, self.cells):
             return None
-        self.cell_start, order = sort_into_cells(None, self.grid, cells)
+        self.cell_start, order = sort_cells(cells, self.grid)
         self.cells = cells[order]
         for name in self.SLOTTED:
             setattr(self, name, getattr(self, name)[order])

@@ -118,14 +118,13 @@ def cell_indices(positions: np.ndarray, grid: CellGrid) -> np.ndarray:
     return _cell_indices(positions, grid.origin, grid.cell_size, grid.dims)
 
 
-def sort_into_cells(positions: np.ndarray, grid: CellGrid, cells: np.ndarray | None = None
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Counting sort of points into the grid's cells -> (cell_start (n_cells + 1,), order (N,)).
+def sort_into_cells(positions: np.ndarray, grid: CellGrid) -> tuple[np.ndarray, np.ndarray]:
+    """Counting sort of points into the grid's cells -> (cell_start (n_cells + 1,), order (N,))."""
+    return sort_cells(cell_indices(positions, grid), grid)
 
-    ``cells`` are the points' ``cell_indices`` if already at hand.
-    """
-    if cells is None:
-        cells = cell_indices(positions, grid)
+
+def sort_cells(cells: np.ndarray, grid: CellGrid) -> tuple[np.ndarray, np.ndarray]:
+    """``sort_into_cells`` of points whose ``cell_indices`` are at hand."""
     return _counting_sort(cells, grid.n_cells)
 
 
