@@ -249,14 +249,14 @@ class TerrainFloor:
         # A method can put many particles deep into the terrain (method B on the bend-back
         # terrain: nine in ten of those below the table's reach): they need no exact height
         # to be known below it.
-        below = z < table - error
-        undecided = np.flatnonzero(~below & (z < table + error))
+        certain = z < table - error
+        undecided = np.flatnonzero(~certain & (z < table + error))
         floor = np.empty(len(positions))
         floor[undecided] = self.exact_floor(positions[undecided])
+        below = certain.copy()
         below[undecided] = z[undecided] < floor[undecided]
         if not floors:
             return np.flatnonzero(below), None
-        certain = np.flatnonzero(z < table - error)
         floor[certain] = self.exact_floor(positions[certain])
         indices = np.flatnonzero(below)
         return indices, floor[indices]
