@@ -32,6 +32,7 @@ include: "workflows/rules/deform.smk"
 include: "workflows/rules/metrics.smk"
 include: "workflows/rules/sweep.smk"
 include: "workflows/rules/figures.smk"
+include: "workflows/rules/docs.smk"
 
 
 rule all:

@@ -35,6 +35,7 @@ STAGES = [
     ("figure-stability", "riverstudy.viz.cli_stability", "error against deformation strength, breakdowns marked"),
     ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
     ("report-pdf", "riverstudy.report.pdf", "print the study write-up's HTML to PDF (WeasyPrint, optional extra 'pdf')"),
+    ("docs", "riverstudy.report.docs", "write docs/results.md, its figures and the README's summary from results"),
 ]
 
 

@@ -17,6 +17,7 @@ import pandas as pd
 from markdown_it import MarkdownIt
 
 from riverstudy.io.atomic import write_text_atomic
+from riverstudy.report.findings import ERRORS, terrain_findings
 from riverstudy.report.tables import to_markdown
 
 STYLE = """
@@ -34,13 +35,19 @@ code { background: #f5f5f5; padding: 0 0.2rem; }
 
 
 class ReportContext:
-    """What a template may use: ``table(name)``, ``figure(name, caption)``, ``value(...)``."""
+    """What a template may use: ``table(name)``, ``figure(name, caption)``, ``value(...)``.
+
+    Figures are embedded as data URIs (one self-contained HTML file) unless ``figure_links``
+    names the folder, relative to the rendered page, that holds them as ``<name>.png``: then a
+    figure is a Markdown image link (the pages under ``docs/``, read on a repository host).
+    """
 
     def __init__(self, tables: dict[str, str | os.PathLike], figures: dict[str, str | os.PathLike],
-                 facts: dict | None = None):
+                 facts: dict | None = None, figure_links: str | None = None):
         self._tables = {name: Path(path) for name, path in tables.items()}
         self._figures = {name: Path(path) for name, path in figures.items()}
         self.facts = facts or {}
+        self.figure_links = figure_links
         self._cache: dict[str, pd.DataFrame] = {}
 
     def frame(self, name: str) -> pd.DataFrame:
@@ -76,9 +83,16 @@ class ReportContext:
     def figure(self, name: str, caption: str = "") -> str:
         if name not in self._figures:
             raise KeyError(f"report template asks for figure {name!r}; available: {sorted(self._figures)}")
+        if self.figure_links is not None:
+            return f"![{name}]({self.figure_links}/{name}.png)\n\n*{caption}*" if caption else \
+                f"![{name}]({self.figure_links}/{name}.png)"
         data = base64.b64encode(self._figures[name].read_bytes()).decode()
         return (f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{data}"/>'
                 f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+    def findings(self, terrain: str) -> dict:
+        """What the summary table says about ``terrain`` (``report.findings.terrain_findings``)."""
+        return terrain_findings(self.frame("summary"), terrain)
 
     def has_figure(self, name: str) -> bool:
         return name in self._figures
@@ -96,7 +110,8 @@ def render_markdown(template_path: str | os.PathLike, context: ReportContext) ->
     )
     template = environment.get_template(template_path.name)
     return template.render(table=context.table, figure=context.figure, value=context.value, rows=context.rows,
-                           has_figure=context.has_figure, has_table=context.has_table, facts=context.facts)
+                           has_figure=context.has_figure, has_table=context.has_table, facts=context.facts,
+                           findings=context.findings, error_names=ERRORS)
 
 
 def markdown_to_html(markdown: str, title: str) -> str:

@@ -8,7 +8,8 @@ from riverstudy.report.build import ReportContext, build_report
 from riverstudy.stage import add_config_argument, load_stage_config
 
 
-def _named(option: str, items: list[str]) -> dict[str, str]:
+def named_paths(option: str, items: list[str]) -> dict[str, str]:
+    """``NAME=PATH`` arguments of ``option`` as {name: path}."""
     named = {}
     for item in items:
         name, sep, path = item.partition("=")
@@ -29,6 +30,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
-    context = ReportContext(_named("--table", args.table), _named("--figure", args.figure), facts={"config": config})
+    context = ReportContext(named_paths("--table", args.table), named_paths("--figure", args.figure), facts={"config": config})
     build_report(args.template, context, args.out_markdown, args.out_html,
                  title=f"riverstudy: {config['study']['name']} study")

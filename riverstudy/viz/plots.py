@@ -12,27 +12,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from riverstudy.io.atomic import atomic_output  # noqa: E402
+from riverstudy.metrics.pareto import pareto_front  # noqa: E402
 from riverstudy.viz.metadata import write_png_metadata  # noqa: E402
-
-
-def pareto_front(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
-    """Indices of the points no other point beats in both cost and error, by cost.
-
-    A point is dominated when another is at most as costly and at most as wrong, and
-    strictly better in one of the two. NaN errors are never on the front.
-    """
-    cost = np.asarray(cost, dtype=float)
-    error = np.asarray(error, dtype=float)
-    candidates = np.flatnonzero(np.isfinite(cost) & np.isfinite(error))
-    order = candidates[np.lexsort((error[candidates], cost[candidates]))]
-    front = []
-    best_error = np.inf
-    for index in order:
-        tied = front and error[index] == best_error and cost[index] == cost[front[-1]]
-        if error[index] < best_error or tied:  # exact duplicates dominate neither
-            front.append(index)
-            best_error = error[index]
-    return np.array(front, dtype=int)
 
 
 def save_figure(fig, path: str | os.PathLike, dpi: int = 150, metadata: dict[str, str] | None = None) -> None:

@@ -7,7 +7,7 @@
   (the workflow runs there unchanged: only the profile differs), with one ``sweep_point``
   job per point.
 
-Measured peak memory of the full paper study is in the README (benchmarks/peak_memory.py).
+Measured peak memory of the full paper study is in benchmarks/README.md (benchmarks/peak_memory.py).
 """
 
 from __future__ import annotations

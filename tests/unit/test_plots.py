@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from riverstudy.viz.plots import pareto_front
+from riverstudy.metrics.pareto import pareto_front
 
 
 def _brute_force(cost, error):

@@ -14,7 +14,8 @@ from riverstudy.config import load_config
 from riverstudy.stage import terrain_params
 from riverstudy.terrain.generate import RiverTerrain, save_terrain
 from riverstudy.viz import accuracy, groups_plot, sweep_plot, width_plot
-from riverstudy.viz.plots import pareto_front, plt, speed_accuracy_figure
+from riverstudy.metrics.pareto import pareto_front
+from riverstudy.viz.plots import plt, speed_accuracy_figure
 from tests.unit.figure_data import (channel_water, synthetic_profile, synthetic_summary, synthetic_sweep, write_csv,
                                     write_sequence)
 

@@ -90,3 +90,29 @@ def test_slurm_profile_dry_run(tmp_path):
     result = run_snakemake_cli("--workflow-profile", str(ROOT / "workflows" / "profiles" / "slurm"),
                                "--configfile", str(CONFIGS / "quick.yaml"), "-n", "--directory", str(tmp_path))
     assert "This was a dry-run" in result.stdout + result.stderr
+
+
+@pytest.mark.slow
+def test_docs_target_writes_the_results_page_and_the_readme_summary(tiny_study):
+    import re
+
+    from riverstudy.report.docs import SUMMARY_END, SUMMARY_START
+
+    readme = tiny_study / "README.md"
+    readme.write_text((ROOT / "README.md").read_text())
+    before, after = readme.read_text().split(SUMMARY_START)[0], readme.read_text().split(SUMMARY_END)[1]
+    run_snakemake_cli("--configfile", str(CONFIGS / "tiny.yaml"), "--cores", "1", "docs", cwd=tiny_study)
+    page = (tiny_study / "docs" / "results.md").read_text()
+    assert "## Findings" in page and "Table 1 reproduced" in page and "{{" not in page
+    links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", page)
+    assert len(links) >= 8 and all((tiny_study / "docs" / link).stat().st_size > 10_000 for link in links)
+    text = readme.read_text()
+    assert text.startswith(before) and text.endswith(after)  # only the block between the markers changed
+    block = text.split(SUMMARY_START)[1].split(SUMMARY_END)[0]
+    assert "What the `tiny` study finds" in block
+    assert block.count("No deformation beats the low-resolution") + block.count("the low-resolution simulation as it is (at most") >= 1
+    summary = pd.read_csv(tiny_study / "results" / "tiny" / "tables" / "table1.csv", comment="#")
+    seconds = summary.loc[summary["label"] == "bend/A", "our time [s]"].iloc[0]
+    assert f"method A {seconds:.3g} s" in " ".join(block.split())
+    for link in re.findall(r"!\[[^]]*\]\(([^)]+)\)", block):
+        assert (tiny_study / link).exists()

@@ -328,6 +328,7 @@ def report_figures():
 
 
 REPORT_TEMPLATE = Path(workflow.basedir) / "paper" / "study.md.j2"
+SUMMARY_TEMPLATE = Path(workflow.basedir) / "paper" / "summary.md.j2"
 
 
 def report_pdf_wanted():

@@ -1,0 +1,74 @@
+"""Write the repository's results page (``docs/results.md``) and the README's summary from results/.
+
+The results page is the study write-up (``paper/study.md.j2``, the same template the HTML
+report is built from) with its figures copied beside it (``docs/figures/``) and linked, so a
+repository host shows it as it is. The README's short summary is a second template rendered
+into the block between two markers of the README; the rest of the README is prose and is
+left as it is. Nothing on either page is typed by hand: every number comes from the tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+from pathlib import Path
+
+from riverstudy.io.atomic import atomic_output, write_text_atomic
+from riverstudy.report.build import ReportContext, render_markdown
+from riverstudy.report.cli import named_paths
+from riverstudy.stage import StageError, add_config_argument, load_stage_config
+
+SUMMARY_START = "<!-- results-summary:start (written by `snakemake docs`; edits here are overwritten) -->"
+SUMMARY_END = "<!-- results-summary:end -->"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--template", required=True, help="Jinja2 Markdown template of the page (paper/study.md.j2)")
+    parser.add_argument("--summary-template", help="Jinja2 Markdown template of the README's summary block")
+    parser.add_argument("--table", nargs="*", default=[], metavar="NAME=PATH", help="CSV tables the templates use")
+    parser.add_argument("--figure", nargs="*", default=[], metavar="NAME=PATH", help="PNG figures the templates use")
+    parser.add_argument("--out", required=True, help="the Markdown page to write (docs/results.md)")
+    parser.add_argument("--figures-dir", required=True, help="folder the figures are copied to (docs/figures)")
+    parser.add_argument("--readme", help="README whose summary block is rewritten (needs --summary-template)")
+
+
+def replace_block(text: str, block: str, source: str) -> str:
+    """``text`` with what stands between the summary markers replaced by ``block``."""
+    start, end = text.find(SUMMARY_START), text.find(SUMMARY_END)
+    if start < 0 or end < start:
+        raise StageError(f"{source}: no summary block; expected a line {SUMMARY_START!r} "
+                         f"followed by a line {SUMMARY_END!r}")
+    return text[: start + len(SUMMARY_START)] + "\n" + block.strip() + "\n" + text[end:]
+
+
+def copy_figures(figures: dict[str, str], folder: Path) -> dict[str, Path]:
+    """Copy each figure to ``folder/<name>.png`` (atomically); the copies by name."""
+    copies = {}
+    for name, path in figures.items():
+        copies[name] = folder / f"{name}.png"
+        with atomic_output(copies[name]) as tmp:
+            shutil.copyfile(path, tmp)
+    return copies
+
+
+def _page_context(tables: dict, figures: dict, config: dict, page: Path, folder: Path) -> ReportContext:
+    links = Path(os.path.relpath(folder, page.parent)).as_posix()
+    return ReportContext(tables, figures, facts={"config": config}, figure_links=links)
+
+
+def run(args: argparse.Namespace) -> None:
+    config = load_stage_config(args)
+    if args.readme and not args.summary_template:
+        raise StageError("--readme needs --summary-template (the block written into it)")
+    tables = named_paths("--table", args.table)
+    figures = copy_figures(named_paths("--figure", args.figure), Path(args.figures_dir))
+    page = Path(args.out)
+    write_text_atomic(page, render_markdown(args.template, _page_context(tables, figures, config, page,
+                                                                          Path(args.figures_dir))))
+    if args.readme:
+        readme = Path(args.readme)
+        summary = render_markdown(args.summary_template, _page_context(tables, figures, config, readme,
+                                                                        Path(args.figures_dir)))
+        write_text_atomic(readme, replace_block(readme.read_text(), summary, str(readme)))

@@ -1,0 +1,36 @@
+# The repository's pages from results: docs/results.md (the write-up, figures copied to
+# docs/figures/) and the README's summary block. Not part of `all`: it writes tracked files
+# outside results/, so it runs when asked for (`snakemake --cores all docs`).
+
+DOCS = Path("docs")
+
+
+rule docs:
+    input:
+        template=REPORT_TEMPLATE,
+        summary_template=SUMMARY_TEMPLATE,
+        tables=lambda wc: list(report_tables().values()),
+        figures=lambda wc: list(report_figures().values()),
+    output:
+        page=DOCS / "results.md",
+        figures=[DOCS / "figures" / f"{name}.png" for name in report_figures()],
+    params:
+        config=STUDY_CONFIG,
+        fingerprint=config_hash("study", "metrics", "render"),
+        tables=lambda wc: " ".join(f"{name}={path}" for name, path in report_tables().items()),
+        figures=lambda wc: " ".join(f"{name}={path}" for name, path in report_figures().items()),
+        figures_dir=DOCS / "figures",
+        readme="--readme README.md" if Path("README.md").exists() else "",
+    log:
+        log_path("docs", "study"),
+    benchmark:
+        benchmark_path("docs", "study")
+    threads: 1
+    resources:
+        mem_mb=1000,
+    conda:
+        ENV
+    shell:
+        "riverstudy docs --config {params.config} --template {input.template} "
+        "--summary-template {input.summary_template} --table {params.tables} --figure {params.figures} "
+        "--out {output.page} --figures-dir {params.figures_dir} {params.readme} > {log} 2>&1"
