@@ -20,7 +20,9 @@ import time
 import numpy as np
 
 from riverstudy.config import load_config
-from riverstudy.deform.vector_field import Lattice, assign_correspondences, deform_frame, solve_laplace
+from riverstudy.deform.field.laplace import solve_laplace
+from riverstudy.deform.field.lattice import Lattice
+from riverstudy.deform.field.method import assign_correspondences, deform_frame
 from riverstudy.stage import set_threads, terrain_params
 from riverstudy.terrain.deform import sample_correspondences
 from riverstudy.terrain.generate import RiverTerrain

@@ -21,14 +21,15 @@ import time
 import numpy as np
 
 from riverstudy.config import load_config
-from riverstudy.deform.correction_sequence import FrameCorrector
+from riverstudy.deform.correction.sequence import FrameCorrector
+from riverstudy.sph.kernels import spacing_of
 from riverstudy.stage import set_threads
 from riverstudy.terrain.generate import RiverTerrain
 
 
 def channel_water(terrain: RiverTerrain, radius: float, level: float, s_range: tuple[float, float]) -> np.ndarray:
     """Rest lattice (spacing 2r) filling the channel between the banks up to ``level`` above the bed."""
-    spacing = 2.0 * radius
+    spacing = spacing_of(radius)
     xs = np.arange(*terrain.x_range, spacing) + radius
     ys = np.arange(*terrain.y_range, spacing) + radius
     x, y = (grid.ravel() for grid in np.meshgrid(xs, ys))

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from riverstudy.deform.pca_fit import BinnedSums, FitOptions, blend_transform, blend_weights, fit_transforms
+from riverstudy.deform.pca.method import BinnedSums, FitOptions, blend_transform, blend_weights, fit_transforms
 from riverstudy.stage import set_threads
 
 

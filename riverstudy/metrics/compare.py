@@ -25,7 +25,8 @@ from tqdm import tqdm
 
 from riverstudy.io.particles import ParticleSequenceReader, check_paired
 from riverstudy.metrics import shape, width
-from riverstudy.metrics.density import DENSITY_METRICS
+from riverstudy.sph.density import DENSITY_METRICS
+from riverstudy.sph.kernels import spacing_of
 from riverstudy.terrain.generate import RiverTerrain
 
 log = logging.getLogger(__name__)
@@ -105,7 +106,7 @@ class MetricSettings:
             width_percentiles=tuple(float(p) for p in metrics["width_percentiles"]),
             width_min_particles=int(metrics["width_min_particles"]),
             hausdorff_percentile=float(metrics["hausdorff_percentile"]),
-            spacing=shape.SPACING_PER_RADIUS * float(config["simulation"]["resolutions"]["high"]),
+            spacing=spacing_of(config["simulation"]["resolutions"]["high"]),
             workers=int(workers),
         )
 

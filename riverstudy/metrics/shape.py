@@ -2,12 +2,12 @@
 
 The point-set distances work on particle centres (they do not depend on particle counts as long
 as both sets fill their water). Occupancy compares water *volumes*: each particle deposits its
-SPH volume V = 0.8 (2r)^3 (``riverstudy.sph.kernels.fluid_volume_of``: the volume a particle
-fills at rest density) onto a voxel grid with a compact kernel normalised per particle, so the
-grid holds a volume-fraction field (1 in water at rest density, falling to 0 across the free
-surface, 0.5 at the surface of the union of particle cells) whatever the particle radius.
-Thresholding that field at 0.5 gives the same shape for a low- and a high-resolution sampling of
-the same water.
+SPH volume V = (2r)^3 (``riverstudy.sph.kernels.fluid_volume_of``: the volume a particle
+fills at rest density; ``docs/conventions.md``) onto a voxel grid with a compact kernel
+normalised per particle, so the grid holds a volume-fraction field (1 in water at rest density,
+falling to 0 across the free surface, 0.5 at the surface of the union of particle cells)
+whatever the particle radius. Thresholding that field at 0.5 gives the same shape for a low-
+and a high-resolution sampling of the same water.
 """
 
 from __future__ import annotations
@@ -19,9 +19,6 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from riverstudy.sph.kernels import SUPPORT_PER_RADIUS, fluid_volume_of
-
-# design.md: the nominal particle spacing 2r is the length unit of the "spacing" columns.
-SPACING_PER_RADIUS = 2.0
 
 
 def particle_volume(particle_radius: float) -> float:

@@ -1,9 +1,11 @@
 """Cubic spline SPH kernel W and its gradient (SPlisHSPlasH's ``CubicKernel``), support radius 4 r.
 
-Conventions (design.md): particle radius r, spacing 2 r, support radius h = 4 r. A fluid
-particle's volume is ``FLUID_VOLUME_FACTOR * (2 r)^3`` with the factor 1 of SPlisHSPlasH 2.x:
-on a cubic lattice of spacing 2 r the kernel sum is 1 / (2 r)^3, so water sampled on that
-lattice starts at rest density, and results compare one to one with SPlisHSPlasH.
+Conventions (``docs/conventions.md``): particle radius r, spacing 2 r, support radius h = 4 r.
+They are defined here, once, for every package (``spacing_of``, ``support_radius_of``,
+``fluid_volume_of``). A fluid particle's volume is ``FLUID_VOLUME_FACTOR * (2 r)^3`` with the
+factor 1 of SPlisHSPlasH 2.x: on a cubic lattice of spacing 2 r the kernel sum is 1 / (2 r)^3,
+so water sampled on that lattice starts at rest density, and results compare one to one with
+SPlisHSPlasH.
 
 All functions are Numba ``njit`` scalars usable inside other kernels:
 
@@ -20,8 +22,14 @@ import math
 
 from numba import njit
 
+SPACING_PER_RADIUS = 2.0  # nominal particle spacing / particle radius: the length unit "spacing"
 SUPPORT_PER_RADIUS = 4.0  # support radius / particle radius
 FLUID_VOLUME_FACTOR = 1.0  # fluid particle volume / (2 r)^3 (SPlisHSPlasH 2.x; some older versions use 0.8)
+
+
+def spacing_of(particle_radius: float) -> float:
+    """The nominal particle spacing 2 r (SPlisHSPlasH's fluid sampling; lengths "in spacings" use it)."""
+    return SPACING_PER_RADIUS * float(particle_radius)
 
 
 def support_radius_of(particle_radius: float) -> float:
@@ -30,7 +38,7 @@ def support_radius_of(particle_radius: float) -> float:
 
 def fluid_volume_of(particle_radius: float) -> float:
     """Volume V of one fluid particle; its mass is V times the rest density."""
-    return FLUID_VOLUME_FACTOR * (2.0 * float(particle_radius)) ** 3
+    return FLUID_VOLUME_FACTOR * spacing_of(particle_radius) ** 3
 
 
 # Both pieces of the spline in one branch-free form, W = k (2 a^3 - 8 b^3) with

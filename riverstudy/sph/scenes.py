@@ -13,7 +13,7 @@ import numpy as np
 
 from riverstudy.sph.boundary import akinci_volumes, box_walls, river_walls, terrain_samples
 from riverstudy.sph.emitter import LayerEmitter
-from riverstudy.sph.kernels import FLUID_VOLUME_FACTOR, support_radius_of
+from riverstudy.sph.kernels import FLUID_VOLUME_FACTOR, spacing_of, support_radius_of
 from riverstudy.sph.solver import Scene
 
 
@@ -26,7 +26,7 @@ def block_lattice(lower, upper, particle_radius: float, spacing: float | None = 
     """
     lower = np.asarray(lower, dtype=np.float64)
     upper = np.asarray(upper, dtype=np.float64)
-    spacing = 2.0 * particle_radius if spacing is None else float(spacing)
+    spacing = spacing_of(particle_radius) if spacing is None else float(spacing)
     counts = np.floor((upper - lower) / spacing + 1e-9).astype(int)
     if (counts < 1).any():
         raise ValueError(f"fluid block {lower.tolist()}..{upper.tolist()} is thinner than one spacing {spacing}")
@@ -39,7 +39,7 @@ WALL_CLEARANCE = 2.5  # particle radii between boundaries and the centres of new
 
 def rest_lattice_spacing(particle_radius: float) -> float:
     """Lattice spacing at which fluid particles of volume FLUID_VOLUME_FACTOR (2 r)^3 are at rest density."""
-    return 2.0 * particle_radius * FLUID_VOLUME_FACTOR ** (1.0 / 3.0)
+    return spacing_of(particle_radius) * FLUID_VOLUME_FACTOR ** (1.0 / 3.0)
 
 
 def _box_scene(name: str, box, fluid_upper, fluid_lower, particle_radius: float, spacing_factor: float,
@@ -48,7 +48,7 @@ def _box_scene(name: str, box, fluid_upper, fluid_lower, particle_radius: float,
     walls = box_walls(np.zeros(3), box, particle_radius, spacing_factor)
     # Fluid centres start WALL_CLEARANCE radii from the walls: closer, the Akinci boundary
     # over-counts density and pushes the first layer off violently at t = 0.
-    spacing = 2.0 * particle_radius if lattice_spacing is None else lattice_spacing
+    spacing = spacing_of(particle_radius) if lattice_spacing is None else lattice_spacing
     inset = WALL_CLEARANCE * particle_radius - 0.5 * spacing
     fluid = block_lattice(np.asarray(fluid_lower) + inset, np.minimum(fluid_upper, box - inset), particle_radius,
                           spacing)
@@ -97,7 +97,7 @@ def dambreak_scene(simulation: dict) -> Scene:
 
 def surge_front(positions: np.ndarray, particle_radius: float, front_height: float, floor: float = 0.0) -> float:
     """Largest x of water touching the floor (within ``front_height`` spacings of it); 0 if none."""
-    touching = positions[:, 2] - floor < front_height * 2.0 * particle_radius
+    touching = positions[:, 2] - floor < front_height * spacing_of(particle_radius)
     return float(positions[touching, 0].max()) if touching.any() else 0.0
 
 
@@ -120,7 +120,7 @@ def river_boundary(simulation: dict, terrain, particle_radius: float) -> tuple[n
 def river_scene(simulation: dict, terrain, particle_radius: float, seed: int) -> Scene:
     """The river: water enters at ``terrain.emitter`` and leaves at ``terrain.outlet_s``."""
     s = simulation
-    spacing = 2.0 * particle_radius
+    spacing = spacing_of(particle_radius)
     emitter_spec = terrain.emitter
     boundary, volumes, top = river_boundary(simulation, terrain, particle_radius)
     support = support_radius_of(particle_radius)

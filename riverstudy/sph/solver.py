@@ -28,7 +28,7 @@ from riverstudy.sph.density import relative_density
 from riverstudy.sph.dfsph import DENSITY, DIVERGENCE, advect, factor_and_gradients, jacobi_solve, \
     non_pressure_velocities
 from riverstudy.sph.emitter import ESCAPED, KEEP, OUTLET, LayerEmitter, removal_codes
-from riverstudy.sph.kernels import fluid_volume_of, support_radius_of
+from riverstudy.sph.kernels import fluid_volume_of, spacing_of, support_radius_of
 from riverstudy.sph.neighbors import NeighbourSearch, SortedPoints, make_grid, sort_into_cells
 
 log = logging.getLogger(__name__)
@@ -128,6 +128,7 @@ class Simulation:
         self.scene = scene
         self.settings = settings
         self.radius = scene.particle_radius
+        self.spacing = spacing_of(self.radius)
         self.support = support_radius_of(self.radius)
         self.volume = fluid_volume_of(self.radius)
         self.mass = self.volume * settings.rest_density
@@ -238,7 +239,7 @@ class Simulation:
             fastest = float(np.sqrt(np.max(np.einsum("ij,ij->i", predicted, predicted))))
         else:
             fastest = 0.0
-        dt = s.dt_max if fastest <= 0.0 else s.cfl * 2.0 * self.radius / fastest
+        dt = s.dt_max if fastest <= 0.0 else s.cfl * self.spacing / fastest
         dt = min(max(dt, s.dt_min), s.dt_max)
         remaining = until - self.time
         if remaining <= dt * (1.0 + 1e-9):
@@ -270,10 +271,10 @@ class Simulation:
         where = f"at t = {self.time:.6f} s, step {self.step_index}"
         if not np.isfinite(fastest):
             raise SimulationUnstable(f"{where}: non-finite velocity (NaN/inf) with dt = {dt:.3g} s")
-        if fastest * dt > s.max_step_displacement * 2.0 * self.radius:
+        if fastest * dt > s.max_step_displacement * self.spacing:
             raise SimulationUnstable(
                 f"{where}: particle displacement {fastest * dt:.3g} m in one step exceeds "
-                f"simulation.max_step_displacement = {s.max_step_displacement} spacings of {2.0 * self.radius:.3g} m "
+                f"simulation.max_step_displacement = {s.max_step_displacement} spacings of {self.spacing:.3g} m "
                 f"(speed {fastest:.3g} m/s, dt = {dt:.3g} s: time step too large)")
         if fastest > s.max_speed:
             raise SimulationUnstable(

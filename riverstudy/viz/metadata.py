@@ -1,6 +1,6 @@
 """Provenance of figures: PNG text chunks with the config, seed, versions and inputs.
 
-Every result file records its provenance (design.md); for a PNG that is its ``tEXt`` chunks,
+Every result file records its provenance (``docs/conventions.md``); for a PNG that is its ``tEXt`` chunks,
 which image viewers ignore and ``PIL.Image.open(path).text`` reads back.
 """
 

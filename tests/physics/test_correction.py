@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from riverstudy.config import validate_config
-from riverstudy.deform.correction import CorrectionSettings, TerrainFloor, correct_positions, interior_compression
-from riverstudy.metrics.density import density_statistics
+from riverstudy.deform.correction.method import (CorrectionSettings, TerrainFloor, correct_positions,
+                                                 interior_compression)
 from riverstudy.metrics.shape import shape_distances
 from riverstudy.metrics.synthetic import box_lattice, channel_slab
 from riverstudy.sph.boundary import terrain_boundary
-from riverstudy.sph.density import sph_density
+from riverstudy.sph.density import density_statistics, sph_density
 from riverstudy.stage import terrain_params
 from riverstudy.terrain.generate import RiverTerrain
 

@@ -18,17 +18,12 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from riverstudy.config import load_config
-from riverstudy.deform.correction_sequence import FrameCorrector
-from riverstudy.deform.pca_fit import FitOptions, fit_transforms, set_statistics
-from riverstudy.deform.pca_sequence import SequenceFit, apply_sequence
-from riverstudy.deform.vector_field import (
-    Lattice,
-    StreamingSummary,
-    assign_correspondences,
-    deform_frame,
-    solve_laplace,
-    summarize,
-)
+from riverstudy.deform.correction.sequence import FrameCorrector
+from riverstudy.deform.field.laplace import solve_laplace
+from riverstudy.deform.field.lattice import Lattice
+from riverstudy.deform.field.method import StreamingSummary, assign_correspondences, deform_frame, summarize
+from riverstudy.deform.pca.method import FitOptions, fit_transforms, set_statistics
+from riverstudy.deform.pca.sequence import SequenceFit, apply_sequence
 from riverstudy.io.particles import Frame, ParticleSequenceReader, ParticleSequenceWriter
 from riverstudy.stage import set_threads, terrain_params
 from riverstudy.terrain.generate import RiverTerrain

@@ -6,7 +6,7 @@ give the documented fallback, never NaN.
   (The dam-break scene with a forced 50 ms step is tests/physics/test_sph_solver.py
   ``test_unstable_run_stops_with_an_error_naming_time_step_and_quantity``.)
 - Method B with more groups than the data supports, or a flat reference (zero variance): the
-  groups are flagged and interpolated/clamped as ``riverstudy.deform.pca_fit``'s table says,
+  groups are flagged and interpolated/clamped as ``riverstudy.deform.pca.method``'s table says,
   the diagnostics list every case with its action, the output is finite with ids kept.
   (No valid group at all is an error: tests/unit/test_pca_cli.py "too few particles".)
 - Method A with a lattice barely finer than the channel (many correspondences on one node),
@@ -25,8 +25,10 @@ import pandas as pd
 import pytest
 
 from riverstudy.cli import main
-from riverstudy.deform.pca_fit import FLAG_ACTIONS
-from riverstudy.deform.vector_field import Lattice, assign_correspondences, deform_frame, solve_laplace
+from riverstudy.deform.field.laplace import solve_laplace
+from riverstudy.deform.field.lattice import Lattice
+from riverstudy.deform.field.method import assign_correspondences, deform_frame
+from riverstudy.deform.pca.method import FLAG_ACTIONS
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.terrain.generate import load_terrain
 from tests.reliability.inputs import (

@@ -13,8 +13,8 @@ import pyvista as pv
 import yaml
 
 from riverstudy.cli import main
-from riverstudy.deform.cli_field import read_field
-from riverstudy.deform.vector_field import interpolate
+from riverstudy.deform.field.method import interpolate
+from riverstudy.deform.field.sequence import read_field
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
 from riverstudy.stage import terrain_params
 from riverstudy.terrain.generate import RiverTerrain, save_terrain

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from riverstudy.deform.grid_projection import grid_displacement
+from riverstudy.deform.correction.grid_projection import grid_displacement
 from riverstudy.metrics.synthetic import box_lattice
 
 SPACING = 0.02

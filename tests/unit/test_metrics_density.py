@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from riverstudy.config import load_config
-from riverstudy.metrics.density import DENSITY_METRICS, CandidateDensity, density_statistics
+from riverstudy.metrics.density import CandidateDensity
 from riverstudy.metrics.shape import rest_spacing
 from riverstudy.metrics.synthetic import box_lattice, channel_slab
+from riverstudy.sph.density import DENSITY_METRICS, density_statistics
 from riverstudy.stage import terrain_params
 from riverstudy.terrain.generate import RiverTerrain
 

@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as sparse_linalg
 
-from riverstudy.deform.multigrid import (
+from riverstudy.deform.field.multigrid import (
     MultigridPreconditioner,
     block_pcg,
     interpolation_1d,
     jacobi_preconditioner,
     lattice_interpolation,
 )
-from riverstudy.deform.laplace import laplace_system
-from riverstudy.deform.lattice import Lattice
+from riverstudy.deform.field.laplace import laplace_system
+from riverstudy.deform.field.lattice import Lattice
 
 
 def random_problem(shape, fraction, seed):
@@ -98,7 +98,7 @@ def test_laplace_system_matches_ghost_node_stencil():
 
 @pytest.mark.parametrize("shape", [(2, 2, 2), (20, 9, 5), (3, 31, 2)])
 def test_nested_dissection_order_is_a_permutation(shape):
-    from riverstudy.deform.laplace import nested_dissection_order
+    from riverstudy.deform.field.laplace import nested_dissection_order
 
     order = nested_dissection_order(shape, leaf=3)
     np.testing.assert_array_equal(np.sort(order), np.arange(np.prod(shape)))

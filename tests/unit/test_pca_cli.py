@@ -12,8 +12,8 @@ import yaml
 
 from riverstudy.cli import main
 from riverstudy.config import load_config
-from riverstudy.deform.pca_fit import FitOptions, fit_transforms, set_statistics
-from riverstudy.deform.pca_sequence import Correspondence
+from riverstudy.deform.pca.method import FitOptions, fit_transforms, set_statistics
+from riverstudy.deform.pca.sequence import Correspondence
 from riverstudy.io.particles import ParticleSequenceWriter, read_sequence
 from riverstudy.stage import terrain_params
 from riverstudy.terrain.generate import RiverTerrain, save_terrain

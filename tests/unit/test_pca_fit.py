@@ -1,4 +1,4 @@
-"""Method B core (riverstudy.deform.pca_fit): grouping, frames, PCA transforms, blending, degenerate cases."""
+"""Method B core (riverstudy.deform.pca.method): grouping, frames, PCA transforms, blending, degenerate cases."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from riverstudy.deform.pca_fit import (
+from riverstudy.deform.pca.method import (
     BinnedSums,
     FitOptions,
     GroupStatistics,

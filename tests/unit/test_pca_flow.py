@@ -9,8 +9,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from riverstudy.config import load_config
-from riverstudy.deform.pca_fit import FitOptions, fit_transforms, group_indices, set_statistics
-from riverstudy.deform.pca_sequence import Correspondence
+from riverstudy.deform.pca.method import FitOptions, fit_transforms, group_indices, set_statistics
+from riverstudy.deform.pca.sequence import Correspondence
 from riverstudy.stage import terrain_params
 from riverstudy.terrain.generate import RiverTerrain
 

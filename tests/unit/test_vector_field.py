@@ -7,14 +7,13 @@ import pytest
 from scipy.interpolate import RegularGridInterpolator
 
 from riverstudy.config import validate_config
-from riverstudy.deform.vector_field import (
-    Lattice,
+from riverstudy.deform.field.laplace import solve_laplace
+from riverstudy.deform.field.lattice import Lattice, check_spacing_resolves_channel
+from riverstudy.deform.field.method import (
     assign_correspondences,
-    check_spacing_resolves_channel,
     deform_frame,
     interpolate,
     read_correspondence_csv,
-    solve_laplace,
     summarize,
 )
 from riverstudy.stage import terrain_params

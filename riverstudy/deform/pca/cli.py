@@ -8,7 +8,7 @@ degenerate cases, provenance). The target simulation time is measured by the wor
 With ``--correct`` every frame is corrected for incompressibility before it is written
 (``riverstudy.deform.correction``; variant B+), in this process: the output is the corrected
 sequence, the diagnostics are the correction's (as the ``correct`` stage writes them) with the
-method's own under ``method_diagnostics``.
+method's own under ``method_diagnostics`` (``riverstudy.deform.stage``).
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ import json
 import logging
 import time
 
-from riverstudy.deform.pca_sequence import (
+from riverstudy.deform.pca.method import PcaSettings
+from riverstudy.deform.pca.sequence import (
     VARIANTS,
     Correspondence,
     apply_sequence,
@@ -26,9 +27,17 @@ from riverstudy.deform.pca_sequence import (
     fit_sequence,
     groups_table,
 )
-from riverstudy.io.atomic import atomic_output, write_text_atomic
-from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.io.provenance import derived_attrs, provenance_attrs, provenance_header, provenance_json
+from riverstudy.deform.stage import (
+    add_correct_argument,
+    correcting_writer,
+    derived_writer,
+    method_seconds,
+    write_method_diagnostics,
+    written_method,
+)
+from riverstudy.io.atomic import atomic_output
+from riverstudy.io.particles import ParticleSequenceReader
+from riverstudy.io.provenance import provenance_attrs, provenance_header, provenance_json
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 
@@ -51,20 +60,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_correct_argument(parser)
 
 
-def add_correct_argument(parser: argparse.ArgumentParser) -> None:
-    """``--correct`` of the method stages (here, not in the correction's module: a method run
-    without it must not pay for importing the correction)."""
-    parser.add_argument("--correct", action="store_true",
-                        help="correct every frame for incompressibility before it is written, in this process "
-                             "(variants A+ / B+; terrain: the deformed one); the diagnostics are then the "
-                             "correction's, with the method's under 'method_diagnostics'")
-
-
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
-    method_b = config["method_b"]
+    settings = PcaSettings.from_config(config["method_b"])
     method = VARIANTS[args.variant]
-    written_method = f"{method}+" if args.correct else method
+    written = written_method(method, args.correct)
     start = time.perf_counter()
     base, deformed = load_terrain(args.base_terrain), load_terrain(args.deformed_terrain)
     ref_corr = Correspondence(args.variant, base)
@@ -73,19 +73,17 @@ def run(args: argparse.Namespace) -> None:
               "base_terrain": args.base_terrain, "deformed_terrain": args.deformed_terrain}
     seed = config["study"]["seed"]
     with ParticleSequenceReader(args.reference) as reference, ParticleSequenceReader(args.target) as target:
-        fitted = fit_sequence(reference, target, ref_corr, tgt_corr, method_b)
+        fitted = fit_sequence(reference, target, ref_corr, tgt_corr, settings)
         fit_seconds = time.perf_counter() - start
-        log.info("%s fit: %d fit(s) of %d groups in %.2f s", method, len(fitted.fits), method_b["groups"], fit_seconds)
+        log.info("%s fit: %d fit(s) of %d groups in %.2f s", method, len(fitted.fits), settings.groups, fit_seconds)
         table = groups_table(fitted)
-        provenance = provenance_attrs(config, seed, stage=STAGE, method=written_method, variant=args.variant,
+        provenance = provenance_attrs(config, seed, stage=STAGE, method=written, variant=args.variant,
                                       inputs=inputs)
-        with ParticleSequenceWriter(args.out, derived_attrs(reference.attrs, provenance, "reference"),
-                                    reference.particle_radius, reference.frame_rate) as writer:
+        with derived_writer(args.out, reference, provenance, "reference") as writer:
             front = correcting_writer(args, config, writer, args.deformed_terrain, deformed)
             apply_start = time.perf_counter()
             apply_sequence(reference, front or writer, ref_corr, fitted)
-            # the method's own part: the front's time correcting the frames is the correction's
-            apply_seconds = time.perf_counter() - apply_start - (front.seconds if front else 0.0)
+            apply_seconds = method_seconds(time.perf_counter() - apply_start, front)
             timings = {"fit_s": fit_seconds, "apply_s": apply_seconds,
                        "total_s": time.perf_counter() - start}
             if front:
@@ -95,7 +93,7 @@ def run(args: argparse.Namespace) -> None:
         radii = {"reference": reference.particle_radius, "target": target.particle_radius}
     log.info("%s applied to %d frames in %.2f s -> %s", method, frames["reference"], apply_seconds, args.out)
 
-    header = provenance_header(config, seed, stage=STAGE, method=written_method, variant=args.variant)
+    header = provenance_header(config, seed, stage=STAGE, method=written, variant=args.variant)
     with atomic_output(args.groups) as tmp:
         with open(tmp, "w") as handle:
             handle.write(header)
@@ -104,7 +102,7 @@ def run(args: argparse.Namespace) -> None:
         "stage": STAGE,
         "method": method,
         "variant": args.variant,
-        "method_b": method_b,
+        "method_b": config["method_b"],
         "timings": timings,
         "frames": frames,
         "particle_radius": radii,
@@ -114,28 +112,4 @@ def run(args: argparse.Namespace) -> None:
         "degenerate": degenerate_reports(fitted),
         "provenance": provenance_json(provenance),
     }
-    if front:
-        from riverstudy.deform.correction_sequence import write_correction_diagnostics
-
-        write_correction_diagnostics(args.diagnostics, front, config, written_method, method, provenance, STAGE,
-                                     diagnostics, args.out)
-    else:
-        write_text_atomic(args.diagnostics, json.dumps(diagnostics, indent=2, sort_keys=True, default=_plain) + "\n")
-
-
-def correcting_writer(args, config: dict, writer, terrain_path, terrain):
-    """The correction in front of ``writer`` if the stage runs with ``--correct``, else None."""
-    if not args.correct:
-        return None
-    from riverstudy.deform.correction_sequence import CorrectingWriter
-
-    return CorrectingWriter.for_terrain_file(config, writer, terrain_path, terrain)
-
-
-def _plain(value):
-    """JSON for numpy scalars."""
-    if hasattr(value, "item"):
-        return value.item()
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+    write_method_diagnostics(args.diagnostics, diagnostics, front, config, method, provenance, STAGE, args.out)

@@ -23,12 +23,12 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from riverstudy.deform.pca_fit import (
+from riverstudy.deform.pca.method import (
     FLAG_ACTIONS,
     BinnedSums,
-    FitOptions,
     GroupFit,
     GroupStatistics,
+    PcaSettings,
     fit_transforms,
     pool_statistics,
     range_report,
@@ -128,15 +128,15 @@ def smoothed(stats: list[GroupStatistics], window: int) -> list[GroupStatistics]
 
 
 def fit_sequence(ref_reader: ParticleSequenceReader, tgt_reader: ParticleSequenceReader,
-                 ref_corr: Correspondence, tgt_corr: Correspondence, method_b: dict) -> SequenceFit:
+                 ref_corr: Correspondence, tgt_corr: Correspondence, settings: PcaSettings) -> SequenceFit:
     """Pass 1: statistics of both sets, then the fit(s)."""
-    n_groups, binning = int(method_b["groups"]), method_b["binning"]
-    ref_quantum = method_b["bin_quantum"] * ref_reader.particle_radius
-    tgt_quantum = method_b["bin_quantum"] * tgt_reader.particle_radius
-    options = FitOptions.from_config(method_b, ref_reader.particle_radius)
+    n_groups, binning = settings.groups, settings.binning
+    ref_quantum = settings.bin_width(ref_reader.particle_radius)
+    tgt_quantum = settings.bin_width(tgt_reader.particle_radius)
+    options = settings.fit_options(ref_reader.particle_radius)
     terrains = (ref_corr.frame_terrain, tgt_corr.frame_terrain)
-    tolerance = method_b["range_tolerance"]
-    if method_b["grouping"] == "all_frames":
+    tolerance = settings.range_tolerance
+    if settings.grouping == "all_frames":
         ref_stats, ref_total = superimposed_statistics(ref_reader, ref_corr, ref_quantum, n_groups, binning,
                                                        "reference")
         tgt_stats, tgt_total = superimposed_statistics(tgt_reader, tgt_corr, tgt_quantum, n_groups, binning, "target")
@@ -146,8 +146,8 @@ def fit_sequence(ref_reader: ParticleSequenceReader, tgt_reader: ParticleSequenc
             raise ValueError(f"{ref_reader.path} / {tgt_reader.path}: {err}") from err
         ranges = [range_report(ref_stats.coordinate_range, tgt_stats.coordinate_range, tolerance)]
         return SequenceFit([fit], [-1], ranges, ref_total, tgt_total)
-    if method_b["grouping"] != "per_frame":
-        raise ValueError(f"method_b.grouping {method_b['grouping']!r} is not allowed; allowed: all_frames, per_frame")
+    if settings.grouping != "per_frame":
+        raise ValueError(f"method_b.grouping {settings.grouping!r} is not allowed; allowed: all_frames, per_frame")
     if len(ref_reader) != len(tgt_reader):
         raise ValueError(
             f"method_b.grouping = per_frame pairs frames, but {ref_reader.path} holds {len(ref_reader)} frames "
@@ -155,7 +155,7 @@ def fit_sequence(ref_reader: ParticleSequenceReader, tgt_reader: ParticleSequenc
         )
     ref_frames, ref_total = per_frame_statistics(ref_reader, ref_corr, ref_quantum, n_groups, binning, "reference")
     tgt_frames, tgt_total = per_frame_statistics(tgt_reader, tgt_corr, tgt_quantum, n_groups, binning, "target")
-    window = int(method_b["smoothing_window"])
+    window = settings.smoothing_window
     fits, ranges = [], []
     for index, (ref_stats, tgt_stats) in enumerate(zip(smoothed(ref_frames, window), smoothed(tgt_frames, window))):
         try:

@@ -2,7 +2,7 @@
 
 ``FrameCorrector`` holds what every frame on one terrain shares (terrain boundary samples with
 Akinci volumes, the terrain floor, the settings) and corrects one frame's positions, returning
-the corrected frame and its report: compression before/after (``metrics.density`` statistics
+the corrected frame and its report: compression before/after (``sph.density.density_statistics``
 of the SPH density with the terrain boundary), how far particles moved (mean, 95th percentile,
 largest: each bounds how far the shape moved, since a particle's nearest neighbour in the other
 set is at most its own move away), iterations and particles pushed out of the terrain.
@@ -26,12 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from riverstudy.deform.correction import (BoundaryIndex, CorrectionResult, CorrectionSettings, TerrainFloor,
-                                          correct_positions)
+from riverstudy.deform.correction.method import (BoundaryIndex, CorrectionResult, CorrectionSettings, TerrainFloor,
+                                                 correct_positions)
 from riverstudy.io.particles import Frame, ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.metrics.density import DENSITY_METRICS, density_statistics
-from riverstudy.metrics.shape import SPACING_PER_RADIUS
-from riverstudy.sph.kernels import support_radius_of
+from riverstudy.sph.density import DENSITY_METRICS, density_statistics
+from riverstudy.sph.kernels import spacing_of, support_radius_of
 
 log = logging.getLogger(__name__)
 
@@ -97,7 +96,7 @@ class FrameCorrector:
         return corrected, self.report(frame.positions, result, seconds)
 
     def report(self, before: np.ndarray, result: CorrectionResult, seconds: float) -> dict:
-        spacing = SPACING_PER_RADIUS * self.particle_radius
+        spacing = spacing_of(self.particle_radius)
         count = len(before)
         row = {"particles": count, "iterations": result.iterations, "unconverged": int(not result.converged),
                "evaluations": result.evaluations, "seconds": seconds, "pushed_out": int(result.pushed_out.sum())}

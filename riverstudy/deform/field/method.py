@@ -8,9 +8,9 @@ d = p1 - p0. They are assigned to the nodes of a regular lattice enclosing terra
 reproduced as printed: the field interpolates between terrain points and extrapolates into
 the water above them; its weaknesses are part of the study.
 
-Units: ``lattice`` (the grid), ``laplace`` (assembly and solvers: multigrid-preconditioned
-CG, or a sparse LU for small lattices), ``multigrid``; this module assigns correspondences,
-evaluates the field and moves particles. All re-exported here.
+This module holds ``FieldSettings``, assigns correspondences, evaluates the field and moves
+particles; the lattice is ``lattice.py``, the Laplace solve ``laplace.py`` (conjugate gradients
+with the V-cycle of ``multigrid.py``, or a sparse LU for small lattices).
 
 Displacements and their gradient between nodes come from trilinear interpolation; the
 Jacobian I + grad(v) is the exact derivative of the piecewise-trilinear map that moves the
@@ -26,29 +26,46 @@ from pathlib import Path
 import numpy as np
 from numba import njit, prange
 
-from riverstudy.deform.laplace import PRECONDITIONERS, SOLVERS, laplace_system, solve_laplace
-from riverstudy.deform.lattice import Lattice, check_spacing_resolves_channel
-
-__all__ = [
-    "PRECONDITIONERS",
-    "SOLVERS",
-    "SPLAT_MODES",
-    "DeformedParticles",
-    "StreamingSummary",
-    "Lattice",
-    "assign_correspondences",
-    "check_correspondences",
-    "check_spacing_resolves_channel",
-    "deform_frame",
-    "interpolate",
-    "laplace_system",
-    "read_correspondence_csv",
-    "solve_laplace",
-    "summarize",
-]
+from riverstudy.deform.field.lattice import Lattice
 
 SPLAT_MODES = ("nearest", "trilinear")
 CORRESPONDENCE_COLUMNS = ("x0", "y0", "z0", "x1", "y1", "z1")
+
+
+@dataclass(frozen=True)
+class FieldSettings:
+    """The ``method_a`` config section (lengths in metres) and the study seed that samples the pairs."""
+
+    lattice_spacing: float
+    lattice_padding: float
+    max_lattice_nodes: int
+    correspondences: int  # pairs sampled on the two terrain surfaces
+    correspondence_band: float  # the sampled pairs cover the channel plus this band on each side
+    correspondence_file: str | None  # CSV x0,y0,z0,x1,y1,z1 instead of sampled pairs
+    splat: str  # "nearest" | "trilinear"
+    solver: str  # "cg" | "direct"
+    cg_preconditioner: str  # "multigrid" | "jacobi"
+    cg_tolerance: float
+    cg_max_iterations: int
+    direct_max_unknowns: int
+    seed: int  # study.seed
+
+    @classmethod
+    def from_config(cls, method_a: dict, seed: int) -> "FieldSettings":
+        m = method_a
+        return cls(
+            lattice_spacing=float(m["lattice_spacing"]), lattice_padding=float(m["lattice_padding"]),
+            max_lattice_nodes=int(m["max_lattice_nodes"]), correspondences=int(m["correspondences"]),
+            correspondence_band=float(m["correspondence_band"]), correspondence_file=m["correspondence_file"],
+            splat=m["splat"], solver=m["solver"], cg_preconditioner=m["cg_preconditioner"],
+            cg_tolerance=float(m["cg_tolerance"]), cg_max_iterations=int(m["cg_max_iterations"]),
+            direct_max_unknowns=int(m["direct_max_unknowns"]), seed=int(seed),
+        )
+
+    @property
+    def correspondence_source(self) -> str:
+        """Where the pairs come from, as the provenance records it: ``file:<path>`` or ``sampled``."""
+        return "sampled" if self.correspondence_file is None else f"file:{self.correspondence_file}"
 
 
 # --------------------------------------------------------------------- correspondences

@@ -1,6 +1,6 @@
 """Global first stage of the correction: a pressure-Poisson projection on a grid (implicit density projection).
 
-The particle iteration in ``correction`` removes compression from the free surface inwards,
+The particle iteration in ``method.py`` removes compression from the free surface inwards,
 so a deep uniformly compressed layer needs many Jacobi sweeps. This stage removes the smooth
 part in one linear solve, in the spirit of Kugelstadt et al. (2019), "Implicit density
 projection for volume conserving liquids":

@@ -1,7 +1,8 @@
 """Method B (paper section 4): group particles along the flow, fit per-group PCA transforms, blend.
 
-Plain-array science only; streaming over files lives in ``pca_sequence.py``, the CLI in
-``cli_pca.py``.
+Plain-array science only; streaming over files lives in ``sequence.py``, the CLI in ``cli.py``.
+``PcaSettings`` is the ``method_b`` config section; ``FitOptions`` what the fit needs of it, in
+metres for the particle radius of the reference.
 
 Steps (the paper's numbering, section 4)
 ----------------------------------------
@@ -101,23 +102,63 @@ FLAG_ACTIONS = {
 
 @dataclass(frozen=True)
 class FitOptions:
-    """The ``method_b`` knobs the fit needs, in metres where they are lengths."""
+    """The ``method_b`` knobs the fit needs, in metres where they are lengths.
 
+    The defaults are the schema's (a unit test holds them equal); ``min_std`` has none, since
+    the schema gives it in particle radii (``min_std_dev``).
+    """
+
+    min_std: float  # std devs at or below this (m) count as zero
     tangent_scale: str = "unit"  # "unit" | "spacing_ratio"
     min_group_particles: int = 10
-    min_std: float = 0.0  # std devs at or below this (m) count as zero
     scale_limit: float = 10.0
     isotropy_tolerance: float = 0.05
 
     @classmethod
     def from_config(cls, method_b: dict, particle_radius: float) -> "FitOptions":
+        return PcaSettings.from_config(method_b).fit_options(particle_radius)
+
+
+@dataclass(frozen=True)
+class PcaSettings:
+    """The ``method_b`` config section; lengths in particle radii of the set they apply to."""
+
+    groups: int  # G, the same for reference and target
+    binning: str  # "equal_width" | "equal_count"
+    grouping: str  # "all_frames" (superimposed, one fit) | "per_frame"
+    smoothing_window: int  # per_frame: statistics pooled over this many frames
+    tangent_scale: str
+    min_group_particles: int
+    bin_quantum: float  # fine-bin width of the streamed grouping
+    min_std_dev: float  # zero-variance threshold, reference particle radii
+    scale_limit: float
+    isotropy_tolerance: float
+    range_tolerance: float  # reference/target grouping ranges differing by more are a mismatch
+
+    @classmethod
+    def from_config(cls, method_b: dict) -> "PcaSettings":
+        m = method_b
         return cls(
-            tangent_scale=method_b["tangent_scale"],
-            min_group_particles=int(method_b["min_group_particles"]),
-            min_std=float(method_b["min_std_dev"]) * float(particle_radius),
-            scale_limit=float(method_b["scale_limit"]),
-            isotropy_tolerance=float(method_b["isotropy_tolerance"]),
+            groups=int(m["groups"]), binning=m["binning"], grouping=m["grouping"],
+            smoothing_window=int(m["smoothing_window"]), tangent_scale=m["tangent_scale"],
+            min_group_particles=int(m["min_group_particles"]), bin_quantum=float(m["bin_quantum"]),
+            min_std_dev=float(m["min_std_dev"]), scale_limit=float(m["scale_limit"]),
+            isotropy_tolerance=float(m["isotropy_tolerance"]), range_tolerance=float(m["range_tolerance"]),
         )
+
+    def fit_options(self, particle_radius: float) -> FitOptions:
+        """The fit's options for a reference of ``particle_radius`` (lengths to metres)."""
+        return FitOptions(
+            min_std=self.min_std_dev * float(particle_radius),
+            tangent_scale=self.tangent_scale,
+            min_group_particles=self.min_group_particles,
+            scale_limit=self.scale_limit,
+            isotropy_tolerance=self.isotropy_tolerance,
+        )
+
+    def bin_width(self, particle_radius: float) -> float:
+        """The fine-bin width (m) of the streamed grouping of a set of ``particle_radius``."""
+        return self.bin_quantum * particle_radius
 
 
 # ---------------------------------------------------------------------------- grouping

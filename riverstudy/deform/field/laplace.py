@@ -18,8 +18,8 @@ import scipy.sparse as sparse
 import scipy.sparse.linalg as sparse_linalg
 from numba import njit
 
-from riverstudy.deform.lattice import Lattice
-from riverstudy.deform.multigrid import MultigridPreconditioner, block_pcg, jacobi_preconditioner
+from riverstudy.deform.field.lattice import Lattice
+from riverstudy.deform.field.multigrid import MultigridPreconditioner, block_pcg, jacobi_preconditioner
 
 log = logging.getLogger(__name__)
 

@@ -2,7 +2,7 @@
 
 Moves the particles of every frame of ``--input`` until no interior particle is denser than
 the rest density (unilateral position-based density projection with the terrain of
-``--terrain`` as a hard boundary, ``riverstudy.deform.correction``) and writes the same frames
+``--terrain`` as a hard boundary, ``riverstudy.deform.correction.method``) and writes the same frames
 and ids with corrected positions, the method's velocities and the SPH densities at the
 corrected positions. Root attributes: the input's, plus this stage's provenance and
 ``method = <input method> + "+"`` (the input's own config/seed/... are kept as ``input_<key>``).
@@ -20,9 +20,10 @@ import json
 import logging
 import time
 
-from riverstudy.deform.correction_sequence import FrameCorrector, correct_sequence, write_correction_diagnostics
-from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.io.provenance import derived_attrs, provenance_attrs
+from riverstudy.deform.correction.sequence import FrameCorrector, correct_sequence, write_correction_diagnostics
+from riverstudy.deform.stage import derived_writer
+from riverstudy.io.particles import ParticleSequenceReader
+from riverstudy.io.provenance import provenance_attrs
 from riverstudy.stage import StageError, add_config_argument, load_stage_config
 
 log = logging.getLogger(__name__)
@@ -60,8 +61,7 @@ def run(args: argparse.Namespace) -> None:
         inputs = {"input": args.input, "terrain": args.terrain}
         provenance = provenance_attrs(config, config["study"]["seed"], stage=STAGE, method=corrected_method,
                                       inputs=inputs)
-        with ParticleSequenceWriter(args.out, derived_attrs(reader.attrs, provenance, "input"), reader.particle_radius,
-                                    reader.frame_rate) as writer:
+        with derived_writer(args.out, reader, provenance, "input") as writer:
             front = correct_sequence(reader, writer, corrector)
             timings = dict(front.timings, stage_s=time.perf_counter() - start)
             writer.set_attrs(timings=json.dumps(timings))

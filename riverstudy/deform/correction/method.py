@@ -49,12 +49,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, support_radius_of
+from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, spacing_of, support_radius_of
 from riverstudy.sph.neighbors import SortedPoints, cell_indices, cell_span, grid_for_points, sort_cells, sort_into_cells
 
 log = logging.getLogger(__name__)
 
-SPACING_PER_RADIUS = 2.0
 # The fluid grid spans the points' 0.1 % - 99.9 % quantiles (the rest is clamped into its
 # border cells, exactly): a method's stray particles (method B on the bend-back terrain throws
 # a few particles a metre off) made a 100x larger grid, and re-sorting it after every move
@@ -64,7 +63,10 @@ GRID_OUTSIDE_FRACTION = 1e-3
 
 @dataclass(frozen=True)
 class CorrectionSettings:
-    """The ``correction`` config section (lengths in particle spacings or radii, as named)."""
+    """The ``correction`` config section (lengths in particle spacings or radii, as named).
+
+    No Python defaults: ``from_config`` reads the validated config, whose defaults are the schema's.
+    """
 
     max_iterations: int
     tolerance: float  # mean interior compression to reach
@@ -76,8 +78,8 @@ class CorrectionSettings:
     grid_cell: float  # cell of the global grid stage in particle spacings; 0 = no grid stage
     grid_scale: float  # fraction of the grid stage's displacement applied
     interior_min_neighbours: int  # metrics.interior_min_neighbours
-    dead_band: float = 0.0  # compression rho/rho0 - 1 up to which a particle does not act (<= tolerance)
-    late_band: float = 0.5  # once the mean is met, the band in units of max_compression
+    dead_band: float  # compression rho/rho0 - 1 up to which a particle does not act (<= tolerance)
+    late_band: float  # once the mean is met, the band in units of max_compression
 
     @classmethod
     def from_config(cls, config: dict) -> "CorrectionSettings":
@@ -599,7 +601,7 @@ class _Iteration:
         self.settings = settings
         self.floor = floor
         self.grid = grid
-        self.spacing = SPACING_PER_RADIUS * float(particle_radius)
+        self.spacing = spacing_of(particle_radius)
         self.support = support_radius_of(particle_radius)
         self.max_step = settings.max_step * self.spacing
         self.fluid_volume = fluid_volume_of(particle_radius)
@@ -718,7 +720,8 @@ class _Iteration:
         return self._moved(previous)
 
     def _grid_stage(self) -> float:
-        from riverstudy.deform.grid_projection import grid_displacement  # scipy.sparse: only when asked for
+        # scipy.sparse: only when asked for
+        from riverstudy.deform.correction.grid_projection import grid_displacement
 
         settings, floor = self.settings, self.floor
         solid = floor.terrain_height if floor.terrain is not None else None

@@ -1,0 +1,103 @@
+"""Method A: deform a stored particle sequence with a Laplace-smoothed terrain displacement field.
+
+Correspondences come from the two terrain files (``method_a.correspondences`` pairs sampled
+with the study seed) or from ``method_a.correspondence_file`` (CSV x0,y0,z0,x1,y1,z1; then
+the terrain files are optional). Writes the deformed sequence, the field on its lattice
+(HDF5, optionally .vti for ParaView; format in ``riverstudy.deform.field.sequence``) and a
+diagnostics JSON (timings, clamped particles, volume change det(I + grad v) - 1). All outputs
+appear together, only on success. With ``--correct`` every frame is corrected for
+incompressibility before it is written (variant A+, in this process; see
+``riverstudy.deform.stage``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import time
+
+from riverstudy.deform.field.sequence import (
+    METHOD,
+    FieldSettings,
+    deform_sequence,
+    field_diagnostics,
+    field_image,
+    load_terrains,
+    write_field,
+)
+from riverstudy.deform.stage import (
+    add_correct_argument,
+    correcting_writer,
+    derived_writer,
+    method_seconds,
+    write_method_diagnostics,
+    written_method,
+)
+from riverstudy.io.atomic import atomic_output
+from riverstudy.io.particles import ParticleSequenceReader
+from riverstudy.io.provenance import provenance_attrs
+from riverstudy.stage import add_config_argument, load_stage_config
+
+log = logging.getLogger(__name__)
+
+STAGE = "deform-field"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--reference", required=True, help="stored high-resolution particle sequence (H5Part)")
+    parser.add_argument("--base-terrain", help="terrain HDF5 the reference was simulated on (T0)")
+    parser.add_argument("--deformed-terrain", help="deformed terrain HDF5 (T1)")
+    parser.add_argument("--out", required=True, help="deformed particle sequence (H5Part)")
+    parser.add_argument("--field", required=True, help="the displacement field on its lattice (HDF5)")
+    parser.add_argument("--field-vti", help="also write the field as VTK image data (.vti) for ParaView")
+    parser.add_argument("--diagnostics", required=True, help="diagnostics JSON (timings, clamping, volume change)")
+    add_correct_argument(parser)
+
+
+def run(args: argparse.Namespace) -> None:
+    started = time.perf_counter()
+    config = load_stage_config(args)
+    settings = FieldSettings.from_config(config["method_a"], config["study"]["seed"])
+    given = [path for path in (args.base_terrain, args.deformed_terrain) if path]
+    if settings.correspondence_file is None and len(given) != 2:
+        raise ValueError(
+            "--base-terrain and --deformed-terrain are both required unless method_a.correspondence_file "
+            "provides the correspondences"
+        )
+    terrains = load_terrains(given, settings)
+    provenance = provenance_attrs(
+        config,
+        settings.seed,
+        stage=STAGE,
+        method=written_method(METHOD, args.correct),
+        reference_file=str(args.reference),
+        base_terrain_file=str(args.base_terrain or ""),
+        deformed_terrain_file=str(args.deformed_terrain or ""),
+        correspondence_source=settings.correspondence_source,
+    )
+    with ParticleSequenceReader(args.reference) as reference, contextlib.ExitStack() as outputs:
+        field_tmp = outputs.enter_context(atomic_output(args.field))
+        vti_tmp = outputs.enter_context(atomic_output(args.field_vti)) if args.field_vti else None
+        diagnostics_tmp = outputs.enter_context(atomic_output(args.diagnostics))
+        writer = outputs.enter_context(derived_writer(args.out, reference, provenance, "reference"))
+        front = correcting_writer(args, config, writer, args.deformed_terrain,
+                                  terrains[-1] if args.deformed_terrain else None)
+        field_run = deform_sequence(reference, front or writer, terrains, settings)
+        timings = dict(field_run.timings, apply_s=method_seconds(field_run.timings["apply_s"], front))
+
+        write_field(field_tmp, field_run, provenance)
+        if vti_tmp is not None:
+            field_image(field_run.lattice, field_run.field, field_run.fixed_mask).save(vti_tmp)
+        timings["total_s"] = time.perf_counter() - started
+        diagnostics = field_diagnostics(field_run, timings, settings, config, provenance)
+        writer.set_attrs(method_a_diagnostics=json.dumps({k: diagnostics[k] for k in ("timings", "volume_change")}))
+        if front:
+            writer.set_attrs(timings=json.dumps(dict(timings, correction=front.timings)))
+        write_method_diagnostics(diagnostics_tmp, diagnostics, front, config, METHOD, provenance, STAGE, args.out)
+    log.info(
+        "method A: %d frames, field %.2f s, apply %.2f s, %d clamped -> %s", len(field_run.clamped_per_frame),
+        timings["field_build_s"], timings["apply_s"], sum(field_run.clamped_per_frame), args.out,
+    )
