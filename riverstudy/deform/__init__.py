@@ -15,6 +15,7 @@ Every room has the same layers, read top to bottom:
 - ``cli.py``: the stage, ``configure(parser)`` / ``run(args)``, listed in ``riverstudy.cli``:
   it parses arguments, loads the config, calls ``sequence.py`` and writes the outputs.
 
-A new method C gets a folder of its own with these three files and one line in
-``riverstudy.cli.STAGES``; nothing in the other rooms changes.
+A new method C gets a folder of its own with these three files (its CLI using ``stage.py`` for
+``--correct``), one line in ``riverstudy.cli.STAGES`` and a rule in ``workflows/rules/deform.smk``;
+nothing in the other rooms changes.
 """
