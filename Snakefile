@@ -37,14 +37,15 @@ include: "workflows/rules/figures.smk"
 rule all:
     default_target: True
     input:
-        expand(RESULTS / "terrain" / "{terrain}.h5", terrain=TERRAINS),
-        expand(RESULTS / "figures" / "terrain_{terrain}.png", terrain=TERRAINS),
+        expand(RESULTS / "terrain" / "{terrain}.h5", terrain=study.terrains),
+        expand(RESULTS / "figures" / "terrain_{terrain}.png", terrain=study.terrains),
         RESULTS / "report" / "study.html",
         [RESULTS / "report" / "study.pdf"] if REPORT_PDF else [],
         RESULTS / "tables" / "summary.csv",
         RESULTS / "tables" / "table1.csv",
         RESULTS / "figures" / "speed_accuracy.png",
-        expand(RESULTS / "figures" / "{kind}_{deformation}.png", kind=FIGURE_KINDS, deformation=DEFORMATIONS),
+        expand(RESULTS / "figures" / "{kind}_{deformation}.png", kind=study.figure_kinds,
+               deformation=study.deformations),
         [RESULTS / "figures" / "sweep.png", RESULTS / "figures" / "stability.png"] if SWEEP else [],
 
 

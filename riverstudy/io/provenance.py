@@ -1,11 +1,16 @@
-"""Provenance recorded in every result file: config, seed, package versions."""
+"""Provenance: what every result file records (config, seed, package versions) and the
+digest of the package code each workflow stage runs (its rules' rerun trigger)."""
 
 from __future__ import annotations
 
+import ast
 import datetime as _dt
+import hashlib
 import json
 import platform
+from functools import lru_cache
 from importlib import metadata
+from pathlib import Path
 
 import yaml
 
@@ -71,3 +76,98 @@ def derived_attrs(source_attrs: dict, provenance: dict, prefix: str) -> dict:
         attrs[f"{prefix}_{key}" if key in PROVENANCE_KEYS else key] = value
     attrs.update(provenance)
     return attrs
+
+
+# ------------------------------------------------------------------------ code digests
+PACKAGE = "riverstudy"
+ENTRY_MODULE = "riverstudy.cli"  # the console script every stage runs through
+DIGEST_LENGTH = 16
+
+
+def short_digest(data: bytes, length: int = DIGEST_LENGTH) -> str:
+    """A short sha256 hex digest (config sections and code, for Snakemake's ``params`` trigger)."""
+    return hashlib.sha256(data).hexdigest()[:length]
+
+
+def package_root() -> Path:
+    """The folder holding the imported ``riverstudy`` package (the code the stages run)."""
+    return Path(__file__).resolve().parents[2]
+
+
+def module_file(module: str, root: Path) -> Path | None:
+    """``riverstudy.sph.cli`` -> ``root/riverstudy/sph/cli.py`` (a package: its ``__init__.py``)."""
+    base = Path(root).joinpath(*module.split("."))
+    for path in (base / "__init__.py", base.with_suffix(".py")):
+        if path.is_file():
+            return path
+    return None
+
+
+@lru_cache(maxsize=None)
+def _imports(source: bytes, module: str, is_package: bool) -> frozenset[str]:
+    """Every name ``source`` imports anywhere (module level or inside functions) from the package.
+
+    ``from a import b`` gives ``a`` and ``a.b`` (``b`` may be a submodule); the caller keeps
+    the names that are modules. Relative imports are resolved against ``module``.
+    """
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                package = module.split(".")[: None if is_package else -1]
+                package = package[: len(package) - (node.level - 1)]
+                base = ".".join(package + ([node.module] if node.module else []))
+            found.add(base)
+            found.update(f"{base}.{alias.name}" for alias in node.names)
+    return frozenset(name for name in found if name == PACKAGE or name.startswith(PACKAGE + "."))
+
+
+def code_closure(modules, root: Path | str | None = None) -> list[Path]:
+    """The package files that importing ``modules`` runs, sorted: the modules, every package
+    module they import (transitively, also inside functions), and the ``__init__.py`` of every
+    package on the way. Imports by computed name (``importlib``) are not followed."""
+    root = Path(root) if root is not None else package_root()
+    for module in modules:
+        if module_file(module, root) is None:
+            raise ValueError(f"module {module!r} not found under {root}")
+    files, seen, todo = set(), set(), list(modules)
+    while todo:
+        module = todo.pop()
+        if module in seen:
+            continue
+        seen.add(module)
+        path = module_file(module, root)
+        if path is None:  # a name imported from a module, not a module
+            continue
+        files.add(path)
+        parts = module.split(".")
+        todo.extend(".".join(parts[:end]) for end in range(1, len(parts)))
+        todo.extend(_imports(path.read_bytes(), module, path.name == "__init__.py"))
+    return sorted(files)
+
+
+def code_digest(modules, root: Path | str | None = None) -> str:
+    """Digest of the code ``modules`` run: the closure's paths (relative to ``root``) and contents."""
+    root = Path(root) if root is not None else package_root()
+    blob = b"".join(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0"
+                    for path in code_closure(modules, root))
+    return short_digest(blob)
+
+
+def stage_modules(stage: str) -> list[str]:
+    """The modules ``riverstudy <stage>`` runs: the command's entry module and the stage's (``cli.STAGES``)."""
+    from riverstudy.cli import STAGES
+
+    modules = {name: module for name, module, _ in STAGES}
+    if stage not in modules:
+        raise ValueError(f"unknown stage {stage!r}; allowed: {', '.join(modules)}")
+    return [ENTRY_MODULE, modules[stage]]
+
+
+def stage_code_digest(stage: str, root: Path | str | None = None) -> str:
+    """Digest of the package code ``riverstudy <stage>`` runs: a rule's ``params`` entry, so that
+    Snakemake re-runs exactly the stages a code change touches (and what depends on them)."""
+    return code_digest(stage_modules(stage), root)

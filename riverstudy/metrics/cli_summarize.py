@@ -20,6 +20,7 @@ from riverstudy.metrics.summary import MARKDOWN_COLUMNS, stage_timings, summariz
 from riverstudy.metrics.tables import check_name, markdown_table, read_table, write_table
 from riverstudy.metrics.timing import StageCost, read_benchmark
 from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.study.sweeps import FAMILY_COLUMN, check_sweep_columns
 
 log = logging.getLogger(__name__)
 
@@ -35,6 +36,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="cost of a label: benchmark names or TSV paths joined with '+'")
     parser.add_argument("--truth-cost", nargs="*", default=[], metavar="[TERRAIN=]STAGE[+STAGE...]",
                         help="cost of the ground-truth re-simulation (per terrain, or for all)")
+    parser.add_argument("--sweep-point", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="the sweep point summarised (swept keys and 'deformation'): leading columns of the "
+                             "summary, which 'riverstudy sweep-table' reads")
     parser.add_argument("--out", required=True, help="summary table (CSV)")
     parser.add_argument("--markdown", help="also write a Markdown rendering of the key columns")
     parser.add_argument("--timings", help="also write every --benchmarks stage's wall time and memory (CSV)")
@@ -92,15 +96,27 @@ def run(args: argparse.Namespace) -> None:
             raise StageError(f"--truth-cost: terrain {terrain or '(all)'!r} given twice")
         truth_costs[terrain], _ = _resolve_cost("--truth-cost", spec, named)
 
+    point = {}
+    for text in args.sweep_point:
+        key, value = _split_assignment("--sweep-point", text)
+        if key in point:
+            raise StageError(f"--sweep-point: key {key!r} given twice")
+        point[key] = value
+    check_sweep_columns(point, [point[FAMILY_COLUMN]] if FAMILY_COLUMN in point else [], config, "--sweep-point")
+
     comparisons = [read_table(path, COMPARISON_COLUMNS) for path in args.comparisons]
     floors = [read_table(path, COMPARISON_COLUMNS) for path in args.noise_floor]
     summary = summarize(comparisons, floors, config["metrics"]["breakdown_multiple"], costs, truth_costs)
     summary.insert(summary.columns.get_loc("wall_time_s"), "cost_stages",
                    summary["label"].map(cost_names).fillna(""))
+    for position, (key, value) in enumerate(point.items()):
+        summary.insert(position, key, value)
 
     provenance = dict(stage="summarize", config_file=str(args.config), comparisons=" ".join(args.comparisons),
                       noise_floor=" ".join(args.noise_floor), benchmarks=" ".join(args.benchmarks),
                       cost=" ".join(args.cost), truth_cost=" ".join(args.truth_cost))
+    if point:
+        provenance["sweep_point"] = " ".join(args.sweep_point)
     write_table(args.out, summary, config, table_kind="summary", **provenance)
     if args.timings:
         write_table(args.timings, stage_timings(named), config, table_kind="stage_timings", **provenance)

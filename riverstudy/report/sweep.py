@@ -1,7 +1,8 @@
 """Collect sweep-point summaries into one table, with why each failing row breaks down.
 
-Each point's summary lies under a Paramspace path ``key~value/key~value/...``; the keys
-become columns, so a row is (sweep point, label). ``varied`` names the parameter a
+Each point's summary carries the point's values as columns (``riverstudy summarize
+--sweep-point``, one column per swept key of ``riverstudy.study.sweeps``); they lead the
+table, so a row is (sweep point, label). ``varied`` names the parameter a
 one-at-a-time row changes from the study config (``default`` for the study's own point).
 An optional ``deformation`` column names the terrain family a row varies (default
 ``sweeps.deformation``): strength rows of several families give one stability curve each.
@@ -10,7 +11,6 @@ An optional ``deformation`` column names the terrain family a row varies (defaul
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import numpy as np
@@ -19,70 +19,22 @@ import pandas as pd
 from riverstudy.metrics.summary import FLOOR_COLUMNS
 from riverstudy.metrics.tables import read_table, write_table
 from riverstudy.stage import add_config_argument, load_stage_config
-
-# Swept key -> the config key it sets (one table for the workflow and this module).
-SWEEP_KEYS = {
-    "strength": "deformations.{deformation}.strength",
-    "target_radius": "simulation.resolutions.low",
-    "groups": "method_b.groups",
-    "lattice_spacing": "method_a.lattice_spacing",
-    "correspondences": "method_a.correspondences",
-}
+from riverstudy.study.sweeps import FAMILY_COLUMN, SWEEP_KEYS, check_sweep_columns, point_deformation, varied_values
 
 
-FAMILY_COLUMN = "deformation"  # optional sweep-table column: the deformation a row varies
-
-
-def sweep_deformation(config: dict) -> str:
-    """The deformation the sweep rows vary unless they name one (``sweeps.deformation``, else the first)."""
-    return config["sweeps"]["deformation"] or sorted(config["deformations"])[0]
-
-
-def check_sweep_columns(columns, families, config: dict, source: str) -> None:
-    """Reject unknown sweep columns and deformation names, naming what is allowed."""
-    unknown = sorted(set(columns) - set(SWEEP_KEYS) - {FAMILY_COLUMN})
-    if unknown:
-        raise ValueError(f"{source}: unknown sweep column(s) {unknown}; allowed: {sorted(SWEEP_KEYS)} "
-                         f"and {FAMILY_COLUMN!r}")
-    unknown = sorted(set(families) - set(config["deformations"]))
-    if unknown:
-        raise ValueError(f"{source}: column {FAMILY_COLUMN!r} names unknown deformation(s) {unknown}; "
-                         f"allowed: {sorted(config['deformations'])}")
-
-
-def point_deformation(point: dict, config: dict) -> str:
-    return str(point.get(FAMILY_COLUMN, sweep_deformation(config)))
-
-
-def varied_values(point: dict, config: dict) -> dict[str, float]:
-    """The swept values of ``point`` that differ from the study config (its deformation's, for strength)."""
-    defaults = sweep_defaults(config, point_deformation(point, config))
-    return {key: float(value) for key, value in point.items()
-            if key != FAMILY_COLUMN and not math.isclose(float(value), defaults[key], rel_tol=1e-9)}
-
-
-def sweep_defaults(config: dict, deformation: str) -> dict[str, float]:
-    """The study config's value of every swept key (a sweep point differs from these)."""
-    defaults = {}
-    for key, dotted in SWEEP_KEYS.items():
-        node = config
-        for part in dotted.format(deformation=deformation).split("."):
-            node = node[part]
-        defaults[key] = float(node)
-    return defaults
-
-
-def point_parameters(path: Path, root: Path) -> dict[str, float | str]:
-    """``root/strength~1.0/groups~8/summary.csv`` -> {'strength': 1.0, 'groups': 8.0}.
-
-    The ``deformation`` component, if any, stays a name.
-    """
+def point_parameters(summary: pd.DataFrame, path) -> dict[str, float | str]:
+    """The sweep point a summary is for, from its point columns (``summarize --sweep-point``):
+    {'strength': 1.0, 'groups': 8.0}. The ``deformation`` column, if any, stays a name."""
+    columns = [column for column in summary.columns if column == FAMILY_COLUMN or column in SWEEP_KEYS]
+    if not columns:
+        raise ValueError(f"{path}: no sweep-point column (any of {[FAMILY_COLUMN, *SWEEP_KEYS]}): not the summary "
+                         "of a sweep point (riverstudy summarize --sweep-point)")
     parameters = {}
-    for part in path.relative_to(root).parent.parts:
-        key, sep, value = part.partition("~")
-        if not sep:
-            raise ValueError(f"{path}: path component {part!r} is not key~value (not a Paramspace path)")
-        parameters[key] = value if key == FAMILY_COLUMN else float(value)
+    for column in columns:
+        values = summary[column].dropna().unique()
+        if len(values) != 1:
+            raise ValueError(f"{path}: sweep-point column {column!r} must hold one value, found {list(values)}")
+        parameters[column] = str(values[0]) if column == FAMILY_COLUMN else float(values[0])
     return parameters
 
 
@@ -99,16 +51,17 @@ def breakdown_reason(row: pd.Series, multiple: float) -> str:
     return ""
 
 
-def sweep_table(summaries: list[Path], root: Path, config: dict) -> pd.DataFrame:
+def sweep_table(summaries: list[Path], config: dict) -> pd.DataFrame:
     multiple = config["metrics"]["breakdown_multiple"]
     frames = []
     for path in summaries:
-        parameters = point_parameters(Path(path), root)
+        summary = read_table(path)
+        parameters = point_parameters(summary, path)
+        summary = summary.drop(columns=list(parameters))
         family = [parameters[FAMILY_COLUMN]] if FAMILY_COLUMN in parameters else []
         check_sweep_columns(parameters, family, config, str(path))
         parameters = {FAMILY_COLUMN: point_deformation(parameters, config),
                       **{k: v for k, v in parameters.items() if k != FAMILY_COLUMN}}
-        summary = read_table(path)
         varied = list(varied_values(parameters, config))
         summary.insert(0, "varied", "+".join(varied) if varied else "default")
         for position, (key, value) in enumerate(parameters.items()):
@@ -123,12 +76,11 @@ def sweep_table(summaries: list[Path], root: Path, config: dict) -> pd.DataFrame
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--root", required=True, help="folder holding the Paramspace point folders")
     parser.add_argument("--summaries", nargs="+", required=True, help="summary.csv of every sweep point")
     parser.add_argument("--out", required=True, help="sweep table (CSV)")
 
 
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
-    table = sweep_table([Path(p) for p in args.summaries], Path(args.root), config)
+    table = sweep_table([Path(p) for p in args.summaries], config)
     write_table(args.out, table, config, inputs=[str(p) for p in args.summaries])

@@ -24,17 +24,11 @@ import pandas as pd
 
 from riverstudy.metrics.tables import read_table
 from riverstudy.report.inputs import as_bool
+from riverstudy.study.sweeps import PARAMETER_NAMES, SWEEP_KEYS
 from riverstudy.viz.plots import (BREAKDOWN_STYLE, FLOOR_STYLE, error_name, group_colors, plain_log_ticks, plt,
                                   save_figure)
 
-SWEEP_PARAMETERS = ("strength", "target_radius", "groups", "lattice_spacing", "correspondences")
-PARAMETER_NAMES = {
-    "strength": "deformation strength",
-    "target_radius": "target particle radius [m]",
-    "groups": "method B groups",
-    "lattice_spacing": "method A lattice spacing [m]",
-    "correspondences": "method A correspondences",
-}
+SWEEP_PARAMETERS = tuple(SWEEP_KEYS)  # the swept keys (riverstudy.study.sweeps), in the study's order
 VARIED = "varied"
 DEFAULT_POINT = "default"
 LINE_STYLES = ["-", "--", "-.", ":"]

@@ -234,6 +234,12 @@ def test_accuracy_and_width_cli(tmp_path):
     assert not (tmp_path / "bad.png").exists()
 
 
+def with_point(summary: pd.DataFrame, **point) -> pd.DataFrame:
+    """A sweep point's summary as ``riverstudy summarize --sweep-point`` writes it: the point's values lead."""
+    return pd.concat([pd.DataFrame({key: [value] * len(summary) for key, value in point.items()},
+                                   index=summary.index), summary], axis=1)
+
+
 def test_figures_read_the_table_of_sweep_table(tmp_path, tiny):
     """The contract with ``riverstudy sweep-table``: its output plots as it is."""
     from riverstudy.report.sweep import sweep_table
@@ -251,9 +257,9 @@ def test_figures_read_the_table_of_sweep_table(tmp_path, tiny):
         point["label"] = point["label"].str.replace("bend/", f"bend{suffix}/", regex=False)
         for column in ("chamfer_x_floor", "width_ratio_mad_x_floor", "iou_time_averaged_error_x_floor"):
             point.loc[~point["is_noise_floor"], column] *= scale
-        write_csv(folder / "summary.csv", point)
+        write_csv(folder / "summary.csv", with_point(point, strength=strength, target_radius=0.016, groups=6))
         paths.append(folder / "summary.csv")
-    table = sweep_plot.prepare(sweep_table(paths, tmp_path, config))
+    table = sweep_plot.prepare(sweep_table(paths, config))
     assert sweep_plot.swept_parameters(table) == ["strength"]
     points = sweep_plot.stability_figure(tmp_path / "stability.png", table, "chamfer_x_floor", 4.0)
     a = points[points["method"] == "A"].set_index("strength")
@@ -284,9 +290,9 @@ def test_sweep_rows_of_two_deformation_families_give_one_stability_line_each(tmp
         suffix = "" if strength == default else f"@strength={strength:g}"
         point["terrain"] = family + suffix
         point["label"] = point["label"].str.replace(f"{family}/", f"{family}{suffix}/", regex=False)
-        write_csv(folder / "summary.csv", point)
+        write_csv(folder / "summary.csv", with_point(point, deformation=family, strength=strength))
         paths.append(folder / "summary.csv")
-    table = sweep_table(paths, tmp_path, config)
+    table = sweep_table(paths, config)
     methods = table[~table["is_noise_floor"]]
     assert set(zip(methods["deformation"], methods["strength"], methods["varied"])) == {
         ("bend", 1.0, "default"), ("bend", 2.0, "strength"), ("narrow", 2.0, "default"), ("narrow", 3.0, "strength")}
@@ -297,6 +303,9 @@ def test_sweep_rows_of_two_deformation_families_give_one_stability_line_each(tmp
 
     bad = tmp_path / "deformation~wiggle" / "strength~1.0"
     bad.mkdir(parents=True)
-    write_csv(bad / "summary.csv", summary)
+    write_csv(bad / "summary.csv", with_point(summary, deformation="wiggle", strength=1.0))
     with pytest.raises(ValueError, match="unknown deformation.*wiggle.*allowed"):
-        sweep_table([bad / "summary.csv"], tmp_path, config)
+        sweep_table([bad / "summary.csv"], config)
+    write_csv(bad / "summary.csv", summary)  # a summary without its point's columns
+    with pytest.raises(ValueError, match="no sweep-point column"):
+        sweep_table([bad / "summary.csv"], config)

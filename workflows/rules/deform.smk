@@ -7,8 +7,8 @@
 
 rule deform_field:
     input:
-        reference=reference_run(),
-        base=terrain_file("base"),
+        reference=study.reference_run(),
+        base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
     output:
         run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
@@ -18,13 +18,14 @@ rule deform_field:
         stem=rf"A{VARIANT}(-plus)?",
     params:
         config=STUDY_CONFIG,
-        fingerprint=lambda wc: method_fingerprint(wc.stem, "method_a"),
+        code=stage_code_digest("deform-field"),
+        fingerprint=lambda wc: study.method_fingerprint(wc.stem, "method_a"),
         overrides=lambda wc: set_arguments(core_stem(wc.stem)),
         correct=lambda wc: correct_option(wc.stem),
     log:
-        log_path("deform_field", "{deformation}/{stem}"),
+        study.log_path("deform_field", "{deformation}/{stem}"),
     benchmark:
-        benchmark_path("deform_field", "{deformation}/{stem}")
+        study.benchmark_path("deform_field", "{deformation}/{stem}")
     threads: THREADS
     resources:
         mem_mb=4000,
@@ -38,9 +39,9 @@ rule deform_field:
 
 rule deform_pca:
     input:
-        reference=reference_run(),
-        target=lambda wc: target_run(wc.deformation, target_of(wc.stem)),
-        base=terrain_file("base"),
+        reference=study.reference_run(),
+        target=lambda wc: study.target_run(wc.deformation, study.target_of(wc.stem)),
+        base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
     output:
         run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
@@ -50,14 +51,15 @@ rule deform_pca:
         stem=rf"(B|B-flow){VARIANT}(-plus)?",
     params:
         config=STUDY_CONFIG,
-        fingerprint=lambda wc: method_fingerprint(wc.stem, "method_b"),
+        code=stage_code_digest("deform-pca"),
+        fingerprint=lambda wc: study.method_fingerprint(wc.stem, "method_b"),
         variant=lambda wc: {"B": "standard", "B-flow": "flow"}[split_variant(core_stem(wc.stem))[0]],
         overrides=lambda wc: set_arguments(core_stem(wc.stem)),
         correct=lambda wc: correct_option(wc.stem),
     log:
-        log_path("deform_pca", "{deformation}/{stem}"),
+        study.log_path("deform_pca", "{deformation}/{stem}"),
     benchmark:
-        benchmark_path("deform_pca", "{deformation}/{stem}")
+        study.benchmark_path("deform_pca", "{deformation}/{stem}")
     threads: THREADS
     resources:
         mem_mb=4000,

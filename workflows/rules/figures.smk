@@ -4,25 +4,26 @@
 
 rule figure_scenes:
     input:
-        base=terrain_file("base"),
+        base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
-        reference=reference_run(),
-        target=lambda wc: target_run(wc.deformation),
+        reference=study.reference_run(),
+        target=lambda wc: study.target_run(wc.deformation),
         method_a=RESULTS / "deform" / "{deformation}" / "A.h5",
         method_b=RESULTS / "deform" / "{deformation}" / "B.h5",
-        truth=lambda wc: truth_run(wc.deformation),
-        extras=lambda wc: list(extra_results(wc.deformation).values()),
+        truth=lambda wc: study.truth_run(wc.deformation),
+        extras=lambda wc: list(study.extra_results(wc.deformation).values()),
     output:
         fig6=report(RESULTS / "figures" / "fig6_{deformation}.png", caption="../report/fig6.rst", category="Figures 6-7"),
         fig7=report(RESULTS / "figures" / "fig7_{deformation}.png", caption="../report/fig7.rst", category="Figures 6-7"),
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("render"),
-        extras=lambda wc: " ".join(f"--extra {m}={p}" for m, p in extra_results(wc.deformation).items()),
+        code=stage_code_digest("figure-scenes"),
+        fingerprint=study.config_hash("render"),
+        extras=lambda wc: " ".join(f"--extra {m}={p}" for m, p in study.extra_results(wc.deformation).items()),
     log:
-        log_path("figure_scenes", "{deformation}"),
+        study.log_path("figure_scenes", "{deformation}"),
     benchmark:
-        benchmark_path("figure_scenes", "{deformation}")
+        study.benchmark_path("figure_scenes", "{deformation}")
     threads: 1
     resources:
         mem_mb=4000,
@@ -39,17 +40,18 @@ rule figure_groups:
     input:
         groups=RESULTS / "deform" / "{deformation}" / "B-groups.csv",
         flow=RESULTS / "deform" / "{deformation}" / "B-flow-groups.csv",
-        base=terrain_file("base"),
+        base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
     output:
         report(RESULTS / "figures" / "fig5_{deformation}.png", caption="../report/fig5.rst", category="Method B"),
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("render"),
+        code=stage_code_digest("figure-groups"),
+        fingerprint=study.config_hash("render"),
     log:
-        log_path("figure_groups", "{deformation}"),
+        study.log_path("figure_groups", "{deformation}"),
     benchmark:
-        benchmark_path("figure_groups", "{deformation}")
+        study.benchmark_path("figure_groups", "{deformation}")
     threads: 1
     resources:
         mem_mb=1000,
@@ -63,17 +65,18 @@ rule figure_groups:
 
 rule figure_width:
     input:
-        profiles=lambda wc: profile_tables(wc.deformation),
+        profiles=lambda wc: study.profile_tables(wc.deformation),
         floor=RESULTS / "metrics" / "{deformation}" / "floor_profile.csv",
     output:
         report(RESULTS / "figures" / "width_{deformation}.png", caption="../report/width.rst", category="Accuracy"),
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("render"),
+        code=stage_code_digest("figure-width"),
+        fingerprint=study.config_hash("render"),
     log:
-        log_path("figure_width", "{deformation}"),
+        study.log_path("figure_width", "{deformation}"),
     benchmark:
-        benchmark_path("figure_width", "{deformation}")
+        study.benchmark_path("figure_width", "{deformation}")
     threads: 1
     resources:
         mem_mb=1000,
@@ -92,11 +95,12 @@ rule figure_accuracy:
         report(RESULTS / "figures" / "speed_accuracy.png", caption="../report/speed_accuracy.rst", category="Accuracy"),
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("render", "metrics"),
+        code=stage_code_digest("figure-accuracy"),
+        fingerprint=study.config_hash("render", "metrics"),
     log:
-        log_path("figure_accuracy", "study"),
+        study.log_path("figure_accuracy", "study"),
     benchmark:
-        benchmark_path("figure_accuracy", "study")
+        study.benchmark_path("figure_accuracy", "study")
     threads: 1
     resources:
         mem_mb=1000,
@@ -117,13 +121,14 @@ rule table1:
         latex=RESULTS / "tables" / "table1.tex",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("simulation"),
+        code=stage_code_digest("table1"),
+        fingerprint=study.config_hash("simulation"),
         stem=RESULTS / "tables" / "table1",
-        terrain=FIRST_DEFORMATION,
+        terrain=study.first_deformation,
     log:
-        log_path("table1", "study"),
+        study.log_path("table1", "study"),
     benchmark:
-        benchmark_path("table1", "study")
+        study.benchmark_path("table1", "study")
     threads: 1
     resources:
         mem_mb=1000,
@@ -141,12 +146,13 @@ rule figure_sweep:
         report(RESULTS / "figures" / "sweep.png", caption="../report/sweep.rst", category="Sweeps"),
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("render", "metrics"),
+        code=stage_code_digest("figure-sweep"),
+        fingerprint=study.config_hash("render", "metrics"),
         deformation=SWEEP_DEFORMATION,
     log:
-        log_path("figure_sweep", "study"),
+        study.log_path("figure_sweep", "study"),
     benchmark:
-        benchmark_path("figure_sweep", "study")
+        study.benchmark_path("figure_sweep", "study")
     threads: 1
     resources:
         mem_mb=1000,
@@ -166,11 +172,12 @@ rule figure_stability:
         onsets=RESULTS / "tables" / "stability_onsets.csv",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("render", "metrics"),
+        code=stage_code_digest("figure-stability"),
+        fingerprint=study.config_hash("render", "metrics"),
     log:
-        log_path("figure_stability", "study"),
+        study.log_path("figure_stability", "study"),
     benchmark:
-        benchmark_path("figure_stability", "study")
+        study.benchmark_path("figure_stability", "study")
     threads: 1
     resources:
         mem_mb=1000,
@@ -185,20 +192,21 @@ rule figure_stability:
 rule report:
     input:
         template=REPORT_TEMPLATE,
-        tables=lambda wc: list(report_tables().values()),
-        figures=lambda wc: list(report_figures().values()),
+        tables=lambda wc: list(study.report_tables().values()),
+        figures=lambda wc: list(study.report_figures().values()),
     output:
         markdown=RESULTS / "report" / "study.md",
         html=report(RESULTS / "report" / "study.html", caption="../report/study.rst", category="Report"),
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("study", "metrics", "render"),
-        tables=lambda wc: " ".join(f"{name}={path}" for name, path in report_tables().items()),
-        figures=lambda wc: " ".join(f"{name}={path}" for name, path in report_figures().items()),
+        code=stage_code_digest("report"),
+        fingerprint=study.config_hash("study", "metrics", "render"),
+        tables=lambda wc: " ".join(f"{name}={path}" for name, path in study.report_tables().items()),
+        figures=lambda wc: " ".join(f"{name}={path}" for name, path in study.report_figures().items()),
     log:
-        log_path("report", "study"),
+        study.log_path("report", "study"),
     benchmark:
-        benchmark_path("report", "study")
+        study.benchmark_path("report", "study")
     threads: 1
     resources:
         mem_mb=1000,
@@ -217,10 +225,11 @@ rule report_pdf:
         RESULTS / "report" / "study.pdf",
     params:
         config=STUDY_CONFIG,
+        code=stage_code_digest("report-pdf"),
     log:
-        log_path("report_pdf", "study"),
+        study.log_path("report_pdf", "study"),
     benchmark:
-        benchmark_path("report_pdf", "study")
+        study.benchmark_path("report_pdf", "study")
     threads: 1
     resources:
         mem_mb=1500,

@@ -4,23 +4,24 @@
 
 rule metrics:
     input:
-        candidate=lambda wc: candidate_run(wc.deformation, wc.label),
-        truth=lambda wc: truth_run(wc.deformation),
+        candidate=lambda wc: study.candidate_run(wc.deformation, wc.label),
+        truth=lambda wc: study.truth_run(wc.deformation),
         terrain=RESULTS / "terrain" / "{deformation}.h5",
-        diagnostics=lambda wc: method_diagnostics(wc.deformation, wc.label),
+        diagnostics=lambda wc: study.method_diagnostics(wc.deformation, wc.label),
     output:
         table=RESULTS / "metrics" / "{deformation}" / "{label}.csv",
         profile=RESULTS / "metrics" / "{deformation}" / "{label}_profile.csv",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("study", "simulation", "metrics"),
+        code=stage_code_digest("metrics"),
+        fingerprint=study.config_hash("study", "simulation", "metrics"),
         label=lambda wc: label_of(wc.deformation, wc.label),
         terrain=lambda wc: display(wc.deformation),
         diagnostics=lambda wc, input: f"--method-diagnostics {input.diagnostics}" if input.diagnostics else "",
     log:
-        log_path("metrics", "{deformation}/{label}"),
+        study.log_path("metrics", "{deformation}/{label}"),
     benchmark:
-        benchmark_path("metrics", "{deformation}/{label}")
+        study.benchmark_path("metrics", "{deformation}/{label}")
     threads: METRICS_THREADS
     resources:
         mem_mb=4000,
@@ -35,20 +36,21 @@ rule metrics:
 
 rule summarize:
     input:
-        **summarize_inputs(STUDY_COMPARISONS),
-        floors=[metrics_table(d, "floor") for d in DEFORMATIONS],
+        **study.summarize_inputs(study.comparisons),
+        floors=[study.metrics_table(d, "floor") for d in study.deformations],
     output:
         summary=RESULTS / "tables" / "summary.csv",
         markdown=RESULTS / "tables" / "summary.md",
         timings=RESULTS / "tables" / "stage_timings.csv",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("study", "metrics"),
-        costs=summarize_arguments(STUDY_COMPARISONS),
+        code=stage_code_digest("summarize"),
+        fingerprint=study.config_hash("study", "metrics"),
+        costs=study.summarize_arguments(study.comparisons),
     log:
-        log_path("summarize", "study"),
+        study.log_path("summarize", "study"),
     benchmark:
-        benchmark_path("summarize", "study")
+        study.benchmark_path("summarize", "study")
     threads: 1
     resources:
         mem_mb=1000,

@@ -13,13 +13,14 @@ rule simulate:
         seed=r"\d+",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("study", "simulation"),
+        code=stage_code_digest("simulate"),
+        fingerprint=study.config_hash("study", "simulation"),
         resolution=lambda wc: split_variant(wc.resolution)[0],
         overrides=lambda wc: set_arguments(wc.resolution),
     log:
-        log_path("simulate", "{terrain}/{resolution}-seed{seed}"),
+        study.log_path("simulate", "{terrain}/{resolution}-seed{seed}"),
     benchmark:
-        benchmark_path("simulate", "{terrain}/{resolution}-seed{seed}")
+        study.benchmark_path("simulate", "{terrain}/{resolution}-seed{seed}")
     threads: THREADS
     resources:
         mem_mb=4000,
@@ -37,11 +38,12 @@ rule validation_tank:
         diagnostics=RESULTS / "validation" / "tank.csv",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("simulation"),
+        code=stage_code_digest("scene"),
+        fingerprint=study.config_hash("simulation"),
     log:
-        log_path("validation", "tank"),
+        study.log_path("validation", "tank"),
     benchmark:
-        benchmark_path("validation", "tank")
+        study.benchmark_path("validation", "tank")
     threads: THREADS
     resources:
         mem_mb=4000,
@@ -59,11 +61,12 @@ rule validation_dambreak:
         front=RESULTS / "validation" / "dambreak_front.csv",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("simulation"),
+        code=stage_code_digest("scene"),
+        fingerprint=study.config_hash("simulation"),
     log:
-        log_path("validation", "dambreak"),
+        study.log_path("validation", "dambreak"),
     benchmark:
-        benchmark_path("validation", "dambreak")
+        study.benchmark_path("validation", "dambreak")
     threads: THREADS
     resources:
         mem_mb=4000,

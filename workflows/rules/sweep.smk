@@ -4,17 +4,19 @@
 
 rule sweep_point:
     input:
-        unpack(sweep_point_inputs),
+        unpack(lambda wc: study.sweep_point_inputs(sweep_point(wc))),
     output:
         summary=RESULTS / "sweep" / f"{SWEEP.wildcard_pattern if SWEEP else 'none'}" / "summary.csv",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("study", "metrics", "sweeps"),
-        costs=lambda wc: summarize_arguments(sweep_comparisons(wc)),
+        code=stage_code_digest("summarize"),
+        fingerprint=study.config_hash("study", "metrics", "sweeps"),
+        costs=lambda wc: study.summarize_arguments(study.sweep_comparisons(sweep_point(wc))),
+        point=lambda wc: study.sweep_point_arguments(sweep_point(wc)),
     log:
-        log_path("sweep_point", f"{SWEEP.wildcard_pattern if SWEEP else 'none'}"),
+        study.log_path("sweep_point", f"{SWEEP.wildcard_pattern if SWEEP else 'none'}"),
     benchmark:
-        benchmark_path("sweep_point", f"{SWEEP.wildcard_pattern if SWEEP else 'none'}")
+        study.benchmark_path("sweep_point", f"{SWEEP.wildcard_pattern if SWEEP else 'none'}")
     threads: 1
     resources:
         mem_mb=1000,
@@ -22,7 +24,7 @@ rule sweep_point:
         ENV
     shell:
         "riverstudy summarize --config {params.config} --comparisons {input.comparisons} "
-        "--noise-floor {input.floor} {params.costs} --out {output.summary} > {log} 2>&1"
+        "--noise-floor {input.floor} {params.costs} {params.point} --out {output.summary} > {log} 2>&1"
 
 
 rule sweep_table:
@@ -32,17 +34,17 @@ rule sweep_table:
         table=RESULTS / "tables" / "sweep.csv",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("sweeps"),
-        root=RESULTS / "sweep",
+        code=stage_code_digest("sweep-table"),
+        fingerprint=study.config_hash("sweeps"),
     log:
-        log_path("sweep_table", "study"),
+        study.log_path("sweep_table", "study"),
     benchmark:
-        benchmark_path("sweep_table", "study")
+        study.benchmark_path("sweep_table", "study")
     threads: 1
     resources:
         mem_mb=1000,
     conda:
         ENV
     shell:
-        "riverstudy sweep-table --config {params.config} --root {params.root} --summaries {input} "
+        "riverstudy sweep-table --config {params.config} --summaries {input} "
         "--out {output.table} > {log} 2>&1"

@@ -7,13 +7,14 @@ rule terrain:
         mesh=RESULTS / "terrain" / "{terrain}.vtp",
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("study", "terrain", "deformations"),
+        code=stage_code_digest("terrain"),
+        fingerprint=study.config_hash("study", "terrain", "deformations"),
         name=lambda wc: split_variant(wc.terrain)[0],
         overrides=lambda wc: set_arguments(wc.terrain, split_variant(wc.terrain)[0]),
     log:
-        log_path("terrain", "{terrain}"),
+        study.log_path("terrain", "{terrain}"),
     benchmark:
-        benchmark_path("terrain", "{terrain}")
+        study.benchmark_path("terrain", "{terrain}")
     threads: 1
     resources:
         mem_mb=1000,
@@ -35,11 +36,12 @@ rule render_terrain:
         ),
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("render"),
+        code=stage_code_digest("render-terrain"),
+        fingerprint=study.config_hash("render"),
     log:
-        log_path("render_terrain", "{terrain}"),
+        study.log_path("render_terrain", "{terrain}"),
     benchmark:
-        benchmark_path("render_terrain", "{terrain}")
+        study.benchmark_path("render_terrain", "{terrain}")
     threads: 1
     resources:
         mem_mb=2000,

@@ -1,0 +1,220 @@
+"""``Study``: the products of one study, their paths under a results root, the comparisons
+and what each label costs, from the validated config (the workflow's rules call it)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from riverstudy.io.provenance import short_digest
+from riverstudy.study.names import (METHOD_STEMS, core_stem, display, is_corrected, is_method, label_of, method_of,
+                                    method_stem, split_variant, variant)
+from riverstudy.study.sweeps import point_deformation, variant_values
+
+# Benchmarks of the stages a label's cost is made of: rule name -> prefix of its readable name
+SIMULATE, FIELD, PCA = "simulate", "deform_field", "deform_pca"
+STAGE_PREFIXES = {SIMULATE: "sim", FIELD: "field", PCA: "pca"}
+PCA_METHODS = ("B", "B-flow")
+
+
+class Study:
+    """One study: ``config`` (validated, defaults filled) with its results under ``results``."""
+
+    def __init__(self, config: dict, results: Path | str):
+        self.config = config
+        self.results = Path(results)
+        seeds = config["simulation"]["seeds"]
+        self.reference_seed = seeds["reference"]
+        self.truth_seed, self.floor_seed = seeds["ground_truth"]
+        self.target_seed = seeds["target"]
+        self.methods = config["study"]["methods"]
+        self.baselines = config["study"]["baselines"]
+        self.deformations = sorted(config["deformations"])
+        self.terrains = ["base"] + self.deformations
+        self.first_deformation = self.deformations[0]
+        self.compared = [METHOD_STEMS[m] for m in self.methods] + list(self.baselines)  # stems of every label
+        self.comparisons = [(d, stem) for d in self.deformations for stem in self.compared]
+        self.has_sweep = bool(config["sweeps"]["table"])
+        # per-deformation figures; Figure 5 needs both B variants, Figures 6-7 A and B
+        self.figure_kinds = ["width"] + (["fig6", "fig7"] if {"A", "B"} <= set(self.methods) else []) + (
+            ["fig5"] if {"B", "B-flow"} <= set(self.methods) else [])
+
+    @classmethod
+    def from_config(cls, config: dict, results_root: Path | str = "results") -> "Study":
+        """The study with its results under ``<results_root>/<study.name>``."""
+        return cls(config, Path(results_root) / config["study"]["name"])
+
+    # ------------------------------------------------------------------ config and rules
+    @property
+    def config_file(self) -> Path:
+        """The effective config every stage CLI reads."""
+        return self.results / "config.yaml"
+
+    def write_config(self) -> Path:
+        """Write ``config_file``, only when its content changes (so its age never triggers re-runs)."""
+        import yaml
+
+        from riverstudy.io.atomic import write_text_atomic
+
+        text = yaml.safe_dump(self.config, sort_keys=True)
+        if not self.config_file.exists() or self.config_file.read_text() != text:
+            write_text_atomic(self.config_file, text)
+        return self.config_file
+
+    def config_hash(self, *sections: str) -> str:
+        """Fingerprint of the config sections a rule depends on (a params rerun trigger)."""
+        subset = {name: self.config.get(name) for name in sections}
+        return short_digest(json.dumps(subset, sort_keys=True).encode())
+
+    def method_fingerprint(self, stem: str, section: str) -> str:
+        """A method stage depends on its section; its corrected variant also on what the correction reads."""
+        extra = ("simulation", "correction", "metrics") if is_corrected(stem) else ()
+        return self.config_hash("study", section, *extra)
+
+    def log_path(self, rule: str, pattern: str) -> str:
+        return str(self.results / "logs" / rule / f"{pattern}.log")
+
+    def benchmark_path(self, rule: str, pattern: str) -> str:
+        return str(self.results / "benchmarks" / rule / f"{pattern}.tsv")
+
+    # ------------------------------------------------------------------ products
+    def terrain_file(self, name: str) -> Path:
+        return self.results / "terrain" / f"{name}.h5"
+
+    def sim_path(self, terrain: str, resolution: str, seed: int, ext: str = "h5") -> Path:
+        return self.results / "sim" / terrain / f"{resolution}-seed{seed}.{ext}"
+
+    def reference_run(self) -> Path:
+        return self.sim_path("base", "high", self.reference_seed)
+
+    def truth_run(self, deformation: str, seed: int | None = None) -> Path:
+        return self.sim_path(deformation, "high", self.truth_seed if seed is None else seed)
+
+    def target_run(self, deformation: str, resolution: str = "low") -> Path:
+        return self.sim_path(deformation, resolution, self.target_seed)
+
+    def deform_path(self, deformation: str, stem: str, suffix: str = ".h5") -> Path:
+        return self.results / "deform" / deformation / f"{stem}{suffix}"
+
+    @staticmethod
+    def target_of(stem: str) -> str:
+        """The low-res target run a method-B variant (or the low baseline) was fitted to."""
+        return variant("low", split_variant(core_stem(stem))[1], "low")
+
+    def candidate_run(self, deformation: str, stem: str) -> Path:
+        """The particle sequence a label compares with the ground truth."""
+        if is_method(stem):
+            return self.deform_path(deformation, stem)
+        base = method_of(stem)
+        if base == "low":
+            return self.target_run(deformation, stem)
+        if base == "medium":
+            return self.sim_path(deformation, "medium", self.target_seed)
+        return self.truth_run(deformation, self.floor_seed)
+
+    def method_diagnostics(self, deformation: str, stem: str) -> list[Path]:
+        return [self.deform_path(deformation, stem, ".json")] if is_method(stem) else []
+
+    def metrics_table(self, deformation: str, stem: str) -> Path:
+        return self.results / "metrics" / deformation / f"{stem}.csv"
+
+    def profile_tables(self, deformation: str) -> list[Path]:
+        return [self.results / "metrics" / deformation / f"{stem}_profile.csv" for stem in self.compared]
+
+    def extra_results(self, deformation: str) -> dict[str, Path]:
+        """Figure 7's extra panels: the variants beyond the paper's A and B."""
+        return {m: self.deform_path(deformation, METHOD_STEMS[m]) for m in ("B-flow", "A+", "B+") if m in self.methods}
+
+    # ------------------------------------------------------------------ costs
+    def stage_costs(self, deformation: str, stem: str) -> list[str]:
+        """Benchmark files whose wall times add up to the cost of one label (the reference is stored, free)."""
+        d, core = deformation, core_stem(stem)
+        base = method_of(stem)
+        if base == "A":  # a corrected variant corrects in the method's own stage
+            return [self.benchmark_path(FIELD, f"{d}/{stem}")]
+        if base in PCA_METHODS:
+            return [self.benchmark_path(SIMULATE, f"{d}/{self.target_of(core)}-seed{self.target_seed}"),
+                    self.benchmark_path(PCA, f"{d}/{stem}")]
+        if base == "medium":
+            return [self.benchmark_path(SIMULATE, f"{d}/medium-seed{self.target_seed}")]
+        # the low-res baseline: the target run as it is
+        return [self.benchmark_path(SIMULATE, f"{d}/{stem}-seed{self.target_seed}")]
+
+    def truth_cost(self, deformation: str) -> str:
+        return self.benchmark_path(SIMULATE, f"{deformation}/high-seed{self.truth_seed}")
+
+    def stage_name(self, path) -> str | None:
+        """Readable name of a stage benchmark ('sim_low_bend', 'pca_B_bend'), for the timing tables.
+
+        Variant stages (sweeps) have none (None: they keep their path): their names would carry '=' signs.
+        """
+        stage, *parts = Path(path).relative_to(self.results / "benchmarks").with_suffix("").parts
+        if "@" in str(path):
+            return None
+        terrain, run = parts
+        if stage == SIMULATE:
+            return f"sim_{run.split('-seed')[0]}_{terrain}"
+        prefix = STAGE_PREFIXES[stage]
+        return f"{prefix}_{terrain}" if stage == FIELD and run == "A" else f"{prefix}_{run}_{terrain}"
+
+    def summarize_arguments(self, comparisons) -> str:
+        """--benchmarks, --cost and --truth-cost options for (deformation, stem) comparisons."""
+        paths = sorted({str(p) for d, stem in comparisons for p in self.stage_costs(d, stem)}
+                       | {str(self.truth_cost(d)) for d, _ in comparisons})
+        names = {path: self.stage_name(path) for path in paths}
+
+        def named(path):
+            return names[str(path)] or str(path)
+
+        costs = [f"'{label_of(d, stem)}={'+'.join(named(p) for p in self.stage_costs(d, stem))}'"
+                 for d, stem in comparisons]
+        truths = sorted({f"{display(d)}={named(self.truth_cost(d))}" for d, _ in comparisons})
+        benchmarks = [f"{name}={path}" for path, name in names.items() if name]
+        return " ".join(["--benchmarks", *benchmarks, "--cost", *costs, "--truth-cost", *truths])
+
+    def summarize_inputs(self, comparisons) -> dict[str, list]:
+        return {
+            "comparisons": [self.metrics_table(d, stem) for d, stem in comparisons],
+            "benchmarks": sorted({path for d, stem in comparisons for path in self.stage_costs(d, stem)}
+                                 | {self.truth_cost(d) for d, _ in comparisons}),
+        }
+
+    # ------------------------------------------------------------------ sweeps
+    def sweep_comparisons(self, point: dict) -> list[tuple[str, str]]:
+        """(terrain, stem) of every label at a sweep point: the sweep's methods and the low-res run."""
+        values = variant_values(point, self.config)
+        terrain = variant(point_deformation(point, self.config), values, "terrain")
+        stems = [method_stem(method, values) for method in self.config["sweeps"]["methods"]]
+        stems.append(variant("low", values, "low"))
+        return [(terrain, stem) for stem in stems]
+
+    def sweep_point_inputs(self, point: dict) -> dict[str, list | Path]:
+        comparisons = self.sweep_comparisons(point)
+        return self.summarize_inputs(comparisons) | {"floor": self.metrics_table(comparisons[0][0], "floor")}
+
+    @staticmethod
+    def sweep_point_arguments(point: dict) -> str:
+        """``--sweep-point`` options: the point's values, which its summary carries as columns."""
+        return " ".join(["--sweep-point", *(f"{key}={value}" for key, value in point.items())])
+
+    def sweep_summary(self, pattern: str) -> Path:
+        return self.results / "sweep" / pattern / "summary.csv"
+
+    # ------------------------------------------------------------------ tables, figures, report
+    def report_tables(self) -> dict[str, Path]:
+        tables = {"summary": self.results / "tables" / "summary.csv",
+                  "table1": self.results / "tables" / "table1.csv"}
+        if self.has_sweep:
+            tables |= {name: self.results / "tables" / f"{name}.csv" for name in ("sweep", "stability",
+                                                                                   "stability_onsets")}
+        return tables
+
+    def report_figures(self) -> dict[str, Path]:
+        figures = {"terrain_base": self.results / "figures" / "terrain_base.png",
+                   "speed_accuracy": self.results / "figures" / "speed_accuracy.png"}
+        for kind in self.figure_kinds:
+            figures |= {f"{kind}_{d}": self.results / "figures" / f"{kind}_{d}.png" for d in self.deformations}
+        if self.has_sweep:
+            figures |= {name: self.results / "figures" / f"{name}.png" for name in ("sweep", "stability")}
+        return figures
+

@@ -1,0 +1,82 @@
+"""Names of the study's products and labels: the variant grammar and the method stems.
+
+Variants: a name followed by ``@key=value`` parts is the same product made with swept config
+keys changed (``B@groups=8``, ``bend@strength=2``). Each key is carried only by the products
+that depend on it (``PRODUCT_KEYS``), so sweep points share every product they can: the
+terrain carries the strength, the target run its radius, method A its lattice, method B its
+target radius and groups. A corrected method (A+, B+) is its method's stem with ``-plus``.
+"""
+
+from __future__ import annotations
+
+from riverstudy.study.sweeps import SWEEP_KEYS, SWEPT_KEYS
+
+VARIANT = r"(@[a-z_]+=[-+0-9.eE]+)*"  # wildcard pattern of the '@key=value' parts
+PRODUCTS = ("terrain", "low", "A", "B", "B-flow")  # the products a sweep varies
+PRODUCT_KEYS = {product: tuple(key.name for key in SWEPT_KEYS if product in key.products) for product in PRODUCTS}
+
+# method label -> file stem (labels appear in tables; stems are safe in paths)
+METHOD_STEMS = {"A": "A", "B": "B", "B-flow": "B-flow", "A+": "A-plus", "B+": "B-plus"}
+BASELINE_LABELS = {"low": "low-res", "medium": "medium-res", "floor": "noise floor"}
+PLUS = "-plus"  # stem suffix of a corrected method
+
+
+def split_variant(name) -> tuple[str, dict[str, str]]:
+    """'B@groups=8@target_radius=0.03' -> ('B', {'groups': '8', 'target_radius': '0.03'})."""
+    base, *parts = str(name).split("@")
+    return base, dict(part.split("=", 1) for part in parts)
+
+
+def variant(base: str, values: dict, product: str) -> str:
+    """The name of ``product`` built from ``base`` with the sweep ``values`` it depends on."""
+    parts = "".join(f"@{key}={values[key]}" for key in PRODUCT_KEYS[product] if key in values)
+    return f"{base}{parts}"
+
+
+def set_arguments(name: str, deformation: str = "") -> str:
+    """``--set`` options for the overrides a variant name carries."""
+    _, values = split_variant(name)
+    return " ".join(
+        f"--set {SWEEP_KEYS[key].format(deformation=deformation)}={value}" for key, value in values.items()
+    )
+
+
+def core_stem(stem: str) -> str:
+    """The method a corrected variant ('<stem>-plus') runs before correcting."""
+    return stem.removesuffix(PLUS)
+
+
+def is_corrected(stem: str) -> bool:
+    return stem.endswith(PLUS)
+
+
+def method_of(stem: str) -> str:
+    """'B@groups=8-plus' -> 'B' (the method or baseline a stem names, without variant parts)."""
+    return split_variant(core_stem(stem))[0]
+
+
+def is_method(stem: str) -> bool:
+    return method_of(stem) in METHOD_STEMS.values()
+
+
+def correct_option(stem: str) -> str:
+    return "--correct" if is_corrected(stem) else ""
+
+
+def method_stem(method: str, values: dict) -> str:
+    """The stem of a method label ('A', 'B+', ...) made with the sweep ``values`` it depends on."""
+    core = method.removesuffix("+")
+    stem = variant(core, values, core)
+    return stem + PLUS if method.endswith("+") else stem
+
+
+def display(name) -> str:
+    """Names in tables write overrides as 'key~value' ('=' separates LABEL=VALUE arguments)."""
+    return str(name).replace("=", "~")
+
+
+def label_of(deformation: str, stem: str) -> str:
+    """Display label in tables: '<terrain>/<method or baseline>[@key~value]'."""
+    base, values = split_variant(core_stem(stem))
+    name = base + ("+" if is_corrected(stem) else "") if is_method(stem) else BASELINE_LABELS[base]
+    return display(f"{deformation}/{name}" + "".join(f"@{k}={v}" for k, v in values.items()))
