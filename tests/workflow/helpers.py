@@ -11,16 +11,20 @@ ROOT = Path(__file__).resolve().parents[2]
 SNAKEFILE = ROOT / "Snakefile"
 
 
-def snakemake_env() -> dict:
+def snakemake_env(**extra: str) -> dict:
     """The environment rules run in: the test interpreter's bin first, so `riverstudy` resolves."""
     env = dict(os.environ)
     env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    env.update(extra)
     return env
 
 
-def run_snakemake_cli(*args: str, cwd: Path | None = None, check: bool = True) -> subprocess.CompletedProcess:
+def run_snakemake_cli(*args: str, cwd: Path | None = None, check: bool = True,
+                      env: dict | None = None) -> subprocess.CompletedProcess:
+    """Snakemake on the repository's Snakefile; ``env``: extra environment variables."""
     command = [sys.executable, "-m", "snakemake", "--snakefile", str(SNAKEFILE), *args]
-    result = subprocess.run(command, cwd=cwd or ROOT, env=snakemake_env(), capture_output=True, text=True)
+    result = subprocess.run(command, cwd=cwd or ROOT, env=snakemake_env(**(env or {})), capture_output=True,
+                            text=True)
     if check and result.returncode != 0:
         raise AssertionError(f"snakemake {' '.join(args)} failed:\n{result.stdout}\n{result.stderr}")
     return result
@@ -53,3 +57,32 @@ def run_workflow_api(workdir: Path, configfile: Path, targets: list[str] | None 
             dag.execute_workflow(executor="local")
     finally:
         os.environ["PATH"] = old_path
+
+
+def planned_jobs(output: str) -> dict[str, int]:
+    """The job stats of a dry run's output: rule -> number of jobs (empty when nothing is to be done)."""
+    if "Job stats:" not in output:
+        assert "Nothing to be done" in output, output
+        return {}
+    jobs = {}
+    for line in output.split("Job stats:", 1)[1].splitlines()[3:]:
+        parts = line.split()
+        if len(parts) != 2 or parts[0] == "total":
+            break
+        jobs[parts[0]] = int(parts[1])
+    return jobs
+
+
+def planned_reasons(output: str) -> dict[str, set[str]]:
+    """The reasons section of a dry run's output: why -> the rules run for it."""
+    reasons: dict[str, set[str]] = {}
+    why = None
+    for line in output.split("\nReasons:\n", 1)[1].splitlines()[1:]:
+        if line.startswith(" " * 8) and why is not None:
+            reasons[why] |= {rule.strip() for rule in line.split(",")}
+        elif line.startswith(" " * 4) and line.rstrip().endswith(":"):
+            why = line.strip().removesuffix(":")
+            reasons[why] = set()
+        else:
+            break
+    return reasons

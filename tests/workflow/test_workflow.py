@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+
 import pandas as pd
 import pytest
 
-from tests.workflow.helpers import ROOT, run_snakemake_cli
+from riverstudy.cli import STAGES
+from riverstudy.io.provenance import code_closure, module_file, package_root, stage_modules
+from tests.workflow.helpers import ROOT, planned_jobs, planned_reasons, run_snakemake_cli
 
 CONFIGS = ROOT / "workflows" / "config"
 
@@ -84,6 +89,37 @@ def test_snakemake_report_builds(tiny_study):
     run_snakemake_cli("--configfile", str(CONFIGS / "tiny.yaml"), "--report", "report.html", cwd=tiny_study)
     page = (tiny_study / "report.html").read_text(errors="replace")
     assert "Figure 7 reproduced" in page or "fig7_bend" in page
+
+
+@pytest.mark.slow
+def test_a_code_change_reruns_exactly_the_stages_it_touches(tiny_study, tmp_path):
+    """Edit a module that only the metrics stage runs, in a copy of the package the dry run
+    imports: with Snakemake's default rerun triggers the metrics jobs re-run (their ``code``
+    param changed) and what depends on them, exactly as ``--forcerun metrics`` plans; no
+    simulation, terrain or deformation."""
+    stage = rule = "metrics"
+    edited = module_file(dict((name, module) for name, module, _ in STAGES)[stage], package_root())
+    assert [name for name, _, _ in STAGES if edited in code_closure(stage_modules(name))] == [stage]
+    code = tmp_path / "code"
+    shutil.copytree(package_root() / "riverstudy", code / "riverstudy", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / "workflows" / "schemas", code / "workflows" / "schemas")  # read beside the package
+    copy = code / edited.relative_to(package_root())
+    copy.write_text(copy.read_text() + "\n# an edit\n")
+    pythonpath = os.pathsep.join(filter(None, [str(code), os.environ.get("PYTHONPATH")]))
+    dry_run = ("--configfile", str(CONFIGS / "tiny.yaml"), "-n")
+
+    run = run_snakemake_cli(*dry_run, cwd=tiny_study, env={"PYTHONPATH": pythonpath})
+    planned = run.stdout + run.stderr
+    run = run_snakemake_cli(*dry_run, "--forcerun", rule, cwd=tiny_study)
+    forced = run.stdout + run.stderr
+    jobs = planned_jobs(planned)
+    assert jobs == planned_jobs(forced)
+    assert jobs[rule] > 1 and {"summarize", "sweep_point", "report"} <= set(jobs)
+    assert not {"terrain", "simulate", "deform_field", "deform_pca", "render_terrain", "figure_scenes"} & set(jobs)
+    downstream = set(jobs) - {rule}
+    assert planned_reasons(planned) == {"params have changed since last execution": {rule},
+                                        "input files updated by another job": downstream}
+    assert planned_reasons(forced) == {"forced": {rule}, "input files updated by another job": downstream}
 
 
 def test_slurm_profile_dry_run(tmp_path):

@@ -1,6 +1,7 @@
-# Shared by all rule files: the validated config, the study model (riverstudy.study: products,
-# paths, labels, costs) and the code digests of the stages. Only what needs Snakemake or the
-# workflow's own folder is here: the schema check, the sweep Paramspace, repository paths.
+# Shared by all rule files (the validated config, the study model and the code digests of the
+# stages). The model - products, paths, labels, costs - is riverstudy.study, plain Python; only
+# what needs Snakemake or the workflow's own folder is here: the schema check, the effective
+# config file, the sweep Paramspace, repository paths and whether the PDF report can be made.
 from pathlib import Path
 
 import pandas as pd
@@ -26,9 +27,9 @@ METRICS_THREADS = config["study"]["metrics_threads"]
 # its content changes, so rules re-run on changes of the config sections they use (params hashes).
 STUDY_CONFIG = str(study.write_config())
 ENV = "../envs/riverstudy.yaml"
-# Every rule's params carry code=stage_code_digest("<stage>"): the digest of the package code its
-# `riverstudy <stage>` runs (riverstudy.io.provenance), so a code change re-runs exactly the stages
-# it touches, and what depends on them.
+# The params of each rule carry code=stage_code_digest("<stage>") - the digest of the package code
+# its `riverstudy <stage>` runs (riverstudy.io.provenance) - so a code change re-runs exactly the
+# stages it touches, and what depends on them.
 
 
 # ---------------------------------------------------------------------------- sweeps

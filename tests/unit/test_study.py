@@ -1,0 +1,288 @@
+"""The study model (riverstudy.study): variant names, products and their paths, labels, the
+cost of every label, the arguments the workflow's rules pass on, and sweep points."""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from riverstudy.config import load_config, validate_config
+from riverstudy.metrics.tables import check_name
+from riverstudy.study.model import Study
+from riverstudy.study.names import (BASELINE_LABELS, METHOD_STEMS, PRODUCT_KEYS, VARIANT, core_stem, is_method,
+                                    label_of, method_stem, set_arguments, split_variant, variant)
+from riverstudy.study.sweeps import (FAMILY_COLUMN, PARAMETER_NAMES, SWEEP_KEYS, SWEPT_KEYS, check_sweep_columns,
+                                     varied_values)
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = ROOT / "workflows" / "config" / "tiny.yaml"
+SEEDS = {"reference": 3, "ground_truth": [5, 7], "target": 11}  # all different: a mixed-up seed shows
+ALL_VALUES = {"strength": "2", "target_radius": "0.03", "groups": "8", "lattice_spacing": "0.05",
+              "correspondences": "300"}
+
+
+@pytest.fixture(scope="module")
+def config(tiny_config) -> dict:
+    """The tiny study with every method and baseline, distinct seeds and a second sweep family."""
+    config = copy.deepcopy(tiny_config)
+    config["study"]["methods"] = list(METHOD_STEMS)
+    config["study"]["baselines"] = ["low", "medium"]
+    config["simulation"]["seeds"] = SEEDS
+    config["sweeps"]["methods"] = ["A", "B", "B+"]
+    config["deformations"]["wiggle"] = {"strength": 0.5, "change": {"meander_amplitude": 0.02}}
+    return validate_config(config)
+
+
+@pytest.fixture(scope="module")
+def study(config, tmp_path_factory) -> Study:
+    return Study(config, tmp_path_factory.mktemp("results") / "tiny")
+
+
+def relative(study: Study, paths) -> list[str]:
+    return [Path(p).relative_to(study.results).as_posix() for p in paths]
+
+
+# ------------------------------------------------------------------------- variant names
+@pytest.mark.parametrize("product", sorted(PRODUCT_KEYS))
+def test_variant_names_round_trip_and_carry_only_their_products_keys(product):
+    base = {"terrain": "bend", "low": "low"}.get(product, product)
+    carried = {key: ALL_VALUES[key] for key in PRODUCT_KEYS[product]}
+    name = variant(base, ALL_VALUES, product)
+    assert split_variant(name) == (base, carried)
+    assert re.fullmatch(rf"{re.escape(base)}{VARIANT}", name)
+    # the name does not depend on the order the values come in: one product, one file
+    assert variant(base, dict(reversed(list(ALL_VALUES.items()))), product) == name
+    assert variant(base, {}, product) == base
+    other_keys = {key: value for key, value in ALL_VALUES.items() if key not in PRODUCT_KEYS[product]}
+    assert variant(base, other_keys, product) == base  # a key it does not depend on is shared
+
+
+def test_each_product_depends_on_the_keys_its_stage_reads():
+    assert PRODUCT_KEYS == {
+        "terrain": ("strength",),
+        "low": ("target_radius",),
+        "A": ("lattice_spacing", "correspondences"),
+        "B": ("target_radius", "groups"),
+        "B-flow": ("target_radius", "groups"),
+    }
+    # every swept key changes at least one product, else sweeping it would change nothing
+    assert {key for keys in PRODUCT_KEYS.values() for key in keys} == set(SWEEP_KEYS)
+
+
+def test_set_arguments_set_the_config_key_of_every_swept_key():
+    name = "x" + "".join(f"@{key}={value}" for key, value in ALL_VALUES.items())
+    overrides = [part for part in shlex.split(set_arguments(name, "bend")) if part != "--set"]
+    config = load_config(TINY, overrides)
+    assert config["deformations"]["bend"]["strength"] == 2
+    assert config["simulation"]["resolutions"]["low"] == 0.03
+    assert config["method_b"]["groups"] == 8
+    assert config["method_a"]["lattice_spacing"] == 0.05
+    assert config["method_a"]["correspondences"] == 300
+    assert set_arguments("B") == ""
+
+
+def test_the_swept_keys_are_one_list():
+    from riverstudy.report import sweep as report_sweep
+    from riverstudy.viz import sweep_plot
+
+    assert list(SWEEP_KEYS) == [key.name for key in SWEPT_KEYS] == list(sweep_plot.SWEEP_PARAMETERS)
+    assert report_sweep.SWEEP_KEYS is SWEEP_KEYS
+    assert set(PARAMETER_NAMES) == set(SWEEP_KEYS)
+
+
+# ------------------------------------------------------------------------- labels
+def test_labels_of_every_method_baseline_and_variant(study):
+    assert [label_of("bend", METHOD_STEMS[method]) for method in METHOD_STEMS] == [
+        f"bend/{method}" for method in METHOD_STEMS]
+    assert [label_of("bend", base) for base in BASELINE_LABELS] == ["bend/low-res", "bend/medium-res",
+                                                                    "bend/noise floor"]
+    assert label_of("bend", "B@groups=8-plus") == "bend/B+@groups~8"
+    assert label_of("bend", "A@lattice_spacing=0.05-plus") == "bend/A+@lattice_spacing~0.05"
+    assert label_of("bend@strength=2", "B-flow@target_radius=0.03@groups=8") == \
+        "bend@strength~2/B-flow@target_radius~0.03@groups~8"
+    assert label_of("bend", "low@target_radius=0.03") == "bend/low-res@target_radius~0.03"
+    labels = [label_of(d, stem) for d, stem in study.comparisons + [(d, "floor") for d in study.deformations]]
+    assert len(set(labels)) == len(labels) == 2 * 8  # two deformations: 5 methods, 2 baselines, the noise floor
+    for label in labels:
+        check_name("label", label)  # they go into CSV cells and LABEL=... arguments
+        assert "=" not in label
+
+
+def test_stems_of_corrected_methods():
+    assert method_stem("B+", {"groups": "8", "lattice_spacing": "0.05"}) == "B@groups=8-plus"
+    assert method_stem("A", {"groups": "8", "lattice_spacing": "0.05"}) == "A@lattice_spacing=0.05"
+    assert core_stem("B@groups=8-plus") == "B@groups=8"
+    assert is_method("B-flow@groups=8-plus") and not is_method("low@target_radius=0.03")
+    assert not is_method("medium") and not is_method("floor")
+
+
+# ------------------------------------------------------------------------- products and paths
+def test_every_label_compares_its_own_run(study):
+    d = "bend"
+    runs = {stem: relative(study, [study.candidate_run(d, stem)])[0] for stem in study.compared + ["floor"]}
+    assert runs == {
+        "A": "deform/bend/A.h5", "B": "deform/bend/B.h5", "B-flow": "deform/bend/B-flow.h5",
+        "A-plus": "deform/bend/A-plus.h5", "B-plus": "deform/bend/B-plus.h5",
+        "low": "sim/bend/low-seed11.h5", "medium": "sim/bend/medium-seed11.h5",
+        "floor": "sim/bend/high-seed7.h5",  # the second ground-truth seed
+    }
+    assert relative(study, [study.truth_run(d), study.reference_run()]) == ["sim/bend/high-seed5.h5",
+                                                                              "sim/base/high-seed3.h5"]
+    assert relative(study, [study.candidate_run(d, "low@target_radius=0.03")]) == [
+        "sim/bend/low@target_radius=0.03-seed11.h5"]
+    assert relative(study, study.method_diagnostics(d, "B@groups=8-plus")) == ["deform/bend/B@groups=8-plus.json"]
+    assert study.method_diagnostics(d, "low") == []
+
+
+def test_method_b_fits_the_target_run_of_its_own_radius(study):
+    assert study.target_of("B") == "low"
+    assert study.target_of("B@groups=8-plus") == "low"
+    assert study.target_of("B-flow@target_radius=0.03@groups=8") == "low@target_radius=0.03"
+    assert relative(study, [study.target_run("bend", study.target_of("B@target_radius=0.03"))]) == [
+        "sim/bend/low@target_radius=0.03-seed11.h5"]
+
+
+# ------------------------------------------------------------------------- costs
+def benchmark_of(study: Study, run: Path) -> str:
+    """The benchmark of the simulate job that wrote ``run``."""
+    return study.benchmark_path("simulate", Path(run).relative_to(study.results / "sim").with_suffix("").as_posix())
+
+
+@pytest.mark.parametrize("stem, stages", [
+    ("A", ["deform_field/bend/A"]),
+    ("A-plus", ["deform_field/bend/A-plus"]),  # the correction runs in A's own stage
+    ("B", ["simulate/bend/low-seed11", "deform_pca/bend/B"]),
+    ("B-plus", ["simulate/bend/low-seed11", "deform_pca/bend/B-plus"]),
+    ("B-flow", ["simulate/bend/low-seed11", "deform_pca/bend/B-flow"]),
+    ("B@target_radius=0.03@groups=8", ["simulate/bend/low@target_radius=0.03-seed11",
+                                       "deform_pca/bend/B@target_radius=0.03@groups=8"]),
+    ("medium", ["simulate/bend/medium-seed11"]),
+    ("low", ["simulate/bend/low-seed11"]),
+    ("low@target_radius=0.03", ["simulate/bend/low@target_radius=0.03-seed11"]),
+])
+def test_stage_costs_of_every_label(study, stem, stages):
+    costs = study.stage_costs("bend", stem)
+    assert costs == [str(study.results / "benchmarks" / f"{stage}.tsv") for stage in stages]
+
+
+def test_costs_are_the_benchmarks_of_the_runs_a_label_uses(study):
+    """The simulate benchmarks in a cost are those of the very runs the label compares or fits."""
+    for stem in ("low", "medium", "low@target_radius=0.03"):
+        assert study.stage_costs("bend", stem) == [benchmark_of(study, study.candidate_run("bend", stem))]
+    for stem in ("B", "B-flow@target_radius=0.03", "B@groups=8-plus"):
+        target = study.target_run("bend", study.target_of(stem))
+        assert study.stage_costs("bend", stem)[0] == benchmark_of(study, target)
+    assert study.truth_cost("bend") == benchmark_of(study, study.truth_run("bend"))
+
+
+def test_stage_names(study):
+    bench = study.results / "benchmarks"
+    names = {path: study.stage_name(bench / f"{path}.tsv") for path in (
+        "simulate/bend/low-seed11", "simulate/bend/medium-seed11", "simulate/bend/high-seed5",
+        "deform_field/bend/A", "deform_field/bend/A-plus", "deform_pca/bend/B", "deform_pca/bend/B-flow",
+        "deform_pca/bend/B-plus", "simulate/bend@strength=2/low-seed11", "deform_pca/bend/B@groups=8")}
+    assert names == {
+        "simulate/bend/low-seed11": "sim_low_bend", "simulate/bend/medium-seed11": "sim_medium_bend",
+        "simulate/bend/high-seed5": "sim_high_bend", "deform_field/bend/A": "field_bend",
+        "deform_field/bend/A-plus": "field_A-plus_bend", "deform_pca/bend/B": "pca_B_bend",
+        "deform_pca/bend/B-flow": "pca_B-flow_bend", "deform_pca/bend/B-plus": "pca_B-plus_bend",
+        "simulate/bend@strength=2/low-seed11": None, "deform_pca/bend/B@groups=8": None,  # variants keep their path
+    }
+    for name in names.values():
+        if name:
+            check_name("--benchmarks name", name)
+
+
+def test_summarize_arguments_of_a_small_study(config, tmp_path):
+    small = copy.deepcopy(config)
+    small["study"]["methods"] = ["A", "B+"]
+    small["study"]["baselines"] = ["low"]
+    small["deformations"] = {"bend": config["deformations"]["bend"]}
+    study = Study(validate_config(small), Path("results") / "small")
+    b = "results/small/benchmarks"
+    assert study.comparisons == [("bend", "A"), ("bend", "B-plus"), ("bend", "low")]
+    assert shlex.split(study.summarize_arguments(study.comparisons)) == [
+        "--benchmarks", f"field_bend={b}/deform_field/bend/A.tsv", f"pca_B-plus_bend={b}/deform_pca/bend/B-plus.tsv",
+        f"sim_high_bend={b}/simulate/bend/high-seed5.tsv", f"sim_low_bend={b}/simulate/bend/low-seed11.tsv",
+        "--cost", "bend/A=field_bend", "bend/B+=sim_low_bend+pca_B-plus_bend", "bend/low-res=sim_low_bend",
+        "--truth-cost", "bend=sim_high_bend"]
+    inputs = study.summarize_inputs(study.comparisons)
+    assert relative(study, inputs["comparisons"]) == ["metrics/bend/A.csv", "metrics/bend/B-plus.csv",
+                                                      "metrics/bend/low.csv"]
+    assert relative(study, inputs["benchmarks"]) == [
+        "benchmarks/deform_field/bend/A.tsv", "benchmarks/deform_pca/bend/B-plus.tsv",
+        "benchmarks/simulate/bend/high-seed5.tsv", "benchmarks/simulate/bend/low-seed11.tsv"]
+
+
+def test_summarize_arguments_of_a_sweep_point_name_variant_stages_by_path(study):
+    comparisons = study.sweep_comparisons({"strength": 2.0, "groups": 6})
+    arguments = shlex.split(study.summarize_arguments(comparisons))
+    costs = arguments[arguments.index("--cost") + 1:arguments.index("--truth-cost")]
+    b = study.results / "benchmarks"
+    assert costs[0] == f"bend@strength~2/A={b}/deform_field/bend@strength=2/A.tsv"
+    assert arguments[-1] == f"bend@strength~2={b}/simulate/bend@strength=2/high-seed5.tsv"
+    assert arguments[:2] == ["--benchmarks", "--cost"]  # every stage is a variant: no names
+
+
+# ------------------------------------------------------------------------- sweeps
+def test_sweep_comparisons_of_sweep_points(study):
+    assert study.sweep_comparisons({"strength": 1.0, "groups": 6}) == [  # the study's own point
+        ("bend", "A"), ("bend", "B"), ("bend", "B-plus"), ("bend", "low")]
+    assert study.sweep_comparisons({"strength": 0.5, "groups": 6}) == [
+        ("bend@strength=0.5", "A"), ("bend@strength=0.5", "B"), ("bend@strength=0.5", "B-plus"),
+        ("bend@strength=0.5", "low")]
+    assert study.sweep_comparisons({"strength": 1.0, "groups": 3, "target_radius": 0.03}) == [
+        ("bend", "A"), ("bend", "B@target_radius=0.03@groups=3"), ("bend", "B@target_radius=0.03@groups=3-plus"),
+        ("bend", "low@target_radius=0.03")]
+    assert study.sweep_comparisons({"lattice_spacing": 0.02}) == [
+        ("bend", "A@lattice_spacing=0.02"), ("bend", "B"), ("bend", "B-plus"), ("bend", "low")]
+    # a row of another family compares with that family's own strength
+    assert study.sweep_comparisons({FAMILY_COLUMN: "wiggle", "strength": 0.5})[0] == ("wiggle", "A")
+    assert study.sweep_comparisons({FAMILY_COLUMN: "wiggle", "strength": 1.0})[0] == ("wiggle@strength=1", "A")
+
+
+def test_sweep_point_inputs_and_arguments(study):
+    inputs = study.sweep_point_inputs({"strength": 0.5, "groups": 6})
+    assert relative(study, [inputs["floor"]]) == ["metrics/bend@strength=0.5/floor.csv"]
+    assert relative(study, inputs["comparisons"])[-1] == "metrics/bend@strength=0.5/low.csv"
+    assert Study.sweep_point_arguments({"deformation": "bend", "strength": 0.5, "groups": 6}) == \
+        "--sweep-point deformation=bend strength=0.5 groups=6"
+
+
+def test_varied_values_and_sweep_columns(config):
+    assert varied_values({"strength": 1.0, "groups": 6, "target_radius": 0.016}, config) == {}
+    assert varied_values({FAMILY_COLUMN: "wiggle", "strength": 1.0, "groups": 8}, config) == {
+        "strength": 1.0, "groups": 8.0}
+    with pytest.raises(ValueError, match=r"unknown sweep column\(s\) \['smoothing'\]"):
+        check_sweep_columns(["strength", "smoothing"], [], config, "table")
+    with pytest.raises(ValueError, match=r"unknown deformation\(s\) \['meander'\]"):
+        check_sweep_columns(["strength"], ["meander"], config, "table")
+
+
+# ------------------------------------------------------------------------- rules' fingerprints
+def test_config_hash_is_the_fingerprint_studies_ran_with(study, config):
+    """The params hashes keep their values, so finished studies do not re-run for the refactoring."""
+    subset = {name: config.get(name) for name in ("study", "simulation")}
+    expected = hashlib.sha256(json.dumps(subset, sort_keys=True).encode()).hexdigest()[:16]
+    assert study.config_hash("study", "simulation") == expected
+    assert study.method_fingerprint("B", "method_b") == study.config_hash("study", "method_b")
+    assert study.method_fingerprint("B-plus", "method_b") == study.config_hash(
+        "study", "method_b", "simulation", "correction", "metrics")
+
+
+def test_report_lists_and_figures(study, config):
+    assert study.figure_kinds == ["width", "fig6", "fig7", "fig5"]
+    assert set(study.report_tables()) == {"summary", "table1", "sweep", "stability", "stability_onsets"}
+    assert "fig5_wiggle" in study.report_figures() and "stability" in study.report_figures()
+    no_sweep = copy.deepcopy(config)
+    no_sweep["sweeps"]["table"] = None
+    no_sweep["study"]["methods"] = ["A"]
+    plain = Study(no_sweep, study.results)
+    assert plain.figure_kinds == ["width"] and set(plain.report_tables()) == {"summary", "table1"}
+    assert set(plain.report_figures()) == {"terrain_base", "speed_accuracy", "width_bend", "width_wiggle"}
