@@ -19,7 +19,7 @@ from riverstudy.stage import StageError
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.metrics.compare import MetricSettings, compare_sequences, volume_change_stats
 from riverstudy.metrics.density import CandidateDensity
-from riverstudy.metrics.tables import check_name, write_table
+from riverstudy.io.tables import check_name, write_table
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 

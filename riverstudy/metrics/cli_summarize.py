@@ -17,7 +17,7 @@ from riverstudy.stage import StageError
 from riverstudy.io.atomic import write_text_atomic
 from riverstudy.metrics.compare import COMPARISON_COLUMNS
 from riverstudy.metrics.summary import MARKDOWN_COLUMNS, stage_timings, summarize
-from riverstudy.metrics.tables import check_name, markdown_table, read_table, write_table
+from riverstudy.io.tables import check_name, markdown_table, read_table, write_table
 from riverstudy.metrics.timing import StageCost, read_benchmark
 from riverstudy.stage import add_config_argument, load_stage_config
 

@@ -13,7 +13,7 @@ import logging
 
 from riverstudy.stage import StageError
 from riverstudy.io.provenance import provenance_header
-from riverstudy.metrics.tables import read_table
+from riverstudy.io.tables import read_table
 from riverstudy.metrics.timing import read_benchmark
 from riverstudy.report.table1 import DISPLAY_COLUMNS, caption, table1
 from riverstudy.report.tables import write_table

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from riverstudy.metrics.tables import read_table
+from riverstudy.io.tables import read_table
 
 SUMMARY_COLUMNS = ["terrain", "label", "is_noise_floor", "wall_time_s", "truth_wall_time_s"]
 

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from riverstudy.metrics.summary import FLOOR_COLUMNS
-from riverstudy.metrics.tables import read_table, write_table
+from riverstudy.io.tables import read_table, write_table
 from riverstudy.stage import add_config_argument, load_stage_config
 
 # Swept key -> the config key it sets (one table for the workflow and this module).

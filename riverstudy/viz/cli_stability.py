@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from riverstudy.metrics.tables import write_table
+from riverstudy.io.tables import write_table
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.viz.metadata import figure_metadata
 from riverstudy.viz.sweep_plot import breakdown_onsets, first_breakdown, read_sweep, stability_figure

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from riverstudy.metrics.tables import read_table
+from riverstudy.io.tables import read_table
 from riverstudy.viz.plots import plt, save_figure
 
 AXES = ("axis1", "axis2")

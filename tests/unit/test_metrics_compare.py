@@ -13,7 +13,7 @@ from riverstudy.io.particles import ParticleFileError, ParticleSequenceReader, P
 from riverstudy.metrics.compare import COMPARISON_COLUMNS, METRICS, PROFILE_COLUMNS, MetricSettings, compare_sequences
 from riverstudy.metrics.shape import rest_spacing
 from riverstudy.metrics.synthetic import channel_slab
-from riverstudy.metrics.tables import read_table
+from riverstudy.io.tables import read_table
 from riverstudy.stage import terrain_params
 from riverstudy.terrain.generate import RiverTerrain, save_terrain
 
