@@ -1,4 +1,4 @@
-"""File formats: particle sequences (H5Part), atomic writes, provenance."""
+"""File formats: particle sequences (H5Part), tables (CSV, Markdown, LaTeX), atomic writes, provenance."""
 
 from riverstudy.io.atomic import atomic_output
 from riverstudy.io.particles import (

@@ -40,13 +40,6 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
         tmp.write_text(text)
 
 
-def write_csv_atomic(path: str | os.PathLike, frame, **kwargs) -> None:
-    """Write a pandas DataFrame as CSV atomically."""
-    kwargs.setdefault("index", False)
-    with atomic_output(path) as tmp:
-        frame.to_csv(tmp, **kwargs)
-
-
 def json_ready(value):
     """Plain JSON values: numpy scalars and arrays to Python, NaN and inf to null."""
     if isinstance(value, dict):

@@ -1,9 +1,13 @@
-"""CSV tables with provenance: ``# key: value`` comment lines, then the table.
+"""Tables in three renderings: CSV with provenance (machines), Markdown and LaTeX (humans, the paper).
 
-Every CSV the metrics stages write starts with the lines of ``provenance_header`` (seed,
-package versions, creation time, inputs, the config's SHA-256 and path); ``read_table``
-(``pandas.read_csv(path, comment="#")``) skips them. Labels and names written into tables
-therefore must not contain ``#``.
+Every CSV the stages write starts with ``# key: value`` comment lines (``provenance_header``:
+seed, package versions, creation time, inputs; ``write_table`` adds the config's SHA-256 and
+path); ``read_table`` (``pandas.read_csv(path, comment="#")``) skips them. Labels and names
+written into tables therefore must not contain ``#`` (``check_name``).
+
+``markdown_table`` is the one Markdown writer (aligned pipe tables, or the plain unpadded
+rendering of the study summary), ``latex_table`` the one LaTeX writer; ``write_renderings``
+writes a table as ``STEM.csv``, ``STEM.md`` and ``STEM.tex``.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ from pathlib import Path
 import pandas as pd
 import yaml
 
-from riverstudy.io.atomic import atomic_output
+from riverstudy.io.atomic import atomic_output, write_text_atomic
 from riverstudy.io.provenance import provenance_header
 
 FORBIDDEN_NAME_CHARACTERS = "#,=\n\r\""
@@ -36,14 +40,19 @@ def check_name(kind: str, name: str) -> str:
     return name
 
 
-def write_table(path: str | os.PathLike, table: pd.DataFrame, config: dict, **provenance) -> None:
-    """Write ``table`` as CSV under provenance comment lines, atomically."""
-    header = provenance_header(config, config.get("study", {}).get("seed"), config_sha256=config_digest(config),
-                               **provenance)
+def write_csv(path: str | os.PathLike, table: pd.DataFrame, header: str = "") -> None:
+    """Write ``table`` as CSV (no index) under ``header`` (``# key: value`` lines), atomically."""
     with atomic_output(path) as tmp:
         with open(tmp, "w", newline="") as handle:
             handle.write(header)
             table.to_csv(handle, index=False)
+
+
+def write_table(path: str | os.PathLike, table: pd.DataFrame, config: dict, **provenance) -> None:
+    """Write ``table`` as CSV under the provenance lines of ``config`` and ``provenance``, atomically."""
+    header = provenance_header(config, config.get("study", {}).get("seed"), config_sha256=config_digest(config),
+                               **provenance)
+    write_csv(path, table, header)
 
 
 def read_table(path: str | os.PathLike, required_columns=()) -> pd.DataFrame:
@@ -61,12 +70,21 @@ def read_table(path: str | os.PathLike, required_columns=()) -> pd.DataFrame:
     return table
 
 
-def markdown_table(table: pd.DataFrame, digits: int = 3) -> str:
-    """A plain GitHub-style Markdown rendering (numbers to ``digits`` significant digits)."""
+def markdown_table(table: pd.DataFrame, float_format: str = ".3g", aligned: bool = True) -> str:
+    """A GitHub-style Markdown table; floats formatted with ``float_format``, NaN cells blank.
+
+    ``aligned``: a pipe table padded to column widths with numbers right-aligned (tabulate, the
+    report's and Table 1's rendering); otherwise one unpadded line per row with ``---`` rules
+    (``summary.md``).
+    """
+    if aligned:
+        # NaN cells mean "not applicable": blank, not "nan" (tabulate blanks only None)
+        blanked = table.astype(object).where(table.notna(), None)
+        return blanked.to_markdown(index=False, floatfmt=float_format, missingval="") + "\n"
 
     def cell(value) -> str:
         if isinstance(value, float):
-            return "" if value != value else f"{value:.{digits}g}"
+            return "" if value != value else format(value, float_format)
         return str(value)
 
     lines = ["| " + " | ".join(str(c) for c in table.columns) + " |",
@@ -74,3 +92,24 @@ def markdown_table(table: pd.DataFrame, digits: int = 3) -> str:
     for row in table.itertuples(index=False):
         lines.append("| " + " | ".join(cell(v) for v in row) + " |")
     return "\n".join(lines) + "\n"
+
+
+def latex_table(table: pd.DataFrame, caption: str = "", label: str = "", float_format: str = "{:.3g}") -> str:
+    """A booktabs-style LaTeX table (``hrules``); NaN cells blank, labels and headers escaped."""
+    numbers = table.select_dtypes("number").columns
+    styler = (table.style.hide(axis="index")
+              .format(float_format, subset=numbers, na_rep="")
+              .format(escape="latex", subset=[c for c in table.columns if c not in numbers])  # labels hold _ and #
+              .format_index(escape="latex", axis=1))
+    return styler.to_latex(caption=caption or None, label=label or None, hrules=True, position="htbp")
+
+
+def write_renderings(stem: str | os.PathLike, table: pd.DataFrame, caption: str = "", label: str = "",
+                     header: str = "") -> list[Path]:
+    """Write ``stem.csv`` (under ``header``), ``stem.md`` and ``stem.tex`` atomically; return the paths."""
+    stem = Path(stem)
+    paths = [stem.with_suffix(".csv"), stem.with_suffix(".md"), stem.with_suffix(".tex")]
+    write_csv(paths[0], table, header)
+    write_text_atomic(paths[1], markdown_table(table))
+    write_text_atomic(paths[2], latex_table(table, caption=caption, label=label))
+    return paths

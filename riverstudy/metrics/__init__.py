@@ -9,12 +9,14 @@ Modules (plain-array science, no I/O except ``compare`` streaming two readers):
 - ``timing``: Snakemake benchmark files, combined stage costs, speed-ups.
 - ``compare``: one candidate vs the truth, frame by frame -> tidy comparison + width-profile tables.
 - ``summary``: one row per label, noise-floor multiples, costs.
-- ``tables``: CSV with ``# key: value`` provenance lines (``pandas.read_csv(path, comment="#")``).
 - ``synthetic``: boxes and channel slabs of known shape (tests, benchmarks).
 - ``cli`` (``riverstudy metrics``) and ``cli_summarize`` (``riverstudy summarize``).
 
 Tables
 ------
+All are CSV with ``# key: value`` provenance lines, written and read by ``riverstudy.io.tables``
+(``write_table``, ``read_table``).
+
 Comparison (``riverstudy metrics --out``): ``label, terrain, frame, time, metric, value, unit``.
 Per-frame rows have frame >= 0 and the truth frame's time; sequence rows have frame = -1 and
 time NaN. Units: ``m``; ``spacing`` (the same length divided by the high-res spacing

@@ -15,9 +15,9 @@ from pathlib import Path
 
 from riverstudy.stage import StageError
 from riverstudy.io.atomic import write_text_atomic
+from riverstudy.io.tables import check_name, markdown_table, read_table, write_table
 from riverstudy.metrics.compare import COMPARISON_COLUMNS
 from riverstudy.metrics.summary import MARKDOWN_COLUMNS, stage_timings, summarize
-from riverstudy.io.tables import check_name, markdown_table, read_table, write_table
 from riverstudy.metrics.timing import StageCost, read_benchmark
 from riverstudy.stage import add_config_argument, load_stage_config
 
@@ -106,5 +106,5 @@ def run(args: argparse.Namespace) -> None:
         write_table(args.timings, stage_timings(named), config, table_kind="stage_timings", **provenance)
     if args.markdown:
         columns = [c for c in MARKDOWN_COLUMNS if c in summary.columns]
-        write_text_atomic(args.markdown, markdown_table(summary[columns]))
+        write_text_atomic(args.markdown, markdown_table(summary[columns], aligned=False))
     log.info("summary of %d labels -> %s", len(summary), args.out)

@@ -17,7 +17,7 @@ import pandas as pd
 from markdown_it import MarkdownIt
 
 from riverstudy.io.atomic import write_text_atomic
-from riverstudy.report.tables import to_markdown
+from riverstudy.io.tables import markdown_table, read_table
 
 STYLE = """
 body { font-family: Georgia, 'Times New Roman', serif; max-width: 60rem; margin: 2rem auto; padding: 0 1rem;
@@ -47,14 +47,14 @@ class ReportContext:
         if name not in self._tables:
             raise KeyError(f"report template asks for table {name!r}; available: {sorted(self._tables)}")
         if name not in self._cache:
-            self._cache[name] = pd.read_csv(self._tables[name], comment="#")
+            self._cache[name] = read_table(self._tables[name])
         return self._cache[name]
 
     def table(self, name: str, columns: list[str] | None = None, float_format: str = ".3g") -> str:
         frame = self.frame(name)
         if columns:
             frame = frame[[c for c in columns if c in frame.columns]]
-        return to_markdown(frame, float_format=float_format)
+        return markdown_table(frame, float_format=float_format)
 
     def value(self, name: str, column: str, where: dict | None = None, fmt: str = ".3g") -> str:
         """One number from a table: the row matching ``where`` (column -> value)."""

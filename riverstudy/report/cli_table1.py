@@ -13,10 +13,9 @@ import logging
 
 from riverstudy.stage import StageError
 from riverstudy.io.provenance import provenance_header
-from riverstudy.io.tables import read_table
+from riverstudy.io.tables import read_table, write_renderings
 from riverstudy.metrics.timing import read_benchmark
 from riverstudy.report.table1 import DISPLAY_COLUMNS, caption, table1
-from riverstudy.report.tables import write_table
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.report.inputs import read_summary
 
@@ -55,6 +54,6 @@ def run(args: argparse.Namespace) -> None:
     header = provenance_header(config, config["study"]["seed"], stage="table1", config_file=args.config,
                                summary=args.summary, timings=args.timings or "", split=" ".join(args.stage),
                                terrain=terrain)
-    paths = write_table(table.rename(columns=DISPLAY_COLUMNS), args.out, caption=caption(terrain, frames),
-                        label="tab:timings", header=header)
+    paths = write_renderings(args.out, table.rename(columns=DISPLAY_COLUMNS), caption=caption(terrain, frames),
+                             label="tab:timings", header=header)
     log.info("Table 1 (%d rows, terrain %s) -> %s", len(table), terrain, ", ".join(str(p) for p in paths))

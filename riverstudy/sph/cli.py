@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from riverstudy.io.atomic import atomic_output
 from riverstudy.io.particles import ParticleSequenceWriter
 from riverstudy.io.provenance import provenance_attrs, provenance_header
+from riverstudy.io.tables import write_csv
 from riverstudy.stage import add_config_argument, load_stage_config
 
 log = logging.getLogger(__name__)
@@ -44,13 +44,6 @@ def configure_scene(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--front", help="dam break only: surge-front position over time (CSV)")
 
 
-def _write_table(path: str, rows: list[dict], header: str) -> None:
-    with atomic_output(path) as tmp:
-        with open(tmp, "w") as handle:
-            handle.write(header)
-            pd.DataFrame(rows).to_csv(handle, index=False)
-
-
 def _simulate(scene, config: dict, seed: int, out: str, diagnostics: str, extra_attrs: dict, on_frame=None) -> list:
     from riverstudy.sph.solver import Simulation, SimulationUnstable, SolverSettings
 
@@ -75,7 +68,7 @@ def _simulate(scene, config: dict, seed: int, out: str, diagnostics: str, extra_
         # be a second class when the CLI runs as ``python -m riverstudy.cli``).
         raise ValueError(f"simulation unstable ({Path(out).name} not written): {err}") from err
     header = provenance_header(config, seed, scene=scene.name, **extra_attrs)
-    _write_table(diagnostics, rows, header)
+    write_csv(diagnostics, pd.DataFrame(rows), header)
     log.info("%s: %d frames, %d steps, %.1f s wall, %d emitted, %d removed at the outlet, %d escaped -> %s",
              scene.name, len(rows), simulation.step_index, wall, simulation.emitted, simulation.removed_outlet,
              simulation.removed_escaped, out)
@@ -116,4 +109,5 @@ def run_scene(args: argparse.Namespace) -> None:
 
     _simulate(scene, config, config["study"]["seed"], args.out, args.diagnostics, {}, on_frame)
     if args.front:
-        _write_table(args.front, fronts, provenance_header(config, config["study"]["seed"], scene="dambreak"))
+        header = provenance_header(config, config["study"]["seed"], scene="dambreak")
+        write_csv(args.front, pd.DataFrame(fronts), header)

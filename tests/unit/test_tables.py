@@ -1,0 +1,45 @@
+"""The one tables module: CSV with provenance, the Markdown and the LaTeX writer."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from riverstudy.config import load_config
+from riverstudy.io.tables import check_name, latex_table, markdown_table, read_table, write_renderings, write_table
+
+SMALL = pd.DataFrame({"label": ["bend/A", "sim_low"], "time_s": [4.3712, np.nan], "frames": [63, 63]})
+
+
+def test_markdown_aligned_and_plain():
+    assert markdown_table(SMALL) == ("| label   |   time_s |   frames |\n"
+                                     "|:--------|---------:|---------:|\n"
+                                     "| bend/A  |     4.37 |       63 |\n"
+                                     "| sim_low |          |       63 |\n")
+    assert markdown_table(SMALL, aligned=False) == ("| label | time_s | frames |\n"
+                                                    "| --- | --- | --- |\n"
+                                                    "| bend/A | 4.37 | 63 |\n"
+                                                    "| sim_low |  | 63 |\n")
+    assert "| 4.371 |" in markdown_table(SMALL, float_format=".3f", aligned=False)
+
+
+def test_latex_escapes_labels_and_blanks_nan():
+    assert latex_table(SMALL, caption="Times", label="tab:t") == (
+        "\\begin{table}[htbp]\n\\caption{Times}\n\\label{tab:t}\n\\begin{tabular}{lrr}\n\\toprule\n"
+        "label & time\\_s & frames \\\\\n\\midrule\nbend/A & 4.37 & 63 \\\\\nsim\\_low &  & 63 \\\\\n"
+        "\\bottomrule\n\\end{tabular}\n\\end{table}\n")
+
+
+def test_csv_with_provenance_round_trip(tmp_path):
+    config = load_config("workflows/config/tiny.yaml")
+    write_table(tmp_path / "t.csv", SMALL, config, stage="test")
+    text = (tmp_path / "t.csv").read_text()
+    assert text.startswith("# ") and "# stage: test\n" in text and "# config_sha256: " in text
+    pd.testing.assert_frame_equal(read_table(tmp_path / "t.csv", ["label", "time_s"]), SMALL)
+    with pytest.raises(ValueError, match="missing column"):
+        read_table(tmp_path / "t.csv", ["speedup"])
+    paths = write_renderings(tmp_path / "r", SMALL, caption="Times", header="# stage: test\n")
+    assert [p.name for p in paths] == ["r.csv", "r.md", "r.tex"]
+    assert paths[0].read_text() == "# stage: test\n" + SMALL.to_csv(index=False)
+    assert paths[1].read_text() == markdown_table(SMALL) and paths[2].read_text() == latex_table(SMALL, "Times")
+    with pytest.raises(ValueError, match="bad#name"):
+        check_name("--label", "bad#name")
