@@ -21,8 +21,8 @@ import numpy as np
 from riverstudy.cli import main as cli_main
 from riverstudy.config import load_config
 from riverstudy.io.particles import ParticleSequenceWriter
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain, save_terrain
+from riverstudy.terrain.from_config import terrain_from_config
+from riverstudy.terrain.generate import save_terrain
 
 WATER_DEPTH = 0.08
 
@@ -36,12 +36,12 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=None, help="Numba threads (default: study.threads)")
     args = parser.parse_args()
     config = load_config(args.config)
-    base = RiverTerrain(config["terrain"])
+    base = terrain_from_config(config, "base")
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
         for name in ("base", args.deformation):
-            save_terrain(RiverTerrain(terrain_params(config, name)), folder / f"{name}.h5", config=config, name=name)
+            save_terrain(terrain_from_config(config, name), folder / f"{name}.h5", config=config, name=name)
         start = time.perf_counter()
         with ParticleSequenceWriter(folder / "reference.h5", {}, 0.01, 30.0) as writer:
             for index in range(args.frames):

@@ -21,9 +21,9 @@ import numpy as np
 
 from riverstudy.config import load_config
 from riverstudy.deform.vector_field import Lattice, assign_correspondences, deform_frame, solve_laplace
-from riverstudy.stage import set_threads, terrain_params
+from riverstudy.stage import set_threads
+from riverstudy.terrain.from_config import terrain_from_config
 from riverstudy.terrain.deform import sample_correspondences
-from riverstudy.terrain.generate import RiverTerrain
 
 WATER_DEPTH = 0.15  # stands in for the particles' extent above the bed
 
@@ -48,8 +48,8 @@ def main() -> None:
     config = load_config(args.config)
     set_threads(args.threads or config["study"]["threads"])
     method = config["method_a"]
-    base = RiverTerrain(config["terrain"])
-    deformed = RiverTerrain(terrain_params(config, args.deformation))
+    base = terrain_from_config(config, "base")
+    deformed = terrain_from_config(config, args.deformation)
     box = np.vstack([base.bounds(), deformed.bounds()])
     box = np.array([box.min(axis=0), box.max(axis=0) + [0, 0, WATER_DEPTH]])
     p0, p1 = sample_correspondences(

@@ -23,6 +23,7 @@ import numpy as np
 from riverstudy.config import load_config
 from riverstudy.deform.correction_sequence import FrameCorrector
 from riverstudy.stage import set_threads
+from riverstudy.terrain.from_config import terrain_from_config
 from riverstudy.terrain.generate import RiverTerrain
 
 
@@ -62,7 +63,7 @@ def main() -> None:
     config = load_config(args.config)
     if args.grid_cell is not None:
         config["correction"]["grid_cell"] = args.grid_cell
-    terrain = RiverTerrain(config["terrain"])
+    terrain = terrain_from_config(config, "base")
     radius = config["simulation"]["resolutions"]["high"]
 
     start = time.perf_counter()

@@ -18,8 +18,8 @@ from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWrit
 from riverstudy.metrics import shape, width
 from riverstudy.metrics.compare import MetricSettings, compare_sequences
 from riverstudy.metrics.synthetic import channel_slab
-from riverstudy.stage import set_threads, terrain_params
-from riverstudy.terrain.generate import RiverTerrain
+from riverstudy.stage import set_threads
+from riverstudy.terrain.from_config import terrain_from_config
 
 
 def frame_pair(terrain, radius, target=100_000, seed=0):
@@ -48,7 +48,7 @@ def main():
     args = parser.parse_args()
     set_threads(args.threads)
     config = load_config(args.config)
-    terrain = RiverTerrain(terrain_params(config, next(iter(config["deformations"]))))
+    terrain = terrain_from_config(config, next(iter(config["deformations"])))
     radius = args.radius
     candidate, truth = frame_pair(terrain, radius)
     print(f"{len(candidate)} vs {len(truth)} particles, r = {radius} m")

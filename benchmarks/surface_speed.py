@@ -16,8 +16,7 @@ import numpy as np
 from riverstudy.config import load_config
 from riverstudy.metrics.shape import occupancy_support_radius, volume_fraction
 from riverstudy.metrics.synthetic import channel_slab
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain
+from riverstudy.terrain.from_config import terrain_from_config
 from riverstudy.viz.surface import field_image, surface_grid, surface_settings
 
 
@@ -27,7 +26,7 @@ def main() -> None:
     args = parser.parse_args()
     config = load_config(args.config)
     deformation = next(iter(config["deformations"]))
-    terrain = RiverTerrain(terrain_params(config, deformation))
+    terrain = terrain_from_config(config, deformation)
     radius = config["simulation"]["resolutions"]["high"]
     width = 1.4 * float(terrain.halfwidth(np.array([0.0]))[0])
     water = channel_slab(terrain, radius, width, 0.1, (terrain.emitter.s, terrain.outlet_s))

@@ -1,10 +1,10 @@
-"""What every stage CLI shares: the validated config, threads, named terrains."""
+"""What every stage CLI shares: the validated config, threads, the user-facing error."""
 
 from __future__ import annotations
 
 import argparse
 
-from riverstudy.config import ConfigError, load_config
+from riverstudy.config import load_config
 
 
 class StageError(RuntimeError):
@@ -35,17 +35,3 @@ def set_threads(threads: int) -> None:
 
     numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
 
-
-def terrain_params(config: dict, name: str) -> dict:
-    """Parameters of the terrain called ``name``: ``base`` or a deformation's name."""
-    from riverstudy.terrain.deform import deformed_params
-
-    if name == "base":
-        return config["terrain"]
-    deformations = config["deformations"]
-    if name not in deformations:
-        raise ConfigError(
-            f"terrain name {name!r} is neither 'base' nor a key of 'deformations' "
-            f"(allowed: base, {', '.join(sorted(deformations))})"
-        )
-    return deformed_params(config["terrain"], deformations[name])

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from riverstudy.config import load_config, validate_config
+from riverstudy.terrain.from_config import terrain_from_config
 from riverstudy.terrain.generate import RiverTerrain
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -30,7 +31,7 @@ def default_config() -> dict:
 
 @pytest.fixture(scope="session")
 def base_terrain(default_config) -> RiverTerrain:
-    return RiverTerrain(default_config["terrain"])
+    return terrain_from_config(default_config, "base")
 
 
 @pytest.fixture(scope="session")

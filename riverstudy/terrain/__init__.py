@@ -6,6 +6,7 @@ from riverstudy.terrain.deform import (
     deformed_params,
     sample_correspondences,
 )
+from riverstudy.terrain.from_config import terrain_from_config, terrain_params
 
 __all__ = [
     "RiverTerrain",
@@ -14,4 +15,6 @@ __all__ = [
     "load_terrain",
     "sample_correspondences",
     "save_terrain",
+    "terrain_from_config",
+    "terrain_params",
 ]

@@ -6,8 +6,9 @@ import argparse
 import logging
 
 from riverstudy.io.atomic import atomic_output
-from riverstudy.stage import add_config_argument, load_stage_config, terrain_params
-from riverstudy.terrain.generate import RiverTerrain, save_terrain, terrain_mesh
+from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.terrain.from_config import terrain_from_config
+from riverstudy.terrain.generate import save_terrain, terrain_mesh
 
 log = logging.getLogger(__name__)
 
@@ -21,7 +22,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
-    terrain = RiverTerrain(terrain_params(config, args.name))
+    terrain = terrain_from_config(config, args.name)
     save_terrain(terrain, args.out, config=config, seed=config["study"]["seed"], name=args.name)
     log.info("terrain %s: channel length %.3f m -> %s", args.name, terrain.length, args.out)
     if args.mesh:

@@ -15,8 +15,7 @@ from riverstudy.metrics.shape import shape_distances
 from riverstudy.metrics.synthetic import box_lattice, channel_slab
 from riverstudy.sph.boundary import terrain_boundary
 from riverstudy.sph.density import sph_density
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain
+from riverstudy.terrain.from_config import terrain_from_config
 
 RADIUS = 0.008
 REST = 1000.0
@@ -55,7 +54,7 @@ def _block(counts, rng, jitter=0.02) -> np.ndarray:
 @pytest.fixture(scope="module")
 def river(tiny_config):
     """The tiny study's base terrain, its boundary samples and floor."""
-    terrain = RiverTerrain(terrain_params(tiny_config, "base"))
+    terrain = terrain_from_config(tiny_config, "base")
     boundary = terrain_boundary(terrain, RADIUS, CONFIG["simulation"]["boundary_margin"])
     floor = TerrainFloor(terrain, SETTINGS.terrain_clearance * RADIUS)
     return terrain, boundary, floor

@@ -9,7 +9,7 @@ from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.sph.scenes import river_scene, tank_scene
 from riverstudy.sph.solver import Simulation, SimulationUnstable, SolverSettings
 from riverstudy.stage import set_threads
-from riverstudy.terrain.generate import RiverTerrain
+from riverstudy.terrain.from_config import terrain_from_config
 
 TINY_RIVER = {
     "study": {"name": "sphtest", "threads": 2},
@@ -61,7 +61,7 @@ def test_hydrostatic_tank_pressure_is_rho_g_depth():
 
 def _river(seed: int):
     config = validate_config(TINY_RIVER)
-    terrain = RiverTerrain(config["terrain"])
+    terrain = terrain_from_config(config, "base")
     scene = river_scene(config["simulation"], terrain, config["simulation"]["resolutions"]["low"], seed)
     return Simulation(scene, SolverSettings.from_config(config["simulation"]))
 
@@ -75,7 +75,7 @@ def test_river_bookkeeping_emitted_equals_alive_plus_removed():
     assert rows[-1]["particles"] > 100
     assert rows[-1]["removed_outlet"] > 0  # water reached the outlet and left
     # Water flows downstream and stays in the channel band.
-    terrain = RiverTerrain(validate_config(TINY_RIVER)["terrain"])
+    terrain = terrain_from_config(validate_config(TINY_RIVER), "base")
     s, n = terrain.to_channel(sim.positions[:, 0], sim.positions[:, 1])
     assert np.median(s) > terrain.emitter.s + 0.1
     assert np.mean(np.abs(n) <= terrain.halfwidth(s)) > 0.95
@@ -132,7 +132,7 @@ def test_simulate_cli_writes_sequence_with_provenance(tmp_path):
     config_path = tmp_path / "c.yaml"
     config_path.write_text(yaml.safe_dump(TINY_RIVER))
     terrain_path = tmp_path / "t.h5"
-    save_terrain(RiverTerrain(config["terrain"]), terrain_path, config=config)
+    save_terrain(terrain_from_config(config, "base"), terrain_path, config=config)
     out = tmp_path / "low.h5"
     assert main(["simulate", "--config", str(config_path), "--terrain", str(terrain_path), "--resolution", "low",
                  "--seed", "4", "--out", str(out), "--diagnostics", str(tmp_path / "low.csv")]) == 0
@@ -150,7 +150,7 @@ def test_simulate_cli_writes_sequence_with_provenance(tmp_path):
     from riverstudy.sph.density import sph_density
     from riverstudy.sph.scenes import river_boundary
 
-    boundary, volumes, _ = river_boundary(config["simulation"], RiverTerrain(config["terrain"]), 0.012)
+    boundary, volumes, _ = river_boundary(config["simulation"], terrain_from_config(config, "base"), 0.012)
     with ParticleSequenceReader(out) as reader:
         frame = reader.frame(4)
     density, counts = sph_density(frame.positions, 0.012, config["simulation"]["rest_density"], boundary, volumes)

@@ -21,7 +21,7 @@ import yaml
 from riverstudy.cli import main
 from riverstudy.config import load_config
 from riverstudy.io.particles import ParticleSequenceWriter
-from riverstudy.stage import terrain_params
+from riverstudy.terrain.from_config import terrain_from_config
 from riverstudy.terrain.generate import RiverTerrain
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -86,8 +86,8 @@ def build_inputs(root: Path) -> Inputs:
     for name in ("base", "bend"):
         code = main(["terrain", "--config", str(config_path), "--name", name, "--out", str(root / f"{name}.h5")])
         assert code == 0, name
-    base = RiverTerrain(terrain_params(config, "base"))
-    bend = RiverTerrain(terrain_params(config, "bend"))
+    base = terrain_from_config(config, "base")
+    bend = terrain_from_config(config, "bend")
     radii = config["simulation"]["resolutions"]
     return Inputs(
         root=root,

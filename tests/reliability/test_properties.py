@@ -30,8 +30,8 @@ from riverstudy.deform.vector_field import (
     summarize,
 )
 from riverstudy.io.particles import Frame, ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.stage import set_threads, terrain_params
-from riverstudy.terrain.generate import RiverTerrain
+from riverstudy.stage import set_threads
+from riverstudy.terrain.from_config import terrain_from_config
 from tests.reliability.inputs import TINY
 
 SHAPES = ("blob", "flat", "line", "point", "duplicates")
@@ -172,7 +172,7 @@ def test_streamed_volume_change_summary_equals_the_whole_sample(seed, sizes, tie
 def _corrector():
     set_threads(2)
     config = load_config(TINY)
-    terrain = RiverTerrain(terrain_params(config, "bend"))
+    terrain = terrain_from_config(config, "bend")
     radius = config["simulation"]["resolutions"]["high"]
     return FrameCorrector.for_terrain(config, terrain, radius), terrain
 

@@ -16,7 +16,7 @@ from riverstudy.cli import main
 from riverstudy.deform.cli_field import read_field
 from riverstudy.deform.vector_field import interpolate
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.stage import terrain_params
+from riverstudy.terrain.from_config import terrain_from_config
 from riverstudy.terrain.generate import RiverTerrain, save_terrain
 
 TINY = Path(__file__).resolve().parents[2] / "workflows" / "config" / "tiny.yaml"
@@ -53,8 +53,8 @@ def study(tmp_path_factory):
     paths = {}
     for name in ("base", "bend", "flat", "narrow"):
         paths[name] = root / f"{name}.h5"
-        save_terrain(RiverTerrain(terrain_params(config, name)), paths[name], config=config, seed=1, name=name)
-    base = RiverTerrain(config["terrain"])
+        save_terrain(terrain_from_config(config, name), paths[name], config=config, seed=1, name=name)
+    base = terrain_from_config(config, "base")
     rng = np.random.default_rng(0)
     reference = root / "reference.h5"
     with ParticleSequenceWriter(reference, {"config": "reference config", "seed": 7, "resolution": "high"},

@@ -14,8 +14,8 @@ from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWrit
 from riverstudy.metrics.synthetic import channel_slab
 from riverstudy.sph.boundary import terrain_boundary
 from riverstudy.sph.density import sph_density
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain, save_terrain
+from riverstudy.terrain.from_config import terrain_from_config
+from riverstudy.terrain.generate import save_terrain
 
 TINY = Path(__file__).resolve().parents[2] / "workflows" / "config" / "tiny.yaml"
 FRAMES = 3
@@ -48,7 +48,7 @@ def write_sequence(path, frames, radius, attrs):
 def study(tmp_path_factory):
     root = tmp_path_factory.mktemp("correct")
     config = load_config(TINY)
-    terrain = RiverTerrain(terrain_params(config, "bend"))
+    terrain = terrain_from_config(config, "bend")
     save_terrain(terrain, root / "T1.h5", config)
     radius = config["simulation"]["resolutions"]["high"]
     frames = squeezed_frames(terrain, radius, np.random.default_rng(2), FRAMES)

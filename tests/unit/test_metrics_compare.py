@@ -14,8 +14,8 @@ from riverstudy.metrics.compare import COMPARISON_COLUMNS, METRICS, PROFILE_COLU
 from riverstudy.metrics.shape import rest_spacing
 from riverstudy.metrics.synthetic import channel_slab
 from riverstudy.io.tables import read_table
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain, save_terrain
+from riverstudy.terrain.from_config import terrain_from_config
+from riverstudy.terrain.generate import save_terrain
 
 CONFIG_PATH = "workflows/config/tiny.yaml"
 FRAMES = 3
@@ -24,7 +24,7 @@ FRAMES = 3
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     config = load_config(CONFIG_PATH)
-    terrain = RiverTerrain(terrain_params(config, "bend"))
+    terrain = terrain_from_config(config, "bend")
     folder = tmp_path_factory.mktemp("metrics")
     terrain_path = folder / "bend.h5"
     save_terrain(terrain, terrain_path, config=config, seed=1, name="bend")

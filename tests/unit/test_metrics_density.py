@@ -7,8 +7,7 @@ from riverstudy.config import load_config
 from riverstudy.metrics.density import DENSITY_METRICS, CandidateDensity, density_statistics
 from riverstudy.metrics.shape import rest_spacing
 from riverstudy.metrics.synthetic import box_lattice, channel_slab
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain
+from riverstudy.terrain.from_config import terrain_from_config
 
 RADIUS = 0.01
 REST = 1000.0
@@ -60,7 +59,7 @@ def test_compressed_lattice_gives_the_expected_compression(factor):
 
 def test_terrain_boundary_contributes_near_the_bed_only():
     config = load_config("workflows/config/tiny.yaml")
-    terrain = RiverTerrain(terrain_params(config, "bend"))
+    terrain = terrain_from_config(config, "bend")
     radius = config["simulation"]["resolutions"]["high"]
     a = rest_spacing(radius)
     on_bed = channel_slab(terrain, radius, 6 * a, 4 * a, (0.3, 0.7), lattice="channel")

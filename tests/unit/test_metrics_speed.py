@@ -10,8 +10,8 @@ from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWrit
 from riverstudy.metrics.compare import MetricSettings, compare_sequences
 from riverstudy.metrics.density import CandidateDensity
 from riverstudy.metrics.synthetic import channel_slab
-from riverstudy.stage import set_threads, terrain_params
-from riverstudy.terrain.generate import RiverTerrain
+from riverstudy.stage import set_threads
+from riverstudy.terrain.from_config import terrain_from_config
 
 PARTICLES = 100_000
 RADIUS = 0.0023  # small enough that a slab in the tiny channel holds 10^5 particles
@@ -28,7 +28,7 @@ def _write(path, positions):
 def test_frame_pair_of_1e5_particles_in_about_a_second(tmp_path):
     config = load_config("workflows/config/tiny.yaml")
     set_threads(config["study"]["threads"])
-    terrain = RiverTerrain(terrain_params(config, "bend"))
+    terrain = terrain_from_config(config, "bend")
     truth = channel_slab(terrain, RADIUS, 0.17, 0.06, (terrain.emitter.s, terrain.outlet_s))
     assert len(truth) >= PARTICLES
     rng = np.random.default_rng(0)

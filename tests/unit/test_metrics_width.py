@@ -6,7 +6,7 @@ import pytest
 from riverstudy.config import validate_config
 from riverstudy.metrics import shape, width
 from riverstudy.metrics.synthetic import channel_slab
-from riverstudy.terrain.generate import RiverTerrain
+from riverstudy.terrain.from_config import terrain_from_config
 
 PERCENTILES = (5.0, 95.0)
 
@@ -18,7 +18,7 @@ def _terrain(meander_amplitude):
                     "meander_amplitude": meander_amplitude, "meander_wavelength": 1.2,
                     "emitter": {"s": 0.1}, "outlet_margin": 0.1},
     })
-    return RiverTerrain(config["terrain"])
+    return terrain_from_config(config, "base")
 
 
 def _profile(terrain, points, radius, bins=8):

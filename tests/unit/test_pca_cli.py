@@ -15,8 +15,8 @@ from riverstudy.config import load_config
 from riverstudy.deform.pca_fit import FitOptions, fit_transforms, set_statistics
 from riverstudy.deform.pca_sequence import Correspondence
 from riverstudy.io.particles import ParticleSequenceWriter, read_sequence
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain, save_terrain
+from riverstudy.terrain.from_config import terrain_from_config
+from riverstudy.terrain.generate import save_terrain
 
 TINY = Path(__file__).resolve().parents[2] / "workflows" / "config" / "tiny.yaml"
 FRAMES = 3
@@ -48,8 +48,8 @@ def write_sequence(path, frames, radius):
 def study(tmp_path_factory):
     root = tmp_path_factory.mktemp("deform_pca")
     config = load_config(TINY)
-    base = RiverTerrain(terrain_params(config, "base"))
-    deformed = RiverTerrain(terrain_params(config, "bend"))
+    base = terrain_from_config(config, "base")
+    deformed = terrain_from_config(config, "bend")
     save_terrain(base, root / "T0.h5", config)
     save_terrain(deformed, root / "T1.h5", config)
     rng = np.random.default_rng(40)
@@ -115,8 +115,8 @@ def test_streamed_superimposed_fit_equals_in_memory_fit(study):
     root, config = study
     _, (out, _, _) = run_stage(root, TINY, tag="superimposed")
     reference, target = read_sequence(root / "ref.h5"), read_sequence(root / "target.h5")
-    base = RiverTerrain(terrain_params(config, "base"))
-    deformed = RiverTerrain(terrain_params(config, "bend"))
+    base = terrain_from_config(config, "base")
+    deformed = terrain_from_config(config, "bend")
     ref_corr, tgt_corr = Correspondence("standard", base), Correspondence("standard", deformed)
     method_b = config["method_b"]
     radii = config["simulation"]["resolutions"]

@@ -11,8 +11,7 @@ from scipy.spatial import cKDTree
 from riverstudy.config import load_config
 from riverstudy.deform.pca_fit import FitOptions, fit_transforms, group_indices, set_statistics
 from riverstudy.deform.pca_sequence import Correspondence
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain
+from riverstudy.terrain.from_config import terrain_from_config
 
 CONFIG = Path(__file__).resolve().parents[2] / "workflows" / "config" / "bendback.yaml"
 GROUPS = 12
@@ -21,7 +20,7 @@ GROUPS = 12
 @pytest.fixture(scope="module")
 def terrains():
     config = load_config(CONFIG)
-    return RiverTerrain(terrain_params(config, "base")), RiverTerrain(terrain_params(config, "bendback"))
+    return terrain_from_config(config, "base"), terrain_from_config(config, "bendback")
 
 
 def emitter_distance_along_centerline(terrain):
@@ -44,7 +43,7 @@ def channel_water(terrain, rng, count, s=None, n_fraction=None, lift=None):
 def test_bendback_config_heads_back_toward_the_emitter(config_name):
     """The bend-back family of the tests and of the default study's sweeps really bends back."""
     config = load_config(CONFIG.parent / config_name)
-    base, deformed = (RiverTerrain(terrain_params(config, name)) for name in ("base", "bendback"))
+    base, deformed = (terrain_from_config(config, name) for name in ("base", "bendback"))
     assert np.all(np.diff(emitter_distance_along_centerline(base)) > 0)  # the reference is clean
     distance = emitter_distance_along_centerline(deformed)
     decreasing = np.diff(distance) < 0

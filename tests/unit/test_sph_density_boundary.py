@@ -8,7 +8,7 @@ from riverstudy.config import validate_config
 from riverstudy.sph.boundary import akinci_volumes, box_walls, rectangle_samples, terrain_boundary
 from riverstudy.sph.density import sph_density
 from riverstudy.sph.kernels import FLUID_VOLUME_FACTOR, cubic_kernel, fluid_volume_of, support_radius_of
-from riverstudy.terrain.generate import RiverTerrain
+from riverstudy.terrain.from_config import terrain_from_config
 
 RADIUS = 0.01
 
@@ -81,7 +81,7 @@ def terrain():
     config = validate_config({"study": {"name": "t"}, "terrain": {"length": 1.2, "width": 0.8, "channel_width": 0.24,
                                                                      "channel_depth": 0.1, "meander_amplitude": 0.08,
                                                                      "meander_wavelength": 1.2}})
-    return RiverTerrain(config["terrain"])
+    return terrain_from_config(config, "base")
 
 
 def test_terrain_boundary_lies_on_the_band_only(terrain):

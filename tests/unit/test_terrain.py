@@ -151,11 +151,11 @@ def test_band_mask_search_bound_keeps_every_band_point(deformation):
     """The bounded tree search in band_mask only skips work: the band is the |n| criterion itself,
     also on the quick study's terrain that bends back toward its emitter."""
     from riverstudy.config import load_config
-    from riverstudy.stage import terrain_params
+    from riverstudy.terrain.from_config import terrain_from_config
 
     from tests.conftest import CONFIG_DIR
 
-    terrain = RiverTerrain(terrain_params(load_config(CONFIG_DIR / "quick.yaml"), deformation))
+    terrain = terrain_from_config(load_config(CONFIG_DIR / "quick.yaml"), deformation)
     rng = np.random.default_rng(5)
     x = rng.uniform(*terrain.x_range, 60000)
     y = rng.uniform(*terrain.y_range, 60000)
@@ -182,3 +182,18 @@ def test_band_mask_search_bound_keeps_every_band_point(deformation):
 
 def test_emitter_is_computed_once(base_terrain):
     assert base_terrain.emitter is base_terrain.emitter
+
+
+def test_terrain_from_config_builds_the_named_terrain(default_config):
+    from riverstudy.config import ConfigError
+    from riverstudy.terrain.from_config import terrain_from_config, terrain_params
+
+    base = terrain_from_config(default_config, "base")
+    assert base.params == RiverTerrain(default_config["terrain"]).params
+    bend = terrain_from_config(default_config, "bend")
+    expected = RiverTerrain(deformed_params(default_config["terrain"], default_config["deformations"]["bend"]))
+    assert bend.params == expected.params == terrain_params(default_config, "bend")
+    x, y = np.meshgrid(np.linspace(*bend.x_range, 40), np.linspace(*bend.y_range, 30))
+    np.testing.assert_array_equal(bend.height(x, y), expected.height(x, y))
+    with pytest.raises(ConfigError, match="neither 'base' nor a key of 'deformations'"):
+        terrain_from_config(default_config, "nosuch")

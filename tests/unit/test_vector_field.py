@@ -17,9 +17,8 @@ from riverstudy.deform.vector_field import (
     solve_laplace,
     summarize,
 )
-from riverstudy.stage import terrain_params
+from riverstudy.terrain.from_config import terrain_from_config
 from riverstudy.terrain.deform import sample_correspondences
-from riverstudy.terrain.generate import RiverTerrain
 
 SOLVER_CASES = [
     ("direct", "multigrid"),
@@ -321,8 +320,8 @@ def test_translated_terrain_gives_uniform_field_within_correspondence_noise():
     discrete maximum principle bounds the field's deviation from the shift by that error."""
     config = validate_config({"study": {"name": "t"}, "terrain": {"length": 1.2, "width": 0.8, "channel_width": 0.24},
                               "deformations": {"shift": {"change": {"offset": TRANSLATION.tolist()}}}})
-    base = RiverTerrain(config["terrain"])
-    shifted = RiverTerrain(terrain_params(config, "shift"))
+    base = terrain_from_config(config, "base")
+    shifted = terrain_from_config(config, "shift")
     p0, p1 = sample_correspondences(base, shifted, 400, 0.1, np.random.default_rng(1))
     noise = np.abs(p1 - p0 - TRANSLATION).max(axis=0)
     assert noise.max() < 1e-6

@@ -11,8 +11,8 @@ from PIL import Image
 
 from riverstudy.cli import main
 from riverstudy.config import load_config
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain, save_terrain
+from riverstudy.terrain.from_config import terrain_from_config
+from riverstudy.terrain.generate import save_terrain
 from riverstudy.viz import accuracy, groups_plot, sweep_plot, width_plot
 from riverstudy.viz.plots import pareto_front, plt, speed_accuracy_figure
 from tests.unit.figure_data import (channel_water, synthetic_profile, synthetic_summary, synthetic_sweep, write_csv,
@@ -122,7 +122,7 @@ def test_group_frame_choice():
 def pca_run(tiny):
     """Real method-B groups tables (B and B-flow) from ``deform-pca`` on channel water."""
     root, config = tiny
-    base, bend = (RiverTerrain(terrain_params(config, name)) for name in ("base", "bend"))
+    base, bend = (terrain_from_config(config, name) for name in ("base", "bend"))
     save_terrain(base, root / "T0.h5", config)
     save_terrain(bend, root / "T1.h5", config)
     radii = config["simulation"]["resolutions"]

@@ -12,8 +12,8 @@ from PIL import Image
 from riverstudy.cli import main
 from riverstudy.config import load_config
 from riverstudy.io.particles import ParticleSequenceReader
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain, save_terrain
+from riverstudy.terrain.from_config import terrain_from_config
+from riverstudy.terrain.generate import save_terrain
 from riverstudy.viz import scenes
 from riverstudy.viz.render import TITLE_BAND, _camera
 from tests.unit.figure_data import channel_water, write_sequence
@@ -29,8 +29,8 @@ def study(tmp_path_factory):
     raw["render"] = {"window_size": list(PANEL), "surface_resolution": 1.0}
     (root / "config.yaml").write_text(yaml.safe_dump(raw))
     config = load_config(root / "config.yaml")
-    base = RiverTerrain(terrain_params(config, "base"))
-    bend = RiverTerrain(terrain_params(config, "bend"))
+    base = terrain_from_config(config, "base")
+    bend = terrain_from_config(config, "bend")
     save_terrain(base, root / "T0.h5", config)
     save_terrain(bend, root / "T1.h5", config)
     high, low = config["simulation"]["resolutions"]["high"], config["simulation"]["resolutions"]["low"]
