@@ -20,7 +20,8 @@ All are CSV with ``# key: value`` provenance lines, written and read by ``rivers
 Comparison (``riverstudy metrics --out``): ``label, terrain, frame, time, metric, value, unit``.
 Per-frame rows have frame >= 0 and the truth frame's time; sequence rows have frame = -1 and
 time NaN. Units: ``m``; ``spacing`` (the same length divided by the high-res spacing
-2 r_high, every length metric appears in both); ``1`` (dimensionless); ``count``; ``flag``.
+2 r_high, r_high the particle radius the ground-truth file records; every length metric appears
+in both); ``1`` (dimensionless); ``count``; ``flag``.
 ``compare.METRICS`` lists every metric name with its units, level and meaning.
 
 Width profile (``--profile``): ``label, terrain, s_bin, s, s_lo, s_hi, metric, value, unit`` with

@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> None:
                                        density=density, volume_change=volume_change)
     provenance = dict(stage="metrics", label=label, terrain_name=terrain_name, candidate=str(args.candidate),
                       truth=str(args.truth), terrain=str(args.terrain), config_file=str(args.config),
-                      method_diagnostics=str(args.method_diagnostics or ""), spacing_m=settings.spacing)
+                      method_diagnostics=str(args.method_diagnostics or ""), spacing_m=comparison.spacing)
     write_table(args.out, comparison.table, config, table_kind="comparison", **provenance)
     write_table(profile_path, comparison.profile, config, table_kind="width_profile", **provenance)
     log.info("%s: %d rows -> %s, profile -> %s", label, len(comparison.table), args.out, profile_path)

@@ -9,7 +9,8 @@ time-averaged occupancy). The result is two tidy tables:
   frame-averaged width and depth of both sets per s-bin and their ratios.
 
 Lengths appear twice, in metres (unit ``m``) and in high-resolution particle spacings (unit
-``spacing``). ``METRICS`` lists every metric name with its units and meaning.
+``spacing``: 2 r of the ground truth, whose file records its particle radius r; a candidate
+may be coarser, never finer). ``METRICS`` lists every metric name with its units and meaning.
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ DensityFunction = Callable[[np.ndarray], dict[str, float]]
 
 @dataclass(frozen=True)
 class MetricSettings:
-    """The ``metrics`` config section plus what the metrics need from elsewhere."""
+    """The ``metrics`` config section."""
 
     voxel_size: float
     occupancy_threshold: float
@@ -91,7 +92,6 @@ class MetricSettings:
     width_percentiles: tuple[float, float]
     width_min_particles: int
     hausdorff_percentile: float
-    spacing: float  # high-resolution particle spacing 2r: the unit of "spacing" rows
     workers: int = 1  # KD-tree query threads
 
     @classmethod
@@ -105,7 +105,6 @@ class MetricSettings:
             width_percentiles=tuple(float(p) for p in metrics["width_percentiles"]),
             width_min_particles=int(metrics["width_min_particles"]),
             hausdorff_percentile=float(metrics["hausdorff_percentile"]),
-            spacing=shape.SPACING_PER_RADIUS * float(config["simulation"]["resolutions"]["high"]),
             workers=int(workers),
         )
 
@@ -114,6 +113,7 @@ class MetricSettings:
 class Comparison:
     table: pd.DataFrame  # COMPARISON_COLUMNS
     profile: pd.DataFrame  # PROFILE_COLUMNS
+    spacing: float  # the unit of "spacing" rows [m]: metric_spacing(truth)
 
 
 class _Rows:
@@ -141,6 +141,22 @@ def _occupancy_grid(terrain: RiverTerrain, settings: MetricSettings, support_rad
     return shape.VoxelGrid.spanning(bounds[0], bounds[1], settings.voxel_size, support_radius + settings.voxel_size)
 
 
+def metric_spacing(candidate: ParticleSequenceReader, truth: ParticleSequenceReader) -> float:
+    """The unit of "spacing" rows: the ground truth's particle spacing 2 r, r from its file.
+
+    Each set is otherwise measured with its own radius (deposit, width profile; the deposit reach
+    is the coarser set's), so the radii may differ, but the truth must be the finer set: a
+    candidate finer than the truth means the two files were swapped or the wrong truth was given.
+    """
+    if candidate.particle_radius < truth.particle_radius:
+        raise ValueError(
+            f"candidate {candidate.path} (particle radius {candidate.particle_radius:g} m) is finer than the "
+            f"ground truth {truth.path} (particle radius {truth.particle_radius:g} m): the truth must be the "
+            f"high-resolution set (its spacing is the unit of the metrics); are --candidate and --truth swapped?"
+        )
+    return shape.SPACING_PER_RADIUS * truth.particle_radius
+
+
 def _check_not_empty(reader: ParticleSequenceReader) -> None:
     if all(reader.frame_size(index) == 0 for index in range(len(reader))):
         raise ValueError(f"{reader.path}: every frame of the sequence is empty (no particles): nothing to compare")
@@ -161,9 +177,10 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
     (names of ``DENSITY_METRICS``); ``volume_change`` the method's own volume-change statistics.
     """
     check_paired(candidate, truth)
+    spacing = metric_spacing(candidate, truth)
     _check_not_empty(candidate)
     _check_not_empty(truth)
-    rows = _Rows(label, terrain_name, settings.spacing)
+    rows = _Rows(label, terrain_name, spacing)
     support = shape.occupancy_support_radius([candidate.particle_radius, truth.particle_radius],
                                              settings.voxel_size, settings.occupancy_support_voxels)
     grid = _occupancy_grid(terrain, settings, support)
@@ -250,8 +267,8 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
                 rows.add(index, time, name, stats[name], RATIO)
 
     _sequence_rows(rows, averaged, profiles, settings, support, empty_frames, volume_change)
-    profile_table = _profile_table(label, terrain_name, settings.spacing, profiles)
-    return Comparison(rows.frame(), profile_table)
+    profile_table = _profile_table(label, terrain_name, spacing, profiles)
+    return Comparison(rows.frame(), profile_table, spacing)
 
 
 def _sequence_rows(rows: _Rows, averaged, profiles, settings: MetricSettings, support: float, empty_frames: int,

@@ -145,6 +145,25 @@ def test_empty_frames_and_bad_pairs(setup):
             compare_sequences(cand, truth, terrain, settings, "late", "bend")
 
 
+def test_spacing_unit_is_the_truth_files_radius(setup):
+    """The unit of "spacing" rows is 2 r of the truth as its file records it, not the config's."""
+    config, terrain, folder, _ = setup
+    settings = MetricSettings.from_config(config)
+    radius = 1.25 * config["simulation"]["resolutions"]["high"]  # a truth the config does not describe
+    coarse = 2 * radius
+    truth_path = _write(folder / "truth_r.h5", [_slab(terrain, radius)] * FRAMES, radius)
+    shifted_path = _write(folder / "shifted_r.h5", [_slab(terrain, coarse, shift=(0.0, 0.0, 0.01))] * FRAMES, coarse)
+    with ParticleSequenceReader(shifted_path) as cand, ParticleSequenceReader(truth_path) as truth:
+        result = compare_sequences(cand, truth, terrain, settings, "coarse", "bend")
+    assert result.spacing == 2 * radius
+    np.testing.assert_allclose(_values(result.table, "chamfer", "spacing"),
+                               _values(result.table, "chamfer", "m") / (2 * radius))
+    # a candidate finer than the truth: the files were swapped
+    with ParticleSequenceReader(truth_path) as cand, ParticleSequenceReader(shifted_path) as truth:
+        with pytest.raises(ValueError, match=f"candidate {truth_path}.* ground truth {shifted_path}.* swapped"):
+            compare_sequences(cand, truth, terrain, settings, "swapped", "bend")
+
+
 def _bench(path, seconds, rss):
     path.write_text("s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
                     f"{seconds:.2f}\t0:00:00\t{rss}\t1\t1\t1\t0\t0\t0\t0\n")
