@@ -22,8 +22,8 @@ log = logging.getLogger(__name__)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--terrain-base", required=True, help="base terrain T0 (HDF5)")
-    parser.add_argument("--terrain-deformed", required=True, help="deformed terrain T1 (HDF5)")
+    parser.add_argument("--base-terrain", required=True, help="base terrain T0 (HDF5)")
+    parser.add_argument("--deformed-terrain", required=True, help="deformed terrain T1 (HDF5)")
     parser.add_argument("--reference", required=True, help="high-res reference run on T0 (H5Part)")
     parser.add_argument("--target", required=True, help="low-res target run on T1 (H5Part)")
     parser.add_argument("--method-a", required=True, help="method A result on T1 (H5Part)")
@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> None:
     render = config["render"]
     extras = parse_extras(args.extra)
     # read everything before drawing anything: a bad input writes no figure
-    base, deformed = load_terrain(args.terrain_base), load_terrain(args.terrain_deformed)
+    base, deformed = load_terrain(args.base_terrain), load_terrain(args.deformed_terrain)
     frame = render["frame"]
     reference = read_water_frame(args.reference, frame)
     target = read_water_frame(args.target, frame)
@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> None:
     base_mesh, deformed_mesh = scene_mesh(base), scene_mesh(deformed)
     # one camera for both figures, framing both channels (panels compare across figures too)
     view = channel_view_points([base, deformed], render["view_margin"])
-    inputs = dict(config_file=args.config, terrain_base=args.terrain_base, terrain_deformed=args.terrain_deformed,
+    inputs = dict(config_file=args.config, base_terrain=args.base_terrain, deformed_terrain=args.deformed_terrain,
                   reference=args.reference, target=args.target, method_a=args.method_a, method_b=args.method_b,
                   truth=args.truth, extra=" ".join(args.extra), frame=frame)
     figure6(args.fig6, base_mesh, deformed_mesh, reference, target, render, view,

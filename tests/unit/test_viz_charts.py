@@ -141,11 +141,11 @@ def test_figure_groups_cli_reads_deform_pca_tables(pca_run, tmp_path):
     root = pca_run
     out = tmp_path / "groups.png"
     assert main(["figure-groups", "--config", str(TINY), "--groups", str(root / "standard.csv"),
-                 "--groups-flow", str(root / "flow.csv"), "--terrain-base", str(root / "T0.h5"),
-                 "--terrain-deformed", str(root / "T1.h5"), "--out", str(out)]) == 0
+                 "--groups-flow", str(root / "flow.csv"), "--base-terrain", str(root / "T0.h5"),
+                 "--deformed-terrain", str(root / "T1.h5"), "--out", str(out)]) == 0
     assert _png(out).text["stage"] == "figure-groups"
     assert main(["figure-groups", "--config", str(TINY), "--groups", str(root / "standard.csv"),
-                 "--terrain-base", str(root / "T0.h5"), "--out", str(tmp_path / "bad.png")]) == 2
+                 "--base-terrain", str(root / "T0.h5"), "--out", str(tmp_path / "bad.png")]) == 2
     assert main(["figure-groups", "--config", str(TINY), "--groups", str(root / "T0.h5"),
                  "--out", str(tmp_path / "bad.png")]) == 2
     assert not (tmp_path / "bad.png").exists()

@@ -43,7 +43,7 @@ def study(tmp_path_factory):
 
 
 def _arguments(root: Path, **override) -> list[str]:
-    files = {"--terrain-base": "T0.h5", "--terrain-deformed": "T1.h5", "--reference": "ref.h5",
+    files = {"--base-terrain": "T0.h5", "--deformed-terrain": "T1.h5", "--reference": "ref.h5",
              "--target": "target.h5", "--method-a": "A.h5", "--method-b": "B.h5", "--truth": "truth.h5",
              "--fig6": "fig6.png", "--fig7": "fig7.png"} | override
     arguments = ["figure-scenes", "--config", str(root / "config.yaml")]

@@ -29,8 +29,8 @@ rule figure_scenes:
     conda:
         ENV
     shell:
-        "riverstudy figure-scenes --config {params.config} --terrain-base {input.base} "
-        "--terrain-deformed {input.deformed} --reference {input.reference} --target {input.target} "
+        "riverstudy figure-scenes --config {params.config} --base-terrain {input.base} "
+        "--deformed-terrain {input.deformed} --reference {input.reference} --target {input.target} "
         "--method-a {input.method_a} --method-b {input.method_b} --truth {input.truth} {params.extras} "
         "--fig6 {output.fig6} --fig7 {output.fig7} > {log} 2>&1"
 
@@ -57,7 +57,7 @@ rule figure_groups:
         ENV
     shell:
         "riverstudy figure-groups --config {params.config} --groups {input.groups} --groups-flow {input.flow} "
-        "--terrain-base {input.base} --terrain-deformed {input.deformed} "
+        "--base-terrain {input.base} --deformed-terrain {input.deformed} "
         "--title 'method B groups: {wildcards.deformation}' --out {output} > {log} 2>&1"
 
 
