@@ -70,6 +70,13 @@ def read_table(path: str | os.PathLike, required_columns=()) -> pd.DataFrame:
     return table
 
 
+def as_bool(values: pd.Series) -> pd.Series:
+    """A CSV column of True/False (or 1/0) as booleans; missing values are False."""
+    if values.dtype == bool:
+        return values
+    return values.astype(str).str.strip().str.lower().isin({"true", "1", "1.0", "yes"})
+
+
 def markdown_table(table: pd.DataFrame, float_format: str = ".3g", aligned: bool = True) -> str:
     """A GitHub-style Markdown table; floats formatted with ``float_format``, NaN cells blank.
 

@@ -1,6 +1,7 @@
 """Metrics of candidate particle sequences against the high-resolution ground truth.
 
-Modules (plain-array science, no I/O except ``compare`` streaming two readers):
+Modules (plain-array science, no I/O except ``compare`` streaming two readers and
+``summary.read_summary``):
 
 - ``shape``: Chamfer and percentile Hausdorff distances (cKDTree), volume-fraction occupancy on a
   voxel grid (Numba deposit, resolution independent), IoU, time-averaged occupancy.
@@ -8,7 +9,7 @@ Modules (plain-array science, no I/O except ``compare`` streaming two readers):
 - ``density``: SPH compression/expansion statistics of interior particles (``riverstudy.sph``).
 - ``timing``: Snakemake benchmark files, combined stage costs, speed-ups.
 - ``compare``: one candidate vs the truth, frame by frame -> tidy comparison + width-profile tables.
-- ``summary``: one row per label, noise-floor multiples, costs.
+- ``summary``: one row per label, noise-floor multiples, costs; ``read_summary`` reads it back.
 - ``synthetic``: boxes and channel slabs of known shape (tests, benchmarks).
 - ``cli`` (``riverstudy metrics``) and ``cli_summarize`` (``riverstudy summarize``).
 

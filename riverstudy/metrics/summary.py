@@ -13,6 +13,7 @@ import logging
 import numpy as np
 import pandas as pd
 
+from riverstudy.io.tables import as_bool, read_table
 from riverstudy.metrics.compare import COMPARISON_COLUMNS
 from riverstudy.metrics.timing import StageCost, speedup
 
@@ -55,6 +56,7 @@ FLOOR_COLUMNS = [
     ("depth_ratio_mad_x_floor", "depth_ratio_mad", "distance"),
 ]
 VOLUME_CHANGE_PREFIX = "volume_change_"
+SUMMARY_COLUMNS = ["terrain", "label", "is_noise_floor", "wall_time_s", "truth_wall_time_s"]  # read_summary requires
 
 
 def _single(table: pd.DataFrame, column: str) -> str:
@@ -162,3 +164,11 @@ def stage_timings(benchmarks: dict[str, StageCost]) -> pd.DataFrame:
 MARKDOWN_COLUMNS = ["terrain", "label", "chamfer_spacing", "hausdorff_spacing", "iou", "iou_time_averaged",
                     "width_ratio_mad", "compression_mean", "compression_max", "chamfer_x_floor",
                     "width_ratio_mad_x_floor", "breaks_down", "wall_time_s", "speedup"]
+
+
+def read_summary(path, columns=()) -> pd.DataFrame:
+    """The study summary of ``riverstudy summarize`` with ``columns`` required besides the basic ones."""
+    table = read_table(path, SUMMARY_COLUMNS + [c for c in columns if c not in SUMMARY_COLUMNS])
+    table["terrain"] = table["terrain"].fillna("").astype(str)
+    table["is_noise_floor"] = as_bool(table["is_noise_floor"])
+    return table

@@ -14,10 +14,10 @@ import logging
 from riverstudy.stage import StageError
 from riverstudy.io.provenance import provenance_header
 from riverstudy.io.tables import read_table, write_renderings
+from riverstudy.metrics.summary import read_summary
 from riverstudy.metrics.timing import read_benchmark
 from riverstudy.report.table1 import DISPLAY_COLUMNS, caption, table1
 from riverstudy.stage import add_config_argument, load_stage_config
-from riverstudy.report.inputs import read_summary
 
 log = logging.getLogger(__name__)
 

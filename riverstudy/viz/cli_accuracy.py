@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from riverstudy.metrics.summary import read_summary
 from riverstudy.stage import add_config_argument, load_stage_config
-from riverstudy.report.inputs import read_summary
 from riverstudy.viz.accuracy import accuracy_figure
 from riverstudy.viz.metadata import figure_metadata
 

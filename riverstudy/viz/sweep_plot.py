@@ -22,8 +22,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from riverstudy.io.tables import read_table
-from riverstudy.report.inputs import as_bool
+from riverstudy.io.tables import as_bool, read_table
 from riverstudy.viz.plots import (BREAKDOWN_STYLE, FLOOR_STYLE, error_name, group_colors, plain_log_ticks, plt,
                                   save_figure)
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from riverstudy.metrics.compare import PROFILE_COLUMNS
 from riverstudy.io.tables import read_table
+from riverstudy.metrics.compare import PROFILE_COLUMNS
 from riverstudy.viz.plots import group_colors, plt, save_figure
 
 FLOOR_COLOR = "#8c8c8c"
