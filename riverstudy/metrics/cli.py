@@ -13,15 +13,13 @@ import json
 import logging
 from pathlib import Path
 
-import h5py
-
 from riverstudy.stage import StageError
 from riverstudy.io.particles import ParticleSequenceReader
+from riverstudy.io.tables import check_name, write_table
 from riverstudy.metrics.compare import MetricSettings, compare_sequences, volume_change_stats
 from riverstudy.metrics.density import CandidateDensity
-from riverstudy.io.tables import check_name, write_table
 from riverstudy.stage import add_config_argument, load_stage_config
-from riverstudy.terrain.generate import load_terrain
+from riverstudy.terrain.generate import load_terrain, stored_terrain_name
 
 log = logging.getLogger(__name__)
 
@@ -37,16 +35,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", help="width profile table (CSV); default <out stem>_profile.csv")
     parser.add_argument("--method-diagnostics", help="the method's diagnostics JSON; its 'volume_change' entry is reported")
     parser.add_argument("--no-density", action="store_true", help="skip the SPH density statistics")
-
-
-def _terrain_name(path: str) -> str:
-    try:
-        with h5py.File(path, "r") as handle:
-            name = handle.attrs.get("terrain_name", "")
-    except OSError:
-        name = ""  # load_terrain reports unreadable files
-    name = name.decode() if isinstance(name, bytes) else str(name)
-    return name or Path(path).stem
 
 
 def _volume_change(path: str | None) -> dict[str, float] | None:
@@ -72,7 +60,7 @@ def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     label = check_name("--label", args.label)
     terrain = load_terrain(args.terrain)
-    terrain_name = check_name("--terrain-name", args.terrain_name or _terrain_name(args.terrain))
+    terrain_name = check_name("--terrain-name", args.terrain_name or stored_terrain_name(args.terrain))
     volume_change = _volume_change(args.method_diagnostics)
     settings = MetricSettings.from_config(config, workers=config["study"]["threads"] if not args.threads else args.threads)
     profile_path = Path(args.profile) if args.profile else default_profile_path(args.out)

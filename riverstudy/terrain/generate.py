@@ -342,6 +342,18 @@ def load_terrain(path: str | os.PathLike) -> RiverTerrain:
     return RiverTerrain(params)
 
 
+def stored_terrain_name(path: str | os.PathLike) -> str:
+    """The ``name`` ``save_terrain`` stored in the file, else the file's stem (also for an
+    unreadable file: ``load_terrain`` reports those)."""
+    try:
+        with h5py.File(path, "r") as handle:
+            name = handle.attrs.get("terrain_name", "")
+    except OSError:
+        name = ""
+    name = name.decode() if isinstance(name, bytes) else str(name)
+    return name or Path(path).stem
+
+
 def terrain_mesh(terrain: RiverTerrain):
     """The height field as a pyvista surface (for renders and the .vtp export)."""
     import pyvista as pv
