@@ -30,6 +30,29 @@ def load_stage_config(args: argparse.Namespace) -> dict:
     return config
 
 
+def split_assignment(option: str, text: str, form: str = "NAME=VALUE", name_optional: bool = False) -> tuple[str, str]:
+    """One ``NAME=VALUE`` argument of ``option``, both parts non-empty (``form`` names them in the
+    error); with ``name_optional``, a bare ``VALUE`` gives ``("", VALUE)``."""
+    name, sep, value = text.partition("=")
+    if not sep and name_optional:
+        return "", text
+    if not sep or not name or not value:
+        raise StageError(f"{option} {text!r}: expected {form} with both parts non-empty")
+    return name, value
+
+
+def named_arguments(option: str, items: list[str], form: str = "NAME=VALUE") -> dict[str, str]:
+    """The ``NAME=VALUE`` arguments of a repeatable ``option`` by name, in order; a name given twice
+    is an error."""
+    named: dict[str, str] = {}
+    for item in items:
+        name, value = split_assignment(option, item, form)
+        if name in named:
+            raise StageError(f"{option}: {name!r} given twice")
+        named[name] = value
+    return named
+
+
 def set_threads(threads: int) -> None:
     import numba
 

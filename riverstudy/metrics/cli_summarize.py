@@ -19,7 +19,7 @@ from riverstudy.io.tables import check_name, markdown_table, read_table, write_t
 from riverstudy.metrics.compare import COMPARISON_COLUMNS
 from riverstudy.metrics.summary import MARKDOWN_COLUMNS, stage_timings, summarize
 from riverstudy.metrics.timing import StageCost, read_benchmark
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import add_config_argument, load_stage_config, named_arguments, split_assignment
 
 log = logging.getLogger(__name__)
 
@@ -38,17 +38,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="summary table (CSV)")
     parser.add_argument("--markdown", help="also write a Markdown rendering of the key columns")
     parser.add_argument("--timings", help="also write every --benchmarks stage's wall time and memory (CSV)")
-
-
-def _split_assignment(option: str, text: str, key_required: bool = True) -> tuple[str, str]:
-    key, sep, value = text.partition("=")
-    if not sep:
-        if key_required:
-            raise StageError(f"{option} {text!r}: expected KEY=VALUE")
-        return "", text
-    if not key or not value:
-        raise StageError(f"{option} {text!r}: expected KEY=VALUE with both parts non-empty")
-    return key, value
 
 
 def _resolve_cost(option: str, spec: str, named: dict[str, StageCost]) -> tuple[StageCost, str]:
@@ -73,21 +62,14 @@ def _resolve_cost(option: str, spec: str, named: dict[str, StageCost]) -> tuple[
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     named: dict[str, StageCost] = {}
-    for text in args.benchmarks:
-        name, path = _split_assignment("--benchmarks", text)
-        check_name("--benchmarks name", name)
-        if name in named:
-            raise StageError(f"--benchmarks: name {name!r} given twice")
-        named[name] = read_benchmark(path)
+    for name, path in named_arguments("--benchmarks", args.benchmarks, "NAME=PATH").items():
+        named[check_name("--benchmarks name", name)] = read_benchmark(path)
     costs, cost_names = {}, {}
-    for text in args.cost:
-        label, spec = _split_assignment("--cost", text)
-        if label in costs:
-            raise StageError(f"--cost: label {label!r} given twice")
+    for label, spec in named_arguments("--cost", args.cost, "LABEL=STAGE[+STAGE...]").items():
         costs[label], cost_names[label] = _resolve_cost("--cost", spec, named)
     truth_costs = {}
     for text in args.truth_cost:
-        terrain, spec = _split_assignment("--truth-cost", text, key_required=False)
+        terrain, spec = split_assignment("--truth-cost", text, "TERRAIN=STAGE[+STAGE...]", name_optional=True)
         if terrain in truth_costs:
             raise StageError(f"--truth-cost: terrain {terrain or '(all)'!r} given twice")
         truth_costs[terrain], _ = _resolve_cost("--truth-cost", spec, named)

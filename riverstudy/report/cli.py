@@ -5,17 +5,7 @@ from __future__ import annotations
 import argparse
 
 from riverstudy.report.build import ReportContext, build_report
-from riverstudy.stage import add_config_argument, load_stage_config
-
-
-def _named(option: str, items: list[str]) -> dict[str, str]:
-    named = {}
-    for item in items:
-        name, sep, path = item.partition("=")
-        if not sep or not name or not path:
-            raise ValueError(f"{option} {item!r}: expected NAME=PATH")
-        named[name] = path
-    return named
+from riverstudy.stage import add_config_argument, load_stage_config, named_arguments
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -29,6 +19,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
-    context = ReportContext(_named("--table", args.table), _named("--figure", args.figure), facts={"config": config})
+    context = ReportContext(named_arguments("--table", args.table, "NAME=PATH"),
+                            named_arguments("--figure", args.figure, "NAME=PATH"), facts={"config": config})
     build_report(args.template, context, args.out_markdown, args.out_html,
                  title=f"riverstudy: {config['study']['name']} study")

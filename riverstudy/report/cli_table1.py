@@ -17,7 +17,7 @@ from riverstudy.io.tables import read_table, write_renderings
 from riverstudy.metrics.summary import read_summary
 from riverstudy.metrics.timing import read_benchmark
 from riverstudy.report.table1 import DISPLAY_COLUMNS, caption, table1
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import add_config_argument, load_stage_config, split_assignment
 
 log = logging.getLogger(__name__)
 
@@ -45,9 +45,7 @@ def run(args: argparse.Namespace) -> None:
     if args.stage:
         split = []
         for item in args.stage:
-            name, sep, path = item.partition("=")
-            if not sep or not name or not path:
-                raise StageError(f"--stage {item!r}: expected NAME=TSV with both parts non-empty")
+            name, path = split_assignment("--stage", item, "NAME=TSV")
             split.append((name, read_benchmark(path).wall_time))
     frames = config["simulation"]["frames"]
     table = table1(summary, timings, terrain, frames=frames, split=split)

@@ -11,8 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from riverstudy.stage import StageError
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import add_config_argument, load_stage_config, named_arguments
 from riverstudy.terrain.generate import load_terrain
 from riverstudy.viz.metadata import figure_metadata
 from riverstudy.viz.scenes import channel_view_points, figure6, figure7, panel_name, read_water_frame, scene_mesh
@@ -35,22 +34,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fig7", required=True, help="Figure 7 PNG")
 
 
-def parse_extras(items: list[str]) -> list[tuple[str, str]]:
-    extras = []
-    for item in items:
-        label, sep, path = item.partition("=")
-        if not sep or not label or not path:
-            raise StageError(f"--extra {item!r}: expected LABEL=PATH with both parts non-empty")
-        if label in {name for name, _ in extras}:
-            raise StageError(f"--extra: label {label!r} given twice")
-        extras.append((label, path))
-    return extras
-
-
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     render = config["render"]
-    extras = parse_extras(args.extra)
+    extras = named_arguments("--extra", args.extra, "LABEL=PATH")
     # read everything before drawing anything: a bad input writes no figure
     base, deformed = load_terrain(args.base_terrain), load_terrain(args.deformed_terrain)
     frame = render["frame"]
@@ -59,7 +46,7 @@ def run(args: argparse.Namespace) -> None:
     results = [("method A: particles moved by the terrain's deformation field", read_water_frame(args.method_a, frame)),
                ("method B: reference fitted to the low-res target", read_water_frame(args.method_b, frame)),
                ("ground truth: high-res simulation on T1", read_water_frame(args.truth, frame))]
-    results += [(panel_name(label), read_water_frame(path, frame)) for label, path in extras]
+    results += [(panel_name(label), read_water_frame(path, frame)) for label, path in extras.items()]
     base_mesh, deformed_mesh = scene_mesh(base), scene_mesh(deformed)
     # one camera for both figures, framing both channels (panels compare across figures too)
     view = channel_view_points([base, deformed], render["view_margin"])
