@@ -1,6 +1,7 @@
 """Metrics of candidate particle sequences against the high-resolution ground truth.
 
-Modules (plain-array science, no I/O except ``compare`` streaming two readers):
+Modules (plain-array science, no I/O except ``compare`` streaming two readers and
+``summary.read_summary``):
 
 - ``shape``: Chamfer and percentile Hausdorff distances (cKDTree), volume-fraction occupancy on a
   voxel grid (Numba deposit, resolution independent), IoU, time-averaged occupancy.
@@ -8,17 +9,20 @@ Modules (plain-array science, no I/O except ``compare`` streaming two readers):
 - ``density``: SPH compression/expansion statistics of interior particles (``riverstudy.sph``).
 - ``timing``: Snakemake benchmark files, combined stage costs, speed-ups.
 - ``compare``: one candidate vs the truth, frame by frame -> tidy comparison + width-profile tables.
-- ``summary``: one row per label, noise-floor multiples, costs.
-- ``tables``: CSV with ``# key: value`` provenance lines (``pandas.read_csv(path, comment="#")``).
+- ``summary``: one row per label, noise-floor multiples, costs; ``read_summary`` reads it back.
 - ``synthetic``: boxes and channel slabs of known shape (tests, benchmarks).
 - ``cli`` (``riverstudy metrics``) and ``cli_summarize`` (``riverstudy summarize``).
 
 Tables
 ------
+All are CSV with ``# key: value`` provenance lines, written and read by ``riverstudy.io.tables``
+(``write_table``, ``read_table``).
+
 Comparison (``riverstudy metrics --out``): ``label, terrain, frame, time, metric, value, unit``.
 Per-frame rows have frame >= 0 and the truth frame's time; sequence rows have frame = -1 and
 time NaN. Units: ``m``; ``spacing`` (the same length divided by the high-res spacing
-2 r_high, every length metric appears in both); ``1`` (dimensionless); ``count``; ``flag``.
+2 r_high, r_high the particle radius the ground-truth file records; every length metric appears
+in both); ``1`` (dimensionless); ``count``; ``flag``.
 ``compare.METRICS`` lists every metric name with its units, level and meaning.
 
 Width profile (``--profile``): ``label, terrain, s_bin, s, s_lo, s_hi, metric, value, unit`` with

@@ -13,12 +13,11 @@ import logging
 
 from riverstudy.stage import StageError
 from riverstudy.io.provenance import provenance_header
-from riverstudy.metrics.tables import read_table
+from riverstudy.io.tables import read_table, write_renderings
+from riverstudy.metrics.summary import read_summary
 from riverstudy.metrics.timing import read_benchmark
 from riverstudy.report.table1 import DISPLAY_COLUMNS, caption, table1
-from riverstudy.report.tables import write_table
-from riverstudy.stage import add_config_argument, load_stage_config
-from riverstudy.report.inputs import read_summary
+from riverstudy.stage import add_config_argument, load_stage_config, split_assignment
 
 log = logging.getLogger(__name__)
 
@@ -46,15 +45,13 @@ def run(args: argparse.Namespace) -> None:
     if args.stage:
         split = []
         for item in args.stage:
-            name, sep, path = item.partition("=")
-            if not sep or not name or not path:
-                raise StageError(f"--stage {item!r}: expected NAME=TSV with both parts non-empty")
+            name, path = split_assignment("--stage", item, "NAME=TSV")
             split.append((name, read_benchmark(path).wall_time))
     frames = config["simulation"]["frames"]
     table = table1(summary, timings, terrain, frames=frames, split=split)
     header = provenance_header(config, config["study"]["seed"], stage="table1", config_file=args.config,
                                summary=args.summary, timings=args.timings or "", split=" ".join(args.stage),
                                terrain=terrain)
-    paths = write_table(table.rename(columns=DISPLAY_COLUMNS), args.out, caption=caption(terrain, frames),
-                        label="tab:timings", header=header)
+    paths = write_renderings(args.out, table.rename(columns=DISPLAY_COLUMNS), caption=caption(terrain, frames),
+                             label="tab:timings", header=header)
     log.info("Table 1 (%d rows, terrain %s) -> %s", len(table), terrain, ", ".join(str(p) for p in paths))

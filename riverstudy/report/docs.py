@@ -16,8 +16,7 @@ from pathlib import Path
 
 from riverstudy.io.atomic import atomic_output, write_text_atomic
 from riverstudy.report.build import ReportContext, render_markdown
-from riverstudy.report.cli import named_paths
-from riverstudy.stage import StageError, add_config_argument, load_stage_config
+from riverstudy.stage import StageError, add_config_argument, load_stage_config, named_arguments
 
 SUMMARY_START = "<!-- results-summary:start (written by `snakemake docs`; edits here are overwritten) -->"
 SUMMARY_END = "<!-- results-summary:end -->"
@@ -62,8 +61,8 @@ def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     if args.readme and not args.summary_template:
         raise StageError("--readme needs --summary-template (the block written into it)")
-    tables = named_paths("--table", args.table)
-    figures = copy_figures(named_paths("--figure", args.figure), Path(args.figures_dir))
+    tables = named_arguments("--table", args.table, "NAME=PATH")
+    figures = copy_figures(named_arguments("--figure", args.figure, "NAME=PATH"), Path(args.figures_dir))
     page = Path(args.out)
     write_text_atomic(page, render_markdown(args.template, _page_context(tables, figures, config, page,
                                                                           Path(args.figures_dir))))

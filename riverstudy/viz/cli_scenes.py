@@ -11,8 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from riverstudy.stage import StageError
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import add_config_argument, load_stage_config, named_arguments
 from riverstudy.terrain.generate import load_terrain
 from riverstudy.viz.metadata import figure_metadata
 from riverstudy.viz.scenes import channel_view_points, figure6, figure7, panel_name, read_water_frame, scene_mesh
@@ -22,8 +21,8 @@ log = logging.getLogger(__name__)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--terrain-base", required=True, help="base terrain T0 (HDF5)")
-    parser.add_argument("--terrain-deformed", required=True, help="deformed terrain T1 (HDF5)")
+    parser.add_argument("--base-terrain", required=True, help="base terrain T0 (HDF5)")
+    parser.add_argument("--deformed-terrain", required=True, help="deformed terrain T1 (HDF5)")
     parser.add_argument("--reference", required=True, help="high-res reference run on T0 (H5Part)")
     parser.add_argument("--target", required=True, help="low-res target run on T1 (H5Part)")
     parser.add_argument("--method-a", required=True, help="method A result on T1 (H5Part)")
@@ -35,35 +34,23 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fig7", required=True, help="Figure 7 PNG")
 
 
-def parse_extras(items: list[str]) -> list[tuple[str, str]]:
-    extras = []
-    for item in items:
-        label, sep, path = item.partition("=")
-        if not sep or not label or not path:
-            raise StageError(f"--extra {item!r}: expected LABEL=PATH with both parts non-empty")
-        if label in {name for name, _ in extras}:
-            raise StageError(f"--extra: label {label!r} given twice")
-        extras.append((label, path))
-    return extras
-
-
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     render = config["render"]
-    extras = parse_extras(args.extra)
+    extras = named_arguments("--extra", args.extra, "LABEL=PATH")
     # read everything before drawing anything: a bad input writes no figure
-    base, deformed = load_terrain(args.terrain_base), load_terrain(args.terrain_deformed)
+    base, deformed = load_terrain(args.base_terrain), load_terrain(args.deformed_terrain)
     frame = render["frame"]
     reference = read_water_frame(args.reference, frame)
     target = read_water_frame(args.target, frame)
     results = [("method A: particles moved by the terrain's deformation field", read_water_frame(args.method_a, frame)),
                ("method B: reference fitted to the low-res target", read_water_frame(args.method_b, frame)),
                ("ground truth: high-res simulation on T1", read_water_frame(args.truth, frame))]
-    results += [(panel_name(label), read_water_frame(path, frame)) for label, path in extras]
+    results += [(panel_name(label), read_water_frame(path, frame)) for label, path in extras.items()]
     base_mesh, deformed_mesh = scene_mesh(base), scene_mesh(deformed)
     # one camera for both figures, framing both channels (panels compare across figures too)
     view = channel_view_points([base, deformed], render["view_margin"])
-    inputs = dict(config_file=args.config, terrain_base=args.terrain_base, terrain_deformed=args.terrain_deformed,
+    inputs = dict(config_file=args.config, base_terrain=args.base_terrain, deformed_terrain=args.deformed_terrain,
                   reference=args.reference, target=args.target, method_a=args.method_a, method_b=args.method_b,
                   truth=args.truth, extra=" ".join(args.extra), frame=frame)
     figure6(args.fig6, base_mesh, deformed_mesh, reference, target, render, view,

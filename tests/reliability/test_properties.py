@@ -25,8 +25,8 @@ from riverstudy.deform.field.method import StreamingSummary, assign_corresponden
 from riverstudy.deform.pca.method import FitOptions, fit_transforms, set_statistics
 from riverstudy.deform.pca.sequence import SequenceFit, apply_sequence
 from riverstudy.io.particles import Frame, ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.stage import set_threads, terrain_params
-from riverstudy.terrain.generate import RiverTerrain
+from riverstudy.stage import set_threads
+from riverstudy.terrain.from_config import terrain_from_config
 from tests.reliability.inputs import TINY
 
 SHAPES = ("blob", "flat", "line", "point", "duplicates")
@@ -167,7 +167,7 @@ def test_streamed_volume_change_summary_equals_the_whole_sample(seed, sizes, tie
 def _corrector():
     set_threads(2)
     config = load_config(TINY)
-    terrain = RiverTerrain(terrain_params(config, "bend"))
+    terrain = terrain_from_config(config, "bend")
     radius = config["simulation"]["resolutions"]["high"]
     return FrameCorrector.for_terrain(config, terrain, radius), terrain
 

@@ -13,9 +13,9 @@ from riverstudy.io.particles import ParticleFileError, ParticleSequenceReader, P
 from riverstudy.metrics.compare import COMPARISON_COLUMNS, METRICS, PROFILE_COLUMNS, MetricSettings, compare_sequences
 from riverstudy.metrics.shape import rest_spacing
 from riverstudy.metrics.synthetic import channel_slab
-from riverstudy.metrics.tables import read_table
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain, save_terrain
+from riverstudy.io.tables import read_table
+from riverstudy.terrain.from_config import terrain_from_config
+from riverstudy.terrain.generate import save_terrain
 
 CONFIG_PATH = "workflows/config/tiny.yaml"
 FRAMES = 3
@@ -24,7 +24,7 @@ FRAMES = 3
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     config = load_config(CONFIG_PATH)
-    terrain = RiverTerrain(terrain_params(config, "bend"))
+    terrain = terrain_from_config(config, "bend")
     folder = tmp_path_factory.mktemp("metrics")
     terrain_path = folder / "bend.h5"
     save_terrain(terrain, terrain_path, config=config, seed=1, name="bend")
@@ -143,6 +143,25 @@ def test_empty_frames_and_bad_pairs(setup):
     with ParticleSequenceReader(late_path) as cand, ParticleSequenceReader(truth_path) as truth:
         with pytest.raises(ValueError, match="not paired"):
             compare_sequences(cand, truth, terrain, settings, "late", "bend")
+
+
+def test_spacing_unit_is_the_truth_files_radius(setup):
+    """The unit of "spacing" rows is 2 r of the truth as its file records it, not the config's."""
+    config, terrain, folder, _ = setup
+    settings = MetricSettings.from_config(config)
+    radius = 1.25 * config["simulation"]["resolutions"]["high"]  # a truth the config does not describe
+    coarse = 2 * radius
+    truth_path = _write(folder / "truth_r.h5", [_slab(terrain, radius)] * FRAMES, radius)
+    shifted_path = _write(folder / "shifted_r.h5", [_slab(terrain, coarse, shift=(0.0, 0.0, 0.01))] * FRAMES, coarse)
+    with ParticleSequenceReader(shifted_path) as cand, ParticleSequenceReader(truth_path) as truth:
+        result = compare_sequences(cand, truth, terrain, settings, "coarse", "bend")
+    assert result.spacing == 2 * radius
+    np.testing.assert_allclose(_values(result.table, "chamfer", "spacing"),
+                               _values(result.table, "chamfer", "m") / (2 * radius))
+    # a candidate finer than the truth: the files were swapped
+    with ParticleSequenceReader(truth_path) as cand, ParticleSequenceReader(shifted_path) as truth:
+        with pytest.raises(ValueError, match=f"candidate {truth_path}.* ground truth {shifted_path}.* swapped"):
+            compare_sequences(cand, truth, terrain, settings, "swapped", "bend")
 
 
 def _bench(path, seconds, rss):

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from riverstudy.config import load_config, validate_config
-from riverstudy.metrics.tables import check_name
+from riverstudy.io.tables import check_name
 from riverstudy.study.model import Study
 from riverstudy.study.names import (BASELINE_LABELS, METHOD_STEMS, PRODUCT_KEYS, VARIANT, core_stem, is_method,
                                     label_of, method_stem, set_arguments, split_variant, variant)

@@ -11,8 +11,8 @@ from PIL import Image
 
 from riverstudy.cli import main
 from riverstudy.config import load_config
-from riverstudy.stage import terrain_params
-from riverstudy.terrain.generate import RiverTerrain, save_terrain
+from riverstudy.terrain.from_config import terrain_from_config
+from riverstudy.terrain.generate import save_terrain
 from riverstudy.viz import accuracy, groups_plot, sweep_plot, width_plot
 from riverstudy.metrics.pareto import pareto_front
 from riverstudy.viz.plots import plt, speed_accuracy_figure
@@ -123,7 +123,7 @@ def test_group_frame_choice():
 def pca_run(tiny):
     """Real method-B groups tables (B and B-flow) from ``deform-pca`` on channel water."""
     root, config = tiny
-    base, bend = (RiverTerrain(terrain_params(config, name)) for name in ("base", "bend"))
+    base, bend = (terrain_from_config(config, name) for name in ("base", "bend"))
     save_terrain(base, root / "T0.h5", config)
     save_terrain(bend, root / "T1.h5", config)
     radii = config["simulation"]["resolutions"]
@@ -142,11 +142,11 @@ def test_figure_groups_cli_reads_deform_pca_tables(pca_run, tmp_path):
     root = pca_run
     out = tmp_path / "groups.png"
     assert main(["figure-groups", "--config", str(TINY), "--groups", str(root / "standard.csv"),
-                 "--groups-flow", str(root / "flow.csv"), "--terrain-base", str(root / "T0.h5"),
-                 "--terrain-deformed", str(root / "T1.h5"), "--out", str(out)]) == 0
+                 "--groups-flow", str(root / "flow.csv"), "--base-terrain", str(root / "T0.h5"),
+                 "--deformed-terrain", str(root / "T1.h5"), "--out", str(out)]) == 0
     assert _png(out).text["stage"] == "figure-groups"
     assert main(["figure-groups", "--config", str(TINY), "--groups", str(root / "standard.csv"),
-                 "--terrain-base", str(root / "T0.h5"), "--out", str(tmp_path / "bad.png")]) == 2
+                 "--base-terrain", str(root / "T0.h5"), "--out", str(tmp_path / "bad.png")]) == 2
     assert main(["figure-groups", "--config", str(TINY), "--groups", str(root / "T0.h5"),
                  "--out", str(tmp_path / "bad.png")]) == 2
     assert not (tmp_path / "bad.png").exists()

@@ -9,22 +9,23 @@ rule docs:
     input:
         template=REPORT_TEMPLATE,
         summary_template=SUMMARY_TEMPLATE,
-        tables=lambda wc: list(report_tables().values()),
-        figures=lambda wc: list(report_figures().values()),
+        tables=lambda wc: list(study.report_tables().values()),
+        figures=lambda wc: list(study.report_figures().values()),
     output:
         page=DOCS / "results.md",
-        figures=[DOCS / "figures" / f"{name}.png" for name in report_figures()],
+        figures=[DOCS / "figures" / f"{name}.png" for name in study.report_figures()],
     params:
         config=STUDY_CONFIG,
-        fingerprint=config_hash("study", "metrics", "render"),
-        tables=lambda wc: " ".join(f"{name}={path}" for name, path in report_tables().items()),
-        figures=lambda wc: " ".join(f"{name}={path}" for name, path in report_figures().items()),
+        code=stage_code_digest("docs"),
+        fingerprint=study.config_hash("study", "metrics", "render"),
+        tables=lambda wc: " ".join(f"{name}={path}" for name, path in study.report_tables().items()),
+        figures=lambda wc: " ".join(f"{name}={path}" for name, path in study.report_figures().items()),
         figures_dir=DOCS / "figures",
         readme="--readme README.md" if Path("README.md").exists() else "",
     log:
-        log_path("docs", "study"),
+        study.log_path("docs", "study"),
     benchmark:
-        benchmark_path("docs", "study")
+        study.benchmark_path("docs", "study")
     threads: 1
     resources:
         mem_mb=1000,
