@@ -10,11 +10,12 @@ import numpy as np
 import pandas as pd
 
 from riverstudy.metrics.pareto import pareto_front
+from riverstudy.study.names import BASELINE_LABELS
 
 # the summary's error columns the findings rank by, with the words for them
 ERRORS = {"chamfer_x_floor": "Chamfer distance", "width_ratio_mad_x_floor": "width error"}
-LOW_RES = "low-res"
-BASELINES = (LOW_RES, "medium-res")
+LOW_RES = BASELINE_LABELS["low"]
+BASELINES = (LOW_RES, BASELINE_LABELS["medium"])
 
 
 def _name(label: str) -> str:
