@@ -18,6 +18,7 @@ import json
 import logging
 import time
 
+from riverstudy.deform import stage as deform_stage
 from riverstudy.deform.field.sequence import (
     METHOD,
     FieldSettings,
@@ -26,14 +27,6 @@ from riverstudy.deform.field.sequence import (
     field_image,
     load_terrains,
     write_field,
-)
-from riverstudy.deform.stage import (
-    add_correct_argument,
-    correcting_writer,
-    derived_writer,
-    method_seconds,
-    write_method_diagnostics,
-    written_method,
 )
 from riverstudy.io.atomic import atomic_output
 from riverstudy.io.particles import ParticleSequenceReader
@@ -54,7 +47,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--field", required=True, help="the displacement field on its lattice (HDF5)")
     parser.add_argument("--field-vti", help="also write the field as VTK image data (.vti) for ParaView")
     parser.add_argument("--diagnostics", required=True, help="diagnostics JSON (timings, clamping, volume change)")
-    add_correct_argument(parser)
+    deform_stage.add_correct_argument(parser)
 
 
 def run(args: argparse.Namespace) -> None:
@@ -72,7 +65,7 @@ def run(args: argparse.Namespace) -> None:
         config,
         settings.seed,
         stage=STAGE,
-        method=written_method(METHOD, args.correct),
+        method=deform_stage.written_method(METHOD, args.correct),
         reference_file=str(args.reference),
         base_terrain_file=str(args.base_terrain or ""),
         deformed_terrain_file=str(args.deformed_terrain or ""),
@@ -82,11 +75,12 @@ def run(args: argparse.Namespace) -> None:
         field_tmp = outputs.enter_context(atomic_output(args.field))
         vti_tmp = outputs.enter_context(atomic_output(args.field_vti)) if args.field_vti else None
         diagnostics_tmp = outputs.enter_context(atomic_output(args.diagnostics))
-        writer = outputs.enter_context(derived_writer(args.out, reference, provenance, "reference"))
-        front = correcting_writer(args, config, writer, args.deformed_terrain,
-                                  terrains[-1] if args.deformed_terrain else None)
+        writer = outputs.enter_context(deform_stage.derived_writer(args.out, reference, provenance, "reference"))
+        front = deform_stage.correcting_writer(args, config, writer, args.deformed_terrain,
+                                               terrains[-1] if args.deformed_terrain else None)
         field_run = deform_sequence(reference, front or writer, terrains, settings)
-        timings = dict(field_run.timings, apply_s=method_seconds(field_run.timings["apply_s"], front))
+        apply_seconds = deform_stage.method_seconds(field_run.timings["apply_s"], front)
+        timings = dict(field_run.timings, apply_s=apply_seconds)
 
         write_field(field_tmp, field_run, provenance)
         if vti_tmp is not None:
@@ -96,7 +90,8 @@ def run(args: argparse.Namespace) -> None:
         writer.set_attrs(method_a_diagnostics=json.dumps({k: diagnostics[k] for k in ("timings", "volume_change")}))
         if front:
             writer.set_attrs(timings=json.dumps(dict(timings, correction=front.timings)))
-        write_method_diagnostics(diagnostics_tmp, diagnostics, front, config, METHOD, provenance, STAGE, args.out)
+        deform_stage.write_method_diagnostics(diagnostics_tmp, diagnostics, front, config, METHOD, provenance,
+                                              STAGE, args.out)
     log.info(
         "method A: %d frames, field %.2f s, apply %.2f s, %d clamped -> %s", len(field_run.clamped_per_frame),
         timings["field_build_s"], timings["apply_s"], sum(field_run.clamped_per_frame), args.out,

@@ -18,6 +18,7 @@ import json
 import logging
 import time
 
+from riverstudy.deform import stage as deform_stage
 from riverstudy.deform.pca.method import PcaSettings
 from riverstudy.deform.pca.sequence import (
     VARIANTS,
@@ -26,14 +27,6 @@ from riverstudy.deform.pca.sequence import (
     degenerate_reports,
     fit_sequence,
     groups_table,
-)
-from riverstudy.deform.stage import (
-    add_correct_argument,
-    correcting_writer,
-    derived_writer,
-    method_seconds,
-    write_method_diagnostics,
-    written_method,
 )
 from riverstudy.io.atomic import atomic_output
 from riverstudy.io.particles import ParticleSequenceReader
@@ -57,14 +50,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="deformed particle sequence (H5Part)")
     parser.add_argument("--groups", required=True, help="per-group table (CSV)")
     parser.add_argument("--diagnostics", required=True, help="timings, degenerate cases, provenance (JSON)")
-    add_correct_argument(parser)
+    deform_stage.add_correct_argument(parser)
 
 
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     settings = PcaSettings.from_config(config["method_b"])
     method = VARIANTS[args.variant]
-    written = written_method(method, args.correct)
+    written = deform_stage.written_method(method, args.correct)
     start = time.perf_counter()
     base, deformed = load_terrain(args.base_terrain), load_terrain(args.deformed_terrain)
     ref_corr = Correspondence(args.variant, base)
@@ -79,11 +72,11 @@ def run(args: argparse.Namespace) -> None:
         table = groups_table(fitted)
         provenance = provenance_attrs(config, seed, stage=STAGE, method=written, variant=args.variant,
                                       inputs=inputs)
-        with derived_writer(args.out, reference, provenance, "reference") as writer:
-            front = correcting_writer(args, config, writer, args.deformed_terrain, deformed)
+        with deform_stage.derived_writer(args.out, reference, provenance, "reference") as writer:
+            front = deform_stage.correcting_writer(args, config, writer, args.deformed_terrain, deformed)
             apply_start = time.perf_counter()
             apply_sequence(reference, front or writer, ref_corr, fitted)
-            apply_seconds = method_seconds(time.perf_counter() - apply_start, front)
+            apply_seconds = deform_stage.method_seconds(time.perf_counter() - apply_start, front)
             timings = {"fit_s": fit_seconds, "apply_s": apply_seconds,
                        "total_s": time.perf_counter() - start}
             if front:
@@ -112,4 +105,5 @@ def run(args: argparse.Namespace) -> None:
         "degenerate": degenerate_reports(fitted),
         "provenance": provenance_json(provenance),
     }
-    write_method_diagnostics(args.diagnostics, diagnostics, front, config, method, provenance, STAGE, args.out)
+    deform_stage.write_method_diagnostics(args.diagnostics, diagnostics, front, config, method, provenance, STAGE,
+                                          args.out)
