@@ -1,5 +1,6 @@
-"""Provenance: what every result file records (config, seed, package versions) and the
-digest of the package code each workflow stage runs (its rules' rerun trigger)."""
+"""Provenance: what every result file records (config, seed, package versions, the code it came
+from, the machine it ran on) and the digest of the package code each workflow stage runs (its
+rules' rerun trigger)."""
 
 from __future__ import annotations
 
@@ -27,6 +28,18 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
+@lru_cache(maxsize=1)
+def cpu_model() -> str:
+    """The processor's model name (timings differ between machines: Intel and AMD alike)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
 def provenance_attrs(config: dict | None, seed: int | None, **extra) -> dict[str, str | int | float]:
     """Flat attributes for HDF5 roots and CSV side files.
 
@@ -36,6 +49,8 @@ def provenance_attrs(config: dict | None, seed: int | None, **extra) -> dict[str
         "config": yaml.safe_dump(config or {}, sort_keys=True),
         "seed": -1 if seed is None else int(seed),
         "versions": json.dumps(package_versions(), sort_keys=True),
+        "code": package_code_digest(),
+        "machine": cpu_model(),
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
     for key, value in extra.items():
@@ -152,9 +167,20 @@ def code_closure(modules, root: Path | str | None = None) -> list[Path]:
 def code_digest(modules, root: Path | str | None = None) -> str:
     """Digest of the code ``modules`` run: the closure's paths (relative to ``root``) and contents."""
     root = Path(root) if root is not None else package_root()
-    blob = b"".join(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0"
-                    for path in code_closure(modules, root))
-    return short_digest(blob)
+    return files_digest(code_closure(modules, root), root)
+
+
+def files_digest(paths, root: Path) -> str:
+    """Digest of files: their paths relative to ``root`` and their contents, in the order given."""
+    return short_digest(b"".join(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0"
+                                 for path in paths))
+
+
+@lru_cache(maxsize=1)
+def package_code_digest() -> str:
+    """Digest of every module of the package (recorded in each result file: the code it came from)."""
+    root = package_root()
+    return files_digest(sorted((root / PACKAGE).rglob("*.py")), root)
 
 
 def stage_modules(stage: str) -> list[str]:

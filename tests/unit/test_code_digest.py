@@ -116,3 +116,18 @@ def test_every_rule_carries_the_code_digest_of_the_stage_it_runs():
             assert len(runs) == 1 and digests_of == runs, f"rule {name} in {path.name}"
             assert runs[0] in STAGE_NAMES
     assert rules >= 19
+
+
+def test_every_result_file_records_the_code_and_the_machine(tmp_path):
+    from riverstudy.io.provenance import files_digest, package_code_digest, provenance_attrs
+
+    attrs = provenance_attrs({"study": {"name": "x"}}, 3, stage="simulate")
+    assert attrs["code"] == package_code_digest() and re.fullmatch(r"[0-9a-f]{16}", attrs["code"])
+    assert attrs["machine"] and attrs["machine"] != "unknown"
+    # the digest is of contents and names: an edit or a rename changes it, a copy elsewhere does not
+    copy = tmp_path / "riverstudy"
+    shutil.copytree(ROOT / "riverstudy", copy, ignore=shutil.ignore_patterns("__pycache__"))
+    files = lambda: sorted(copy.rglob("*.py"))
+    assert files_digest(files(), tmp_path) == package_code_digest()
+    (copy / "sph" / "solver.py").write_text((copy / "sph" / "solver.py").read_text() + "\n# edited\n")
+    assert files_digest(files(), tmp_path) != package_code_digest()
