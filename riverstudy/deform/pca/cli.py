@@ -28,9 +28,9 @@ from riverstudy.deform.pca.sequence import (
     fit_sequence,
     groups_table,
 )
-from riverstudy.io.atomic import atomic_output
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs, provenance_header, provenance_json
+from riverstudy.io.tables import write_csv
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 
@@ -87,10 +87,7 @@ def run(args: argparse.Namespace) -> None:
     log.info("%s applied to %d frames in %.2f s -> %s", method, frames["reference"], apply_seconds, args.out)
 
     header = provenance_header(config, seed, stage=STAGE, method=written, variant=args.variant)
-    with atomic_output(args.groups) as tmp:
-        with open(tmp, "w") as handle:
-            handle.write(header)
-            table.to_csv(handle, index=False)
+    write_csv(args.groups, table, header)
     diagnostics = {
         "stage": STAGE,
         "method": method,
