@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
+
+import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[2]
 SNAKEFILE = ROOT / "Snakefile"
@@ -53,3 +56,32 @@ def run_workflow_api(workdir: Path, configfile: Path, targets: list[str] | None 
             dag.execute_workflow(executor="local")
     finally:
         os.environ["PATH"] = old_path
+
+
+# Columns that measure the run, not the study: wall times, memory, and what is derived from them
+# (Table 1's "our time [s]", speed-ups and the correction's share of method B's time; the
+# paper's own numbers go with them, harmlessly).
+MACHINE_COLUMNS = re.compile(r"wall_time|_s$|rss|memory|speedup|speed-up|time \[s\]|seconds|share", re.IGNORECASE)
+
+
+def comparable_table(path: Path) -> pd.DataFrame:
+    """A study CSV without its provenance comment lines and without the columns that measure the machine."""
+    table = pd.read_csv(path, comment="#")
+    return table[[c for c in table.columns if not MACHINE_COLUMNS.search(c)]]
+
+
+def study_tables(results: Path) -> list[Path]:
+    """Every CSV under a study's ``tables/``, ``metrics/`` and ``sweep/``, relative to ``results/<study>``."""
+    folders = [results / "tables", results / "metrics", results / "sweep"]
+    return sorted(path.relative_to(results) for folder in folders for path in folder.rglob("*.csv"))
+
+
+def assert_same_tables(results: Path, expected: Path) -> list[Path]:
+    """The same CSVs in both studies, with exactly the same rows and values, timing columns aside."""
+    tables = study_tables(expected)
+    assert tables == study_tables(results)
+    for relative in tables:
+        want, got = comparable_table(expected / relative), comparable_table(results / relative)
+        assert len(want.columns) > 0 and len(want) > 0, relative
+        pd.testing.assert_frame_equal(got, want, check_exact=True, obj=str(relative))
+    return tables
