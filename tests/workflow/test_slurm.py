@@ -28,6 +28,7 @@ plugin notice finished jobs sooner (its default waits 40 s, right for a real clu
 
 from __future__ import annotations
 
+import base64
 import os
 import re
 import shutil
@@ -282,7 +283,9 @@ def slurm_study(slurm_cluster, tmp_path_factory) -> SlurmStudy:
         after_first = {
             "victim output": (workdir / VICTIM_OUTPUT).exists(),
             "queued": [job for job in _queue(workdir) if job[1] in {"PENDING", "RUNNING"}],
-            "incomplete": len(list((workdir / ".snakemake" / "incomplete").rglob("*"))),
+            # the outputs Snakemake marked incomplete (its markers are named by the base64 of the path)
+            "incomplete": {base64.b64decode(marker.name).decode()
+                           for marker in (workdir / ".snakemake" / "incomplete").glob("*")},
         }
 
         # 2. The same command again (the profile sets --rerun-incomplete): the documented recovery.
@@ -359,6 +362,8 @@ def test_cancelled_job_is_rerun_cleanly(slurm_study):
     assert rows[slurm_study.victim]["State"].startswith("CANCELLED"), rows[slurm_study.victim]
     assert not after_first["victim output"], "the cancelled simulation left its output"
     assert not after_first["queued"], f"Ctrl-C left SLURM jobs of the run queued or running: {after_first['queued']}"
+    # ... and marked the outputs of the jobs it had in flight incomplete (--rerun-incomplete reruns them)
+    assert str(VICTIM_OUTPUT) in after_first["incomplete"], after_first["incomplete"]
     # every cancelled job (the victim, and those Ctrl-C cancelled) was run 1's, and run 2 ran it again
     cancelled = {first.jobs[job] for job, row in rows.items() if row["State"].startswith("CANCELLED")}
     assert all(rows[job]["JobName"] == first.run_id for job, row in rows.items() if row["State"].startswith("CANCELLED"))

@@ -53,7 +53,8 @@ alive() {  # alive PIDFILE: the process named in the pid file runs
     local pid
     [ -s "$1" ] || return 1
     pid=$(cat "$1" 2>/dev/null) || return 1
-    [ -n "$pid" ] && kill -0 "$pid" 2>/dev/null
+    # not kill -0: that fails for other users than root; a zombie is not alive
+    [ -n "$pid" ] && [ -r "/proc/$pid/status" ] && ! grep -q '^State:[[:space:]]*Z' "/proc/$pid/status" 2>/dev/null
 }
 
 wait_for() {  # wait_for WHAT COMMAND...: until COMMAND succeeds, at most $WAIT seconds
@@ -127,7 +128,13 @@ install_packages() {
     command -v apt-get >/dev/null 2>&1 ||
         die "SLURM is not installed (missing: $missing) and there is no apt-get to install it; install ${PACKAGES[*]} (or your system's equivalents) first"
     say "installing ${PACKAGES[*]} (missing: $missing)"
-    # the packages' own services are not started: this script runs the daemons itself
+    # the packages' own services are not started (this script runs the daemons itself): a
+    # policy-rc.d that denies every start, for the time of the install, where there is none
+    if [ ! -e /usr/sbin/policy-rc.d ]; then
+        printf '#!/bin/sh\n%s\nexit 101\n' "$MARKER" >/usr/sbin/policy-rc.d
+        chmod 0755 /usr/sbin/policy-rc.d
+        trap 'grep -qxF "$MARKER" /usr/sbin/policy-rc.d 2>/dev/null && rm -f /usr/sbin/policy-rc.d' EXIT
+    fi
     if ! DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends "${PACKAGES[@]}" >"$HOME_DIR/apt.log" 2>&1; then
         say "apt-get install failed; apt-get update, then again"
         DEBIAN_FRONTEND=noninteractive apt-get update -q >>"$HOME_DIR/apt.log" 2>&1 ||
@@ -279,9 +286,18 @@ start_slurmdbd() {
 }
 
 start_slurmctld() {
+    local leftovers
     alive "$RUN/slurmctld.pid" && return 0
     slurmctld || { tail_log "$LOG/slurmctld.log"; die "slurmctld did not start"; }
     wait_for slurmctld scontrol ping || { tail_log "$LOG/slurmctld.log"; die "slurmctld does not answer"; }
+    # jobs in the saved state are from an earlier life of this cluster whose daemons were killed
+    # (a clean stop cancels them): nobody waits for them any more
+    leftovers=$(squeue -h -o %i 2>/dev/null || true)
+    if [ -n "$leftovers" ]; then
+        say "cancelling jobs left from before the controller's last stop: $(echo $leftovers)"
+        # shellcheck disable=SC2086
+        scancel $leftovers || true
+    fi
 }
 
 start_slurmd() {
