@@ -66,21 +66,36 @@ def _run(*command: str, timeout: float = 60) -> subprocess.CompletedProcess:
     return subprocess.run(command, capture_output=True, text=True, timeout=timeout)
 
 
+def _probe(*command: str) -> tuple[str, str | None]:
+    """A SLURM command's output, or why it gave none."""
+    try:
+        result = _run(*command, timeout=30)
+    except subprocess.TimeoutExpired:
+        return "", f"`{' '.join(command)}` did not answer within 30 s"
+    if result.returncode != 0:
+        return "", f"`{' '.join(command)}` failed: {result.stderr.strip()[-500:]}"
+    return result.stdout, None
+
+
 def cluster_problem() -> str | None:
     """Why the SLURM tests cannot run here, or None."""
+    start = f"start a local one-node cluster: {LOCAL_CLUSTER} start"
     if shutil.which("sinfo") is None:
-        return f"no SLURM here (sinfo not found); start a local one-node cluster: {LOCAL_CLUSTER} start"
-    nodes = _run("sinfo", "-h", "-N", "-p", PARTITION, "-o", "%N|%T")
-    if nodes.returncode != 0:
-        return f"sinfo failed (is slurmctld up? `{LOCAL_CLUSTER} start`): {nodes.stderr.strip()}"
-    states = dict(line.split("|", 1) for line in nodes.stdout.split())
+        return f"no SLURM here (sinfo not found); {start}"
+    config = Path(os.environ.get("SLURM_CONF", "/etc/slurm/slurm.conf"))
+    if not config.exists():  # (SLURM's commands would retry for a minute)
+        return f"no SLURM configuration ({config} does not exist); {start}"
+    nodes, problem = _probe("sinfo", "-h", "-N", "-p", PARTITION, "-o", "%N|%T")
+    if problem:
+        return f"{problem} (is slurmctld up? {start})"
+    states = dict(line.split("|", 1) for line in nodes.split())
     if not states:
         return f"SLURM has no partition {PARTITION!r} (the profile's slurm_partition)"
-    if not any(state.rstrip("*") in {"idle", "mixed", "allocated", "completing"} for state in states.values()):
+    if not any(state in {"idle", "mixed", "allocated", "completing"} for state in states.values()):  # "idle*": not responding
         return f"no node of partition {PARTITION!r} is up: {states}"
-    accounting = _run("sacct", "-n", "-X", "-S", "now-1hour")
-    if accounting.returncode != 0:
-        return f"sacct does not answer (the plugin needs it; no slurmdbd?): {accounting.stderr.strip()}"
+    _, problem = _probe("sacct", "-n", "-X", "-S", "now-1hour")
+    if problem:
+        return f"{problem}: the executor plugin needs sacct (SLURM accounting, slurmdbd)"
     return None
 
 
@@ -349,7 +364,9 @@ def test_every_job_ran_through_slurm_with_the_resources_it_asked_for(slurm_study
             assert int(row["ReqCPUS"]) == config["study"]["metrics_threads"], (key, row)
 
 
-def test_tables_equal_those_of_a_local_run(slurm_study, tiny_study):
+def test_tables_equal_those_of_a_local_run(slurm_study, request):
+    # the session's local run, asked for only now: a skipped SLURM test does not pay for it
+    tiny_study = request.getfixturevalue("tiny_study")
     tables = assert_same_tables(slurm_study.workdir / "results" / "tiny", tiny_study / "results" / "tiny")
     assert Path("tables/summary.csv") in tables and Path("tables/table1.csv") in tables
     assert sum(1 for path in tables if path.parts[0] == "metrics") >= 8
