@@ -70,7 +70,9 @@ wait_for() {  # wait_for WHAT COMMAND...: until COMMAND succeeds, at most $WAIT 
 }
 
 tail_log() {  # the end of a daemon's log, for an error message
-    [ -f "$1" ] && { echo "--- last lines of $1:"; tail -n 15 "$1"; } >&2 || true
+    if [ -f "$1" ]; then
+        { echo "--- last lines of $1:"; tail -n 15 "$1"; } >&2
+    fi
 }
 
 stop_pidfile() {  # stop_pidfile NAME PIDFILE: TERM, bounded wait, then KILL
@@ -294,7 +296,7 @@ start_slurmctld() {
     # (a clean stop cancels them): nobody waits for them any more
     leftovers=$(squeue -h -o %i 2>/dev/null || true)
     if [ -n "$leftovers" ]; then
-        say "cancelling jobs left from before the controller's last stop: $(echo $leftovers)"
+        say "cancelling jobs left from before the controller's last stop: $(tr '\n' ' ' <<<"$leftovers")"
         # shellcheck disable=SC2086
         scancel $leftovers || true
     fi
@@ -355,7 +357,7 @@ stop() {
         local jobs
         jobs=$(squeue -h -o %i 2>/dev/null || true)
         if [ -n "$jobs" ]; then
-            say "cancelling jobs: $(echo $jobs)"
+            say "cancelling jobs: $(tr '\n' ' ' <<<"$jobs")"
             # shellcheck disable=SC2086
             scancel $jobs || true
             for _ in $(seq 1 20); do
