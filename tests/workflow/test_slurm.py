@@ -257,6 +257,7 @@ class SlurmStudy:
     after_first: dict  # what run 1 left: the victim's output, queued jobs, incomplete markers
     accounting: list[dict[str, str]]
     seconds: float
+    incomplete_after_second: list[str]  # outputs still marked incomplete after the rerun
 
 
 @pytest.fixture(scope="module")
@@ -298,7 +299,8 @@ def slurm_study(slurm_cluster, tmp_path_factory) -> SlurmStudy:
         after_first = {
             "victim output": (workdir / VICTIM_OUTPUT).exists(),
             "queued": [job for job in _queue(workdir) if job[1] in {"PENDING", "RUNNING"}],
-            # the outputs Snakemake marked incomplete (its markers are named by the base64 of the path)
+            # outputs marked incomplete, for the record: whether the victim's marker survives depends on
+            # whether the job's own Snakemake removed it before SLURM's SIGKILL (markers: base64 of the path)
             "incomplete": {base64.b64decode(marker.name).decode()
                            for marker in (workdir / ".snakemake" / "incomplete").glob("*")},
         }
@@ -308,6 +310,7 @@ def slurm_study(slurm_cluster, tmp_path_factory) -> SlurmStudy:
         code = run.finish()
         assert code == 0, "the rerun failed:\n" + run.log()[-6000:]
         second = parse_log(run.log())
+        incomplete_after_second = list((workdir / ".snakemake" / "incomplete").glob("*"))
     finally:
         if run is not None:
             run.kill()
@@ -322,7 +325,8 @@ def slurm_study(slurm_cluster, tmp_path_factory) -> SlurmStudy:
     accounting = _wait(settled, "sacct showing every job of the study finished", 120, poll=2)
     print(f"\nthe tiny study through SLURM (with the cancelled job and the rerun): {seconds:.0f} s, "
           f"{len(accounting)} SLURM jobs; Snakemake {'saw' if noticed else 'did not see'} the cancelled job fail")
-    return SlurmStudy(workdir, first, second, victim, noticed, after_first, accounting, seconds)
+    return SlurmStudy(workdir, first, second, victim, noticed, after_first, accounting, seconds,
+                      [base64.b64decode(marker.name).decode() for marker in incomplete_after_second])
 
 
 # --------------------------------------------------------------------------- the checks
@@ -379,8 +383,6 @@ def test_cancelled_job_is_rerun_cleanly(slurm_study):
     assert rows[slurm_study.victim]["State"].startswith("CANCELLED"), rows[slurm_study.victim]
     assert not after_first["victim output"], "the cancelled simulation left its output"
     assert not after_first["queued"], f"Ctrl-C left SLURM jobs of the run queued or running: {after_first['queued']}"
-    # ... and marked the outputs of the jobs it had in flight incomplete (--rerun-incomplete reruns them)
-    assert str(VICTIM_OUTPUT) in after_first["incomplete"], after_first["incomplete"]
     # every cancelled job (the victim, and those Ctrl-C cancelled) was run 1's, and run 2 ran it again
     cancelled = {first.jobs[job] for job, row in rows.items() if row["State"].startswith("CANCELLED")}
     assert all(rows[job]["JobName"] == first.run_id for job, row in rows.items() if row["State"].startswith("CANCELLED"))
@@ -393,3 +395,4 @@ def test_cancelled_job_is_rerun_cleanly(slurm_study):
     assert done_first, "the first run completed no job before it stopped"
     assert not done_first & set(second.jobs.values()), f"the rerun repeated finished jobs: {done_first & set(rerun)}"
     assert (slurm_study.workdir / VICTIM_OUTPUT).stat().st_size > 0
+    assert not slurm_study.incomplete_after_second, f"still marked incomplete: {slurm_study.incomplete_after_second}"
