@@ -7,15 +7,20 @@ written into tables therefore must not contain ``#`` (``check_name``).
 
 ``markdown_table`` is the one Markdown writer (aligned pipe tables, or the plain unpadded
 rendering of the study summary), ``latex_table`` the one LaTeX writer; ``write_renderings``
-writes a table as ``STEM.csv``, ``STEM.md`` and ``STEM.tex``.
+writes a table as ``STEM.csv``, ``STEM.md`` and ``STEM.tex``. Given ``digits``, both writers
+show every number with that many significant digits (``significant``: trailing zeros kept,
+no exponent between 10^-4 and 10^6, "× 10⁻⁵" beyond), so a column reads alike; the values are
+the table's, only their rendering differs.
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import yaml
 
@@ -77,13 +82,84 @@ def as_bool(values: pd.Series) -> pd.Series:
     return values.astype(str).str.strip().str.lower().isin({"true", "1", "1.0", "yes"})
 
 
-def markdown_table(table: pd.DataFrame, float_format: str = ".3g", aligned: bool = True) -> str:
+_SUPERSCRIPTS = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def significant(value, digits: int = 3, latex: bool = False) -> str:
+    """``value`` with ``digits`` significant digits, trailing zeros kept (0.660, 0.634, 12.0).
+
+    Integers (and numbers of 10^digits and more, rounded to a whole number) are written in full;
+    magnitudes below 10^-4 as "4.25 × 10⁻⁵" (``latex``: ``$4.25 \\times 10^{-5}$``); NaN is
+    blank, infinity "∞", booleans "yes"/"no", text as it is.
+    """
+    if value is None:
+        return ""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    number = float(value)
+    if math.isnan(number):
+        return ""
+    if math.isinf(number):
+        return ("$\\infty$" if latex else "\u221e") if number > 0 else ("$-\\infty$" if latex else "\u2212\u221e")
+    if number == 0.0:
+        return "0"
+    exponent = math.floor(math.log10(abs(float(f"{number:.{digits - 1}e}"))))  # after rounding: 9.996 -> 10.0
+    if exponent >= digits - 1:
+        return f"{number:.0f}"
+    if exponent >= -4:
+        return f"{number:.{digits - 1 - exponent}f}"
+    mantissa = f"{number / 10.0 ** exponent:.{digits - 1}f}"
+    if latex:
+        return f"${mantissa} \\times 10^{{{exponent}}}$"
+    return f"{mantissa} \u00d7 10{str(exponent).translate(_SUPERSCRIPTS)}"
+
+
+def _whole(column: pd.Series) -> bool:
+    """A float column holding only whole numbers (counts read back with blanks), shown as integers."""
+    if not pd.api.types.is_float_dtype(column):
+        return False
+    known = column[np.isfinite(column.to_numpy(dtype=float))]
+    return len(known) > 0 and bool((known == np.round(known)).all()) and bool((known.abs() < 1e15).all())
+
+
+def display_cells(table: pd.DataFrame, digits: int = 3, latex: bool = False) -> pd.DataFrame:
+    """Every cell of ``table`` as the text a reader sees (``significant``); the columns that hold
+    numbers are returned too, for right alignment."""
+    cells = {}
+    for name in table.columns:
+        column = table[name]
+        if _whole(column):
+            cells[name] = [significant(int(v), digits) if np.isfinite(v) else significant(v, digits, latex)
+                           for v in column]
+        else:
+            cells[name] = [significant(v, digits, latex) for v in column]
+    return pd.DataFrame(cells, columns=table.columns, index=table.index)
+
+
+def numeric_columns(table: pd.DataFrame) -> list:
+    return [name for name in table.columns
+            if pd.api.types.is_numeric_dtype(table[name]) and not pd.api.types.is_bool_dtype(table[name])]
+
+
+def markdown_table(table: pd.DataFrame, float_format: str = ".3g", aligned: bool = True,
+                   digits: int | None = None) -> str:
     """A GitHub-style Markdown table; floats formatted with ``float_format``, NaN cells blank.
 
     ``aligned``: a pipe table padded to column widths with numbers right-aligned (tabulate, the
     report's and Table 1's rendering); otherwise one unpadded line per row with ``---`` rules
-    (``summary.md``).
+    (``summary.md``). ``digits``: every number with that many significant digits instead
+    (``significant``), numeric columns right-aligned.
     """
+    if digits is not None:
+        numbers = set(numeric_columns(table))
+        cells = display_cells(table, digits)
+        cells.columns = [str(name).replace("|", "\\|") for name in table.columns]
+        align = ["right" if name in numbers else "left" for name in table.columns]
+        return cells.to_markdown(index=False, disable_numparse=True, colalign=align) + "\n"
     if aligned:
         # NaN cells mean "not applicable": blank, not "nan" (tabulate blanks only None)
         blanked = table.astype(object).where(table.notna(), None)
@@ -101,14 +177,22 @@ def markdown_table(table: pd.DataFrame, float_format: str = ".3g", aligned: bool
     return "\n".join(lines) + "\n"
 
 
-def latex_table(table: pd.DataFrame, caption: str = "", label: str = "", float_format: str = "{:.3g}") -> str:
-    """A booktabs-style LaTeX table (``hrules``); NaN cells blank, labels and headers escaped."""
+def latex_table(table: pd.DataFrame, caption: str = "", label: str = "", float_format: str = "{:.3g}",
+                digits: int | None = None) -> str:
+    """A booktabs-style LaTeX table (``hrules``); NaN cells blank, labels and headers escaped.
+    ``digits``: every number with that many significant digits (``significant``)."""
     numbers = table.select_dtypes("number").columns
-    styler = (table.style.hide(axis="index")
-              .format(float_format, subset=numbers, na_rep="")
-              .format(escape="latex", subset=[c for c in table.columns if c not in numbers])  # labels hold _ and #
+    if digits is not None:
+        numbers = numeric_columns(table)
+        styler = display_cells(table, digits, latex=True).style.hide(axis="index")
+        column_format = "".join("r" if name in numbers else "l" for name in table.columns)
+    else:
+        styler = table.style.hide(axis="index").format(float_format, subset=numbers, na_rep="")
+        column_format = None
+    styler = (styler.format(escape="latex", subset=[c for c in table.columns if c not in numbers])  # labels hold _ and #
               .format_index(escape="latex", axis=1))
-    return styler.to_latex(caption=caption or None, label=label or None, hrules=True, position="htbp")
+    return styler.to_latex(caption=caption or None, label=label or None, hrules=True, position="htbp",
+                           column_format=column_format)
 
 
 def write_renderings(stem: str | os.PathLike, table: pd.DataFrame, caption: str = "", label: str = "",
@@ -117,6 +201,6 @@ def write_renderings(stem: str | os.PathLike, table: pd.DataFrame, caption: str 
     stem = Path(stem)
     paths = [stem.with_suffix(".csv"), stem.with_suffix(".md"), stem.with_suffix(".tex")]
     write_csv(paths[0], table, header)
-    write_text_atomic(paths[1], markdown_table(table))
-    write_text_atomic(paths[2], latex_table(table, caption=caption, label=label))
+    write_text_atomic(paths[1], markdown_table(table, digits=3))
+    write_text_atomic(paths[2], latex_table(table, caption=caption, label=label, digits=3))
     return paths

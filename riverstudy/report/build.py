@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import html
 import os
+import re
 from pathlib import Path
 
 import jinja2
@@ -17,19 +18,28 @@ import pandas as pd
 from markdown_it import MarkdownIt
 
 from riverstudy.io.atomic import write_text_atomic
-from riverstudy.io.tables import markdown_table, read_table
+from riverstudy.io.tables import markdown_table, read_table, significant
+from riverstudy.report.columns import SUMMARY_APPENDIX, SUMMARY_MAIN, header
 from riverstudy.report.findings import ERRORS, terrain_findings
 
+# The screen page: a text column of about 64 characters' measure, figures as wide as the column
+# (they are drawn for it: riverstudy.viz.plots.FIGURE_WIDTH), tables scrolled sideways rather
+# than cut if a window is narrower than they are. The printed page adds report.pdf.PAGE_CSS.
 STYLE = """
-body { font-family: Georgia, 'Times New Roman', serif; max-width: 60rem; margin: 2rem auto; padding: 0 1rem;
+body { font-family: Georgia, 'Times New Roman', serif; max-width: 64rem; margin: 2rem auto; padding: 0 1rem;
        line-height: 1.5; color: #222; }
-h1, h2, h3 { font-family: Helvetica, Arial, sans-serif; }
-table { border-collapse: collapse; margin: 1rem 0; font-size: 0.85rem; }
+h1, h2, h3 { font-family: Helvetica, Arial, sans-serif; line-height: 1.25; }
+.table-block { overflow-x: auto; margin: 1rem 0 1.4rem; }
+table { border-collapse: collapse; margin: 0.3rem 0; font-size: 0.85rem; font-variant-numeric: tabular-nums; }
 th, td { border: 1px solid #bbb; padding: 0.25rem 0.5rem; text-align: right; }
-th { background: #f0f0f0; }
-td:first-child, th:first-child { text-align: left; }
-img { max-width: 100%; display: block; margin: 0.5rem auto; }
-figcaption { font-size: 0.9rem; color: #444; text-align: center; margin-bottom: 1.2rem; }
+th { background: #f0f0f0; vertical-align: bottom; font-family: Helvetica, Arial, sans-serif; font-weight: 600;
+     font-size: 0.8rem; }
+td:first-child, th:first-child { text-align: left; white-space: nowrap; }
+figure { margin: 1.2rem 0 1.6rem; }
+img { max-width: 100%; height: auto; display: block; margin: 0.5rem auto; }
+figcaption, .caption { font-size: 0.9rem; color: #333; line-height: 1.4; }
+figcaption { text-align: left; margin: 0.3rem 0 0; }
+.caption { margin: 0 0 0.3rem; }
 code { background: #f5f5f5; padding: 0 0.2rem; }
 """
 
@@ -57,11 +67,20 @@ class ReportContext:
             self._cache[name] = read_table(self._tables[name])
         return self._cache[name]
 
-    def table(self, name: str, columns: list[str] | None = None, float_format: str = ".3g") -> str:
+    def table(self, name: str, columns: list[str] | None = None, caption: str = "", headers: str = "columns",
+              digits: int = 3) -> str:
+        """A table of the write-up: the ``columns`` there are (all by default), headed by words and
+        units (``report.columns``), every number with ``digits`` significant digits; ``caption``
+        above it, its first sentence in bold."""
         frame = self.frame(name)
         if columns:
             frame = frame[[c for c in columns if c in frame.columns]]
-        return markdown_table(frame, float_format=float_format)
+        frame = frame.rename(columns={column: header(column, headers) for column in frame.columns})
+        table = markdown_table(frame, digits=digits)
+        if self.figure_links is not None:  # a repository's Markdown page: no HTML
+            return f"{_lead(caption, '**')}\n\n{table}" if caption else table
+        lead = f'<p class="caption">{_lead(html.escape(caption), "b")}</p>\n\n' if caption else ""
+        return f'<div class="table-block">\n\n{lead}{table}\n</div>'
 
     def value(self, name: str, column: str, where: dict | None = None, fmt: str = ".3g") -> str:
         """One number from a table: the row matching ``where`` (column -> value)."""
@@ -81,14 +100,16 @@ class ReportContext:
         return frame.to_dict("records")
 
     def figure(self, name: str, caption: str = "") -> str:
+        """A figure with its caption below it (first sentence in bold)."""
         if name not in self._figures:
             raise KeyError(f"report template asks for figure {name!r}; available: {sorted(self._figures)}")
+        caption = " ".join(caption.split())
         if self.figure_links is not None:
-            return f"![{name}]({self.figure_links}/{name}.png)\n\n*{caption}*" if caption else \
+            return f"![{name}]({self.figure_links}/{name}.png)\n\n{_lead(caption, '**')}" if caption else \
                 f"![{name}]({self.figure_links}/{name}.png)"
         data = base64.b64encode(self._figures[name].read_bytes()).decode()
         return (f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{data}"/>'
-                f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+                f"<figcaption>{_lead(html.escape(caption), 'b')}</figcaption></figure>")
 
     def findings(self, terrain: str) -> dict:
         """What the summary table says about ``terrain`` (``report.findings.terrain_findings``)."""
@@ -101,6 +122,17 @@ class ReportContext:
         return name in self._tables
 
 
+def _lead(text: str, emphasis: str) -> str:
+    """``text`` with its first sentence set off: in Markdown ``**...**``, in HTML ``<b>...</b>``."""
+    match = re.match(r"(.+?[.:])(\s|$)", text)
+    if not match:
+        return text
+    head, rest = match.group(1), text[match.end(1):]
+    if emphasis == "**":
+        return f"**{head}**{rest}"
+    return f"<{emphasis}>{head}</{emphasis}>{rest}"
+
+
 def render_markdown(template_path: str | os.PathLike, context: ReportContext) -> str:
     template_path = Path(template_path)
     environment = jinja2.Environment(
@@ -108,10 +140,12 @@ def render_markdown(template_path: str | os.PathLike, context: ReportContext) ->
         undefined=jinja2.StrictUndefined,  # a missing result is an error, never a blank
         keep_trailing_newline=True,
     )
+    environment.filters["sig"] = significant  # {{ x | sig }}: 3 significant digits, {{ x | sig(2) }}: 2
     template = environment.get_template(template_path.name)
     return template.render(table=context.table, figure=context.figure, value=context.value, rows=context.rows,
                            has_figure=context.has_figure, has_table=context.has_table, facts=context.facts,
-                           findings=context.findings, error_names=ERRORS)
+                           findings=context.findings, error_names=ERRORS, summary_main=SUMMARY_MAIN,
+                           summary_appendix=SUMMARY_APPENDIX)
 
 
 def markdown_to_html(markdown: str, title: str) -> str:

@@ -16,9 +16,35 @@ from riverstudy.stage import StageError, add_config_argument, load_stage_config
 
 log = logging.getLogger(__name__)
 
-# Figures are as wide as the page; tables may be wider than a portrait page, so landscape.
-PAGE_CSS = "@page { size: A4 landscape; margin: 14mm } img { max-width: 100%; height: auto } " \
-           "table { font-size: 8pt } pre, code { white-space: pre-wrap }"
+# The printed page, over the screen style (report.build.STYLE): A4 portrait like a paper.
+# Headings stay with what follows them, figures with their captions, table captions with
+# their tables; a table that does not fit the rest of a page starts on the next one, and a
+# table longer than a page repeats its header row and never splits a row. Figures are drawn
+# at the text width (riverstudy.viz.plots.FIGURE_WIDTH, 6.8 in) and capped in height so a
+# figure, its caption and the heading above it fit one page; wide tables are split by column
+# in the template (the accuracy table's appendix) and set small enough to fit the width.
+PAGE_CSS = """
+@page { size: A4; margin: 18mm 17mm 20mm;
+        @bottom-center { content: counter(page) " / " counter(pages); font: 8pt Helvetica, Arial, sans-serif;
+                         color: #666; } }
+html { font-size: 10pt; }
+body { max-width: none; margin: 0; padding: 0; line-height: 1.4; orphans: 3; widows: 3; }
+h1 { font-size: 17pt; margin: 0 0 8pt; }
+h2 { font-size: 13pt; margin: 16pt 0 6pt; }
+h3 { font-size: 11pt; margin: 12pt 0 4pt; }
+h1, h2, h3, h4 { break-after: avoid; break-inside: avoid; }
+p, li { orphans: 3; widows: 3; }
+figure { break-inside: avoid; margin: 8pt 0 12pt; }
+img { max-width: 100%; max-height: 150mm; width: auto; height: auto; image-resolution: 150dpi; }
+figcaption, .caption { font-size: 8.5pt; }
+.caption { break-after: avoid; }
+.table-block { overflow: visible; break-inside: avoid; margin: 6pt 0 10pt; }
+table { font-size: 7.5pt; max-width: 100%; }
+thead { display: table-header-group; }
+tr, th, td { break-inside: avoid; }
+th, td { padding: 1.5pt 4pt; }
+pre, code { white-space: pre-wrap; }
+"""
 
 
 def toolchain_problem() -> str | None:

@@ -1,4 +1,11 @@
-"""Matplotlib charts: speed versus accuracy with the Pareto front, sweeps, stability maps."""
+"""Matplotlib charts: speed versus accuracy with the Pareto front, sweeps, stability maps.
+
+Every chart is drawn at the size it is shown: ``FIGURE_WIDTH`` inches wide (the write-up's
+text width, on paper and on screen) at ``DPI``, with the fonts of ``STYLE`` (7-9 pt at that
+size). Each method keeps one colour and one marker in every chart (``method_style``); a
+second distinction - the terrain family - is the line style (``FAMILY_LINES``). Legends are
+placed outside the axes (``legend_below``), never over the data.
+"""
 
 from __future__ import annotations
 
@@ -10,21 +17,37 @@ import matplotlib
 matplotlib.use("Agg")  # off-screen: figures are files, never windows
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 
 from riverstudy.io.atomic import atomic_output  # noqa: E402
 from riverstudy.metrics.pareto import pareto_front  # noqa: E402
 from riverstudy.viz.metadata import write_png_metadata  # noqa: E402
 
+FIGURE_WIDTH = 6.8  # inches: the text width of the write-up (A4 with its margins; 1020 px on screen)
+DPI = 150
+STYLE = {
+    "font.size": 8.0, "axes.titlesize": 8.5, "axes.labelsize": 8.0, "xtick.labelsize": 7.5,
+    "ytick.labelsize": 7.5, "legend.fontsize": 7.5, "figure.titlesize": 9.5, "lines.linewidth": 1.3,
+    "lines.markersize": 4.5, "legend.handlelength": 2.8, "axes.titlepad": 4.0,
+}
+plt.rcParams.update(STYLE)
 
-def save_figure(fig, path: str | os.PathLike, dpi: int = 150, metadata: dict[str, str] | None = None) -> None:
+
+def save_figure(fig, path: str | os.PathLike, dpi: int = DPI, metadata: dict[str, str] | None = None) -> None:
     """Save atomically and close; ``metadata`` (``viz.metadata.figure_metadata``) goes into a PNG's text chunks."""
     try:
         with atomic_output(path) as tmp:
-            fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+            fig.savefig(tmp, dpi=dpi, bbox_inches="tight", pad_inches=0.04)
             if metadata and Path(path).suffix.lower() == ".png":
                 write_png_metadata(tmp, metadata)
     finally:
         plt.close(fig)
+
+
+def figure(rows: int, columns: int, height: float, **kwargs):
+    """A figure of ``FIGURE_WIDTH`` x ``height`` inches with a grid of axes, laid out by
+    matplotlib's constrained layout (titles, labels and outside legends never overlap the axes)."""
+    return plt.subplots(rows, columns, figsize=(FIGURE_WIDTH, height), squeeze=False, layout="constrained", **kwargs)
 
 
 # readable names of the summary's noise-floor multiples (riverstudy.metrics.summary.FLOOR_COLUMNS)
@@ -41,44 +64,130 @@ ERROR_NAMES = {
 
 BREAKDOWN_STYLE = {"color": "black", "ls": "-.", "lw": 1.1}
 FLOOR_STYLE = {"color": "grey", "ls": ":", "lw": 1.0}
+TIMES = "\u00d7"  # the multiplication sign: "[× floor]"
 
 
 def error_name(column: str) -> str:
     return ERROR_NAMES.get(column, column)
 
 
+def axis_name(column: str) -> str:
+    """``error_name`` as an axis label reads it (with a true minus sign)."""
+    return error_name(column).replace("1 - ", "1 \u2212 ")
+
+
+# leading digits labelled on a log axis, by how many decades it spans (fewer labels the more
+# it spans, so neighbours never collide: "8 9 10" on a short axis is "5 10" instead)
+_LOG_LABELS = [(0.45, (1, 2, 3, 4, 5, 6, 7, 8, 9)), (1.0, (1, 2, 3, 5)), (1.8, (1, 2, 5)), (3.5, (1, 3)),
+               (float("inf"), (1,))]
+
+
+def log_labels(low: float, high: float, axis: str = "y") -> tuple[int, ...]:
+    """The leading digits whose ticks are labelled on a log axis from ``low`` to ``high`` (x axes,
+    whose labels are wider than tall, count the span as half a decade more)."""
+    if not (low > 0 and high > low):
+        return (1,)
+    decades = np.log10(high / low) + (0.5 if axis == "x" else 0.0)
+    return next(labels for limit, labels in _LOG_LABELS if decades < limit)
+
+
 def plain_log_ticks(ax, axis: str = "y") -> None:
-    """Tick labels of a log axis as plain numbers (2, 5, 10, not powers of ten): every tick on
-    axes spanning under a factor 20, else decades and the 2s and 5s between them."""
+    """Tick labels of a log axis as plain numbers (2, 5, 10, not powers of ten), as many as fit
+    without colliding (``log_labels``); the other ticks stay unlabelled."""
     from matplotlib.ticker import FuncFormatter
 
     target = ax.yaxis if axis == "y" else ax.xaxis
 
-    def minor(value, _):
-        low, high = sorted(target.get_view_interval())
+    def label(value, _):
         if value <= 0:
             return ""
-        leading = value / 10.0 ** np.floor(np.log10(value) + 1e-9)
-        if (low > 0 and high / low < 20.0) or np.isclose(leading, 2.0) or np.isclose(leading, 5.0):
+        low, high = sorted(target.get_view_interval())
+        exponent = np.floor(np.log10(value) + 1e-9)
+        leading = int(round(value / 10.0 ** exponent))
+        if leading in log_labels(low, high, axis) and np.isclose(value, leading * 10.0 ** exponent):
             return f"{value:g}"
         return ""
 
-    target.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
-    target.set_minor_formatter(FuncFormatter(minor))
+    target.set_major_formatter(FuncFormatter(label))
+    target.set_minor_formatter(FuncFormatter(label))
 
 
-def shared_legend(fig, axes) -> None:
+def legend_below(fig, handles, labels, columns: int = 4, title: str | None = None):
+    """One legend for the whole figure, below its panels (constrained layout makes room for it)."""
+    if not handles:
+        return None
+    return fig.legend(handles, labels, loc="outside lower center", ncol=max(1, min(columns, len(labels))),
+                      frameon=False, title=title, title_fontsize=7.5)
+
+
+def shared_legend(fig, axes, columns: int = 4) -> None:
     """One legend below the panels for the entries of all of them (each entry once)."""
     entries = {}
     for ax in axes:
         for handle, label in zip(*ax.get_legend_handles_labels()):
             entries.setdefault(label, handle)
-    if entries:
-        fig.legend(list(entries.values()), list(entries.keys()), loc="lower center", ncol=min(4, len(entries)),
-                   fontsize=8, frameon=False, bbox_to_anchor=(0.5, -0.02))
+    legend_below(fig, list(entries.values()), list(entries.keys()), columns)
 
 
 GROUP_COLORS = ["#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860", "#da8bc3", "#8c8c8c"]
+# every method and baseline keeps its colour and marker in every chart (A and A+ differ in hue
+# and marker, so two coinciding series still show both)
+METHOD_STYLES = {
+    "A": ("#1f5fa8", "o"), "A+": ("#5fb8e6", "D"), "B": ("#d9701e", "s"), "B+": ("#c0392b", "P"),
+    "B-flow": ("#3a9d4a", "^"), "low-res": ("#7b5ea7", "v"), "medium-res": ("#8c6d46", "X"),
+    "ground truth": ("#000000", "*"), "noise floor": ("#8c8c8c", "."),
+}
+OTHER_MARKERS = ["h", "<", ">", "p", "d", "8"]
+FAMILY_LINES = ["-", "--", ":", "-."]
+
+
+def display_name(label: str) -> str:
+    """'bend/B@groups=3' -> 'B@groups=3': the label without its terrain."""
+    return str(label).split("/", 1)[-1]
+
+
+def method_order(labels) -> list[str]:
+    """Labels in the order of ``METHOD_STYLES`` (A, A+, B, ...), unknown ones after, as given."""
+    rank = {name: index for index, name in enumerate(METHOD_STYLES)}
+    labels = list(dict.fromkeys(str(label) for label in labels))
+    return sorted(labels, key=lambda label: (rank.get(display_name(label), len(rank)), labels.index(label)))
+
+
+def method_style(names) -> dict[str, tuple[str, str]]:
+    """(colour, marker) of each distinct method name or label: the fixed ones of ``METHOD_STYLES``
+    (by the name without its terrain: 'bend/A' is A, 'bend/B@groups=3' is not B), others in
+    order of first appearance."""
+    styles, others = {}, 0
+    for name in dict.fromkeys(str(name) for name in names):
+        if display_name(name) in METHOD_STYLES:
+            styles[name] = METHOD_STYLES[display_name(name)]
+        else:
+            styles[name] = (GROUP_COLORS[others % len(GROUP_COLORS)], OTHER_MARKERS[others % len(OTHER_MARKERS)])
+            others += 1
+    return styles
+
+
+def family_lines(names) -> dict[str, str]:
+    """A line style per terrain family, in order of first appearance."""
+    return {name: FAMILY_LINES[i % len(FAMILY_LINES)] for i, name in enumerate(dict.fromkeys(map(str, names)))}
+
+
+def style_legend(methods: dict[str, tuple[str, str]], families: dict[str, str] | None = None, extra=()):
+    """Legend handles and labels that say what colour and line style mean: one entry per method
+    (its colour and marker), one per terrain family (its line style, in grey) when there are
+    several, then ``extra`` (handle, label) pairs."""
+    handles, labels = [], []
+    for name, (color, marker) in methods.items():
+        handles.append(Line2D([], [], color=color, marker=marker, ls="-", lw=1.3))
+        labels.append(name)
+    if families and len(families) > 1:
+        for name, line in families.items():
+            handles.append(Line2D([], [], color="#555555", ls=line, lw=1.3))
+            labels.append(f"terrain family: {name}")
+    for handle, label in extra:
+        handles.append(handle)
+        labels.append(label)
+    return handles, labels
 
 
 def group_colors(names) -> dict[str, str]:
@@ -104,8 +213,9 @@ def speed_accuracy_figure(labels, cost, errors: dict[str, np.ndarray], floor_mul
                           reference_cost: float | dict[str, float] | None = None, title: str = "", groups=None):
     """One panel per error measure: error (noise-floor units) against wall time, Pareto front marked.
 
-    ``groups`` (e.g. the terrain of each point) colours the points; each group gets its own
-    Pareto front and, with ``reference_cost`` as {group: cost}, its own ground-truth cost line.
+    Points are coloured and marked by method (``method_style``); ``groups`` (e.g. the terrain of
+    each point) gets its own Pareto front and, with ``reference_cost`` as {group: cost}, its own
+    ground-truth cost line, in the group's line style (points of a second group are hollow).
     Points that a log-log chart cannot show (NaN, infinite or zero error, unknown cost) are
     listed above the panel.
     """
@@ -113,43 +223,62 @@ def speed_accuracy_figure(labels, cost, errors: dict[str, np.ndarray], floor_mul
     cost = np.asarray(cost, dtype=float)
     grouped = groups is not None
     groups = np.array([str(g) for g in groups] if grouped else [""] * len(labels))
-    colors = group_colors(groups)
+    lines = family_lines(groups)
+    styles = method_style(display_name(label) for label in method_order(labels))
     if not isinstance(reference_cost, dict):
         reference_cost = {"": reference_cost} if reference_cost else {}
-    fig, axes = plt.subplots(1, len(errors), figsize=(6.0 * len(errors), 4.8), squeeze=False)
-    for ax, (name, error) in zip(axes[0], errors.items()):
+    columns = min(len(errors), 3)
+    rows = int(np.ceil(len(errors) / columns))
+    fig, axes = figure(rows, columns, 2.55 * rows + 1.0)
+    for ax, (name, error) in zip(axes.flat, errors.items()):
         error = np.asarray(error, dtype=float)
         shown = plottable(cost, error)
-        for group, color in colors.items():
+        for index, group in enumerate(lines):
             members = shown & (groups == group)
-            ax.scatter(cost[members], error[members], color=color, zorder=3, label=group or None)
+            for label, x, y in zip(np.array(labels)[members], cost[members], error[members]):
+                color, marker = styles[display_name(label)]
+                ax.scatter([x], [y], color=color if index == 0 else "none", edgecolors=color, marker=marker, s=30,
+                           linewidths=1.1, zorder=3)
             front = pareto_front(np.where(members, cost, np.nan), np.where(members, error, np.nan))
             if len(front):
-                ax.step(cost[front], error[front], where="post", color=color, lw=1.5, alpha=0.8, zorder=2, gid=f"pareto:{group}",
-                        label=f"Pareto front{' ' + group if group else ''}")
+                ax.step(cost[front], error[front], where="post", color="#333333", ls=lines[group], lw=1.0, alpha=0.8,
+                        zorder=2, gid=f"pareto:{group}")
             if reference_cost.get(group):
-                ax.axvline(reference_cost[group], color=color if group else "black", ls="--", lw=1,
-                           label=f"high-res re-simulation{' ' + group if group else ''}")
-        for label, x, y, ok in zip(labels, cost, error, shown):
-            if ok:
-                short = label.split("/", 1)[-1] if grouped else label  # the colour names the terrain
-                ax.annotate(short, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
-        ax.axhline(1.0, **FLOOR_STYLE, label="noise floor (two equally valid simulations)")
+                ax.axvline(reference_cost[group], color="#777777", ls=lines[group], lw=0.9)
+        ax.axhline(1.0, **FLOOR_STYLE)
         if floor_multiple:
-            ax.axhline(floor_multiple, **BREAKDOWN_STYLE, label=f"breakdown: {floor_multiple:g} x floor")
+            ax.axhline(floor_multiple, **BREAKDOWN_STYLE)
         hidden = [f"{label} ({'no cost' if not np.isfinite(x) or x <= 0 else f'{y:g}'})"
                   for label, x, y, ok in zip(labels, cost, error, shown) if not ok]
         if hidden:
-            ax.set_title("not shown: " + ", ".join(hidden), fontsize=7, loc="left", wrap=True)
+            ax.set_title("not shown: " + ", ".join(hidden), fontsize=6.5, loc="left", wrap=True)
         ax.set_xscale("log")
         ax.set_yscale("log")
         plain_log_ticks(ax, "x")
         plain_log_ticks(ax, "y")
-        ax.set_xlabel("wall time [s] (same machine, same workflow run)")
-        ax.set_ylabel(f"{error_name(name)} [x noise floor]")
+        ax.set_xlabel("wall time [s]")
+        ax.set_ylabel(f"{axis_name(name)} [{TIMES} floor]")
         ax.grid(True, which="both", alpha=0.3)
+    for ax in list(axes.flat)[len(errors):]:
+        ax.set_visible(False)
     if title:
         fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
-    shared_legend(fig, axes[0])
+    extra = []
+    for index, group in enumerate(lines):
+        name = f" ({group})" if len(lines) > 1 else ""
+        extra.append((Line2D([], [], color="#333333", ls=lines[group], lw=1.0), f"Pareto front{name}"))
+        if reference_cost.get(group):
+            extra.append((Line2D([], [], color="#777777", ls=lines[group], lw=0.9), f"high-res re-simulation{name}"))
+    if len(lines) > 1:
+        extra += [(Line2D([], [], ls="none", marker="o", color="#555555"), f"filled: {list(lines)[0]}"),
+                  (Line2D([], [], ls="none", marker="o", color="none", markeredgecolor="#555555"),
+                   "hollow: " + ", ".join(list(lines)[1:]))]
+    extra.append((Line2D([], [], **FLOOR_STYLE), "noise floor"))
+    if floor_multiple:
+        extra.append((Line2D([], [], **BREAKDOWN_STYLE), f"breakdown: {floor_multiple:g}{TIMES} floor"))
+    handles = [Line2D([], [], ls="none", color=color, marker=marker) for color, marker in styles.values()]
+    names = list(styles)
+    handles += [handle for handle, _ in extra]
+    names += [name for _, name in extra]
+    legend_below(fig, handles, names, columns=4)
     return fig

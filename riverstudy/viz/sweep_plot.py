@@ -24,13 +24,14 @@ import pandas as pd
 
 from riverstudy.io.tables import as_bool, read_table
 from riverstudy.study.sweeps import PARAMETER_NAMES, SWEEP_KEYS
-from riverstudy.viz.plots import (BREAKDOWN_STYLE, FLOOR_STYLE, error_name, group_colors, plain_log_ticks, plt,
-                                  save_figure)
+from matplotlib.lines import Line2D
+
+from riverstudy.viz.plots import (BREAKDOWN_STYLE, FLOOR_STYLE, TIMES, axis_name, error_name, family_lines, figure,
+                                  legend_below, method_order, method_style, plain_log_ticks, save_figure, style_legend)
 
 SWEEP_PARAMETERS = tuple(SWEEP_KEYS)  # the swept keys (riverstudy.study.sweeps), in the study's order
 VARIED = "varied"
 DEFAULT_POINT = "default"
-LINE_STYLES = ["-", "--", "-.", ":"]
 BROKEN_COLOR = "black"  # not a method colour: the marks stay readable on every line
 
 
@@ -100,22 +101,33 @@ def _log_scale_fits(values: np.ndarray) -> bool:
 
 
 def _styles(table: pd.DataFrame):
-    colors = group_colors(table["method"])
-    terrains = list(dict.fromkeys(table["terrain"]))
-    styles = {terrain: LINE_STYLES[i % len(LINE_STYLES)] for i, terrain in enumerate(terrains)}
-    return colors, styles, len(terrains) > 1
+    """(colour, marker) per method and a line style per terrain family."""
+    return method_style(method_order(table["method"])), family_lines(table["terrain"])
 
 
-def _lines(ax, rows: pd.DataFrame, x: str, y: str, colors, styles, many_terrains: bool) -> None:
+def _lines(ax, rows: pd.DataFrame, x: str, y: str, methods, families) -> set[str]:
     """One line per (terrain, method) that the sweep moves (a method at one value only, e.g. A in a
-    method-B parameter's sweep, is left out)."""
+    method-B parameter's sweep, is left out, unless the sweep has one value only: then each
+    method is its point): colour and marker the method's, line style the family's. Returns the
+    methods drawn."""
+    drawn = set()
+    single = rows[x].nunique() < 2
     for (terrain, method), line in rows.groupby(["terrain", "method"], sort=False):
-        if line[x].nunique() < 2:
+        if line[x].nunique() < 2 and not single:
             continue
-        name = f"{method} ({terrain})" if many_terrains else method
         values = line[y].to_numpy(dtype=float)
         values = np.where(np.isfinite(values) & (values > 0), values, np.nan)  # log axes: unshowable -> gap
-        ax.plot(line[x], values, styles[terrain], marker="o", ms=4, color=colors[method], label=name)
+        color, marker = methods[method]
+        ax.plot(line[x], values, ls=families[terrain], marker=marker, ms=4, color=color)
+        drawn.add(method)
+    if single and len(rows):
+        ax.set_xticks(sorted(rows[x].unique()))
+    return drawn
+
+
+def _reference_lines(breakdown_multiple: float) -> list:
+    return [(Line2D([], [], **FLOOR_STYLE), "noise floor"),
+            (Line2D([], [], **BREAKDOWN_STYLE), f"breakdown: {breakdown_multiple:g}{TIMES} floor")]
 
 
 def sweep_figure(path, table: pd.DataFrame, errors: list[str], breakdown_multiple: float, title: str = "",
@@ -127,33 +139,35 @@ def sweep_figure(path, table: pd.DataFrame, errors: list[str], breakdown_multipl
     parameters = swept_parameters(table)
     if not parameters:
         raise ValueError(f"sweep table varies none of {list(SWEEP_PARAMETERS)}")
-    colors, styles, many = _styles(table)
+    methods, families = _styles(table)
     columns = list(errors) + ["wall_time_s"]
-    fig, axes = plt.subplots(len(parameters), len(columns), figsize=(4.2 * len(columns), 3.3 * len(parameters)),
-                             squeeze=False)
+    fig, axes = figure(len(parameters), len(columns), 1.75 * len(parameters) + 1.0)
+    drawn = set()
     for index, (row_axes, parameter) in enumerate(zip(axes, parameters)):
         rows = sweep_rows(table, parameter)
         for ax, column in zip(row_axes, columns):
-            labelled = index == 0 and column == columns[0]
-            _lines(ax, rows, parameter, column, colors, styles, many)
+            if index == 0:  # each column's measure named once, above it
+                ax.set_title("wall time" if column == "wall_time_s" else axis_name(column))
+            drawn |= _lines(ax, rows, parameter, column, methods, families)
             ax.set_yscale("log")
             plain_log_ticks(ax, "y")
             if _log_scale_fits(rows[parameter].to_numpy(dtype=float)):
                 ax.set_xscale("log")
                 plain_log_ticks(ax, "x")
             if column == "wall_time_s":
-                ax.set_ylabel("wall time [s]")
+                ax.set_ylabel("[s]")
             else:
-                ax.axhline(1.0, **FLOOR_STYLE, label="noise floor" if labelled else None)
-                ax.axhline(breakdown_multiple, **BREAKDOWN_STYLE,
-                           label=f"breakdown: {breakdown_multiple:g} x floor" if labelled else None)
-                ax.set_ylabel(f"{error_name(column)} [x floor]")
+                ax.axhline(1.0, **FLOOR_STYLE)
+                ax.axhline(breakdown_multiple, **BREAKDOWN_STYLE)
+                ax.set_ylabel(f"[{TIMES} noise floor]")
             ax.set_xlabel(PARAMETER_NAMES.get(parameter, parameter))
             ax.grid(True, which="both", alpha=0.3)
-    axes[0][0].legend(fontsize=7, loc="best")
+    fig.align_ylabels(axes[:, 0])
+    handles, labels = style_legend({m: style for m, style in methods.items() if m in drawn}, families,
+                                   _reference_lines(breakdown_multiple))
+    legend_below(fig, handles, labels, columns=5)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
     save_figure(fig, path, metadata=metadata)
     return parameters
 
@@ -211,8 +225,7 @@ def breakdown_onsets(points: pd.DataFrame, parameter: str = "strength") -> pd.Da
     return pd.DataFrame(rows)
 
 
-def _stability_panel(ax, points: pd.DataFrame, error: str, breakdown_multiple: float, colors, styles, many: bool,
-                     legend: bool) -> None:
+def _stability_panel(ax, points: pd.DataFrame, error: str, breakdown_multiple: float, methods, families) -> None:
     shown = points["error"].to_numpy(dtype=float)
     finite = shown[np.isfinite(shown) & (shown > 0)]
     top = max(float(finite.max()) if len(finite) else 1.0, breakdown_multiple) * 3.0
@@ -221,34 +234,33 @@ def _stability_panel(ax, points: pd.DataFrame, error: str, breakdown_multiple: f
         line = line.sort_values("strength")
         values = line["error"].to_numpy(dtype=float)
         plotted = np.where(np.isfinite(values) & (values > 0), values, np.nan)
-        ax.plot(line["strength"], plotted, styles[terrain], marker="o", ms=4, color=colors[method],
-                label=(f"{method} ({terrain})" if many else method) if legend else None)
+        color, marker = methods[method]
+        ax.plot(line["strength"], plotted, ls=families[terrain], marker=marker, ms=4, color=color)
         broken = line[line["broken"]]
         y = np.where(np.isfinite(broken["error"]) & (broken["error"] > 0), broken["error"], top / 1.5)
         ax.scatter(broken["strength"], y, marker="x", s=36, linewidths=1.2, color=BROKEN_COLOR, zorder=4)
         for x_value, y_value, reason in zip(broken["strength"], y, broken["reason"]):
             if reason.startswith("no result") or reason == "infinite error":
-                ax.annotate(reason, (x_value, y_value), textcoords="offset points", xytext=(4, 6), fontsize=6,
-                            color=BROKEN_COLOR, rotation=20)
-    ax.axhline(breakdown_multiple, **BREAKDOWN_STYLE,
-               label=f"breakdown: {breakdown_multiple:g} x floor" if legend else None)
-    ax.axhline(1.0, **FLOOR_STYLE, label="noise floor" if legend else None)
-    if legend:
-        ax.scatter([], [], marker="x", s=36, linewidths=1.2, color=BROKEN_COLOR,
-                   label="broken down (no result: drawn at the top)")
+                ax.annotate(reason, (x_value, y_value), textcoords="offset points", xytext=(-6, -2), fontsize=6,
+                            color=BROKEN_COLOR, ha="right", va="center")
+    ax.axhline(breakdown_multiple, **BREAKDOWN_STYLE)
+    ax.axhline(1.0, **FLOOR_STYLE)
+    if points["strength"].nunique() == 1:
+        ax.set_xticks(sorted(points["strength"].unique()))
     ax.set_yscale("log")
     plain_log_ticks(ax, "y")
     ax.set_ylim(bottom, top)
     ax.set_xlabel(PARAMETER_NAMES["strength"])
-    ax.set_ylabel(f"{error_name(error)} [x noise floor]")
-    ax.set_title(error_name(error), fontsize=9)
+    ax.set_ylabel(f"{axis_name(error)} [{TIMES} floor]")
+    ax.set_title(axis_name(error))
     ax.grid(True, which="both", alpha=0.3)
 
 
 def stability_figure(path, table: pd.DataFrame, errors: list[str] | str, breakdown_multiple: float, title: str = "",
                      metadata: dict | None = None) -> pd.DataFrame:
     """One panel per error (x floor, log) against deformation strength, one line per (family, method),
-    breakdowns marked by that error alone. Returns the points of every panel (column ``error_name``)."""
+    breakdowns marked by that error alone; colour and marker say the method, line style the terrain
+    family, both in the legend. Returns the points of every panel (column ``error_name``)."""
     errors = [errors] if isinstance(errors, str) else list(errors)
     missing = [error for error in errors if error not in table.columns]
     if missing:
@@ -256,22 +268,22 @@ def stability_figure(path, table: pd.DataFrame, errors: list[str] | str, breakdo
     rows = sweep_rows(table, "strength")
     if rows.empty:
         raise ValueError("sweep table has no deformation-strength rows")
-    colors, styles, many = _styles(rows)
+    methods, families = _styles(rows)
     columns = min(len(errors), 2)
     panel_rows = math.ceil(len(errors) / columns)
-    fig, axes = plt.subplots(panel_rows, columns, figsize=(6.2 * columns, 4.2 * panel_rows), squeeze=False)
+    fig, axes = figure(panel_rows, columns, 2.5 * panel_rows + 0.9)
     panels = []
-    for index, (ax, error) in enumerate(zip(axes.flat, errors)):
+    for ax, error in zip(axes.flat, errors):
         points = breakdown_points(rows, error, breakdown_multiple, own_error_only=True)
-        _stability_panel(ax, points, error, breakdown_multiple, colors, styles, many, legend=index == 0)
+        _stability_panel(ax, points, error, breakdown_multiple, methods, families)
         panels.append(points)
     for ax in list(axes.flat)[len(errors):]:
         ax.set_visible(False)
-    handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=min(len(labels), 5), frameon=False)
+    broken = Line2D([], [], ls="none", marker="x", color=BROKEN_COLOR, markeredgewidth=1.2)
+    handles, labels = style_legend(methods, families, _reference_lines(breakdown_multiple) +
+                                   [(broken, "broken down (no result: drawn at the top)")])
+    legend_below(fig, handles, labels, columns=4)
     if title:
         fig.suptitle(title)
-    legend_rows = math.ceil(len(labels) / 5)
-    fig.tight_layout(rect=(0, 0.035 * legend_rows + 0.02, 1, 1))
     save_figure(fig, path, metadata=metadata)
     return pd.concat(panels, ignore_index=True)

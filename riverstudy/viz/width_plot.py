@@ -13,9 +13,13 @@ import pandas as pd
 
 from riverstudy.io.tables import read_table
 from riverstudy.metrics.compare import PROFILE_COLUMNS
-from riverstudy.viz.plots import group_colors, plt, save_figure
+from riverstudy.viz.plots import display_name, figure, legend_below, method_order, method_style, save_figure, style_legend
 
 FLOOR_COLOR = "#8c8c8c"
+# two series closer than this everywhere (ratios; widths relative to the truth) are drawn as
+# coinciding: offset along s and dashed, and the legend says which they match
+COINCIDE = 0.01
+DODGE = 0.18  # offset along s of coinciding series, in bin widths
 
 
 def read_profiles(paths) -> pd.DataFrame:
@@ -53,41 +57,94 @@ def mean_ratio_error(series: pd.DataFrame) -> float:
     return float(np.mean(np.abs(values - 1.0))) if len(values) else float("nan")
 
 
+def coinciding(series: dict[str, np.ndarray], tolerance: float = COINCIDE) -> dict[str, str]:
+    """{label: the earlier label it coincides with} for series (equal-length arrays, NaN = no
+    value) that differ by at most ``tolerance`` wherever both have a value."""
+    matches = {}
+    labels = list(series)
+    for index, label in enumerate(labels):
+        for earlier in labels[:index]:
+            if earlier in matches:
+                continue
+            a, b = series[label], series[earlier]
+            both = np.isfinite(a) & np.isfinite(b)
+            if both.any() and np.array_equal(np.isfinite(a), np.isfinite(b)) and \
+                    np.max(np.abs(a[both] - b[both])) <= tolerance:
+                matches[label] = earlier
+                break
+    return matches
+
+
 def width_figure(path, profiles: pd.DataFrame, floor: pd.DataFrame | None = None, title: str = "",
                  metadata: dict | None = None) -> None:
-    """Three panels along s: widths (m), width ratio, depth ratio; one line per label."""
-    labels = list(dict.fromkeys(profiles["label"]))
-    colors = group_colors(labels)
-    fig, axes = plt.subplots(3, 1, figsize=(9.0, 9.0), sharex=True)
+    """Three panels along s: widths (m), width ratio, depth ratio; one line per label, coloured
+    and marked by method. Labels whose ratios coincide with an earlier label's are offset along
+    s, dashed, and named in the legend ("= A")."""
+    labels = method_order(profiles["label"])
+    styles = method_style(labels)
+    ratios = {label: np.concatenate([profile_series(profiles, label, metric, "1")["value"].to_numpy(dtype=float)
+                                     for metric in ("width_ratio", "depth_ratio")]) for label in labels}
+    same = coinciding(ratios)
+    groups: dict[str, list[str]] = {}
+    for label in labels:
+        groups.setdefault(same.get(label, label), []).append(label)
+    fig, axes = figure(3, 1, 6.4, sharex=True)
+    axes = axes[:, 0]
     truth = profile_series(profiles, labels[0], "width_truth", "m")
-    axes[0].plot(truth["s"], truth["value"], color="black", lw=2.2, label="ground truth")
+    bin_width = float(np.median(truth["s_hi"] - truth["s_lo"])) if len(truth) else 0.0
+    axes[0].plot(truth["s"], truth["value"], color="black", lw=2.0)
     floor_label = None
     if floor is not None and not floor.empty:
         floor_label = floor["label"].iloc[0]
     for metric, ax in (("width_ratio", axes[1]), ("depth_ratio", axes[2])):
-        ax.axhline(1.0, color="black", lw=1.2, label="ground truth (ratio 1)")
+        ax.axhline(1.0, color="black", lw=1.1)
         if floor_label is not None:
             series = profile_series(floor, floor_label, metric, "1")
             deviation = np.abs(series["value"].to_numpy(dtype=float) - 1.0)
-            ax.fill_between(series["s"], 1.0 - deviation, 1.0 + deviation, color=FLOOR_COLOR, alpha=0.25, lw=0,
-                            label="noise floor: 1 +- |second seed's ratio - 1|")
+            ax.fill_between(series["s"], 1.0 - deviation, 1.0 + deviation, color=FLOOR_COLOR, alpha=0.25, lw=0)
+    names = {}
     for label in labels:
-        color = colors[label]
+        color, marker = styles[label]
+        members = groups[same.get(label, label)]
+        rank = members.index(label)
+        shift = DODGE * bin_width * (rank - 0.5 * (len(members) - 1)) if len(members) > 1 else 0.0
+        line = dict(color=color, marker=marker, ms=4.5 if rank == 0 else 4.0, lw=1.3 if rank == 0 else 1.1,
+                    ls="-" if rank == 0 else (0, (4, 2)), mfc=color if rank == 0 else "none", zorder=3 + rank)
         width = profile_series(profiles, label, "width_candidate", "m")
-        axes[0].plot(width["s"], width["value"], color=color, marker=".", lw=1.3, label=label)
+        axes[0].plot(width["s"] + shift, width["value"], **line)
+        errors = []
         for metric, ax in (("width_ratio", axes[1]), ("depth_ratio", axes[2])):
             series = profile_series(profiles, label, metric, "1")
-            ax.plot(series["s"], series["value"], color=color, marker=".", lw=1.3,
-                    label=f"{label} (mean |ratio - 1| = {mean_ratio_error(series):.3g})")
+            ax.plot(series["s"] + shift, series["value"], **line)
+            errors.append(f"{mean_ratio_error(series):.3g}")
+        name = display_name(label)
+        note = f" (= {display_name(same[label])})" if label in same else ""
+        names[label] = f"{name}{note}: {errors[0]} / {errors[1]}"
     axes[0].set_ylabel("wetted width [m]")
-    axes[1].set_ylabel("width ratio (candidate / truth)")
-    axes[2].set_ylabel("depth ratio (candidate / truth)")
+    axes[1].set_ylabel("width ratio\n(result / truth)")
+    axes[2].set_ylabel("depth ratio\n(result / truth)")
     axes[2].set_xlabel("arc length s along the channel [m]")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
-    axes[1].set_title("below 1: narrower than the ground truth", fontsize=8, loc="left")
+    axes[1].set_title("below 1: narrower than the ground truth", fontsize=7.5, loc="left")
+    fig.align_ylabels(axes)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles, legend_names = [], []
+    for label in labels:
+        color, marker = styles[label]
+        dashed = label in same
+        handles.append(Line2D([], [], color=color, marker=marker, ls=(0, (4, 2)) if dashed else "-",
+                              mfc="none" if dashed else color))
+        legend_names.append(names[label])
+    extra = [(Line2D([], [], color="black", lw=2.0), "ground truth (ratio 1)")]
+    if floor_label is not None:
+        extra.append((Patch(color=FLOOR_COLOR, alpha=0.25, lw=0), "noise floor: 1 \u00b1 |second seed's ratio \u2212 1|"))
+    more, more_names = style_legend({}, None, extra)
+    legend_below(fig, handles + more, legend_names + more_names, columns=3,
+                 title="mean |ratio \u2212 1|, width / depth" + ("; (= X): coincides with X, drawn dashed and offset"
+                                                             if same else ""))
     save_figure(fig, path, metadata=metadata)

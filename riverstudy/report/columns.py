@@ -1,0 +1,61 @@
+"""What a reader sees as the header of a table column: words and units, not code names.
+
+The tables (CSV) keep their column names; the write-up shows ``header(column)``. The
+accuracy table of the summary is split in two for the page: ``SUMMARY_MAIN`` (errors as
+multiples of the noise floor, cost) and ``SUMMARY_APPENDIX`` (the errors in their own units).
+"""
+
+from __future__ import annotations
+
+# "×" is a multiple: "[× floor]" reads "times the noise floor"
+HEADERS = {
+    "label": "result",
+    "terrain": "terrain",
+    "method": "method",
+    "chamfer_spacing": "Chamfer [spacings]",
+    "chamfer_m": "Chamfer [m]",
+    "hausdorff_spacing": "Hausdorff-95 [spacings]",
+    "hausdorff_m": "Hausdorff-95 [m]",
+    "iou": "IoU per frame",
+    "iou_time_averaged": "IoU of the mean flow",
+    "width_ratio_mad": "width error (mean abs. ratio − 1)",
+    "depth_ratio_mad": "depth error (mean abs. ratio − 1)",
+    "compression_mean": "mean compression",
+    "compression_max": "max. compression",
+    "chamfer_x_floor": "Chamfer [× floor]",
+    "hausdorff_x_floor": "Hausdorff-95 [× floor]",
+    "iou_error_x_floor": "1 − IoU [× floor]",
+    "iou_time_averaged_error_x_floor": "1 − IoU of the mean flow [× floor]",
+    "width_ratio_mad_x_floor": "width error [× floor]",
+    "depth_ratio_mad_x_floor": "depth error [× floor]",
+    "worst_x_floor": "worst error [× floor]",
+    "breaks_down": "breaks down",
+    "wall_time_s": "wall time [s]",
+    "truth_wall_time_s": "re-simulation wall time [s]",
+    "max_rss_mb": "peak memory [MB]",
+    "speedup": "speed-up [×]",
+}
+
+# the stability onsets name an error per column; its cells are deformation strengths
+ONSET_HEADERS = {
+    "terrain": "terrain family",
+    "chamfer_x_floor": "Chamfer",
+    "hausdorff_x_floor": "Hausdorff-95",
+    "iou_error_x_floor": "1 − IoU",
+    "iou_time_averaged_error_x_floor": "1 − IoU of the mean flow",
+    "width_ratio_mad_x_floor": "width error",
+    "depth_ratio_mad_x_floor": "depth error",
+    "worst_x_floor": "worst error",
+}
+
+SUMMARY_MAIN = ["label", "chamfer_x_floor", "width_ratio_mad_x_floor", "worst_x_floor", "breaks_down",
+                "wall_time_s", "speedup"]
+SUMMARY_APPENDIX = ["label", "chamfer_spacing", "hausdorff_spacing", "iou", "iou_time_averaged", "width_ratio_mad",
+                    "compression_mean"]
+
+HEADER_SETS = {"columns": HEADERS, "onsets": {**HEADERS, **ONSET_HEADERS}}
+
+
+def header(column: str, headers: str = "columns") -> str:
+    """The reader's header of ``column`` (as it is when none is known: Table 1's are already words)."""
+    return HEADER_SETS[headers].get(column, column)
