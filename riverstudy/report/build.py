@@ -24,7 +24,7 @@ from riverstudy.report.findings import ERRORS, terrain_findings
 
 # The screen page: a text column of about 64 characters' measure, figures as wide as the column
 # (they are drawn for it: riverstudy.viz.plots.FIGURE_WIDTH), tables scrolled sideways rather
-# than cut if a window is narrower than they are. The printed page adds report.pdf.PAGE_CSS.
+# than cut if a window is narrower than they are. The printed page adds PRINT_STYLE.
 STYLE = """
 body { font-family: Georgia, 'Times New Roman', serif; max-width: 64rem; margin: 2rem auto; padding: 0 1rem;
        line-height: 1.5; color: #222; }
@@ -41,6 +41,38 @@ figcaption, .caption { font-size: 0.9rem; color: #333; line-height: 1.4; }
 figcaption { text-align: left; margin: 0.3rem 0 0; }
 .caption { margin: 0 0 0.3rem; }
 code { background: #f5f5f5; padding: 0 0.2rem; }
+"""
+
+KEEP_ROWS = 30  # tables up to this many rows stay on one page; longer ones split between rows
+# The printed page (a print style sheet after STYLE; WeasyPrint's PDF uses it): A4 portrait like a paper.
+# Headings stay with what follows them, figures with their captions, table captions with
+# their tables; a table that does not fit the rest of a page starts on the next one, and a
+# table longer than a page repeats its header row and never splits a row. Figures are drawn
+# at the text width (riverstudy.viz.plots.FIGURE_WIDTH, 6.8 in) and capped in height so a
+# figure, its caption and the heading above it fit one page; wide tables are split by column
+# in the template (the accuracy table's appendix) and set small enough to fit the width.
+PRINT_STYLE = """
+@page { size: A4; margin: 18mm 17mm 20mm;
+        @bottom-center { content: counter(page) " / " counter(pages); font: 8pt Helvetica, Arial, sans-serif;
+                         color: #666; } }
+html { font-size: 10pt; }
+body { max-width: none; margin: 0; padding: 0; line-height: 1.4; orphans: 3; widows: 3; }
+h1 { font-size: 17pt; margin: 0 0 8pt; }
+h2 { font-size: 13pt; margin: 16pt 0 6pt; }
+h3 { font-size: 11pt; margin: 12pt 0 4pt; }
+h1, h2, h3, h4 { break-after: avoid; break-inside: avoid; }
+p, li { orphans: 3; widows: 3; }
+figure { break-inside: avoid; margin: 8pt 0 12pt; }
+img { max-width: 100%; max-height: 150mm; width: auto; height: auto; image-resolution: 150dpi; }
+figcaption, .caption { font-size: 8.5pt; }
+.caption { break-after: avoid; }
+.table-block { overflow: visible; margin: 6pt 0 10pt; }
+.table-block.keep { break-inside: avoid; }
+table { font-size: 7.5pt; max-width: 100%; }
+thead { display: table-header-group; }
+tr, th, td { break-inside: avoid; }
+th, td { padding: 1.5pt 4pt; }
+pre, code { white-space: pre-wrap; }
 """
 
 
@@ -80,7 +112,8 @@ class ReportContext:
         if self.figure_links is not None:  # a repository's Markdown page: no HTML
             return f"{_lead(caption, '**')}\n\n{table}" if caption else table
         lead = f'<p class="caption">{_lead(html.escape(caption), "b")}</p>\n\n' if caption else ""
-        return f'<div class="table-block">\n\n{lead}{table}\n</div>'
+        keep = " keep" if len(frame) <= KEEP_ROWS else ""  # a short table is never split over pages
+        return f'<div class="table-block{keep}">\n\n{lead}{table}\n</div>'
 
     def value(self, name: str, column: str, where: dict | None = None, fmt: str = ".3g") -> str:
         """One number from a table: the row matching ``where`` (column -> value)."""
@@ -151,7 +184,8 @@ def render_markdown(template_path: str | os.PathLike, context: ReportContext) ->
 def markdown_to_html(markdown: str, title: str) -> str:
     body = MarkdownIt("commonmark", {"html": True}).enable("table").render(markdown)
     return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"/>"
-            f"<title>{html.escape(title)}</title><style>{STYLE}</style></head>\n<body>\n{body}</body></html>\n")
+            f"<title>{html.escape(title)}</title><style>{STYLE}</style>\n<style media=\"print\">{PRINT_STYLE}</style>"
+            f"</head>\n<body>\n{body}</body></html>\n")
 
 
 def build_report(template_path, context: ReportContext, out_markdown, out_html, title: str) -> None:

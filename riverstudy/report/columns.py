@@ -7,7 +7,7 @@ multiples of the noise floor, cost) and ``SUMMARY_APPENDIX`` (the errors in thei
 
 from __future__ import annotations
 
-# "×" is a multiple: "[× floor]" reads "times the noise floor"
+# "×" is a multiple: "[× floor]" reads "times the noise floor" (a no-break space keeps it on one line)
 HEADERS = {
     "label": "result",
     "terrain": "terrain",
@@ -22,13 +22,13 @@ HEADERS = {
     "depth_ratio_mad": "depth error (mean abs. ratio − 1)",
     "compression_mean": "mean compression",
     "compression_max": "max. compression",
-    "chamfer_x_floor": "Chamfer [× floor]",
-    "hausdorff_x_floor": "Hausdorff-95 [× floor]",
-    "iou_error_x_floor": "1 − IoU [× floor]",
-    "iou_time_averaged_error_x_floor": "1 − IoU of the mean flow [× floor]",
-    "width_ratio_mad_x_floor": "width error [× floor]",
-    "depth_ratio_mad_x_floor": "depth error [× floor]",
-    "worst_x_floor": "worst error [× floor]",
+    "chamfer_x_floor": "Chamfer [×\u00a0floor]",
+    "hausdorff_x_floor": "Hausdorff-95 [×\u00a0floor]",
+    "iou_error_x_floor": "1 − IoU [×\u00a0floor]",
+    "iou_time_averaged_error_x_floor": "1 − IoU of the mean flow [×\u00a0floor]",
+    "width_ratio_mad_x_floor": "width error [×\u00a0floor]",
+    "depth_ratio_mad_x_floor": "depth error [×\u00a0floor]",
+    "worst_x_floor": "worst error [×\u00a0floor]",
     "breaks_down": "breaks down",
     "wall_time_s": "wall time [s]",
     "truth_wall_time_s": "re-simulation wall time [s]",

@@ -1,5 +1,8 @@
 """The study write-up as PDF: the self-contained HTML report printed by WeasyPrint.
 
+The page layout is the HTML's own print style (``report.build.PRINT_STYLE``), so a browser
+prints the page alike; ``layout_problems`` says where a rendered document would not read well.
+
 WeasyPrint (optional extra ``pdf``) needs the Pango system library; ``toolchain_problem``
 says why a PDF cannot be made here, so the workflow can build one only where it can
 (``render.report_pdf: auto``) or fail up front when one was asked for (``always``).
@@ -16,35 +19,60 @@ from riverstudy.stage import StageError, add_config_argument, load_stage_config
 
 log = logging.getLogger(__name__)
 
-# The printed page, over the screen style (report.build.STYLE): A4 portrait like a paper.
-# Headings stay with what follows them, figures with their captions, table captions with
-# their tables; a table that does not fit the rest of a page starts on the next one, and a
-# table longer than a page repeats its header row and never splits a row. Figures are drawn
-# at the text width (riverstudy.viz.plots.FIGURE_WIDTH, 6.8 in) and capped in height so a
-# figure, its caption and the heading above it fit one page; wide tables are split by column
-# in the template (the accuracy table's appendix) and set small enough to fit the width.
-PAGE_CSS = """
-@page { size: A4; margin: 18mm 17mm 20mm;
-        @bottom-center { content: counter(page) " / " counter(pages); font: 8pt Helvetica, Arial, sans-serif;
-                         color: #666; } }
-html { font-size: 10pt; }
-body { max-width: none; margin: 0; padding: 0; line-height: 1.4; orphans: 3; widows: 3; }
-h1 { font-size: 17pt; margin: 0 0 8pt; }
-h2 { font-size: 13pt; margin: 16pt 0 6pt; }
-h3 { font-size: 11pt; margin: 12pt 0 4pt; }
-h1, h2, h3, h4 { break-after: avoid; break-inside: avoid; }
-p, li { orphans: 3; widows: 3; }
-figure { break-inside: avoid; margin: 8pt 0 12pt; }
-img { max-width: 100%; max-height: 150mm; width: auto; height: auto; image-resolution: 150dpi; }
-figcaption, .caption { font-size: 8.5pt; }
-.caption { break-after: avoid; }
-.table-block { overflow: visible; break-inside: avoid; margin: 6pt 0 10pt; }
-table { font-size: 7.5pt; max-width: 100%; }
-thead { display: table-header-group; }
-tr, th, td { break-inside: avoid; }
-th, td { padding: 1.5pt 4pt; }
-pre, code { white-space: pre-wrap; }
-"""
+HEADINGS = ("h1", "h2", "h3", "h4")
+SLACK = 1.0  # CSS px of rounding allowed at a page edge
+
+
+def _boxes(page):
+    return list(page._page_box.descendants())
+
+
+def _label(element) -> str:
+    text = " ".join("".join(element.itertext()).split())
+    return (text[:60] + "...") if len(text) > 60 else text
+
+
+def layout_problems(document) -> list[str]:
+    """What a reader would trip over in a rendered ``weasyprint`` document, one sentence each:
+    a page holding only a heading or only one figure, a page ending with a heading, a figure
+    (image and caption) or a table row split over pages, an image or a table beyond the text
+    area of its page. Empty when the layout reads well."""
+    problems = []
+    pages_of: dict[int, set[int]] = {}
+    elements = {}
+    for number, page in enumerate(document.pages, start=1):
+        box = page._page_box
+        left, top = box.content_box_x(), box.content_box_y()
+        right, bottom = left + box.width, top + box.height
+        body = box.children[0].children[0] if box.children and box.children[0].children else None
+        blocks = [child for child in (body.children if body is not None else []) if child.element_tag]
+        tags = [child.element_tag for child in blocks]
+        if tags and all(tag in HEADINGS for tag in tags):
+            problems.append(f"page {number} holds only a heading ({_label(blocks[0].element)!r})")
+        if tags == ["figure"]:
+            problems.append(f"page {number} holds only a figure ({_label(blocks[0].element)!r})")
+        if tags and tags[-1] in HEADINGS and number < len(document.pages):
+            problems.append(f"page {number} ends with the heading {_label(blocks[-1].element)!r}")
+        for child in _boxes(page):
+            tag = child.element_tag
+            if tag in ("figure", "tr", "img") and child.element is not None:
+                pages_of.setdefault(id(child.element), set()).add(number)
+                elements[id(child.element)] = child.element
+            if tag == "img" and type(child).__name__ == "InlineReplacedBox":
+                if child.position_y + child.margin_height() > bottom + SLACK or \
+                        child.position_x + child.margin_width() > right + SLACK:
+                    problems.append(f"page {number}: an image runs beyond the text area")
+            if tag == "table" and type(child).__name__ == "TableBox":
+                if child.position_x + child.margin_width() > right + SLACK:
+                    problems.append(f"page {number}: table ({_label(child.element)[:40]!r}) is wider than the "
+                                    f"page ({child.margin_width():.0f} > {box.width:.0f} px)")
+    for key, numbers in pages_of.items():
+        element = elements[key]
+        header_row = element.tag == "tr" and len(element) and all(cell.tag == "th" for cell in element)
+        if len(numbers) > 1 and element.tag in ("figure", "tr") and not header_row:  # headers repeat by design
+            what = "figure" if element.tag == "figure" else "table row"
+            problems.append(f"pages {sorted(numbers)}: a {what} is split ({_label(element)!r})")
+    return problems
 
 
 def toolchain_problem() -> str | None:
@@ -63,16 +91,22 @@ def html_to_pdf(html_path: str | Path, pdf_path: str | Path) -> int:
     problem = toolchain_problem()
     if problem:
         raise StageError(problem)
-    import weasyprint
-
     html_path = Path(html_path)
     if not html_path.is_file():
         raise StageError(f"--html {html_path}: no such file")
-    document = weasyprint.HTML(filename=str(html_path)).render(
-        stylesheets=[weasyprint.CSS(string=PAGE_CSS)])
+    document = render_document(html_path)
+    for problem in layout_problems(document):
+        log.warning("%s: %s", html_path, problem)
     with atomic_output(pdf_path) as tmp:
         document.write_pdf(str(tmp))
     return len(document.pages)
+
+
+def render_document(html_path: str | Path):
+    """The HTML laid out on the printed pages (a ``weasyprint`` document: pages and their boxes)."""
+    import weasyprint
+
+    return weasyprint.HTML(filename=str(html_path), media_type="print").render()
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -14,7 +14,8 @@ import logging
 from riverstudy.stage import add_config_argument, load_stage_config, named_arguments
 from riverstudy.terrain.generate import load_terrain
 from riverstudy.viz.metadata import figure_metadata
-from riverstudy.viz.scenes import channel_view_points, figure6, figure7, panel_name, read_water_frame, scene_mesh
+from riverstudy.viz.scenes import (METHOD_TITLES, channel_view_points, figure6, figure7, panel_name, read_water_frame,
+                                   scene_marks, scene_mesh)
 
 log = logging.getLogger(__name__)
 
@@ -43,9 +44,8 @@ def run(args: argparse.Namespace) -> None:
     frame = render["frame"]
     reference = read_water_frame(args.reference, frame)
     target = read_water_frame(args.target, frame)
-    results = [("method A: particles moved by the terrain's deformation field", read_water_frame(args.method_a, frame)),
-               ("method B: reference fitted to the low-res target", read_water_frame(args.method_b, frame)),
-               ("ground truth: high-res simulation on T1", read_water_frame(args.truth, frame))]
+    results = [(title, read_water_frame(path, frame))
+               for title, path in zip(METHOD_TITLES, (args.method_a, args.method_b, args.truth))]
     results += [(panel_name(label), read_water_frame(path, frame)) for label, path in extras.items()]
     base_mesh, deformed_mesh = scene_mesh(base), scene_mesh(deformed)
     # one camera for both figures, framing both channels (panels compare across figures too)
@@ -54,7 +54,8 @@ def run(args: argparse.Namespace) -> None:
                   reference=args.reference, target=args.target, method_a=args.method_a, method_b=args.method_b,
                   truth=args.truth, extra=" ".join(args.extra), frame=frame)
     figure6(args.fig6, base_mesh, deformed_mesh, reference, target, render, view,
-            figure_metadata(config, "figure-scenes", figure="6", **inputs))
+            figure_metadata(config, "figure-scenes", figure="6", **inputs), marks=scene_marks(base))
     log.info("Figure 6 -> %s", args.fig6)
-    figure7(args.fig7, deformed_mesh, results, render, view, figure_metadata(config, "figure-scenes", figure="7", **inputs))
+    figure7(args.fig7, deformed_mesh, results, render, view, figure_metadata(config, "figure-scenes", figure="7", **inputs),
+            marks=scene_marks(deformed))
     log.info("Figure 7 (%d panels) -> %s", len(results), args.fig7)

@@ -8,7 +8,7 @@ from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 from riverstudy.viz.metadata import figure_metadata
 from riverstudy.viz.render import render_scene
-from riverstudy.viz.scenes import scene_mesh
+from riverstudy.viz.scenes import scene_marks, scene_mesh
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -22,4 +22,4 @@ def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     terrain = load_terrain(args.terrain)
     render_scene(args.out, scene_mesh(terrain), title=args.title, window_size=config["render"]["window_size"],
-                 metadata=figure_metadata(config, "render-terrain", terrain=args.terrain))
+                 metadata=figure_metadata(config, "render-terrain", terrain=args.terrain), marks=scene_marks(terrain))

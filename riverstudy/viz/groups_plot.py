@@ -5,8 +5,8 @@ the grouping of all frames superimposed). Per variant (B, B-flow) one row of pan
 
 * plan view (x-y): reference and target group centroids joined in group order (the mean
   trajectories), each group's principal cross-section axes drawn through its centroid as
-  segments of +-1 std dev (axis 1 runs across the stream; axis 2 is near-vertical, so its
-  plan projection is short), flagged groups circled;
+  segments of ±1 std dev (axis 1 runs across the stream; axis 2 is near-vertical, so its
+  plan projection is short), flagged groups circled, group numbers where they do not crowd;
 * cross-section std devs of reference and target per group along both axes;
 * the per-axis scales s_t, s_1, s_2 and det(S_i) = s_t s_1 s_2, the group's volume ratio
   (below 1: the fitted water is squeezed, e.g. the paper's "too narrow across the stream").
@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from riverstudy.io.tables import read_table
-from riverstudy.viz.plots import plt, save_figure
+from riverstudy.viz.plots import FIGURE_WIDTH, plt, save_figure
 
 AXES = ("axis1", "axis2")
 GROUP_COLUMNS = (["frame", "group", "valid", "det_S", "flags", "scale_tangent", "scale_axis1", "scale_axis2"]
@@ -68,6 +68,28 @@ def flagged(rows: pd.DataFrame) -> pd.Series:
     return (flags != "ok") | ~rows["valid"].astype(bool)
 
 
+def spread_labels(points: np.ndarray, spacing: float) -> list[int]:
+    """Indices of ``points`` (in order) to label so that no two labelled ones are closer than
+    ``spacing``: group numbers that do not overlap."""
+    chosen: list[int] = []
+    for index, point in enumerate(points):
+        if all(np.hypot(*(point - points[other])) >= spacing for other in chosen):
+            chosen.append(index)
+    return chosen
+
+
+def flag_summary(rows: pd.DataFrame) -> str:
+    """'flagged: too_few (groups 3, 5); empty (7)' for the flagged groups, '' when none is."""
+    bad = rows[flagged(rows).to_numpy()]
+    if bad.empty:
+        return ""
+    by_flag: dict[str, list[str]] = {}
+    for _, row in bad.iterrows():
+        flag = str(row["flags"]) if str(row["flags"]) not in ("ok", "nan") else "not valid"
+        by_flag.setdefault(flag, []).append(str(int(row["group"])))
+    return "flagged: " + "; ".join(f"{flag} ({', '.join(groups)})" for flag, groups in by_flag.items())
+
+
 def _plan_view(ax, rows: pd.DataFrame, banks) -> None:
     from matplotlib.collections import LineCollection
 
@@ -88,9 +110,11 @@ def _plan_view(ax, rows: pd.DataFrame, banks) -> None:
         centroids = _vectors(rows, "target_centroid")[bad]
         ax.scatter(centroids[:, 0], centroids[:, 1], s=120, facecolors="none", edgecolors="#c44e52", lw=1.2,
                    zorder=4, label="flagged group")
-    for (_, row), point in zip(rows.iterrows(), _vectors(rows, "target_centroid")):
-        ax.annotate(str(int(row["group"])), point[:2], textcoords="offset points", xytext=(3, 3), fontsize=6,
-                    color="#555555")
+    targets = _vectors(rows, "target_centroid")[:, :2]
+    extent = np.ptp(np.vstack([targets, _vectors(rows, "ref_centroid")[:, :2]]), axis=0).max()
+    for index in spread_labels(targets, 0.06 * extent):
+        ax.annotate(str(int(rows["group"].iloc[index])), targets[index], textcoords="offset points", xytext=(3, 3),
+                    fontsize=6.5, color="#444444")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -103,11 +127,10 @@ def _std_panel(ax, rows: pd.DataFrame) -> None:
         for role, color in (("ref", REFERENCE_COLOR), ("target", TARGET_COLOR)):
             ax.plot(groups, rows[f"{role}_std{axis}"], style, marker=".", color=color,
                     label=f"{'reference' if role == 'ref' else 'target'} $\\sigma_{axis}$")
-    ax.set_xlabel("group")
-    ax.set_ylabel("cross-section std dev [m]")
-    ax.set_title("axis 1: across the stream, axis 2: depth", fontsize=8)
+    ax.set_ylabel("cross-section\nstd dev [m]")
+    ax.set_title("axis 1 (solid): across, axis 2 (dashed): depth", fontsize=7.5)
     ax.grid(True, alpha=0.25)
-    ax.legend(fontsize=6)
+    ax.tick_params(labelbottom=False)
 
 
 def _scale_panel(ax, rows: pd.DataFrame) -> None:
@@ -119,36 +142,50 @@ def _scale_panel(ax, rows: pd.DataFrame) -> None:
                 color=SCALE_COLORS[column], lw=2 if column == "det_S" else 1, label=name)
     ax.axhline(1.0, color="black", lw=0.8, ls=":")
     bad = flagged(rows).to_numpy()
-    for (_, row) in rows[bad].iterrows():
-        ax.annotate(str(row["flags"]), (row["group"], row["det_S"]), textcoords="offset points", xytext=(2, 6),
-                    fontsize=6, color="#c44e52", rotation=30)
-    ax.set_xlabel("group")
+    if bad.any():  # flagged groups ringed here too; which flag is said once, below the panel
+        ax.scatter(rows["group"][bad], rows["det_S"][bad], s=70, facecolors="none", edgecolors="#c44e52", lw=1.1,
+                   zorder=4)
+    ax.set_xlabel("group" + (f"\n{flag_summary(rows)}" if bad.any() else ""))
     ax.set_ylabel("scale")
-    ax.set_title(f"det(S): mean {rows['det_S'].mean():.3g}, range {rows['det_S'].min():.3g}-{rows['det_S'].max():.3g}",
-                 fontsize=8)
+    ax.set_title(f"det(S): mean {rows['det_S'].mean():.3g}, range {rows['det_S'].min():.3g} to "
+                 f"{rows['det_S'].max():.3g}", fontsize=7.5)
     ax.grid(True, alpha=0.25)
-    ax.legend(fontsize=6)
 
 
 def groups_figure(path, variants: list[tuple[str, pd.DataFrame]], frame: int = -1, banks=(), title: str = "",
                   metadata: dict | None = None) -> None:
-    """One row of panels per (name, groups table); ``banks`` are (list of (K, 2) polylines, plot style)."""
+    """One row per (name, groups table): the plan view on the left, the std devs above the scales
+    on the right; ``banks`` are (list of (K, 2) polylines, plot style). One legend below."""
     if not variants:
         raise ValueError("groups_figure: no groups table given")
-    fig, axes = plt.subplots(len(variants), 3, figsize=(15.0, 4.4 * len(variants)), squeeze=False,
-                             gridspec_kw={"width_ratios": [2.3, 1.0, 1.0]})
-    for row_axes, (name, table) in zip(axes, variants):
+    fig = plt.figure(figsize=(FIGURE_WIDTH, 3.3 * len(variants) + 0.9), layout="constrained")
+    grid = fig.add_gridspec(2 * len(variants), 2, width_ratios=[1.35, 1.0])
+    std_axes = []
+    for index, (name, table) in enumerate(variants):
         rows, chosen = select_frame(table, frame, name)
-        _plan_view(row_axes[0], rows, banks)
+        plan = fig.add_subplot(grid[2 * index:2 * index + 2, 0])
+        std_ax = fig.add_subplot(grid[2 * index, 1])
+        scale_ax = fig.add_subplot(grid[2 * index + 1, 1], sharex=std_ax)
+        _plan_view(plan, rows, banks)
         which = "all frames superimposed" if chosen == -1 else f"frame {chosen}"
-        row_axes[0].set_title(f"{name}: {len(rows)} groups ({which}); segments = +-1 std dev along axis 1 "
-                              f"(solid) and axis 2 (dotted)", fontsize=9)
-        row_axes[0].legend(fontsize=7, loc="best")
-        _std_panel(row_axes[1], rows)
-        _scale_panel(row_axes[2], rows)
+        plan.set_title(f"{name}: {len(rows)} groups ({which})", fontsize=8.5)
+        _std_panel(std_ax, rows)
+        _scale_panel(scale_ax, rows)
+        std_axes.append((plan, std_ax, scale_ax))
+    handles, labels = {}, {}
+    for axes in std_axes:
+        for ax in axes:
+            for handle, label in zip(*ax.get_legend_handles_labels()):
+                handles.setdefault(label, handle)
+    from matplotlib.lines import Line2D
+
+    segments = [(Line2D([], [], color="#555555", lw=1.8), "axis 1 \u00b11 std dev (plan view)"),
+                (Line2D([], [], color="#555555", lw=1.0, ls=":"), "axis 2 \u00b11 std dev (plan view)")]
+    entries = list(handles.items()) + [(label, handle) for handle, label in segments]
+    fig.legend([handle for _, handle in entries], [label for label, _ in entries], loc="outside lower center",
+               ncol=3, frameon=False)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
     save_figure(fig, path, metadata=metadata)
 
 

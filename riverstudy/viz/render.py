@@ -1,4 +1,9 @@
-"""Off-screen pyvista renders of terrains and water (Figures 6 and 7)."""
+"""Off-screen pyvista renders of terrains and water (Figures 6 and 7).
+
+A render is shown at the write-up's text width (about 17 cm): its text is sized from the
+image's total width (``FONT_SHARE``), and the first panel carries a flow arrow and a scale bar
+(``SceneMarks``) so that direction and size read off the picture.
+"""
 
 from __future__ import annotations
 
@@ -18,10 +23,26 @@ WATER_COLOR = "#3a80dc"
 RELIEF_TOP = 0.1
 TERRAIN_COLORS = [(0.0, "#5a4732"), (0.45, "#8f7752"), (0.82, "#cdb98d"), (0.885, "#b7bd83"),
                   (0.91, "#9bb06c"), (1.0, "#86a05c")]
-TITLE_BAND = 0.12  # top fraction of a panel kept free of the scene for its title
+TITLE_BAND = 0.12  # least top fraction of a panel kept free of the scene for its title (more for long titles)
+FONT_SHARE = 0.009  # VTK font size / image width: text of about 8 pt at a 17 cm text width
+MARK_COLOR = "#b0202a"
 RELIEF = "relief"  # optional terrain point data; "height" is used otherwise
 CAMERA_DIRECTION = np.array([0.3, -1.0, 0.85])  # from the right bank, a little downstream, above
 SPHERE_RESOLUTION = 10  # glyph sphere facets for drawn particles: round enough at figure scale
+
+
+@dataclass(frozen=True)
+class SceneMarks:
+    """What a scene's first panel shows besides the scene: a flow arrow from ``flow_start`` along
+    ``flow_direction`` (unit, world), and a scale bar of ``scale_length`` metres from
+    ``scale_start`` along ``scale_direction``, both of length in world units, labelled."""
+
+    flow_start: np.ndarray
+    flow_direction: np.ndarray
+    flow_length: float
+    scale_start: np.ndarray
+    scale_direction: np.ndarray
+    scale_length: float
 
 
 @dataclass
@@ -71,18 +92,19 @@ def fit_view(points: np.ndarray, direction: np.ndarray, up: np.ndarray, view_ang
     return center, float(margin * distance)
 
 
-def _camera(plotter, points: np.ndarray, aspect: float) -> None:
-    """Oblique view fitted to ``points`` (the terrains) below the title band, the same for every panel."""
+def _camera(plotter, points: np.ndarray, aspect: float, band: float = TITLE_BAND) -> None:
+    """Oblique view fitted to ``points`` (the terrains) below the title band (``band`` of the
+    panel's height), the same for every panel."""
     up = np.array([0.0, 0.0, 1.0])
     view_angle = 24.0
     # fit into the panel below the title band, then move the view up so the band stays free
-    scene_tan = np.tan(np.radians(view_angle) / 2.0) * (1.0 - TITLE_BAND)
+    scene_tan = np.tan(np.radians(view_angle) / 2.0) * (1.0 - band)
     scene_angle = float(np.degrees(2.0 * np.arctan(scene_tan)))
-    center, distance = fit_view(points, CAMERA_DIRECTION, up, scene_angle, aspect / (1.0 - TITLE_BAND))
+    center, distance = fit_view(points, CAMERA_DIRECTION, up, scene_angle, aspect / (1.0 - band))
     direction = CAMERA_DIRECTION / np.linalg.norm(CAMERA_DIRECTION)
     right = np.cross(-direction, up)
     screen_up = np.cross(right / np.linalg.norm(right), -direction)
-    center = center + screen_up * distance * np.tan(np.radians(view_angle) / 2.0) * TITLE_BAND
+    center = center + screen_up * distance * np.tan(np.radians(view_angle) / 2.0) * band
     plotter.camera.focal_point = center
     plotter.camera.position = center + distance * direction
     plotter.camera.up = tuple(up)
@@ -108,7 +130,31 @@ def _relief_range(panels: list[Panel], bounds: np.ndarray) -> tuple[str, tuple[f
     return None
 
 
-def _draw(plotter, panel: Panel, view_points: np.ndarray, font_size: int, colouring, aspect: float) -> None:
+def _draw_marks(plotter, marks: SceneMarks, font_size: int) -> None:
+    """The flow arrow and the scale bar, each labelled."""
+    import pyvista as pv
+
+    arrow = pv.Arrow(start=marks.flow_start, direction=marks.flow_direction, scale=marks.flow_length,
+                     tip_length=0.3, tip_radius=0.14, shaft_radius=0.05)
+    plotter.add_mesh(arrow, color=MARK_COLOR, ambient=0.4, diffuse=0.7)
+    end = marks.scale_start + marks.scale_direction * marks.scale_length
+    bar = pv.Tube(pointa=marks.scale_start, pointb=end, radius=0.025 * marks.scale_length, n_sides=12)
+    plotter.add_mesh(bar, color="black", ambient=0.5)
+    for cap in (marks.scale_start, end):
+        tick = pv.Tube(pointa=cap, pointb=cap + np.array([0.0, 0.0, 0.12 * marks.scale_length]),
+                       radius=0.018 * marks.scale_length, n_sides=8)
+        plotter.add_mesh(tick, color="black", ambient=0.5)
+    label_options = dict(font_size=int(round(1.5 * font_size)), show_points=False, shape_color="white", shape_opacity=0.75,
+                         always_visible=True, text_color="black", bold=False, margin=2)
+    lift = np.array([0.0, 0.0, 0.25 * marks.scale_length])
+    plotter.add_point_labels([0.5 * (marks.scale_start + end) + lift], [f"{marks.scale_length:g} m"],
+                             **label_options)
+    plotter.add_point_labels([marks.flow_start + marks.flow_direction * marks.flow_length * 0.5 + lift], ["flow"],
+                             **label_options)
+
+
+def _draw(plotter, panel: Panel, view_points: np.ndarray, font_size: int, colouring, aspect: float,
+          band: float = TITLE_BAND, marks: SceneMarks | None = None) -> None:
     terrain = panel.terrain
     if colouring is not None:
         scalars, clim = colouring
@@ -126,19 +172,33 @@ def _draw(plotter, panel: Panel, view_points: np.ndarray, font_size: int, colour
         else:
             plotter.add_points(np.asarray(panel.points), color=WATER_COLOR, point_size=panel.point_size,
                                render_points_as_spheres=True)
+    if marks is not None:
+        _draw_marks(plotter, marks, font_size)
     if panel.title:
         plotter.add_text(panel.title, position="upper_left", font_size=font_size, color="black")
-    _camera(plotter, view_points, aspect)
+    _camera(plotter, view_points, aspect, band)
+
+
+def text_size(image_width: int) -> int:
+    """Font size (pixels) of a render ``image_width`` pixels wide shown at the text width."""
+    return max(12, int(round(FONT_SHARE * image_width)))
+
+
+def title_band(panels: list[Panel], font_size: int, panel_height: int) -> float:
+    """The top fraction of a panel its title needs (at least ``TITLE_BAND``)."""
+    lines = max((panel.title.count("\n") + 1 for panel in panels if panel.title), default=0)
+    return float(min(0.35, max(TITLE_BAND, (lines * 1.45 * font_size + 0.6 * font_size) / panel_height)))
 
 
 def render_panels(path: str | os.PathLike, panels: list[Panel], shape: tuple[int, int],
                   panel_size=(800, 560), view_points: np.ndarray | None = None,
-                  metadata: dict[str, str] | None = None) -> None:
+                  metadata: dict[str, str] | None = None, marks: SceneMarks | None = None) -> None:
     """Render panels side by side (rows x columns) into one PNG, all with the same camera.
 
     The camera is fitted to ``view_points`` (default: every terrain vertex), e.g. the channel
-    band, so the river rather than the whole floodplain fills the panels. ``metadata``
-    (``viz.metadata.figure_metadata``) goes into the PNG's text chunks.
+    band, so the river rather than the whole floodplain fills the panels. ``marks`` (flow arrow,
+    scale bar) go into the first panel. ``metadata`` (``viz.metadata.figure_metadata``) goes
+    into the PNG's text chunks.
     """
     import pyvista as pv
 
@@ -148,7 +208,8 @@ def render_panels(path: str | os.PathLike, panels: list[Panel], shape: tuple[int
         raise ValueError(f"{len(panels)} panels do not fit a {rows} x {columns} layout")
     bounds = np.array([np.asarray(p.terrain.bounds).reshape(3, 2).T for p in panels])
     common = np.array([bounds[:, 0].min(axis=0), bounds[:, 1].max(axis=0)])
-    font_size = max(7, int(round(panel_size[1] / 42)))
+    font_size = text_size(panel_size[0] * columns)
+    band = title_band(panels, font_size, panel_size[1])
     colouring = _relief_range(panels, common)
     if view_points is None:
         view_points = np.concatenate([np.asarray(p.terrain.points) for p in panels])
@@ -159,7 +220,8 @@ def render_panels(path: str | os.PathLike, panels: list[Panel], shape: tuple[int
         plotter.enable_anti_aliasing("ssaa")
         for index, panel in enumerate(panels):
             plotter.subplot(index // columns, index % columns)
-            _draw(plotter, panel, view_points, font_size, colouring, panel_size[0] / panel_size[1])
+            _draw(plotter, panel, view_points, font_size, colouring, panel_size[0] / panel_size[1], band,
+                  marks if index == 0 else None)
         with atomic_output(path) as tmp:
             plotter.screenshot(str(tmp))
             if metadata:
@@ -169,6 +231,7 @@ def render_panels(path: str | os.PathLike, panels: list[Panel], shape: tuple[int
 
 
 def render_scene(path: str | os.PathLike, terrain_mesh, title: str = "", window_size=(1200, 800),
-                 metadata: dict[str, str] | None = None) -> None:
+                 metadata: dict[str, str] | None = None, marks: SceneMarks | None = None) -> None:
     """A single panel (terrain renders)."""
-    render_panels(path, [Panel(title, terrain_mesh)], (1, 1), panel_size=tuple(window_size), metadata=metadata)
+    render_panels(path, [Panel(title, terrain_mesh)], (1, 1), panel_size=tuple(window_size), metadata=metadata,
+                  marks=marks)

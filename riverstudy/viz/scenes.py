@@ -17,20 +17,22 @@ import numpy as np
 
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.terrain.generate import RiverTerrain, terrain_mesh
-from riverstudy.viz.render import RELIEF, Panel, render_panels
+from riverstudy.viz.render import RELIEF, Panel, SceneMarks, render_panels
 from riverstudy.viz.surface import particle_surface, surface_settings
 
 log = logging.getLogger(__name__)
 
 PANEL_LETTERS = "abcdefghijklmnopqrstuvwxyz"
 # Figure 7 panel names of the study's variants (labels are the method part of 'terrain/method')
+# (short: a panel's title is read at figure size; the caption says the rest)
 VARIANT_NAMES = {
-    "B-flow": "method B-flow: groups by channel arc length",
-    "A+": "method A + incompressibility correction",
-    "B+": "method B + incompressibility correction",
+    "B-flow": "B-flow: groups by arc length",
+    "A+": "A+: A with correction",
+    "B+": "B+: B with correction",
     "low-res": "low-res simulation as is",
     "medium-res": "medium-res re-simulation",
 }
+METHOD_TITLES = ("method A: vector field", "method B: fit to the target", "ground truth: high-res on T1")
 
 
 def panel_name(label: str) -> str:
@@ -51,6 +53,32 @@ class WaterFrame:
 
     def describe(self) -> str:
         return f"{len(self.positions):,} particles, r = {self.particle_radius * 1000:.3g} mm, t = {self.time:.2f} s"
+
+
+def nice_length(length: float) -> float:
+    """The largest of 1, 2, 5 x 10^k not above ``length`` (a scale bar's length)."""
+    exponent = math.floor(math.log10(length))
+    return max(step * 10.0 ** exponent for step in (1.0, 2.0, 5.0) if step * 10.0 ** exponent <= length)
+
+
+def scene_marks(terrain: RiverTerrain) -> SceneMarks:
+    """A flow arrow above the emitter along the channel, and a scale bar of a round length
+    (about a fifth of the terrain) on the floodplain beside the first reach, on the bank that
+    faces the camera (the right bank: n < 0)."""
+    emitter = terrain.emitter
+    length = float(terrain.length)
+    lift = np.array([0.0, 0.0, emitter.height + 0.4 * float(terrain.params["channel_depth"])])
+    flow_start = emitter.center + lift - emitter.tangent * 0.02 * length
+    s0 = emitter.s + 0.1 * length
+    n0 = -1.6 * float(terrain.halfwidth(np.array([s0]))[0]) - 0.04 * length
+    x0, y0 = (float(v[0]) for v in terrain.from_channel(np.array([s0]), np.array([n0])))
+    x1, y1 = (float(v[0]) for v in terrain.from_channel(np.array([s0 + 0.01 * length]), np.array([n0])))
+    along = np.array([x1 - x0, y1 - y0, 0.0])
+    along /= np.linalg.norm(along)
+    z0 = float(terrain.height(np.array([x0]), np.array([y0]))[0])
+    bar = nice_length(0.2 * length)
+    return SceneMarks(flow_start=flow_start, flow_direction=emitter.tangent, flow_length=0.14 * length,
+                      scale_start=np.array([x0, y0, z0 + 0.01 * bar]), scale_direction=along, scale_length=bar)
 
 
 def scene_mesh(terrain: RiverTerrain):
@@ -101,11 +129,13 @@ def water_panel(title: str, terrain_mesh, water: WaterFrame, render: dict, style
 
 
 def grid_shape(panels: int) -> tuple[int, int]:
-    """Rows and columns: one row up to three panels, then two rows (four panels: 2 x 2)."""
+    """Rows and columns: one row up to three panels, then two rows (four panels: 2 x 2), three
+    rows of three from seven panels (panels wide enough to see the water at the text width)."""
     if panels <= 3:
         return 1, panels
-    columns = math.ceil(panels / 2)
-    return 2, columns
+    if panels <= 6:
+        return 2, math.ceil(panels / 2)
+    return math.ceil(panels / 3), 3
 
 
 def lettered(titles: list[str]) -> list[str]:
@@ -113,13 +143,14 @@ def lettered(titles: list[str]) -> list[str]:
 
 
 def figure6(path, base_mesh, deformed_mesh, reference: WaterFrame, target: WaterFrame, render: dict,
-            view_points: np.ndarray | None = None, metadata: dict[str, str] | None = None) -> None:
+            view_points: np.ndarray | None = None, metadata: dict[str, str] | None = None,
+            marks: SceneMarks | None = None) -> None:
     """Figure 6: (a) base terrain, (b) reference on it, (c) deformed terrain, (d) low-res target on (c)."""
     titles = lettered([
         "base terrain T0",
-        f"reference: high-res simulation on T0\n{reference.describe()}",
+        f"reference: high-res on T0\n{reference.describe()}",
         "deformed terrain T1",
-        f"target: low-res simulation on T1\n{target.describe()}",
+        f"target: low-res on T1\n{target.describe()}",
     ])
     panels = [
         Panel(titles[0], base_mesh),
@@ -128,13 +159,14 @@ def figure6(path, base_mesh, deformed_mesh, reference: WaterFrame, target: Water
         water_panel(titles[3], deformed_mesh, target, render, style=render["target_style"]),
     ]
     render_panels(path, panels, (2, 2), panel_size=tuple(render["window_size"]), view_points=view_points,
-                  metadata=metadata)
+                  metadata=metadata, marks=marks)
 
 
 def figure7(path, deformed_mesh, results: list[tuple[str, WaterFrame]], render: dict,
-            view_points: np.ndarray | None = None, metadata: dict[str, str] | None = None) -> None:
+            view_points: np.ndarray | None = None, metadata: dict[str, str] | None = None,
+            marks: SceneMarks | None = None) -> None:
     """Figure 7: each result (method A, method B, ground truth, extras) on the deformed terrain."""
     titles = lettered([f"{name}\n{water.describe()}" for name, water in results])
     panels = [water_panel(title, deformed_mesh, water, render) for title, (_, water) in zip(titles, results)]
     render_panels(path, panels, grid_shape(len(panels)), panel_size=tuple(render["window_size"]),
-                  view_points=view_points, metadata=metadata)
+                  view_points=view_points, metadata=metadata, marks=marks)

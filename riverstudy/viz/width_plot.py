@@ -88,7 +88,7 @@ def width_figure(path, profiles: pd.DataFrame, floor: pd.DataFrame | None = None
     groups: dict[str, list[str]] = {}
     for label in labels:
         groups.setdefault(same.get(label, label), []).append(label)
-    fig, axes = figure(3, 1, 6.4, sharex=True)
+    fig, axes = figure(3, 1, 5.1, sharex=True)
     axes = axes[:, 0]
     truth = profile_series(profiles, labels[0], "width_truth", "m")
     bin_width = float(np.median(truth["s_hi"] - truth["s_lo"])) if len(truth) else 0.0

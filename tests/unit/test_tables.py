@@ -43,3 +43,20 @@ def test_csv_with_provenance_round_trip(tmp_path):
     assert paths[1].read_text() == markdown_table(SMALL) and paths[2].read_text() == latex_table(SMALL, "Times")
     with pytest.raises(ValueError, match="bad#name"):
         check_name("--label", "bad#name")
+
+
+def test_numbers_keep_three_significant_digits_alike():
+    from riverstudy.io.tables import significant
+
+    assert [significant(v) for v in (0.66, 0.634, 24.85, 132.89, 9.996, 0.000211, 4.25e-5, 1234.5, 63)] == [
+        "0.660", "0.634", "24.9", "133", "10.0", "0.000211", "4.25 × 10⁻⁵", "1234", "63"]
+    assert significant(4.25e-5, latex=True) == "$4.25 \\times 10^{-5}$"
+    assert [significant(v) for v in (True, np.nan, np.inf, "holds to 3")] == ["yes", "", "∞", "holds to 3"]
+    table = pd.DataFrame({"result": ["bend/A", "bend/B"], "a | b": [0.66, 4.25e-5], "frames": [63.0, np.nan],
+                          "breaks_down": [True, False]})
+    markdown = markdown_table(table, digits=3)
+    assert " a \\| b |" in markdown.splitlines()[0]  # a pipe in a header is escaped
+    rows = [[cell.strip() for cell in line.split("|")[1:-1]] for line in markdown.splitlines()[2:]]
+    assert rows == [["bend/A", "0.660", "63", "yes"], ["bend/B", "4.25 × 10⁻⁵", "", "no"]]
+    assert markdown.splitlines()[1].count("---:") == 2  # the number columns right-aligned
+    assert "bend/A & 0.660 & 63 & yes" in latex_table(table, digits=3)

@@ -310,3 +310,82 @@ def test_sweep_rows_of_two_deformation_families_give_one_stability_line_each(tmp
     write_csv(bad / "summary.csv", summary)  # a summary without its point's columns
     with pytest.raises(ValueError, match="no sweep-point column"):
         sweep_table([bad / "summary.csv"], config)
+
+
+# ------------------------------------------------------------------------ readable charts
+def test_log_ticks_are_labelled_sparsely_enough_not_to_collide():
+    from riverstudy.viz.plots import log_labels
+
+    assert log_labels(8.0, 10.5) == (1, 2, 3, 4, 5, 6, 7, 8, 9)  # a short axis: every tick
+    assert log_labels(1.0, 8.0) == (1, 2, 3, 5)
+    assert log_labels(1.0, 8.0, "x") == (1, 2, 5)  # labels wider than tall: fewer on x
+    assert log_labels(0.1, 1000.0) == (1,)
+
+
+def test_coinciding_width_profiles_are_named_and_drawn_apart(tmp_path):
+    s = np.linspace(0.0, 1.0, 6)
+    a = synthetic_profile("bend/A", "bend", 0.8 + 0.0 * s, 1.0 + 0.1 * s)
+    plus = synthetic_profile("bend/A+", "bend", 0.8 + 0.001 * s, 1.0 + 0.1 * s)  # as good as A's
+    b = synthetic_profile("bend/B", "bend", 1.1 + 0.0 * s, 0.9 + 0.0 * s)
+    ratios = {label: np.array(values) for label, values in (("A", [0.8, 0.9]), ("A+", [0.805, 0.9]),
+                                                             ("B", [1.1, 0.9]))}
+    assert width_plot.coinciding(ratios) == {"A+": "A"}
+    captured = {}
+    original = width_plot.save_figure
+
+    def keep(fig, path, **kwargs):
+        captured["fig"] = fig
+        captured["lines"] = [(line.get_xdata().copy(), line.get_linestyle()) for line in fig.axes[1].get_lines()]
+        captured["legend"] = [text.get_text() for text in fig.legends[0].get_texts()]
+        original(fig, path, **kwargs)
+
+    import riverstudy.viz.width_plot as module
+
+    module.save_figure = keep
+    try:
+        width_plot.width_figure(tmp_path / "w.png", pd.concat([plus, b, a]))
+    finally:
+        module.save_figure = original
+    assert [name.split(":")[0] for name in captured["legend"][:3]] == ["A", "A+ (= A)", "B"]  # method order
+    drawn = [(x, style) for x, style in captured["lines"] if len(x) == 6]
+    assert not np.allclose(drawn[0][0], drawn[1][0]) and drawn[1][1] != "-"  # offset along s, dashed
+    _png(tmp_path / "w.png")
+
+
+def test_stability_legend_says_what_colour_and_line_style_mean(tmp_path):
+    table = synthetic_sweep()
+    other = table.copy()
+    other["terrain"] = other["terrain"].str.replace("bend", "bendback")
+    other["label"] = other["label"].str.replace("bend", "bendback")
+    both = sweep_plot.prepare(pd.concat([table, other], ignore_index=True))
+    captured = {}
+    original = sweep_plot.save_figure
+
+    def keep(fig, path, **kwargs):
+        legend = fig.legends[0]
+        captured["entries"] = {text.get_text(): handle for text, handle in zip(legend.get_texts(),
+                                                                               legend.legend_handles)}
+        captured["lines"] = fig.axes[0].get_lines()
+        captured["styles"] = {(line.get_color(), line.get_linestyle()) for line in fig.axes[0].get_lines()
+                              if len(line.get_xdata()) > 2}
+        original(fig, path, **kwargs)
+
+    sweep_plot.save_figure = keep
+    try:
+        sweep_plot.stability_figure(tmp_path / "s.png", both, ["chamfer_x_floor"], 4.0)
+    finally:
+        sweep_plot.save_figure = original
+    entries = captured["entries"]
+    assert entries["terrain family: bend"].get_linestyle() == "-"
+    assert entries["terrain family: bendback"].get_linestyle() == "--"
+    assert entries["A"].get_color() != entries["B"].get_color()
+    assert len(captured["styles"]) == 4  # two methods (colours) x two families (line styles)
+    _png(tmp_path / "s.png")
+
+
+def test_group_numbers_do_not_crowd_and_flags_are_listed_once():
+    points = np.array([[0.0, 0.0], [0.01, 0.0], [0.5, 0.0], [0.52, 0.0], [1.0, 0.0]])
+    assert groups_plot.spread_labels(points, 0.1) == [0, 2, 4]
+    rows = _groups_table(flags={1: "too_few", 3: "too_few", 4: "empty"})
+    assert groups_plot.flag_summary(rows) == "flagged: too_few (1, 3); empty (4)"
+    assert groups_plot.flag_summary(_groups_table()) == ""

@@ -75,7 +75,8 @@ def test_frame_index_counts_from_the_end_and_checks_the_range():
 
 
 def test_grid_shape():
-    assert [scenes.grid_shape(n) for n in (1, 3, 4, 5, 6, 7)] == [(1, 1), (1, 3), (2, 2), (2, 3), (2, 3), (2, 4)]
+    assert [scenes.grid_shape(n) for n in (1, 3, 4, 5, 6, 7, 9)] == [(1, 1), (1, 3), (2, 2), (2, 3), (2, 3), (3, 3),
+                                                                  (3, 3)]
 
 
 def test_camera_frames_the_points_below_the_title_band():

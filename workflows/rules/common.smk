@@ -2,6 +2,7 @@
 # stages). The model - products, paths, labels, costs - is riverstudy.study, plain Python; only
 # what needs Snakemake or the workflow's own folder is here: the schema check, the effective
 # config file, the sweep Paramspace, repository paths and whether the PDF report can be made.
+import os
 from pathlib import Path
 
 import pandas as pd
@@ -11,7 +12,7 @@ from riverstudy.config import validate_config
 from riverstudy.io.provenance import stage_code_digest
 from riverstudy.study.model import Study
 from riverstudy.study.names import VARIANT, core_stem, correct_option, display, label_of, set_arguments, split_variant
-from riverstudy.study.sweeps import FAMILY_COLUMN, check_sweep_columns, sweep_deformation
+from riverstudy.study.sweeps import FAMILY_COLUMN, check_sweep_columns
 
 # Our validator first: its errors name the key, the value and what is allowed.
 _validated = validate_config(dict(config), source="snakemake config")
@@ -42,7 +43,6 @@ def repository_path(path):
 
 SWEEP_TABLE = repository_path(config["sweeps"]["table"])
 SWEEP = Paramspace(pd.read_csv(SWEEP_TABLE, sep="\t")) if SWEEP_TABLE else None
-SWEEP_DEFORMATION = sweep_deformation(config)
 if SWEEP is not None:
     check_sweep_columns(SWEEP.dataframe.columns, SWEEP.dataframe.get(FAMILY_COLUMN, []), config,
                         f"sweep table {SWEEP_TABLE}")
@@ -58,8 +58,17 @@ def sweep_summaries():
 
 
 # ---------------------------------------------------------------------- report
-REPORT_TEMPLATE = Path(workflow.basedir) / "paper" / "study.md.j2"
-SUMMARY_TEMPLATE = Path(workflow.basedir) / "paper" / "summary.md.j2"
+def project_file(*parts):
+    """A file of this repository, as a rule input: relative to the working directory, since that
+    is what Snakemake resolves a relative input against (not ``workflow.basedir``). Its records
+    then name the same file in a moved or cloned project (an absolute path would differ, and the
+    job would re-run), and the path still resolves when the working directory is elsewhere
+    (``--directory``: it climbs out to the repository)."""
+    return Path(os.path.relpath(Path(workflow.basedir, *parts), Path.cwd()))
+
+
+REPORT_TEMPLATE = project_file("paper", "study.md.j2")
+SUMMARY_TEMPLATE = project_file("paper", "summary.md.j2")
 
 
 def report_pdf_wanted():

@@ -148,7 +148,6 @@ rule figure_sweep:
         config=STUDY_CONFIG,
         code=stage_code_digest("figure-sweep"),
         fingerprint=study.config_hash("render", "metrics"),
-        deformation=SWEEP_DEFORMATION,
     log:
         study.log_path("figure_sweep", "study"),
     benchmark:
@@ -160,7 +159,7 @@ rule figure_sweep:
         ENV
     shell:
         "riverstudy figure-sweep --config {params.config} --sweep {input} "
-        "--title 'parameter sweeps ({params.deformation})' --out {output} > {log} 2>&1"
+        "--title 'one-at-a-time parameter sweeps' --out {output} > {log} 2>&1"
 
 
 rule figure_stability:
@@ -169,7 +168,7 @@ rule figure_stability:
     output:
         figure=report(RESULTS / "figures" / "stability.png", caption="../report/stability.rst", category="Sweeps"),
         points=RESULTS / "tables" / "stability.csv",
-        onsets=RESULTS / "tables" / "stability_onsets.csv",
+        onsets=report(RESULTS / "tables" / "stability_onsets.csv", caption="../report/onsets.rst", category="Sweeps"),
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("figure-stability"),
@@ -196,7 +195,7 @@ rule report:
         figures=lambda wc: list(study.report_figures().values()),
     output:
         markdown=RESULTS / "report" / "study.md",
-        html=report(RESULTS / "report" / "study.html", caption="../report/study.rst", category="Report"),
+        html=RESULTS / "report" / "study.html",  # not in `snakemake --report`: it embeds every figure again
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("report"),
@@ -216,6 +215,23 @@ rule report:
         "riverstudy report --config {params.config} --template {input.template} "
         "--table {params.tables} --figure {params.figures} "
         "--out-markdown {output.markdown} --out-html {output.html} > {log} 2>&1"
+
+
+# The effective config as a result of the run: the "Configuration" section of `snakemake --report`.
+rule effective_config:
+    input:
+        STUDY_CONFIG,
+    output:
+        report(RESULTS / "report" / "config.yaml", caption="../report/config.rst", category="Configuration"),
+    log:
+        study.log_path("effective_config", "study"),
+    threads: 1
+    resources:
+        mem_mb=200,
+    conda:
+        ENV
+    shell:
+        "cp {input} {output} 2> {log}"
 
 
 rule report_pdf:

@@ -39,7 +39,7 @@ rule summarize:
         **study.summarize_inputs(study.comparisons),
         floors=[study.metrics_table(d, "floor") for d in study.deformations],
     output:
-        summary=RESULTS / "tables" / "summary.csv",
+        summary=report(RESULTS / "tables" / "summary.csv", caption="../report/summary.rst", category="Accuracy"),
         markdown=RESULTS / "tables" / "summary.md",
         timings=RESULTS / "tables" / "stage_timings.csv",
     params:
