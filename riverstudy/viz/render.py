@@ -24,7 +24,7 @@ RELIEF_TOP = 0.1
 TERRAIN_COLORS = [(0.0, "#5a4732"), (0.45, "#8f7752"), (0.82, "#cdb98d"), (0.885, "#b7bd83"),
                   (0.91, "#9bb06c"), (1.0, "#86a05c")]
 TITLE_BAND = 0.12  # least top fraction of a panel kept free of the scene for its title (more for long titles)
-FONT_SHARE = 0.009  # VTK font size / image width: text of about 8 pt at a 17 cm text width
+FONT_SHARE = 0.0082  # VTK font size / image width: text of about 8 pt at a 17 cm text width
 MARK_COLOR = "#b0202a"
 RELIEF = "relief"  # optional terrain point data; "height" is used otherwise
 CAMERA_DIRECTION = np.array([0.3, -1.0, 0.85])  # from the right bank, a little downstream, above

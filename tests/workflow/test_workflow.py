@@ -39,6 +39,27 @@ def test_sweep_row_naming_an_unknown_deformation_is_rejected(tmp_path):
     assert "unknown deformation(s) ['wiggle']; allowed: ['bend']" in result.stdout + result.stderr
 
 
+def test_the_report_rules_read_the_templates_by_relative_paths(tmp_path):
+    """Rule inputs from the repository (the templates) are relative to the working directory:
+    the same in a moved or cloned project, so its records do not ask for a rebuild, and they
+    still resolve from another working directory (here a temporary one)."""
+    import re
+
+    for cwd, directory in ((ROOT, None), (tmp_path, tmp_path)):
+        where = ("--directory", str(directory)) if directory else ()
+        result = run_snakemake_cli("docs", "report", "-n", "-p", "--forcerun", "docs", "report", *where,
+                                   "--configfile", str(CONFIGS / "tiny.yaml"), cwd=cwd)
+        commands = result.stdout + result.stderr
+        found = re.findall(r"--(template|summary-template) (\S+)", commands)
+        assert {kind for kind, _ in found} == {"template", "summary-template"}, commands
+        for kind, path in found:
+            assert not os.path.isabs(path), (kind, path)
+            name = "study.md.j2" if kind == "template" else "summary.md.j2"
+            assert (cwd / path).resolve() == ROOT / "paper" / name
+        if directory is None:
+            shutil.rmtree(ROOT / "results" / "tiny", ignore_errors=True)  # the config the dry run wrote
+
+
 def test_bad_config_is_rejected_before_any_job(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("study: {name: bad}\nterrain: {}\nmethod_b: {groups: 0}\n")
@@ -67,10 +88,13 @@ def test_tiny_study_produces_tables_figures_and_report(tiny_study):
         assert (results / "figures" / f"{name}.png").stat().st_size > 10_000, name
     html = (results / "report" / "study.html").read_text()
     assert "Table 1 reproduced" in html and html.count("data:image/png;base64,") >= 8
-    from riverstudy.report.pdf import toolchain_problem
+    assert "width_ratio_mad_x_floor" not in html.split("<body>")[1]  # headers in words, not code names
+    from riverstudy.report.pdf import layout_problems, render_document, toolchain_problem
 
     if toolchain_problem() is None:  # render.report_pdf: auto
         assert (results / "report" / "study.pdf").read_bytes()[:5] == b"%PDF-"
+        # every printed page reads: no orphan heading, no figure without its caption, no cut table
+        assert layout_problems(render_document(results / "report" / "study.html")) == []
     assert (results / "logs" / "simulate" / "base" / "high-seed1.log").exists()
     assert (results / "benchmarks" / "simulate" / "base" / "high-seed1.tsv").exists()
 
@@ -89,6 +113,10 @@ def test_snakemake_report_builds(tiny_study):
     run_snakemake_cli("--configfile", str(CONFIGS / "tiny.yaml"), "--report", "report.html", cwd=tiny_study)
     page = (tiny_study / "report.html").read_text(errors="replace")
     assert "Figure 7 reproduced" in page or "fig7_bend" in page
+    # the promised sections: the effective config, the summary tables; the write-up is not embedded
+    for name in ("config.yaml", "summary.csv", "stability_onsets.csv", "Configuration"):
+        assert name in page, name
+    assert "study.html" not in page.replace("report/study.html", "")  # named in the description only
 
 
 @pytest.mark.slow

@@ -59,7 +59,7 @@ def sweep_summaries():
 
 # ---------------------------------------------------------------------- report
 def project_file(*parts):
-    """A file of this repository, as a rule input: relative to the working directory, since that
+    """A file of this repository for the inputs of jobs: relative to the working directory, since that
     is what Snakemake resolves a relative input against (not ``workflow.basedir``). Its records
     then name the same file in a moved or cloned project (an absolute path would differ, and the
     job would re-run), and the path still resolves when the working directory is elsewhere
