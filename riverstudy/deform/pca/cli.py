@@ -18,6 +18,7 @@ import json
 import logging
 import time
 
+from riverstudy.deform import stage as deform_stage
 from riverstudy.deform.pca.method import PcaSettings
 from riverstudy.deform.pca.sequence import (
     VARIANTS,
@@ -27,17 +28,9 @@ from riverstudy.deform.pca.sequence import (
     fit_sequence,
     groups_table,
 )
-from riverstudy.deform.stage import (
-    add_correct_argument,
-    correcting_writer,
-    derived_writer,
-    method_seconds,
-    write_method_diagnostics,
-    written_method,
-)
-from riverstudy.io.atomic import atomic_output
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs, provenance_header, provenance_json
+from riverstudy.io.tables import write_csv
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 
@@ -57,14 +50,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="deformed particle sequence (H5Part)")
     parser.add_argument("--groups", required=True, help="per-group table (CSV)")
     parser.add_argument("--diagnostics", required=True, help="timings, degenerate cases, provenance (JSON)")
-    add_correct_argument(parser)
+    deform_stage.add_correct_argument(parser)
 
 
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     settings = PcaSettings.from_config(config["method_b"])
     method = VARIANTS[args.variant]
-    written = written_method(method, args.correct)
+    written = deform_stage.written_method(method, args.correct)
     start = time.perf_counter()
     base, deformed = load_terrain(args.base_terrain), load_terrain(args.deformed_terrain)
     ref_corr = Correspondence(args.variant, base)
@@ -79,11 +72,11 @@ def run(args: argparse.Namespace) -> None:
         table = groups_table(fitted)
         provenance = provenance_attrs(config, seed, stage=STAGE, method=written, variant=args.variant,
                                       inputs=inputs)
-        with derived_writer(args.out, reference, provenance, "reference") as writer:
-            front = correcting_writer(args, config, writer, args.deformed_terrain, deformed)
+        with deform_stage.derived_writer(args.out, reference, provenance, "reference") as writer:
+            front = deform_stage.correcting_writer(args, config, writer, args.deformed_terrain, deformed)
             apply_start = time.perf_counter()
             apply_sequence(reference, front or writer, ref_corr, fitted)
-            apply_seconds = method_seconds(time.perf_counter() - apply_start, front)
+            apply_seconds = deform_stage.method_seconds(time.perf_counter() - apply_start, front)
             timings = {"fit_s": fit_seconds, "apply_s": apply_seconds,
                        "total_s": time.perf_counter() - start}
             if front:
@@ -94,10 +87,7 @@ def run(args: argparse.Namespace) -> None:
     log.info("%s applied to %d frames in %.2f s -> %s", method, frames["reference"], apply_seconds, args.out)
 
     header = provenance_header(config, seed, stage=STAGE, method=written, variant=args.variant)
-    with atomic_output(args.groups) as tmp:
-        with open(tmp, "w") as handle:
-            handle.write(header)
-            table.to_csv(handle, index=False)
+    write_csv(args.groups, table, header)
     diagnostics = {
         "stage": STAGE,
         "method": method,
@@ -112,4 +102,5 @@ def run(args: argparse.Namespace) -> None:
         "degenerate": degenerate_reports(fitted),
         "provenance": provenance_json(provenance),
     }
-    write_method_diagnostics(args.diagnostics, diagnostics, front, config, method, provenance, STAGE, args.out)
+    deform_stage.write_method_diagnostics(args.diagnostics, diagnostics, front, config, method, provenance, STAGE,
+                                          args.out)
