@@ -64,6 +64,7 @@ h1, h2, h3, h4 { break-after: avoid; break-inside: avoid; }
 p, li { orphans: 3; widows: 3; }
 figure { break-inside: avoid; margin: 8pt 0 12pt; }
 img { max-width: 100%; max-height: 150mm; width: auto; height: auto; image-resolution: 150dpi; }
+figure.tall img { max-height: 215mm; }
 figcaption, .caption { font-size: 8.5pt; }
 .caption { break-after: avoid; }
 .table-block { overflow: visible; margin: 6pt 0 10pt; }
@@ -132,8 +133,9 @@ class ReportContext:
             frame = frame[frame[key] == wanted]
         return frame.to_dict("records")
 
-    def figure(self, name: str, caption: str = "") -> str:
-        """A figure with its caption below it (first sentence in bold)."""
+    def figure(self, name: str, caption: str = "", tall: bool = False) -> str:
+        """A figure with its caption below it (first sentence in bold); ``tall``: one that may take
+        most of a printed page (a grid of many panel rows) rather than be shrunk to the usual cap."""
         if name not in self._figures:
             raise KeyError(f"report template asks for figure {name!r}; available: {sorted(self._figures)}")
         caption = " ".join(caption.split())
@@ -141,7 +143,9 @@ class ReportContext:
             return f"![{name}]({self.figure_links}/{name}.png)\n\n{_lead(caption, '**')}" if caption else \
                 f"![{name}]({self.figure_links}/{name}.png)"
         data = base64.b64encode(self._figures[name].read_bytes()).decode()
-        return (f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{data}"/>'
+        kind = ' class="tall"' if tall else ""
+        return (f'<figure{kind}><img alt="{html.escape(name)}" '
+                f'src="data:image/png;base64,{data}"/>'
                 f"<figcaption>{_lead(html.escape(caption), 'b')}</figcaption></figure>")
 
     def findings(self, terrain: str) -> dict:

@@ -141,7 +141,7 @@ def sweep_figure(path, table: pd.DataFrame, errors: list[str], breakdown_multipl
         raise ValueError(f"sweep table varies none of {list(SWEEP_PARAMETERS)}")
     methods, families = _styles(table)
     columns = list(errors) + ["wall_time_s"]
-    fig, axes = figure(len(parameters), len(columns), 1.75 * len(parameters) + 1.0)
+    fig, axes = figure(len(parameters), len(columns), 1.45 * len(parameters) + 1.0)  # 5 rows: one page
     drawn = set()
     for index, (row_axes, parameter) in enumerate(zip(axes, parameters)):
         rows = sweep_rows(table, parameter)
