@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> None:
 
     point = {}
     for text in args.sweep_point:
-        key, value = _split_assignment("--sweep-point", text)
+        key, value = split_assignment("--sweep-point", text, "KEY=VALUE")
         if key in point:
             raise StageError(f"--sweep-point: key {key!r} given twice")
         point[key] = value
