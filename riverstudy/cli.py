@@ -11,8 +11,9 @@ import importlib
 import logging
 import sys
 
+from riverstudy import interrupts
 from riverstudy.config import ConfigError
-from riverstudy.stage import StageError
+from riverstudy.stage import StageError, check_stage_paths
 
 # (subcommand, module, one-line help) in data-flow order
 STAGES = [
@@ -51,7 +52,7 @@ def build_parser(stage: str | None = None) -> argparse.ArgumentParser:
         module = importlib.import_module(module_name)
         stage_parser = sub.add_parser(name, help=help_text, description=(module.__doc__ or help_text).strip())
         module.configure(stage_parser)
-        stage_parser.set_defaults(_run=module.run)
+        stage_parser.set_defaults(_run=module.run, _actions=stage_parser._actions)
     return parser
 
 
@@ -70,11 +71,18 @@ def main(argv: list[str] | None = None) -> int:
         format="%(asctime)s %(name)s %(levelname)s %(message)s",
         stream=sys.stderr,
     )
-    try:
-        args._run(args)
-    except (ConfigError, StageError, ValueError, FileNotFoundError, OSError) as err:
-        print(f"riverstudy {args.stage}: error: {err}", file=sys.stderr)
-        return 2
+    # SIGTERM (what schedulers send) ends a stage as Ctrl-C does: temporaries removed, one line, 128 + signal
+    with interrupts.handled():
+        try:
+            check_stage_paths(args._actions, args)
+            args._run(args)
+        except (ConfigError, StageError, ValueError, FileNotFoundError, OSError) as err:
+            print(f"riverstudy {args.stage}: error: {err}", file=sys.stderr)
+            return 2
+        except interrupts.Interrupted as interrupt:
+            print(f"riverstudy {args.stage}: error: {interrupt}; unfinished outputs were discarded",
+                  file=sys.stderr)
+            return 128 + interrupt.signum
     return 0
 
 

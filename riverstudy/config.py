@@ -2,13 +2,17 @@
 
 The same schema (``workflows/schemas/config.schema.yaml``) serves the Snakefile and the
 ``riverstudy`` CLI, so a stage run by hand accepts exactly what the workflow accepts.
-Every error names the key, the offending value and what is allowed, and is raised before
-any compute.
+Every error names the key, the offending value (a short prefix of it) and what is allowed,
+and is raised before any compute. Every number must be finite (YAML's ``.inf`` and ``.nan`` are
+numbers to JSON schema) unless its schema says ``allowNonFinite: true``; a config that expands to
+more than ``MAX_CONFIG_NODES`` values (YAML aliases nested into a "billion laughs") is refused
+before anything walks it.
 """
 
 from __future__ import annotations
 
 import copy
+import math
 import os
 from functools import lru_cache
 from pathlib import Path
@@ -17,11 +21,69 @@ from typing import Any
 import jsonschema
 import yaml
 
+from riverstudy.io.paths import missing_reason
+
 SCHEMA_PATH = Path(__file__).resolve().parent.parent / "workflows" / "schemas" / "config.schema.yaml"
 
 
 class ConfigError(ValueError):
     """A study config is malformed or violates the schema."""
+
+
+MAX_CONFIG_NODES = 100_000  # values (mappings, lists, scalars) of a config, aliases expanded
+QUOTE_LENGTH = 80  # characters of a value an error message quotes
+
+
+def quote(value: Any, limit: int = QUOTE_LENGTH) -> str:
+    """``repr(value)`` cut to ``limit`` characters (a message must not repeat a huge value)."""
+    if isinstance(value, (dict, list)) and _expanded_size(value, limit) > limit:
+        return f"<a {type(value).__name__} of more than {limit} values>"
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def _expanded_size(value: Any, limit: int) -> int:
+    """How many values ``value`` holds with shared parts (YAML aliases) counted each time they
+    appear, counted only up to just past ``limit`` (in time proportional to the distinct parts)."""
+    sizes: dict[int, int] = {}
+
+    def size(item: Any) -> int:
+        if not isinstance(item, (dict, list)):
+            return 1
+        key = id(item)
+        if key not in sizes:
+            sizes[key] = limit + 1  # a cycle counts as too large
+            children = item.values() if isinstance(item, dict) else item
+            total = 1
+            for child in children:
+                total += size(child)
+                if total > limit:
+                    break
+            sizes[key] = min(total, limit + 1)
+        return sizes[key]
+
+    return size(value)
+
+
+def check_size(config: Any, source: str) -> None:
+    """Refuse a config that expands to more than ``MAX_CONFIG_NODES`` values (alias bombs)."""
+    if _expanded_size(config, MAX_CONFIG_NODES) > MAX_CONFIG_NODES:
+        raise ConfigError(
+            f"{source}: the config expands to more than {MAX_CONFIG_NODES:,} values (YAML aliases nested into "
+            "each other?); a study config holds a few hundred"
+        )
+
+
+def _finite_type(validator, types, instance, schema):
+    """JSON schema's ``type`` with every number finite unless the schema allows otherwise."""
+    if (isinstance(instance, float) and not math.isfinite(instance) and not schema.get("allowNonFinite")
+            and "number" in (types if isinstance(types, list) else [types])):
+        yield jsonschema.ValidationError(f"{instance!r} is not a finite number")
+        return
+    yield from jsonschema.Draft202012Validator.VALIDATORS["type"](validator, types, instance, schema)
+
+
+FiniteValidator = jsonschema.validators.extend(jsonschema.Draft202012Validator, {"type": _finite_type})
 
 
 @lru_cache(maxsize=1)
@@ -52,8 +114,10 @@ def _describe(error: jsonschema.ValidationError) -> str:
         )
     if validator == "required":
         return f"key '{key}': {error.message}"
+    if validator == "type" and isinstance(value, float) and not math.isfinite(value):
+        return f"key '{key}': value {value!r} is not a finite number; allowed: finite numbers"
     if validator == "type":
-        return f"key '{key}': value {value!r} has the wrong type; expected {schema.get('type')}"
+        return f"key '{key}': value {quote(value)} has the wrong type; expected {schema.get('type')}"
     if validator in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
         bound = {
             "minimum": ">=",
@@ -61,12 +125,26 @@ def _describe(error: jsonschema.ValidationError) -> str:
             "exclusiveMinimum": ">",
             "exclusiveMaximum": "<",
         }[validator]
-        return f"key '{key}': value {value!r} is out of range; allowed: {bound} {error.validator_value}"
+        return f"key '{key}': value {quote(value)} is out of range; allowed: {bound} {error.validator_value}"
     if validator == "enum":
-        return f"key '{key}': value {value!r} is not allowed; allowed values: {error.validator_value}"
-    if validator in ("minItems", "maxItems", "minLength", "minProperties"):
-        return f"key '{key}': value {value!r} is invalid: {error.message}"
-    return f"key '{key}': value {value!r} is invalid: {error.message}"
+        return f"key '{key}': value {quote(value)} is not allowed; allowed values: {error.validator_value}"
+    if validator == "pattern":
+        allowed = schema.get("patternDescription", f"matching {error.validator_value}")
+        return f"key '{key}': value {quote(value)} is not allowed; allowed: {allowed}"
+    if validator in ("minLength", "maxLength"):
+        bound = "at least" if validator == "minLength" else "at most"
+        return (f"key '{key}': value {quote(value)} is not allowed ({len(value)} characters); allowed: {bound} "
+                f"{error.validator_value} characters")
+    return f"key '{key}': value {quote(value)} is invalid: {quote(error.message, 2 * QUOTE_LENGTH)}"
+
+
+def _first_per_key(errors) -> list[jsonschema.ValidationError]:
+    """The errors by key; a value that is not a finite number gets that error alone (NaN would also
+    fail every bound, which would only repeat it)."""
+    errors = sorted(errors, key=lambda e: ([str(p) for p in e.absolute_path], e.validator))
+    non_finite = {tuple(e.absolute_path) for e in errors
+                  if e.validator == "type" and isinstance(e.instance, float) and not math.isfinite(e.instance)}
+    return [e for e in errors if tuple(e.absolute_path) not in non_finite or e.validator == "type"]
 
 
 def _fill_defaults(instance: Any, schema: dict) -> None:
@@ -94,9 +172,10 @@ def validate_config(config: dict, source: str = "config") -> dict:
     """Validate ``config`` (a parsed mapping) and return a copy with defaults filled in."""
     if not isinstance(config, dict):
         raise ConfigError(f"{source}: the top level must be a mapping of keys, got {type(config).__name__}")
+    check_size(config, source)
     schema = load_schema()
-    validator = jsonschema.Draft202012Validator(schema)
-    errors = sorted(validator.iter_errors(config), key=lambda e: (list(e.absolute_path), e.validator))
+    validator = FiniteValidator(schema)
+    errors = _first_per_key(validator.iter_errors(config))
     if errors:
         lines = [_describe(error) for error in errors]
         raise ConfigError(f"{source}: invalid config:\n  - " + "\n  - ".join(lines))
@@ -139,10 +218,9 @@ def _check_cross_fields(config: dict, source: str) -> None:
             "null); allowed: 0 <= dead_band <= tolerance, or null for the tolerance itself"
         )
     correspondence_file = config["method_a"].get("correspondence_file")
-    if correspondence_file and not os.path.exists(correspondence_file):
-        raise ConfigError(
-            f"{source}: key 'method_a.correspondence_file': file {correspondence_file!r} does not exist"
-        )
+    missing = missing_reason(correspondence_file) if correspondence_file else None
+    if missing:
+        raise ConfigError(f"{source}: key 'method_a.correspondence_file': file {quote(correspondence_file)} {missing}")
 
 
 def apply_overrides(config: dict, overrides: list[str] | None) -> dict:
@@ -155,17 +233,17 @@ def apply_overrides(config: dict, overrides: list[str] | None) -> dict:
     for override in overrides or []:
         key, sep, text = override.partition("=")
         if not sep or not key:
-            raise ConfigError(f"override {override!r}: expected KEY=VALUE, e.g. method_b.groups=8")
+            raise ConfigError(f"override {quote(override)}: expected KEY=VALUE, e.g. method_b.groups=8")
         try:
             value = yaml.safe_load(text)
         except yaml.YAMLError as err:
-            raise ConfigError(f"override {override!r}: value is not valid YAML: {err}") from err
+            raise ConfigError(f"override {quote(override)}: value is not valid YAML: {err}") from err
         node = config
         parts = key.split(".")
         for part in parts[:-1]:
             child = node.setdefault(part, {})
             if not isinstance(child, dict):
-                raise ConfigError(f"override {override!r}: key {part!r} holds a value, not a section")
+                raise ConfigError(f"override {quote(override)}: key {quote(part)} holds a value, not a section")
             node = child
         node[parts[-1]] = value
     return config
@@ -176,8 +254,9 @@ def load_config(path: str | os.PathLike, overrides: list[str] | None = None) -> 
 
     Raises ConfigError naming what is wrong."""
     path = Path(path)
-    if not path.exists():
-        raise ConfigError(f"config file {str(path)!r} does not exist")
+    missing = missing_reason(path)
+    if missing:
+        raise ConfigError(f"config file {str(path)!r} {missing}")
     try:
         text = path.read_text()
     except OSError as err:
@@ -188,5 +267,6 @@ def load_config(path: str | os.PathLike, overrides: list[str] | None = None) -> 
         raise ConfigError(f"config file {str(path)!r} is not valid YAML: {err}") from err
     if config is None:
         config = {}
-    source = str(path) + (f" (with overrides {', '.join(overrides)})" if overrides else "")
+    shown = [override if len(override) <= QUOTE_LENGTH else quote(override) for override in overrides or []]
+    source = str(path) + (f" (with overrides {', '.join(shown)})" if overrides else "")
     return validate_config(apply_overrides(config, overrides), source=source)

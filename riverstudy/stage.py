@@ -1,10 +1,16 @@
-"""What every stage CLI shares: the validated config, threads, the user-facing error."""
+"""What every stage CLI shares: the validated config, threads, the user-facing error, and the
+roles of its path arguments (``INPUT``, ``OUTPUT``, ...), from which ``check_stage_paths`` refuses
+an output that is one of the stage's inputs or another of its outputs, or a directory, before the
+stage runs (``riverstudy.cli.main`` calls it for every stage)."""
 
 from __future__ import annotations
 
 import argparse
+from typing import Callable
 
 from riverstudy.config import load_config
+from riverstudy.io.atomic import output_path_problem
+from riverstudy.io.paths import file_identity, missing_reason
 
 
 class StageError(RuntimeError):
@@ -15,8 +21,78 @@ class StageError(RuntimeError):
     """
 
 
+class PathRole:
+    """The ``type=`` of a path argument: it leaves the value as it is and tells ``check_stage_paths``
+    what the path is. ``named``: the values are ``NAME=PATH``; ``default``: the path an output gets
+    when the option is not given, from the other arguments (it is filled in before the check)."""
+
+    def __init__(self, kind: str, named: bool = False, default: Callable[[argparse.Namespace], str] | None = None):
+        self.kind, self.named, self.default = kind, named, default
+        self.__name__ = f"{kind} path"  # argparse names the type in its messages
+
+    def __call__(self, text: str) -> str:
+        return text
+
+    def derived(self, default: Callable[[argparse.Namespace], str]) -> "PathRole":
+        return PathRole(self.kind, self.named, default)
+
+    def path_of(self, value: str) -> str:
+        return value.partition("=")[2] if self.named and "=" in value else value
+
+
+INPUT = PathRole("input")
+NAMED_INPUT = PathRole("input", named=True)  # NAME=PATH
+OUTPUT = PathRole("output")
+OUTPUT_FOLDER = PathRole("output folder")
+
+
+def stage_paths(actions, args: argparse.Namespace) -> dict[str, list[tuple[str, str]]]:
+    """(option, path) of every path argument of a stage, by kind; unset derived outputs are filled in."""
+    paths: dict[str, list[tuple[str, str]]] = {}
+    for action in actions:
+        role = action.type
+        if not isinstance(role, PathRole):
+            continue
+        value = getattr(args, action.dest, None)
+        if value is None and role.default is not None:
+            value = role.default(args)
+            setattr(args, action.dest, value)
+        if value is None:
+            continue
+        option = action.option_strings[-1] if action.option_strings else action.dest
+        for item in value if isinstance(value, list) else [value]:
+            paths.setdefault(role.kind, []).append((option, role.path_of(item)))
+    return paths
+
+
+def check_stage_paths(actions, args: argparse.Namespace) -> None:
+    """Refuse, before the stage runs: an input that is a symbolic link loop; an output that is a
+    directory, or that is (or resolves to) one of the inputs or another output."""
+    paths = stage_paths(actions, args)
+    inputs, outputs = paths.get("input", []), paths.get("output", []) + paths.get("output folder", [])
+    for option, path in inputs:
+        reason = missing_reason(path)
+        if reason and "loop" in reason:
+            raise StageError(f"{option} {path} {reason}")
+    seen: dict[tuple, tuple[str, str]] = {}
+    for option, path in inputs:
+        seen.setdefault(file_identity(path), (option, path))
+    for option, path in outputs:
+        if (option, path) not in paths.get("output folder", []):
+            problem = output_path_problem(path)
+            if problem:
+                raise StageError(f"{option} {path} {problem}")
+        other = seen.get(file_identity(path))
+        if other is not None:
+            kind = "input" if other in inputs else "output"
+            raise StageError(f"{option} {path} is the same file as the {kind} {other[0]} {other[1]}: a stage never "
+                             f"writes over its own {kind}s; choose another path")
+        seen[file_identity(path)] = (option, path)
+
+
 def add_config_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", required=True, help="study config YAML (validated against the schema)")
+    parser.add_argument("--config", required=True, type=INPUT,
+                        help="study config YAML (validated against the schema)")
     parser.add_argument("--threads", type=int, default=None, help="Numba threads (default: study.threads)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config key (dotted path, YAML value), e.g. method_b.groups=8; repeatable")

@@ -10,6 +10,8 @@ the reader loads one step at a time, so no sequence is ever held whole in memory
 
 from __future__ import annotations
 
+import contextlib
+import math
 import os
 import zlib
 from dataclasses import dataclass
@@ -19,11 +21,18 @@ from typing import Iterator
 import h5py
 import numpy as np
 
-from riverstudy.io.atomic import temporary_path
+from riverstudy.interrupts import deferred
+from riverstudy.io.atomic import atomic_output
+from riverstudy.io.hdf5 import HDF5Output
+from riverstudy.io.paths import missing_reason
 
 FLOAT_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "density")
 FIELDS = FLOAT_FIELDS + ("id",)
 REQUIRED_ROOT_ATTRS = ("particle_radius", "frame_rate")
+# sane ranges of the root attributes (metres, frames per second): a radius of 0, 1e-9 or NaN is a
+# broken file, not a simulation
+RADIUS_RANGE = (1e-5, 10.0)
+FRAME_RATE_RANGE = (1e-3, 1e6)
 STEP_PREFIX = "Step#"
 
 
@@ -78,36 +87,50 @@ def _crc32(values: np.ndarray) -> int:
 class ParticleSequenceWriter:
     """Stream frames into an H5Part file; the file appears under its final name only on close.
 
-    Use as a context manager. An exception inside the block removes the temporary file.
+    Use as a context manager. An exception inside the block removes the temporary file; so does a
+    write the operating system refuses (disk full, ...), which raises ``OutputWriteError`` naming
+    the file after the frame it happened in (``riverstudy.io.hdf5``).
     """
 
     def __init__(self, path: str | os.PathLike, attrs: dict, particle_radius: float, frame_rate: float):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = temporary_path(self.path)
-        self._file = h5py.File(self._tmp, "w")
-        for key, value in attrs.items():
-            self._file.attrs[key] = value
-        self._file.attrs["particle_radius"] = float(particle_radius)
-        self._file.attrs["frame_rate"] = float(frame_rate)
+        self._output = contextlib.ExitStack()
+        self._tmp = self._output.enter_context(atomic_output(self.path))
+        try:
+            self._h5 = HDF5Output(self._tmp)
+            self._file = self._h5.file
+            with deferred():
+                for key, value in attrs.items():
+                    self._file.attrs[key] = value
+                self._file.attrs["particle_radius"] = float(particle_radius)
+                self._file.attrs["frame_rate"] = float(frame_rate)
+            self._h5.check()
+        except BaseException as err:
+            if hasattr(self, "_h5"):
+                self._h5.abort()
+            self._output.__exit__(type(err), err, err.__traceback__)
+            raise
         self.particle_radius = float(particle_radius)
         self.n_frames = 0
 
     def write_frame(self, time: float, positions, velocities, density, ids) -> None:
         positions, velocities, density, ids = _check_frame_arrays(positions, velocities, density, ids)
-        group = self._file.create_group(f"{STEP_PREFIX}{self.n_frames}")
-        group.attrs["TimeValue"] = float(time)
         columns = {}
         for axis, name in enumerate(("x", "y", "z")):
             columns[name] = np.ascontiguousarray(positions[:, axis])
             columns["v" + name] = np.ascontiguousarray(velocities[:, axis])
         columns.update(density=density, id=ids)
-        for name in FIELDS:
-            group.create_dataset(name, data=columns[name])
-        # A checksum per dataset: a corrupted block of particle data fails on read instead of
-        # passing as wrong numbers (HDF5's own Fletcher-32 filter needs chunked storage, whose
-        # per-dataset bookkeeping made a reader's memory grow with every frame read).
-        group.attrs[CHECKSUM_ATTR] = np.array([_crc32(columns[name]) for name in FIELDS], dtype=np.uint32)
+        with deferred():
+            group = self._file.create_group(f"{STEP_PREFIX}{self.n_frames}")
+            group.attrs["TimeValue"] = float(time)
+            for name in FIELDS:
+                group.create_dataset(name, data=columns[name])
+            # A checksum per dataset: a corrupted block of particle data fails on read instead of
+            # passing as wrong numbers (HDF5's own Fletcher-32 filter needs chunked storage, whose
+            # per-dataset bookkeeping made a reader's memory grow with every frame read).
+            group.attrs[CHECKSUM_ATTR] = np.array([_crc32(columns[name]) for name in FIELDS], dtype=np.uint32)
+            del group
+        self._h5.check()
         self.n_frames += 1
 
     def write(self, frame: Frame) -> None:
@@ -115,19 +138,27 @@ class ParticleSequenceWriter:
 
     def set_attrs(self, **attrs) -> None:
         """Attributes known only at the end (timings, diagnostics summaries)."""
-        for key, value in attrs.items():
-            self._file.attrs[key] = value
+        with deferred():
+            for key, value in attrs.items():
+                self._file.attrs[key] = value
+        self._h5.check()
 
     def close(self) -> None:
-        self._file.attrs["n_frames"] = self.n_frames
-        self._file.close()
-        os.replace(self._tmp, self.path)
+        try:
+            with deferred():
+                self._file.attrs["n_frames"] = self.n_frames
+            self._h5.close()
+        except BaseException as err:
+            self._h5.abort()
+            self._output.__exit__(type(err), err, err.__traceback__)
+            raise
+        self._output.close()  # renames the file to its final name
 
     def abort(self) -> None:
-        try:
-            self._file.close()
-        finally:
-            self._tmp.unlink(missing_ok=True)
+        """Discard the file (nothing appears under the final name)."""
+        self._h5.abort()
+        failure = RuntimeError("writer aborted")
+        self._output.__exit__(RuntimeError, failure, None)
 
     def __enter__(self) -> "ParticleSequenceWriter":
         return self
@@ -166,8 +197,9 @@ class ParticleSequenceReader:
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
-        if not self.path.exists():
-            raise ParticleFileError(f"{self.path}: particle file does not exist")
+        missing = missing_reason(self.path)
+        if missing:
+            raise ParticleFileError(f"{self.path}: particle file {missing}")
         try:
             self._file = h5py.File(self.path, "r")
         except OSError as err:
@@ -202,10 +234,41 @@ class ParticleSequenceReader:
             )
         self.n_frames = len(indices)
         self.attrs = attrs
-        self.particle_radius = float(attrs["particle_radius"])
-        self.frame_rate = float(attrs["frame_rate"])
+        self.particle_radius = self._root_number("particle_radius", RADIUS_RANGE, "m")
+        self.frame_rate = self._root_number("frame_rate", FRAME_RATE_RANGE, "frames per second")
+        previous = None
         for index in range(self.n_frames):
             self._check_step(index)
+            time = self._step_time(index)
+            if previous is not None and not time > previous:
+                raise ParticleFileError(
+                    f"{self.path}: {STEP_PREFIX}{index} is at TimeValue {time!r}, not after {STEP_PREFIX}{index - 1} "
+                    f"at {previous!r}; expected strictly increasing frame times")
+            previous = time
+
+    def _root_number(self, key: str, allowed: tuple[float, float], unit: str) -> float:
+        """A root attribute that must be a finite number in ``allowed`` (inclusive)."""
+        value = self.attrs[key]
+        try:
+            number = float(np.asarray(value).item())
+        except (TypeError, ValueError):
+            number = float("nan")
+        low, high = allowed
+        if not (math.isfinite(number) and low <= number <= high):
+            raise ParticleFileError(
+                f"{self.path}: root attribute '{key}' is {value!r}; expected a finite number of {unit} "
+                f"in [{low:g}, {high:g}]")
+        return number
+
+    def _step_time(self, index: int) -> float:
+        name = f"{STEP_PREFIX}{index}"
+        try:
+            time = float(np.asarray(self._file[name].attrs["TimeValue"]).item())
+        except (TypeError, ValueError, OSError, RuntimeError) as err:
+            raise ParticleFileError(f"{self.path}: {name} attribute 'TimeValue' is not a number: {err}") from err
+        if not math.isfinite(time):
+            raise ParticleFileError(f"{self.path}: {name} has TimeValue {time!r}; expected a finite time in seconds")
+        return time
 
     def _check_step(self, index: int) -> int:
         name = f"{STEP_PREFIX}{index}"
@@ -247,6 +310,7 @@ class ParticleSequenceReader:
         if stored is not None:
             self._check_checksums(name, data, stored)
         self._check_finite(name, data)
+        self._check_unique_ids(name, data["id"])
         positions = np.column_stack([data["x"], data["y"], data["z"]]).astype(np.float64, copy=False)
         velocities = np.column_stack([data["vx"], data["vy"], data["vz"]]).astype(np.float64, copy=False)
         return Frame(time, positions, velocities, data["density"].astype(np.float64), data["id"].astype(np.int64))
@@ -278,6 +342,17 @@ class ParticleSequenceReader:
             f"(id {int(data['id'][first])}) has {field} = {float(data[field][first])!r}; expected finite "
             "positions, velocities and densities"
         )
+
+    def _check_unique_ids(self, name: str, ids: np.ndarray) -> None:
+        """Every stage pairs particles across frames by id: one id twice in a frame is a broken file."""
+        ordered = np.sort(ids, kind="stable")
+        repeated = ordered[1:][ordered[1:] == ordered[:-1]]
+        if len(repeated):
+            first = int(repeated[0])
+            rows = np.flatnonzero(ids == first)[:2]
+            raise ParticleFileError(
+                f"{self.path}: {name} holds {len(np.unique(repeated))} particle id(s) more than once: id {first} "
+                f"at particles {int(rows[0])} and {int(rows[1])}; expected unique ids within a frame")
 
     def __iter__(self) -> Iterator[Frame]:
         for index in range(self.n_frames):

@@ -20,6 +20,7 @@ import pandas as pd
 import yaml
 
 from riverstudy.io.atomic import atomic_output, write_text_atomic
+from riverstudy.io.paths import missing_reason
 from riverstudy.io.provenance import provenance_header
 
 FORBIDDEN_NAME_CHARACTERS = "#,=\n\r\""
@@ -58,8 +59,9 @@ def write_table(path: str | os.PathLike, table: pd.DataFrame, config: dict, **pr
 def read_table(path: str | os.PathLike, required_columns=()) -> pd.DataFrame:
     """Read a table written by ``write_table`` (or any CSV); check its columns."""
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"table {path} does not exist")
+    missing = missing_reason(path)
+    if missing:
+        raise FileNotFoundError(f"table {path} {missing}")
     try:
         table = pd.read_csv(path, comment="#")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:

@@ -13,7 +13,8 @@ import json
 import logging
 from pathlib import Path
 
-from riverstudy.stage import StageError
+from riverstudy.stage import INPUT, OUTPUT, StageError
+from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.tables import check_name, write_table
 from riverstudy.metrics.compare import MetricSettings, compare_sequences, volume_change_stats
@@ -26,14 +27,14 @@ log = logging.getLogger(__name__)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--candidate", required=True, help="candidate particle sequence (H5Part)")
-    parser.add_argument("--truth", required=True, help="ground-truth particle sequence on the same terrain (H5Part)")
-    parser.add_argument("--terrain", required=True, help="terrain HDF5 file both sequences live on")
+    parser.add_argument("--candidate", required=True, type=INPUT, help="candidate particle sequence (H5Part)")
+    parser.add_argument("--truth", required=True, type=INPUT, help="ground-truth particle sequence on the same terrain (H5Part)")
+    parser.add_argument("--terrain", required=True, type=INPUT, help="terrain HDF5 file both sequences live on")
     parser.add_argument("--label", required=True, help="name of the candidate in the tables (unique per study, e.g. bend/A)")
     parser.add_argument("--terrain-name", help="terrain name in the tables (default: the terrain file's terrain_name)")
-    parser.add_argument("--out", required=True, help="comparison table (CSV)")
-    parser.add_argument("--profile", help="width profile table (CSV); default <out stem>_profile.csv")
-    parser.add_argument("--method-diagnostics", help="the method's diagnostics JSON; its 'volume_change' entry is reported")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="comparison table (CSV)")
+    parser.add_argument("--profile", type=OUTPUT.derived(lambda args: str(default_profile_path(args.out))), help="width profile table (CSV); default <out stem>_profile.csv")
+    parser.add_argument("--method-diagnostics", type=INPUT, help="the method's diagnostics JSON; its 'volume_change' entry is reported")
     parser.add_argument("--no-density", action="store_true", help="skip the SPH density statistics")
 
 
@@ -73,6 +74,7 @@ def run(args: argparse.Namespace) -> None:
     provenance = dict(stage="metrics", label=label, terrain_name=terrain_name, candidate=str(args.candidate),
                       truth=str(args.truth), terrain=str(args.terrain), config_file=str(args.config),
                       method_diagnostics=str(args.method_diagnostics or ""), spacing_m=comparison.spacing)
-    write_table(args.out, comparison.table, config, table_kind="comparison", **provenance)
-    write_table(profile_path, comparison.profile, config, table_kind="width_profile", **provenance)
+    with atomic_outputs(args.out, profile_path) as (out, profile):
+        write_table(out, comparison.table, config, table_kind="comparison", **provenance)
+        write_table(profile, comparison.profile, config, table_kind="width_profile", **provenance)
     log.info("%s: %d rows -> %s, profile -> %s", label, len(comparison.table), args.out, profile_path)

@@ -13,8 +13,8 @@ import argparse
 import logging
 from pathlib import Path
 
-from riverstudy.stage import StageError
-from riverstudy.io.atomic import write_text_atomic
+from riverstudy.stage import INPUT, NAMED_INPUT, OUTPUT, StageError
+from riverstudy.io.atomic import atomic_outputs, write_text_atomic
 from riverstudy.io.tables import check_name, markdown_table, read_table, write_table
 from riverstudy.metrics.compare import COMPARISON_COLUMNS
 from riverstudy.metrics.summary import MARKDOWN_COLUMNS, stage_timings, summarize
@@ -27,10 +27,10 @@ log = logging.getLogger(__name__)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--comparisons", nargs="+", required=True, help="comparison tables from 'riverstudy metrics'")
-    parser.add_argument("--noise-floor", nargs="+", default=[],
+    parser.add_argument("--comparisons", nargs="+", required=True, type=INPUT, help="comparison tables from 'riverstudy metrics'")
+    parser.add_argument("--noise-floor", nargs="+", default=[], type=INPUT,
                         help="comparison table(s) of the two ground-truth runs, one per terrain")
-    parser.add_argument("--benchmarks", nargs="*", default=[], metavar="NAME=PATH",
+    parser.add_argument("--benchmarks", nargs="*", default=[], type=NAMED_INPUT, metavar="NAME=PATH",
                         help="named Snakemake benchmark TSV files (every stage's cost is listed in --timings)")
     parser.add_argument("--cost", nargs="*", default=[], metavar="LABEL=STAGE[+STAGE...]",
                         help="cost of a label: benchmark names or TSV paths joined with '+'")
@@ -39,9 +39,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sweep-point", nargs="*", default=[], metavar="KEY=VALUE",
                         help="the sweep point summarised (swept keys and 'deformation'): leading columns of the "
                              "summary, which 'riverstudy sweep-table' reads")
-    parser.add_argument("--out", required=True, help="summary table (CSV)")
-    parser.add_argument("--markdown", help="also write a Markdown rendering of the key columns")
-    parser.add_argument("--timings", help="also write every --benchmarks stage's wall time and memory (CSV)")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="summary table (CSV)")
+    parser.add_argument("--markdown", type=OUTPUT, help="also write a Markdown rendering of the key columns")
+    parser.add_argument("--timings", type=OUTPUT, help="also write every --benchmarks stage's wall time and memory (CSV)")
 
 
 def _resolve_cost(option: str, spec: str, named: dict[str, StageCost]) -> tuple[StageCost, str]:
@@ -99,10 +99,11 @@ def run(args: argparse.Namespace) -> None:
                       cost=" ".join(args.cost), truth_cost=" ".join(args.truth_cost))
     if point:
         provenance["sweep_point"] = " ".join(args.sweep_point)
-    write_table(args.out, summary, config, table_kind="summary", **provenance)
-    if args.timings:
-        write_table(args.timings, stage_timings(named), config, table_kind="stage_timings", **provenance)
-    if args.markdown:
-        columns = [c for c in MARKDOWN_COLUMNS if c in summary.columns]
-        write_text_atomic(args.markdown, markdown_table(summary[columns], aligned=False))
+    with atomic_outputs(args.out, args.timings, args.markdown) as (out, timings, markdown):
+        write_table(out, summary, config, table_kind="summary", **provenance)
+        if timings:
+            write_table(timings, stage_timings(named), config, table_kind="stage_timings", **provenance)
+        if markdown:
+            columns = [c for c in MARKDOWN_COLUMNS if c in summary.columns]
+            write_text_atomic(markdown, markdown_table(summary[columns], aligned=False))
     log.info("summary of %d labels -> %s", len(summary), args.out)

@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from riverstudy.budget import check_memory
 from riverstudy.io.particles import ParticleSequenceReader, check_paired
 from riverstudy.metrics import shape, width
 from riverstudy.sph.density import DENSITY_METRICS
@@ -35,6 +36,7 @@ log = logging.getLogger(__name__)
 LENGTH = ("m", "spacing")
 RATIO = ("1",)
 COUNT = ("count",)
+VOXEL_BYTES = 128  # per voxel of the occupancy grid (measured: 80): deposits, time averages, IoU temporaries
 
 # name -> (units, level, meaning); level "frame" rows have frame >= 0, "sequence" rows frame = -1.
 METRICS: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -63,7 +65,8 @@ METRICS: dict[str, tuple[tuple[str, ...], str, str]] = {
     "volume_ratio_time_averaged": (RATIO, "sequence", "occupied volume ratio of the frame-averaged fields"),
     "empty_frames": (COUNT, "sequence", "frames where either set is empty"),
     "occupancy_support_radius": (LENGTH, "sequence", "reach of the volume-deposit kernel used for both sets"),
-    "volume_change_*": (RATIO, "sequence", "the method's own volume-change statistics, from its diagnostics JSON"),
+    "volume_change_*": (RATIO, "sequence", "the method's own volume-change statistics, from its diagnostics JSON "
+                        "(volume_change_inverted_fraction: share of particle-frames method A maps through det <= 0)"),
 }
 
 PROFILE_METRICS: dict[str, tuple[tuple[str, ...], str]] = {
@@ -94,6 +97,7 @@ class MetricSettings:
     width_min_particles: int
     hausdorff_percentile: float
     workers: int = 1  # KD-tree query threads
+    memory_budget_mb: float | None = None  # study.memory_budget_mb (None: unchecked)
 
     @classmethod
     def from_config(cls, config: dict, workers: int = 1) -> "MetricSettings":
@@ -107,6 +111,7 @@ class MetricSettings:
             width_min_particles=int(metrics["width_min_particles"]),
             hausdorff_percentile=float(metrics["hausdorff_percentile"]),
             workers=int(workers),
+            memory_budget_mb=config["study"].get("memory_budget_mb"),
         )
 
 
@@ -185,6 +190,8 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
     support = shape.occupancy_support_radius([candidate.particle_radius, truth.particle_radius],
                                              settings.voxel_size, settings.occupancy_support_voxels)
     grid = _occupancy_grid(terrain, settings, support)
+    check_memory(f"the metrics' occupancy grid of {grid.shape} voxels", np.prod(grid.shape, dtype=float) * VOXEL_BYTES,
+                 settings.memory_budget_mb, "raise metrics.voxel_size")
     log.info("%s: %d frames, occupancy grid %s voxels of %.4g m, deposit reach %.4g m",
              label, len(truth), grid.shape, grid.voxel_size, support)
     channel = width.ChannelCoordinates(terrain)
@@ -314,11 +321,12 @@ def _profile_table(label: str, terrain_name: str, spacing: float, profiles) -> p
 
 
 def volume_change_stats(diagnostics: dict, source: str = "diagnostics") -> dict[str, float]:
-    """The numeric fields of a method diagnostics' ``volume_change`` entry (empty if absent)."""
+    """The numeric fields of a method diagnostics' ``volume_change`` entry (empty if absent), and
+    ``inverted_fraction`` where the diagnostics flag an inverting field (method A's ``inverted``)."""
     entry = diagnostics.get("volume_change")
     if entry is None:
         log.warning("%s has no 'volume_change' entry: no volume-change rows", source)
-        return {}
+        entry = {}
     if not isinstance(entry, dict):
         raise ValueError(f"{source}: 'volume_change' must be an object of statistics, got {type(entry).__name__}")
     stats = {}
@@ -327,4 +335,9 @@ def volume_change_stats(diagnostics: dict, source: str = "diagnostics") -> dict[
             log.warning("%s: volume_change.%s is not a number (%r): skipped", source, key, value)
             continue
         stats[str(key)] = float(value) if math.isfinite(value) else float("nan")
+    method = diagnostics.get("method_diagnostics")  # A+: the correction's diagnostics hold method A's
+    inverted = diagnostics.get("inverted", method.get("inverted") if isinstance(method, dict) else None)
+    if isinstance(inverted, dict) and isinstance(inverted.get("fraction"), (int, float)):
+        # method A's flag of a field folding space over (det(I + grad v) <= 0), as a volume-change statistic
+        stats["inverted_fraction"] = float(inverted["fraction"])
     return stats

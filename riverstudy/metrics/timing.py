@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from riverstudy.io.paths import missing_reason
+
 WALL_COLUMN = "s"
 MEMORY_COLUMN = "max_rss"
 
@@ -42,8 +44,9 @@ def _nanmax(a: float, b: float) -> float:
 def read_benchmark(path: str | os.PathLike) -> StageCost:
     """Wall time and peak memory of one Snakemake benchmark TSV."""
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"benchmark file {path} does not exist")
+    missing = missing_reason(path)
+    if missing:
+        raise FileNotFoundError(f"benchmark file {path} {missing}")
     try:
         table = pd.read_csv(path, sep="\t", na_values=["NA", "-"])
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from riverstudy.io.atomic import atomic_output, write_text_atomic
 from riverstudy.report.build import ReportContext, render_markdown
-from riverstudy.stage import StageError, add_config_argument, load_stage_config, named_arguments
+from riverstudy.stage import (INPUT, NAMED_INPUT, OUTPUT, OUTPUT_FOLDER, StageError, add_config_argument,
+                              load_stage_config, named_arguments)
 
 SUMMARY_START = "<!-- results-summary:start (written by `snakemake docs`; edits here are overwritten) -->"
 SUMMARY_END = "<!-- results-summary:end -->"
@@ -24,13 +25,13 @@ SUMMARY_END = "<!-- results-summary:end -->"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--template", required=True, help="Jinja2 Markdown template of the page (paper/study.md.j2)")
-    parser.add_argument("--summary-template", help="Jinja2 Markdown template of the README's summary block")
-    parser.add_argument("--table", nargs="*", default=[], metavar="NAME=PATH", help="CSV tables the templates use")
-    parser.add_argument("--figure", nargs="*", default=[], metavar="NAME=PATH", help="PNG figures the templates use")
-    parser.add_argument("--out", required=True, help="the Markdown page to write (docs/results.md)")
-    parser.add_argument("--figures-dir", required=True, help="folder the figures are copied to (docs/figures)")
-    parser.add_argument("--readme", help="README whose summary block is rewritten (needs --summary-template)")
+    parser.add_argument("--template", required=True, type=INPUT, help="Jinja2 Markdown template of the page (paper/study.md.j2)")
+    parser.add_argument("--summary-template", type=INPUT, help="Jinja2 Markdown template of the README's summary block")
+    parser.add_argument("--table", nargs="*", default=[], type=NAMED_INPUT, metavar="NAME=PATH", help="CSV tables the templates use")
+    parser.add_argument("--figure", nargs="*", default=[], type=NAMED_INPUT, metavar="NAME=PATH", help="PNG figures the templates use")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="the Markdown page to write (docs/results.md)")
+    parser.add_argument("--figures-dir", required=True, type=OUTPUT_FOLDER, help="folder the figures are copied to (docs/figures)")
+    parser.add_argument("--readme", type=OUTPUT, help="README whose summary block is rewritten (needs --summary-template)")
 
 
 def replace_block(text: str, block: str, source: str) -> str:

@@ -12,7 +12,7 @@ import logging
 from pathlib import Path
 
 from riverstudy.io.atomic import atomic_output
-from riverstudy.stage import StageError, add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT, StageError, add_config_argument, load_stage_config
 
 log = logging.getLogger(__name__)
 
@@ -51,8 +51,8 @@ def html_to_pdf(html_path: str | Path, pdf_path: str | Path) -> int:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--html", required=True, help="the report's self-contained HTML")
-    parser.add_argument("--out", required=True, help="PDF to write")
+    parser.add_argument("--html", required=True, type=INPUT, help="the report's self-contained HTML")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="PDF to write")
 
 
 def run(args: argparse.Namespace) -> None:

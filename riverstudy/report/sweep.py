@@ -18,7 +18,7 @@ import pandas as pd
 
 from riverstudy.metrics.summary import FLOOR_COLUMNS
 from riverstudy.io.tables import read_table, write_table
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.study.sweeps import FAMILY_COLUMN, SWEEP_KEYS, check_sweep_columns, point_deformation, varied_values
 
 
@@ -76,8 +76,8 @@ def sweep_table(summaries: list[Path], config: dict) -> pd.DataFrame:
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--summaries", nargs="+", required=True, help="summary.csv of every sweep point")
-    parser.add_argument("--out", required=True, help="sweep table (CSV)")
+    parser.add_argument("--summaries", nargs="+", required=True, type=INPUT, help="summary.csv of every sweep point")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="sweep table (CSV)")
 
 
 def run(args: argparse.Namespace) -> None:

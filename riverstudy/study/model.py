@@ -15,6 +15,7 @@ from riverstudy.study.sweeps import point_deformation, variant_values
 SIMULATE, FIELD, PCA = "simulate", "deform_field", "deform_pca"
 STAGE_PREFIXES = {SIMULATE: "sim", FIELD: "field", PCA: "pca"}
 PCA_METHODS = ("B", "B-flow")
+CONFIG_DIGEST_LENGTH = 16  # hex digits of the effective config's SHA-256 in its file name
 
 
 class Study:
@@ -45,21 +46,26 @@ class Study:
         return cls(config, Path(results_root) / config["study"]["name"])
 
     # ------------------------------------------------------------------ config and rules
-    @property
-    def config_file(self) -> Path:
-        """The effective config every stage CLI reads."""
-        return self.results / "config.yaml"
-
-    def write_config(self) -> Path:
-        """Write ``config_file``, only when its content changes (so its age never triggers re-runs)."""
+    def _config_text(self) -> str:
         import yaml
 
+        return yaml.safe_dump(self.config, sort_keys=True)
+
+    @property
+    def config_file(self) -> Path:
+        """The effective config every stage CLI of this study reads: ``configs/<digest>.yaml``, named
+        by its content, so a file a running job reads is never rewritten (another invocation with an
+        edited config, even ``snakemake -n``, writes a file of another name)."""
+        return self.results / "configs" / f"{short_digest(self._config_text().encode(), CONFIG_DIGEST_LENGTH)}.yaml"
+
+    def write_config(self) -> Path:
+        """Write ``config_file`` unless it exists (same name, same content: it is never rewritten)."""
         from riverstudy.io.atomic import write_text_atomic
 
-        text = yaml.safe_dump(self.config, sort_keys=True)
-        if not self.config_file.exists() or self.config_file.read_text() != text:
-            write_text_atomic(self.config_file, text)
-        return self.config_file
+        path = self.config_file
+        if not path.exists():
+            write_text_atomic(path, self._config_text())
+        return path
 
     def config_hash(self, *sections: str) -> str:
         """Fingerprint of the config sections a rule depends on (a params rerun trigger)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from riverstudy.budget import check_memory
 from riverstudy.config import ConfigError
 from riverstudy.terrain.deform import deformed_params
 from riverstudy.terrain.generate import RiverTerrain
@@ -20,6 +21,13 @@ def terrain_params(config: dict, name: str) -> dict:
     return deformed_params(config["terrain"], deformations[name])
 
 
+TERRAIN_CELL_BYTES = 128  # per height-field cell: heights, channel coordinates, their temporaries
+
+
 def terrain_from_config(config: dict, name: str) -> RiverTerrain:
     """The terrain called ``name`` (``base`` or a deformation's name) of a validated config."""
-    return RiverTerrain(terrain_params(config, name))
+    params = terrain_params(config, name)
+    cells = (params["length"] / params["grid_spacing"] + 1) * (params["width"] / params["grid_spacing"] + 1)
+    check_memory(f"terrain {name!r}'s height field of {cells:,.0f} cells", cells * TERRAIN_CELL_BYTES, config,
+                 "raise terrain.grid_spacing (or lower terrain.length and terrain.width)")
+    return RiverTerrain(params)

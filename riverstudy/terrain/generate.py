@@ -21,6 +21,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from riverstudy.io.atomic import atomic_output
+from riverstudy.io.hdf5 import hdf5_output
+from riverstudy.io.paths import missing_reason
 from riverstudy.io.provenance import provenance_attrs
 from riverstudy.terrain.projection import project_to_centerline
 
@@ -300,7 +302,7 @@ def save_terrain(terrain: RiverTerrain, path: str | os.PathLike, config: dict | 
     xs, ys, heights = terrain.grid()
     s_grid, n_grid = terrain.to_channel(*np.meshgrid(xs, ys))
     emitter = terrain.emitter
-    with atomic_output(path) as tmp, h5py.File(tmp, "w") as handle:
+    with atomic_output(path) as tmp, hdf5_output(tmp) as handle:
         for key, value in provenance_attrs(config, seed, terrain_name=name).items():
             handle.attrs[key] = value
         handle.attrs["params"] = json.dumps(terrain.params, sort_keys=True)
@@ -332,8 +334,9 @@ class TerrainFileError(ValueError):
 def load_terrain(path: str | os.PathLike) -> RiverTerrain:
     """Rebuild the analytic terrain from the parameters stored in its file."""
     path = Path(path)
-    if not path.exists():
-        raise TerrainFileError(f"{path}: terrain file does not exist")
+    missing = missing_reason(path)
+    if missing:
+        raise TerrainFileError(f"{path}: terrain file {missing}")
     try:
         with h5py.File(path, "r") as handle:
             params = json.loads(handle.attrs["params"])

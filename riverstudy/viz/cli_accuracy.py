@@ -11,7 +11,7 @@ import argparse
 import logging
 
 from riverstudy.metrics.summary import read_summary
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.viz.accuracy import accuracy_figure
 from riverstudy.viz.metadata import figure_metadata
 
@@ -20,11 +20,11 @@ log = logging.getLogger(__name__)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--summary", required=True, help="study summary table (CSV from 'riverstudy summarize')")
+    parser.add_argument("--summary", required=True, type=INPUT, help="study summary table (CSV from 'riverstudy summarize')")
     parser.add_argument("--terrain", action="append", default=[],
                         help="only this terrain (repeatable; default: every terrain, coloured)")
     parser.add_argument("--title", default="", help="figure title")
-    parser.add_argument("--out", required=True, help="figure (PNG)")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="figure (PNG)")
 
 
 def run(args: argparse.Namespace) -> None:

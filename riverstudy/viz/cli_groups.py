@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from riverstudy.stage import StageError
+from riverstudy.stage import INPUT, OUTPUT, StageError
 from riverstudy.stage import add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 from riverstudy.viz.groups_plot import REFERENCE_COLOR, TARGET_COLOR, channel_banks, groups_figure, read_groups
@@ -22,12 +22,12 @@ log = logging.getLogger(__name__)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--groups", required=True, help="method B groups table (CSV from deform-pca)")
-    parser.add_argument("--groups-flow", help="method B-flow groups table (CSV), a second row of panels")
-    parser.add_argument("--base-terrain", help="base terrain T0 (HDF5): its banks in the plan view")
-    parser.add_argument("--deformed-terrain", help="deformed terrain T1 (HDF5): its banks in the plan view")
+    parser.add_argument("--groups", required=True, type=INPUT, help="method B groups table (CSV from deform-pca)")
+    parser.add_argument("--groups-flow", type=INPUT, help="method B-flow groups table (CSV), a second row of panels")
+    parser.add_argument("--base-terrain", type=INPUT, help="base terrain T0 (HDF5): its banks in the plan view")
+    parser.add_argument("--deformed-terrain", type=INPUT, help="deformed terrain T1 (HDF5): its banks in the plan view")
     parser.add_argument("--title", default="", help="figure title")
-    parser.add_argument("--out", required=True, help="figure (PNG)")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="figure (PNG)")
 
 
 def run(args: argparse.Namespace) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from riverstudy.stage import add_config_argument, load_stage_config, named_arguments
+from riverstudy.stage import INPUT, NAMED_INPUT, OUTPUT, add_config_argument, load_stage_config, named_arguments
 from riverstudy.terrain.generate import load_terrain
 from riverstudy.viz.metadata import figure_metadata
 from riverstudy.viz.scenes import channel_view_points, figure6, figure7, panel_name, read_water_frame, scene_mesh
@@ -21,17 +21,17 @@ log = logging.getLogger(__name__)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--base-terrain", required=True, help="base terrain T0 (HDF5)")
-    parser.add_argument("--deformed-terrain", required=True, help="deformed terrain T1 (HDF5)")
-    parser.add_argument("--reference", required=True, help="high-res reference run on T0 (H5Part)")
-    parser.add_argument("--target", required=True, help="low-res target run on T1 (H5Part)")
-    parser.add_argument("--method-a", required=True, help="method A result on T1 (H5Part)")
-    parser.add_argument("--method-b", required=True, help="method B result on T1 (H5Part)")
-    parser.add_argument("--truth", required=True, help="high-res ground-truth run on T1 (H5Part)")
-    parser.add_argument("--extra", action="append", default=[], metavar="LABEL=PATH",
+    parser.add_argument("--base-terrain", required=True, type=INPUT, help="base terrain T0 (HDF5)")
+    parser.add_argument("--deformed-terrain", required=True, type=INPUT, help="deformed terrain T1 (HDF5)")
+    parser.add_argument("--reference", required=True, type=INPUT, help="high-res reference run on T0 (H5Part)")
+    parser.add_argument("--target", required=True, type=INPUT, help="low-res target run on T1 (H5Part)")
+    parser.add_argument("--method-a", required=True, type=INPUT, help="method A result on T1 (H5Part)")
+    parser.add_argument("--method-b", required=True, type=INPUT, help="method B result on T1 (H5Part)")
+    parser.add_argument("--truth", required=True, type=INPUT, help="high-res ground-truth run on T1 (H5Part)")
+    parser.add_argument("--extra", action="append", default=[], type=NAMED_INPUT, metavar="LABEL=PATH",
                         help="a further Figure 7 panel (repeatable), e.g. B-flow=B-flow.h5")
-    parser.add_argument("--fig6", required=True, help="Figure 6 PNG")
-    parser.add_argument("--fig7", required=True, help="Figure 7 PNG")
+    parser.add_argument("--fig6", required=True, type=OUTPUT, help="Figure 6 PNG")
+    parser.add_argument("--fig7", required=True, type=OUTPUT, help="Figure 7 PNG")
 
 
 def run(args: argparse.Namespace) -> None:

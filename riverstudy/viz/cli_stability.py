@@ -11,7 +11,7 @@ import argparse
 import logging
 
 from riverstudy.io.tables import write_table
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.viz.metadata import figure_metadata
 from riverstudy.viz.sweep_plot import breakdown_onsets, first_breakdown, read_sweep, stability_figure
 
@@ -20,11 +20,11 @@ log = logging.getLogger(__name__)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--sweep", required=True, help="sweep results table with a 'strength' column (CSV)")
+    parser.add_argument("--sweep", required=True, type=INPUT, help="sweep results table with a 'strength' column (CSV)")
     parser.add_argument("--title", default="", help="figure title")
-    parser.add_argument("--out", required=True, help="figure (PNG)")
-    parser.add_argument("--points", help="also write the breakdown of every point (CSV)")
-    parser.add_argument("--onsets", help="also write, per family and method, the strength where each error breaks "
+    parser.add_argument("--out", required=True, type=OUTPUT, help="figure (PNG)")
+    parser.add_argument("--points", type=OUTPUT, help="also write the breakdown of every point (CSV)")
+    parser.add_argument("--onsets", type=OUTPUT, help="also write, per family and method, the strength where each error breaks "
                                          "down (CSV)")
 
 

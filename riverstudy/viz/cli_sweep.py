@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.viz.metadata import figure_metadata
 from riverstudy.viz.sweep_plot import read_sweep, sweep_figure
 
@@ -19,9 +19,9 @@ log = logging.getLogger(__name__)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--sweep", required=True, help="sweep results table (CSV)")
+    parser.add_argument("--sweep", required=True, type=INPUT, help="sweep results table (CSV)")
     parser.add_argument("--title", default="", help="figure title")
-    parser.add_argument("--out", required=True, help="figure (PNG)")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="figure (PNG)")
 
 
 def run(args: argparse.Namespace) -> None:

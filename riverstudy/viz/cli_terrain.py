@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 from riverstudy.viz.metadata import figure_metadata
 from riverstudy.viz.render import render_scene
@@ -13,9 +13,9 @@ from riverstudy.viz.scenes import scene_mesh
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--terrain", required=True, help="terrain HDF5 file")
+    parser.add_argument("--terrain", required=True, type=INPUT, help="terrain HDF5 file")
     parser.add_argument("--title", default="")
-    parser.add_argument("--out", required=True, help="PNG file")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="PNG file")
 
 
 def run(args: argparse.Namespace) -> None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.viz.metadata import figure_metadata
 from riverstudy.viz.width_plot import read_profiles, select_terrain, width_figure
 
@@ -19,11 +19,11 @@ log = logging.getLogger(__name__)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--profiles", nargs="+", required=True, help="width profile tables (CSV), one per label")
-    parser.add_argument("--noise-floor", help="the noise floor's width profile table (CSV)")
+    parser.add_argument("--profiles", nargs="+", required=True, type=INPUT, help="width profile tables (CSV), one per label")
+    parser.add_argument("--noise-floor", type=INPUT, help="the noise floor's width profile table (CSV)")
     parser.add_argument("--terrain", help="terrain to plot (default: the only one in the profiles)")
     parser.add_argument("--title", default="", help="figure title")
-    parser.add_argument("--out", required=True, help="figure (PNG)")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="figure (PNG)")
 
 
 def run(args: argparse.Namespace) -> None:

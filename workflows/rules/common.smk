@@ -23,8 +23,11 @@ study = Study.from_config(config)
 RESULTS = study.results
 THREADS = config["study"]["threads"]
 METRICS_THREADS = config["study"]["metrics_threads"]
-# The effective (validated, defaults filled) config every stage CLI reads; rewritten only when
-# its content changes, so rules re-run on changes of the config sections they use (params hashes).
+# The effective (validated, defaults filled) config every stage CLI reads: results/<study>/configs/
+# <digest>.yaml, named by its content and never rewritten, so a second invocation with an edited
+# config (even `snakemake -n`) cannot change what the running jobs of the first read. The rules name
+# it in their shell command, not in their params: they re-run on changes of the config sections they
+# use (the params' fingerprint), not on every change of the config.
 STUDY_CONFIG = str(study.write_config())
 ENV = "../envs/riverstudy.yaml"
 # The params of each rule carry code=stage_code_digest("<stage>") - the digest of the package code

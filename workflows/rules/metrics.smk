@@ -12,7 +12,6 @@ rule metrics:
         table=RESULTS / "metrics" / "{deformation}" / "{label}.csv",
         profile=RESULTS / "metrics" / "{deformation}" / "{label}_profile.csv",
     params:
-        config=STUDY_CONFIG,
         code=stage_code_digest("metrics"),
         fingerprint=study.config_hash("study", "simulation", "metrics"),
         label=lambda wc: label_of(wc.deformation, wc.label),
@@ -28,7 +27,7 @@ rule metrics:
     conda:
         ENV
     shell:
-        "riverstudy metrics --config {params.config} --threads {threads} "
+        "riverstudy metrics --config {STUDY_CONFIG} --threads {threads} "
         "--candidate {input.candidate} --truth {input.truth} --terrain {input.terrain} "
         "--label '{params.label}' --terrain-name '{params.terrain}' {params.diagnostics} "
         "--out {output.table} --profile {output.profile} > {log} 2>&1"
@@ -43,7 +42,6 @@ rule summarize:
         markdown=RESULTS / "tables" / "summary.md",
         timings=RESULTS / "tables" / "stage_timings.csv",
     params:
-        config=STUDY_CONFIG,
         code=stage_code_digest("summarize"),
         fingerprint=study.config_hash("study", "metrics"),
         costs=study.summarize_arguments(study.comparisons),
@@ -57,6 +55,6 @@ rule summarize:
     conda:
         ENV
     shell:
-        "riverstudy summarize --config {params.config} --comparisons {input.comparisons} "
+        "riverstudy summarize --config {STUDY_CONFIG} --comparisons {input.comparisons} "
         "--noise-floor {input.floors} {params.costs} "
         "--out {output.summary} --markdown {output.markdown} --timings {output.timings} > {log} 2>&1"

@@ -2,6 +2,8 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
   riverstudy study config. Every knob of the study lives here; code holds no study constants.
   Lengths in metres, times in seconds, SI units throughout; z is up, the river runs along +x.
+  Every number must be finite (no .inf or .nan) unless its entry says allowNonFinite: true; counts
+  have maxima far above any study, so that a typo fails here rather than as an exhausted memory.
 type: object
 additionalProperties: false
 required: [study, terrain]
@@ -12,10 +14,10 @@ properties:
     additionalProperties: false
     required: [name]
     properties:
-      name: {type: string, minLength: 1, pattern: "^[A-Za-z0-9_.-]+$", description: "results land under results/<name>/"}
-      seed: {type: integer, minimum: 0, default: 1, description: "base seed; every random choice derives from it"}
-      threads: {type: integer, minimum: 1, default: 2, description: "Numba threads per job of the timed stages (simulations, methods, correction): each runs alone on its cores, so its wall time is its own"}
-      metrics_threads: {type: integer, minimum: 1, default: 1, description: "threads per metrics job (not timed): on small frames one thread is faster, and single-thread jobs run side by side"}
+      name: {type: string, minLength: 1, maxLength: 64, pattern: "^[A-Za-z0-9_][A-Za-z0-9_.-]*$", patternDescription: "letters, digits, '_', '.' and '-', starting with a letter, digit or '_' (a folder name: not '.' or '..')", description: "results land under results/<name>/"}
+      seed: {type: integer, minimum: 0, maximum: 4294967295, default: 1, description: "base seed; every random choice derives from it"}
+      threads: {type: integer, minimum: 1, maximum: 1024, default: 2, description: "Numba threads per job of the timed stages (simulations, methods, correction): each runs alone on its cores, so its wall time is its own"}
+      metrics_threads: {type: integer, minimum: 1, maximum: 1024, default: 1, description: "threads per metrics job (not timed): on small frames one thread is faster, and single-thread jobs run side by side"}
       methods:
         type: array
         items: {enum: ["A", "B", "A+", "B+", "B-flow"]}
@@ -28,6 +30,7 @@ properties:
         uniqueItems: true
         default: ["low", "medium"]
         description: "re-simulation baselines a user would pick instead of deforming"
+      memory_budget_mb: {type: number, exclusiveMinimum: 0, maximum: 100000000, default: 8192, description: "a stage refuses (before allocating) what would need more memory than this, in MiB: the stored frames of a simulation, method B's groups, method A's lattice, the metrics' voxel grid; raise it on a machine with more"}
     default: {}
 
   terrain:
@@ -73,7 +76,7 @@ properties:
         properties:
           amplitude: {type: number, minimum: 0, default: 0.0}
           wavelength: {type: number, exclusiveMinimum: 0, default: 0.25}
-          seed: {type: integer, minimum: 0, default: 0}
+          seed: {type: integer, minimum: 0, maximum: 4294967295, default: 0}
       emitter:
         type: object
         additionalProperties: false
@@ -91,7 +94,7 @@ properties:
     default:
       bend: {strength: 1.0, change: {meander_amplitude: 0.12}, add_bends: [{center: 1.6, spread: 0.25, amplitude: 0.15}]}
     minProperties: 1
-    propertyNames: {pattern: "^[A-Za-z0-9_-]+$"}
+    propertyNames: {pattern: "^[A-Za-z0-9_-]+$", maxLength: 64}
     additionalProperties:
       type: object
       additionalProperties: false
@@ -138,32 +141,32 @@ properties:
           low: {type: number, exclusiveMinimum: 0, default: 0.02}
           medium: {type: number, exclusiveMinimum: 0, default: 0.014}
           high: {type: number, exclusiveMinimum: 0, default: 0.01}
-      frames: {type: integer, minimum: 1, default: 63, description: "frames stored (the paper stores 63)"}
-      frame_rate: {type: number, exclusiveMinimum: 0, default: 30.0}
+      frames: {type: integer, minimum: 1, maximum: 100000, default: 63, description: "frames stored (the paper stores 63)"}
+      frame_rate: {type: number, exclusiveMinimum: 0, maximum: 100000, default: 30.0}
       spinup: {type: number, minimum: 0, default: 1.0, description: "simulated time before the first stored frame"}
       rest_density: {type: number, exclusiveMinimum: 0, default: 1000.0}
       gravity: {type: number, minimum: 0, default: 9.81}
       density_tolerance: {type: number, exclusiveMinimum: 0, maximum: 0.1, default: 0.0005, description: "average density error target of the constant-density solve"}
       divergence_tolerance: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.001, description: "average divergence error (per step, relative) of the divergence-free solve"}
-      min_iterations: {type: integer, minimum: 0, default: 2}
-      max_iterations: {type: integer, minimum: 1, default: 100}
+      min_iterations: {type: integer, minimum: 0, maximum: 100000, default: 2}
+      max_iterations: {type: integer, minimum: 1, maximum: 100000, default: 100}
       divergence_solve: {type: boolean, default: true}
       cfl: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.4, description: "dt = cfl * 2r / max speed, clipped to [dt_min, dt_max] (SPlisHSPlasH cflMethod 1: cfl = 0.4 * cflFactor)"}
       dt_min: {type: number, exclusiveMinimum: 0, default: 0.00001}
       dt_max: {type: number, exclusiveMinimum: 0, default: 0.005}
       viscosity: {type: number, minimum: 0, default: 0.01, description: "XSPH velocity smoothing coefficient"}
       max_speed: {type: number, exclusiveMinimum: 0, default: 20.0, description: "a particle faster than this stops the run as unstable"}
-      reorder_every: {type: integer, minimum: 1, default: 25, description: "steps between spatial re-sorts of the particles"}
+      reorder_every: {type: integer, minimum: 1, maximum: 1000000, default: 25, description: "steps between spatial re-sorts of the particles"}
       boundary_margin: {type: number, minimum: 0, default: 0.1, description: "terrain sampled as boundary only within the channel band plus this margin"}
       emitter_speed: {type: number, exclusiveMinimum: 0, default: 1.0, description: "inflow speed along the channel tangent"}
       emitter_jitter: {type: number, minimum: 0, maximum: 0.5, default: 0.05, description: "random offset of emitted particles, in particle spacings"}
-      divergence_min_iterations: {type: integer, minimum: 0, default: 1, description: "minimum Jacobi iterations of the divergence-free solve"}
-      divergence_max_iterations: {type: integer, minimum: 1, default: 100}
-      divergence_min_neighbours: {type: integer, minimum: 0, default: 20, description: "particles with fewer fluid+boundary neighbours are left out of the divergence solve (free surface)"}
+      divergence_min_iterations: {type: integer, minimum: 0, maximum: 100000, default: 1, description: "minimum Jacobi iterations of the divergence-free solve"}
+      divergence_max_iterations: {type: integer, minimum: 1, maximum: 100000, default: 100}
+      divergence_min_neighbours: {type: integer, minimum: 0, maximum: 100000, default: 20, description: "particles with fewer fluid+boundary neighbours are left out of the divergence solve (free surface)"}
       warm_start: {type: number, minimum: 0, maximum: 1, default: 0.5, description: "fraction of the previous step's stiffness used as the first Jacobi iterate (0 = cold start)"}
       max_step_displacement: {type: number, exclusiveMinimum: 0, default: 1.0, description: "a particle moving farther than this many particle spacings in one step stops the run as unstable (time step far too large)"}
       max_escape_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.02, description: "more than this fraction of the particles leaving the domain in one step stops the run as unstable (water tunnelling through walls)"}
-      max_unconverged_steps: {type: integer, minimum: 1, default: 20, description: "a pressure solve missing its tolerance this many steps in a row stops the run as unstable"}
+      max_unconverged_steps: {type: integer, minimum: 1, maximum: 1000000, default: 20, description: "a pressure solve missing its tolerance this many steps in a row stops the run as unstable"}
       boundary_spacing: {type: number, exclusiveMinimum: 0, maximum: 2, default: 1.5, description: "boundary sample spacing in particle radii (one layer, Akinci volumes)"}
       wall_height: {type: number, exclusiveMinimum: 0, default: 0.2, description: "river walls (inlet plate, domain edges in the band) reach this far above the highest terrain in the band"}
       scenes:
@@ -181,7 +184,7 @@ properties:
               box: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 3, maxItems: 3, default: [0.2, 0.2, 0.3]}
               water_depth: {type: number, exclusiveMinimum: 0, default: 0.2}
               particle_radius: {type: number, exclusiveMinimum: 0, default: 0.005}
-              frames: {type: integer, minimum: 1, default: 11}
+              frames: {type: integer, minimum: 1, maximum: 100000, default: 11}
               frame_rate: {type: number, exclusiveMinimum: 0, default: 10.0}
           dambreak:
             type: object
@@ -194,7 +197,7 @@ properties:
               column_height: {type: ["number", "null"], default: null, description: "null = 2 a"}
               column_depth: {type: ["number", "null"], default: null, description: "extent along y from the y = 0 wall; null = the box width"}
               particle_radius: {type: number, exclusiveMinimum: 0, default: 0.01}
-              frames: {type: integer, minimum: 1, default: 51}
+              frames: {type: integer, minimum: 1, maximum: 100000, default: 51}
               frame_rate: {type: number, exclusiveMinimum: 0, default: 50.0}
               front_height: {type: number, exclusiveMinimum: 0, default: 1.5, description: "water within this many particle spacings of the floor counts as touching it (surge front)"}
       seeds:
@@ -202,9 +205,9 @@ properties:
         additionalProperties: false
         default: {}
         properties:
-          reference: {type: integer, minimum: 0, default: 1}
-          ground_truth: {type: array, items: {type: integer, minimum: 0}, minItems: 2, maxItems: 2, uniqueItems: true, default: [1, 2], description: "two seeds: the second gives the noise floor"}
-          target: {type: integer, minimum: 0, default: 1}
+          reference: {type: integer, minimum: 0, maximum: 4294967295, default: 1}
+          ground_truth: {type: array, items: {type: integer, minimum: 0, maximum: 4294967295}, minItems: 2, maxItems: 2, uniqueItems: true, default: [1, 2], description: "two seeds: the second gives the noise floor"}
+          target: {type: integer, minimum: 0, maximum: 4294967295, default: 1}
 
   method_a:
     type: object
@@ -214,28 +217,28 @@ properties:
     properties:
       lattice_spacing: {type: number, exclusiveMinimum: 0, default: 0.04, description: "node spacing of the field lattice; must be below the channel width"}
       lattice_padding: {type: number, minimum: 0, default: 0.1, description: "lattice extends this far beyond terrains and particles"}
-      max_lattice_nodes: {type: integer, minimum: 8, default: 4000000, description: "refuse lattices with more nodes than this (memory guard; raise lattice_spacing instead)"}
-      correspondences: {type: integer, minimum: 1, default: 3000, description: "corresponding point pairs sampled on the two terrain surfaces"}
+      max_lattice_nodes: {type: integer, minimum: 8, maximum: 1000000000, default: 4000000, description: "refuse lattices with more nodes than this (memory guard; raise lattice_spacing instead)"}
+      correspondences: {type: integer, minimum: 1, maximum: 10000000, default: 3000, description: "corresponding point pairs sampled on the two terrain surfaces"}
       correspondence_band: {type: number, minimum: 0, default: 0.2, description: "sampled pairs cover the channel plus this band on each side"}
       correspondence_file: {type: ["string", "null"], default: null, description: "CSV with columns x0,y0,z0,x1,y1,z1 instead of sampled pairs (bring your own terrains)"}
       splat: {enum: ["nearest", "trilinear"], default: "nearest", description: "pair -> lattice: fix the nearest node, or the cell's 8 corners with trilinear weights; pairs sharing a node are (weight-)averaged"}
       solver: {enum: ["direct", "cg"], default: "cg", description: "Laplace solve: cg (conjugate gradients, fast on large lattices) or direct (sparse LU, small lattices and reference)"}
       cg_preconditioner: {enum: ["multigrid", "jacobi"], default: "multigrid", description: "cg only: geometric multigrid V-cycle (size-independent iteration count) or Jacobi (for comparison)"}
       cg_tolerance: {type: number, exclusiveMinimum: 0, default: 1.0e-10, description: "cg only: stop at this residual relative to the right-hand side, per component"}
-      cg_max_iterations: {type: integer, minimum: 1, default: 500, description: "cg only: fail (clear error) beyond this many iterations"}
-      direct_max_unknowns: {type: integer, minimum: 1, default: 100000, description: "direct only: refuse larger systems (sparse LU fill-in would exhaust memory); use cg"}
+      cg_max_iterations: {type: integer, minimum: 1, maximum: 1000000, default: 500, description: "cg only: fail (clear error) beyond this many iterations"}
+      direct_max_unknowns: {type: integer, minimum: 1, maximum: 100000000, default: 100000, description: "direct only: refuse larger systems (sparse LU fill-in would exhaust memory); use cg"}
 
   method_b:
     type: object
     additionalProperties: false
     default: {}
     properties:
-      groups: {type: integer, minimum: 1, default: 16, description: "number G of groups along the flow, the same for reference and target"}
+      groups: {type: integer, minimum: 1, maximum: 100000, default: 16, description: "number G of groups along the flow, the same for reference and target"}
       binning: {enum: ["equal_width", "equal_count"], default: "equal_width", description: "group borders equally spaced in the grouping coordinate, or holding equal particle counts"}
       grouping: {enum: ["all_frames", "per_frame"], default: "all_frames", description: "all_frames: all frames superimposed, one transform set (paper Fig. 3(b)); per_frame: transforms per frame"}
-      smoothing_window: {type: integer, minimum: 1, default: 1, description: "per_frame only: group statistics pooled over this many frames (centred window) before fitting"}
+      smoothing_window: {type: integer, minimum: 1, maximum: 100000, default: 1, description: "per_frame only: group statistics pooled over this many frames (centred window) before fitting"}
       tangent_scale: {enum: ["unit", "spacing_ratio"], default: "unit", description: "scale along the flow tangent: 1, or target/reference ratio of group spacings"}
-      min_group_particles: {type: integer, minimum: 3, default: 10, description: "a group with fewer particles in either set is not fitted; its transform is interpolated from its neighbours"}
+      min_group_particles: {type: integer, minimum: 3, maximum: 1000000000, default: 10, description: "a group with fewer particles in either set is not fitted; its transform is interpolated from its neighbours"}
       bin_quantum: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.125, description: "fine-bin width of the streamed grouping, in particle radii of the set; group borders are exact to this"}
       min_std_dev: {type: number, minimum: 0, default: 0.01, description: "a principal std dev at or below this (in reference particle radii) counts as zero variance: scale 1 along that axis"}
       scale_limit: {type: number, minimum: 1, default: 10.0, description: "per-axis scales are clamped to [1/scale_limit, scale_limit] (reported)"}
@@ -247,7 +250,7 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      max_iterations: {type: integer, minimum: 0, default: 40, description: "Jacobi iterations of the unilateral density projection per frame at most (0 = only the terrain constraint)"}
+      max_iterations: {type: integer, minimum: 0, maximum: 100000, default: 40, description: "Jacobi iterations of the unilateral density projection per frame at most (0 = only the terrain constraint)"}
       tolerance: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "stop once the mean compression max(rho/rho0 - 1, 0) of the interior particles (metrics.interior_min_neighbours) is at most this; null = simulation.density_tolerance, the average density error the simulations themselves reach"}
       max_compression: {type: number, exclusiveMinimum: 0, default: 0.02, description: "and go on until no interior particle is compressed by more than this (the simulations stay below about 0.025)"}
       max_step: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.35, description: "largest move of a particle per iteration, in particle spacings (larger steps need fewer iterations but undo a squeeze less faithfully: 0.2 / 0.35 / 0.5 took 5.5 / 4.4 / 3.7 iterations per frame on the quick study's method B and left a squeezed test block at 0.79 / 0.82 / 0.86 of its Chamfer distance to the unsqueezed water)"}
@@ -266,7 +269,7 @@ properties:
     properties:
       voxel_size: {type: number, exclusiveMinimum: 0, default: 0.02}
       occupancy_threshold: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.5}
-      s_bins: {type: integer, minimum: 1, default: 24}
+      s_bins: {type: integer, minimum: 1, maximum: 100000, default: 24}
       width_percentiles:
         type: array
         items: {type: number, minimum: 0, maximum: 100}
@@ -274,10 +277,10 @@ properties:
         maxItems: 2
         default: [5, 95]
       hausdorff_percentile: {type: number, minimum: 50, maximum: 100, default: 95}
-      interior_min_neighbours: {type: integer, minimum: 1, default: 25, description: "particles with fewer fluid+boundary neighbours count as free surface"}
+      interior_min_neighbours: {type: integer, minimum: 1, maximum: 100000, default: 25, description: "particles with fewer fluid+boundary neighbours count as free surface"}
       breakdown_multiple: {type: number, exclusiveMinimum: 1, default: 4.0, description: "a method breaks down where its error exceeds this multiple of the noise floor"}
       occupancy_support_voxels: {type: number, minimum: 1, default: 2.0, description: "support radius of the kernel that deposits particle volume onto the voxel grid, in voxels; the particles' own support radius 4r is used where larger"}
-      width_min_particles: {type: integer, minimum: 1, default: 20, description: "an s-bin with fewer particles of either set has no width/depth (NaN)"}
+      width_min_particles: {type: integer, minimum: 1, maximum: 1000000000, default: 20, description: "an s-bin with fewer particles of either set has no width/depth (NaN)"}
       density_excess: {type: number, exclusiveMinimum: 0, default: 0.01, description: "relative density error above which an interior particle counts as compressed (or expanded) in the fraction statistics"}
 
   render:
@@ -285,13 +288,13 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      window_size: {type: array, items: {type: integer, minimum: 64}, minItems: 2, maxItems: 2, default: [1200, 800]}
-      frame: {type: integer, default: -1, description: "frame shown in figures; -1 = last"}
+      window_size: {type: array, items: {type: integer, minimum: 64, maximum: 16384}, minItems: 2, maxItems: 2, default: [1200, 800]}
+      frame: {type: integer, minimum: -100000, maximum: 100000, default: -1, description: "frame shown in figures; -1 = last"}
       surface_resolution: {type: number, exclusiveMinimum: 0, default: 0.5, description: "surface grid cell in particle radii"}
       surface_level: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.5, description: "water surface = this iso-level of the volume-fraction field (0.5: the surface of the particle cells)"}
-      surface_smoothing: {type: integer, minimum: 0, default: 20, description: "Taubin smoothing iterations of the water surface (0 = the raw flying-edges surface)"}
+      surface_smoothing: {type: integer, minimum: 0, maximum: 100000, default: 20, description: "Taubin smoothing iterations of the water surface (0 = the raw flying-edges surface)"}
       surface_support_voxels: {type: number, minimum: 1, default: 2.0, description: "least reach of the volume-deposit kernel in surface cells (the SPH support 4r is used where larger)"}
-      surface_max_voxels: {type: integer, minimum: 1000, default: 40000000, description: "surface grids larger than this are coarsened (logged) to bound memory (8 bytes a voxel)"}
+      surface_max_voxels: {type: integer, minimum: 1000, maximum: 10000000000, default: 40000000, description: "surface grids larger than this are coarsened (logged) to bound memory (8 bytes a voxel)"}
       view_margin: {type: number, minimum: 0, default: 1.0, description: "scene figures frame the channel plus this many channel half-widths on each side"}
       accuracy_errors:
         type: array

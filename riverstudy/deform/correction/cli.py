@@ -22,9 +22,10 @@ import time
 
 from riverstudy.deform.correction.sequence import FrameCorrector, correct_sequence, write_correction_diagnostics
 from riverstudy.deform.stage import derived_writer
+from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs
-from riverstudy.stage import StageError, add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT, StageError, add_config_argument, load_stage_config
 
 log = logging.getLogger(__name__)
 
@@ -33,10 +34,10 @@ STAGE = "correct"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--input", required=True, help="deformed particle sequence (H5Part), e.g. method A or B")
-    parser.add_argument("--terrain", required=True, help="terrain file the input was deformed onto")
-    parser.add_argument("--out", required=True, help="corrected particle sequence (H5Part)")
-    parser.add_argument("--diagnostics", required=True, help="timings, compression before/after, shape change (JSON)")
+    parser.add_argument("--input", required=True, type=INPUT, help="deformed particle sequence (H5Part), e.g. method A or B")
+    parser.add_argument("--terrain", required=True, type=INPUT, help="terrain file the input was deformed onto")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="corrected particle sequence (H5Part)")
+    parser.add_argument("--diagnostics", required=True, type=OUTPUT, help="timings, compression before/after, shape change (JSON)")
     parser.add_argument("--method", help="method name of the input if its file has no 'method' attribute "
                                          "(e.g. a simulation); the output is <method>+")
 
@@ -54,16 +55,17 @@ def input_method(attrs: dict, path: str, override: str | None) -> str:
 def run(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     config = load_stage_config(args)
-    with ParticleSequenceReader(args.input) as reader:
+    with ParticleSequenceReader(args.input) as reader, \
+            atomic_outputs(args.out, args.diagnostics) as (out_tmp, diagnostics_tmp):
         method = input_method(reader.attrs, args.input, args.method)
         corrected_method = f"{method}+"
         corrector = FrameCorrector.for_terrain_file(config, args.terrain, reader.particle_radius)
         inputs = {"input": args.input, "terrain": args.terrain}
         provenance = provenance_attrs(config, config["study"]["seed"], stage=STAGE, method=corrected_method,
                                       inputs=inputs)
-        with derived_writer(args.out, reader, provenance, "input") as writer:
+        with derived_writer(out_tmp, reader, provenance, "input") as writer:
             front = correct_sequence(reader, writer, corrector)
             timings = dict(front.timings, stage_s=time.perf_counter() - start)
             writer.set_attrs(timings=json.dumps(timings))
-    write_correction_diagnostics(args.diagnostics, front, config, corrected_method, method, provenance, STAGE, None,
-                                 args.out, timings)
+        write_correction_diagnostics(diagnostics_tmp, front, config, corrected_method, method, provenance, STAGE,
+                                     None, args.out, timings)

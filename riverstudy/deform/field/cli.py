@@ -13,7 +13,6 @@ incompressibility before it is written (variant A+, in this process; see
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import logging
 import time
@@ -35,10 +34,10 @@ from riverstudy.deform.stage import (
     write_method_diagnostics,
     written_method,
 )
-from riverstudy.io.atomic import atomic_output
+from riverstudy.io.atomic import atomic_outputs, save_mesh
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 
 log = logging.getLogger(__name__)
 
@@ -47,13 +46,13 @@ STAGE = "deform-field"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--reference", required=True, help="stored high-resolution particle sequence (H5Part)")
-    parser.add_argument("--base-terrain", help="terrain HDF5 the reference was simulated on (T0)")
-    parser.add_argument("--deformed-terrain", help="deformed terrain HDF5 (T1)")
-    parser.add_argument("--out", required=True, help="deformed particle sequence (H5Part)")
-    parser.add_argument("--field", required=True, help="the displacement field on its lattice (HDF5)")
-    parser.add_argument("--field-vti", help="also write the field as VTK image data (.vti) for ParaView")
-    parser.add_argument("--diagnostics", required=True, help="diagnostics JSON (timings, clamping, volume change)")
+    parser.add_argument("--reference", required=True, type=INPUT, help="stored high-resolution particle sequence (H5Part)")
+    parser.add_argument("--base-terrain", type=INPUT, help="terrain HDF5 the reference was simulated on (T0)")
+    parser.add_argument("--deformed-terrain", type=INPUT, help="deformed terrain HDF5 (T1)")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="deformed particle sequence (H5Part)")
+    parser.add_argument("--field", required=True, type=OUTPUT, help="the displacement field on its lattice (HDF5)")
+    parser.add_argument("--field-vti", type=OUTPUT, help="also write the field as VTK image data (.vti) for ParaView")
+    parser.add_argument("--diagnostics", required=True, type=OUTPUT, help="diagnostics JSON (timings, clamping, volume change)")
     add_correct_argument(parser)
 
 
@@ -78,24 +77,24 @@ def run(args: argparse.Namespace) -> None:
         deformed_terrain_file=str(args.deformed_terrain or ""),
         correspondence_source=settings.correspondence_source,
     )
-    with ParticleSequenceReader(args.reference) as reference, contextlib.ExitStack() as outputs:
-        field_tmp = outputs.enter_context(atomic_output(args.field))
-        vti_tmp = outputs.enter_context(atomic_output(args.field_vti)) if args.field_vti else None
-        diagnostics_tmp = outputs.enter_context(atomic_output(args.diagnostics))
-        writer = outputs.enter_context(derived_writer(args.out, reference, provenance, "reference"))
-        front = correcting_writer(args, config, writer, args.deformed_terrain,
-                                  terrains[-1] if args.deformed_terrain else None)
-        field_run = deform_sequence(reference, front or writer, terrains, settings)
-        timings = dict(field_run.timings, apply_s=method_seconds(field_run.timings["apply_s"], front))
+    with ParticleSequenceReader(args.reference) as reference, \
+            atomic_outputs(args.out, args.field, args.field_vti, args.diagnostics) as temporaries:
+        out_tmp, field_tmp, vti_tmp, diagnostics_tmp = temporaries
+        with derived_writer(out_tmp, reference, provenance, "reference") as writer:
+            front = correcting_writer(args, config, writer, args.deformed_terrain,
+                                      terrains[-1] if args.deformed_terrain else None)
+            field_run = deform_sequence(reference, front or writer, terrains, settings,
+                                        config["study"]["memory_budget_mb"])
+            timings = dict(field_run.timings, apply_s=method_seconds(field_run.timings["apply_s"], front))
 
-        write_field(field_tmp, field_run, provenance)
-        if vti_tmp is not None:
-            field_image(field_run.lattice, field_run.field, field_run.fixed_mask).save(vti_tmp)
-        timings["total_s"] = time.perf_counter() - started
-        diagnostics = field_diagnostics(field_run, timings, settings, config, provenance)
-        writer.set_attrs(method_a_diagnostics=json.dumps({k: diagnostics[k] for k in ("timings", "volume_change")}))
-        if front:
-            writer.set_attrs(timings=json.dumps(dict(timings, correction=front.timings)))
+            write_field(field_tmp, field_run, provenance)
+            if vti_tmp is not None:
+                save_mesh(field_image(field_run.lattice, field_run.field, field_run.fixed_mask), vti_tmp)
+            timings["total_s"] = time.perf_counter() - started
+            diagnostics = field_diagnostics(field_run, timings, settings, config, provenance)
+            writer.set_attrs(method_a_diagnostics=json.dumps({k: diagnostics[k] for k in ("timings", "volume_change")}))
+            if front:
+                writer.set_attrs(timings=json.dumps(dict(timings, correction=front.timings)))
         write_method_diagnostics(diagnostics_tmp, diagnostics, front, config, METHOD, provenance, STAGE, args.out)
     log.info(
         "method A: %d frames, field %.2f s, apply %.2f s, %d clamped -> %s", len(field_run.clamped_per_frame),

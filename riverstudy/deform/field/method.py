@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit, prange
 
 from riverstudy.deform.field.lattice import Lattice
+from riverstudy.io.paths import missing_reason
 
 SPLAT_MODES = ("nearest", "trilinear")
 CORRESPONDENCE_COLUMNS = ("x0", "y0", "z0", "x1", "y1", "z1")
@@ -97,8 +98,9 @@ def read_correspondence_csv(path: str | os.PathLike) -> tuple[np.ndarray, np.nda
     import pandas as pd
 
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: correspondence file does not exist")
+    missing = missing_reason(path)
+    if missing:
+        raise FileNotFoundError(f"{path}: correspondence file {missing}")
     try:
         table = pd.read_csv(path, comment="#", skipinitialspace=True)
     except pd.errors.EmptyDataError as err:

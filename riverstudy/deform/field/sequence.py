@@ -25,6 +25,7 @@ import h5py
 import numpy as np
 from tqdm import tqdm
 
+from riverstudy.budget import check_memory
 from riverstudy.deform.field.laplace import solve_laplace
 from riverstudy.deform.field.lattice import Lattice, check_spacing_resolves_channel
 from riverstudy.deform.field.method import (
@@ -34,6 +35,8 @@ from riverstudy.deform.field.method import (
     deform_frame,
     read_correspondence_csv,
 )
+from riverstudy.io.atomic import atomic_output
+from riverstudy.io.hdf5 import hdf5_output
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.terrain.deform import sample_correspondences
 from riverstudy.terrain.generate import RiverTerrain, load_terrain
@@ -41,6 +44,8 @@ from riverstudy.terrain.generate import RiverTerrain, load_terrain
 log = logging.getLogger(__name__)
 
 METHOD = "A"
+INVERTED_VOLUME_CHANGE = -1.0  # det(I + grad v) - 1 at or below this: the field folds space over
+LATTICE_NODE_BYTES = 1024  # per lattice node while the field is built and applied (measured: 540, cg + multigrid)
 
 
 @dataclass
@@ -59,6 +64,7 @@ class FieldRun:
     clamped_per_frame: list[int]
     volume_change: dict  # StreamingSummary of det(I + grad v) - 1 over every particle-frame
     particles_total: int
+    inverted_particles: int = 0  # particle-frames where the field inverts space: det(I + grad v) <= 0
 
 
 def load_terrains(paths: list[str], settings: FieldSettings) -> list[RiverTerrain]:
@@ -102,9 +108,10 @@ def frame_box(reader: ParticleSequenceReader, index: int) -> np.ndarray:
 
 
 def deform_sequence(reference: ParticleSequenceReader, writer, terrains: list[RiverTerrain],
-                    settings: FieldSettings) -> FieldRun:
+                    settings: FieldSettings, memory_budget_mb: float | None = None) -> FieldRun:
     """Build the field (``terrains``: [base, deformed], or those given with a correspondence file)
-    and write every reference frame moved by it to ``writer`` (anything with ``write(frame)``)."""
+    and write every reference frame moved by it to ``writer`` (anything with ``write(frame)``);
+    a lattice needing more than ``memory_budget_mb`` (study.memory_budget_mb) is refused."""
     timings: dict[str, float] = {}
     build_start = time.perf_counter()
     p0, p1 = correspondences(settings, terrains)
@@ -118,6 +125,8 @@ def deform_sequence(reference: ParticleSequenceReader, writer, terrains: list[Ri
     point_sets = [terrain.bounds() for terrain in terrains] + [p0, p1] + boxes
     lattice = Lattice.enclosing(point_sets, settings.lattice_spacing, settings.lattice_padding,
                                 settings.max_lattice_nodes)
+    check_memory(f"method A's lattice of {lattice.shape} nodes", lattice.n_nodes * LATTICE_NODE_BYTES,
+                 memory_budget_mb, "raise method_a.lattice_spacing")
     fixed_mask, fixed_values = assign_correspondences(lattice, p0, p1, settings.splat)
     timings["assign_s"] = time.perf_counter() - tick
 
@@ -145,17 +154,23 @@ def deform_sequence(reference: ParticleSequenceReader, writer, terrains: list[Ri
     particles_total = int(sum(reference.frame_size(i) for i in range(len(reference))))
     # streamed statistics: one value per particle-frame would grow with the sequence
     clamped_per_frame, volume_change = [], StreamingSummary(particles_total)
+    inverted = 0
     for index, frame in enumerate(tqdm(reference, total=len(reference), desc="method A", unit="frame",
                                        disable=None)):
         moved = deform_frame(field, lattice, frame.positions, frame.velocities)
         writer.write(frame.with_positions(moved.positions, moved.velocities))
         clamped_per_frame.append(int(moved.clamped.sum()))
         volume_change.add(moved.volume_change)
+        inverted += int(np.count_nonzero(moved.volume_change <= INVERTED_VOLUME_CHANGE))
         log.debug("method A frame %d/%d: %d particles, %d clamped", index + 1, len(reference), len(frame),
                   clamped_per_frame[-1])
     timings["apply_s"] = time.perf_counter() - apply_start
+    if inverted:
+        log.warning("method A's field inverts space (det(I + grad v) <= 0) at %d of %d particle-frames: the "
+                    "deformation is too strong for the lattice (see 'inverted' in the diagnostics)", inverted,
+                    particles_total)
     return FieldRun(lattice, field, fixed_mask, p0, p1, solver_stats, timings, clamped_per_frame,
-                    volume_change.result(), particles_total)
+                    volume_change.result(), particles_total, inverted)
 
 
 def field_diagnostics(run: FieldRun, timings: dict, settings: FieldSettings, config: dict, provenance: dict) -> dict:
@@ -169,6 +184,7 @@ def field_diagnostics(run: FieldRun, timings: dict, settings: FieldSettings, con
             "per_frame": run.clamped_per_frame,
         },
         "volume_change": run.volume_change,
+        "inverted": inverted_entry(run.inverted_particles, run.particles_total),
         "lattice": {
             "shape": list(run.lattice.shape),
             "origin": run.lattice.origin.tolist(),
@@ -189,10 +205,17 @@ def field_diagnostics(run: FieldRun, timings: dict, settings: FieldSettings, con
     }
 
 
+def inverted_entry(count: int, total: int) -> dict:
+    """The diagnostics' flag of an inverting field: how many particle-frames it maps through a
+    negative (or zero) volume, where det(I + grad v) <= 0 (volume change <= -1)."""
+    return {"particle_frames": int(count), "fraction": count / total if total else 0.0,
+            "criterion": "det(I + grad v) <= 0, i.e. volume change <= -1"}
+
+
 def write_field(path, run: FieldRun, provenance: dict) -> None:
     """HDF5: ``field`` (nx, ny, nz, 3) displacement [m] at node origin + spacing * (i, j, k)."""
     lattice = run.lattice
-    with h5py.File(path, "w") as handle:
+    with atomic_output(path) as tmp, hdf5_output(tmp) as handle:
         for key, value in provenance.items():
             handle.attrs[key] = value
         handle.attrs["origin"] = lattice.origin

@@ -35,28 +35,32 @@ from riverstudy.deform.stage import (
     write_method_diagnostics,
     written_method,
 )
-from riverstudy.io.atomic import atomic_output
+from riverstudy.budget import check_memory
+from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs, provenance_header, provenance_json
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.io.tables import write_csv
+from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain
 
 log = logging.getLogger(__name__)
 
 STAGE = "deform-pca"
+# per group and fit: sums, transforms, blend tables, the groups table's row and the det(S) of the JSON
+GROUP_BYTES = 4096
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--reference", required=True, help="high-res particle sequence on the base terrain (H5Part)")
-    parser.add_argument("--target", required=True, help="low-res particle sequence on the deformed terrain (H5Part)")
-    parser.add_argument("--base-terrain", required=True, help="terrain file the reference was simulated on")
-    parser.add_argument("--deformed-terrain", required=True, help="terrain file the target was simulated on")
+    parser.add_argument("--reference", required=True, type=INPUT, help="high-res particle sequence on the base terrain (H5Part)")
+    parser.add_argument("--target", required=True, type=INPUT, help="low-res particle sequence on the deformed terrain (H5Part)")
+    parser.add_argument("--base-terrain", required=True, type=INPUT, help="terrain file the reference was simulated on")
+    parser.add_argument("--deformed-terrain", required=True, type=INPUT, help="terrain file the target was simulated on")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="standard",
                         help="standard: group by distance from the emitter (B); flow: by channel arc length (B-flow)")
-    parser.add_argument("--out", required=True, help="deformed particle sequence (H5Part)")
-    parser.add_argument("--groups", required=True, help="per-group table (CSV)")
-    parser.add_argument("--diagnostics", required=True, help="timings, degenerate cases, provenance (JSON)")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="deformed particle sequence (H5Part)")
+    parser.add_argument("--groups", required=True, type=OUTPUT, help="per-group table (CSV)")
+    parser.add_argument("--diagnostics", required=True, type=OUTPUT, help="timings, degenerate cases, provenance (JSON)")
     add_correct_argument(parser)
 
 
@@ -72,14 +76,18 @@ def run(args: argparse.Namespace) -> None:
     inputs = {"reference": args.reference, "target": args.target,
               "base_terrain": args.base_terrain, "deformed_terrain": args.deformed_terrain}
     seed = config["study"]["seed"]
-    with ParticleSequenceReader(args.reference) as reference, ParticleSequenceReader(args.target) as target:
+    with ParticleSequenceReader(args.reference) as reference, ParticleSequenceReader(args.target) as target, \
+            atomic_outputs(args.out, args.groups, args.diagnostics) as (out_tmp, groups_tmp, diagnostics_tmp):
+        fits = len(reference) if settings.grouping == "per_frame" else 1
+        check_memory(f"method B's {fits} fit(s) of {settings.groups} groups", fits * settings.groups * GROUP_BYTES,
+                     config, "method_b.groups" + (" (and the frames: per_frame grouping)" if fits > 1 else ""))
         fitted = fit_sequence(reference, target, ref_corr, tgt_corr, settings)
         fit_seconds = time.perf_counter() - start
         log.info("%s fit: %d fit(s) of %d groups in %.2f s", method, len(fitted.fits), settings.groups, fit_seconds)
         table = groups_table(fitted)
         provenance = provenance_attrs(config, seed, stage=STAGE, method=written, variant=args.variant,
                                       inputs=inputs)
-        with derived_writer(args.out, reference, provenance, "reference") as writer:
+        with derived_writer(out_tmp, reference, provenance, "reference") as writer:
             front = correcting_writer(args, config, writer, args.deformed_terrain, deformed)
             apply_start = time.perf_counter()
             apply_sequence(reference, front or writer, ref_corr, fitted)
@@ -91,25 +99,22 @@ def run(args: argparse.Namespace) -> None:
             writer.set_attrs(timings=json.dumps(timings))
         frames = {"reference": len(reference), "target": len(target)}
         radii = {"reference": reference.particle_radius, "target": target.particle_radius}
-    log.info("%s applied to %d frames in %.2f s -> %s", method, frames["reference"], apply_seconds, args.out)
+        log.info("%s applied to %d frames in %.2f s -> %s", method, frames["reference"], apply_seconds, args.out)
 
-    header = provenance_header(config, seed, stage=STAGE, method=written, variant=args.variant)
-    with atomic_output(args.groups) as tmp:
-        with open(tmp, "w") as handle:
-            handle.write(header)
-            table.to_csv(handle, index=False)
-    diagnostics = {
-        "stage": STAGE,
-        "method": method,
-        "variant": args.variant,
-        "method_b": config["method_b"],
-        "timings": timings,
-        "frames": frames,
-        "particle_radius": radii,
-        "particles": {"reference": fitted.ref_particles, "target": fitted.tgt_particles},
-        "fits": len(fitted.fits),
-        "det_S": {str(frame): fit.det_s.tolist() for frame, fit in zip(fitted.frame_labels, fitted.fits)},
-        "degenerate": degenerate_reports(fitted),
-        "provenance": provenance_json(provenance),
-    }
-    write_method_diagnostics(args.diagnostics, diagnostics, front, config, method, provenance, STAGE, args.out)
+        header = provenance_header(config, seed, stage=STAGE, method=written, variant=args.variant)
+        write_csv(groups_tmp, table, header)
+        diagnostics = {
+            "stage": STAGE,
+            "method": method,
+            "variant": args.variant,
+            "method_b": config["method_b"],
+            "timings": timings,
+            "frames": frames,
+            "particle_radius": radii,
+            "particles": {"reference": fitted.ref_particles, "target": fitted.tgt_particles},
+            "fits": len(fitted.fits),
+            "det_S": {str(frame): fit.det_s.tolist() for frame, fit in zip(fitted.frame_labels, fitted.fits)},
+            "degenerate": degenerate_reports(fitted),
+            "provenance": provenance_json(provenance),
+        }
+        write_method_diagnostics(diagnostics_tmp, diagnostics, front, config, method, provenance, STAGE, args.out)
