@@ -52,7 +52,8 @@ def build_parser(stage: str | None = None) -> argparse.ArgumentParser:
         module = importlib.import_module(module_name)
         stage_parser = sub.add_parser(name, help=help_text, description=(module.__doc__ or help_text).strip())
         module.configure(stage_parser)
-        stage_parser.set_defaults(_run=module.run, _actions=stage_parser._actions)
+        # _stage: the subcommand's name (a stage's own --stage option would overwrite args.stage)
+        stage_parser.set_defaults(_run=module.run, _actions=stage_parser._actions, _stage=name)
     return parser
 
 
@@ -77,10 +78,10 @@ def main(argv: list[str] | None = None) -> int:
             check_stage_paths(args._actions, args)
             args._run(args)
         except (ConfigError, StageError, ValueError, FileNotFoundError, OSError) as err:
-            print(f"riverstudy {args.stage}: error: {err}", file=sys.stderr)
+            print(f"riverstudy {args._stage}: error: {err}", file=sys.stderr)
             return 2
         except interrupts.Interrupted as interrupt:
-            print(f"riverstudy {args.stage}: error: {interrupt}; unfinished outputs were discarded",
+            print(f"riverstudy {args._stage}: error: {interrupt}; unfinished outputs were discarded",
                   file=sys.stderr)
             return 128 + interrupt.signum
     return 0

@@ -6,6 +6,7 @@ stage runs (``riverstudy.cli.main`` calls it for every stage)."""
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Callable
 
 from riverstudy.config import load_config
@@ -24,20 +25,26 @@ class StageError(RuntimeError):
 class PathRole:
     """The ``type=`` of a path argument: it leaves the value as it is and tells ``check_stage_paths``
     what the path is. ``named``: the values are ``NAME=PATH``; ``default``: the path an output gets
-    when the option is not given, from the other arguments (it is filled in before the check)."""
+    when the option is not given, from the other arguments (it is filled in before the check);
+    ``suffixes``: the value is a stem, the files are the stem with each suffix."""
 
-    def __init__(self, kind: str, named: bool = False, default: Callable[[argparse.Namespace], str] | None = None):
-        self.kind, self.named, self.default = kind, named, default
+    def __init__(self, kind: str, named: bool = False, default: Callable[[argparse.Namespace], str] | None = None,
+                 suffixes: tuple[str, ...] = ()):
+        self.kind, self.named, self.default, self.suffixes = kind, named, default, tuple(suffixes)
         self.__name__ = f"{kind} path"  # argparse names the type in its messages
 
     def __call__(self, text: str) -> str:
         return text
 
     def derived(self, default: Callable[[argparse.Namespace], str]) -> "PathRole":
-        return PathRole(self.kind, self.named, default)
+        return PathRole(self.kind, self.named, default, self.suffixes)
 
-    def path_of(self, value: str) -> str:
-        return value.partition("=")[2] if self.named and "=" in value else value
+    def stem(self, *suffixes: str) -> "PathRole":
+        return PathRole(self.kind, self.named, self.default, suffixes)
+
+    def paths_of(self, value: str) -> list[str]:
+        path = value.partition("=")[2] if self.named and "=" in value else value
+        return [str(Path(path).with_suffix(suffix)) for suffix in self.suffixes] if self.suffixes else [path]
 
 
 INPUT = PathRole("input")
@@ -61,7 +68,7 @@ def stage_paths(actions, args: argparse.Namespace) -> dict[str, list[tuple[str, 
             continue
         option = action.option_strings[-1] if action.option_strings else action.dest
         for item in value if isinstance(value, list) else [value]:
-            paths.setdefault(role.kind, []).append((option, role.path_of(item)))
+            paths.setdefault(role.kind, []).extend((option, path) for path in role.paths_of(item))
     return paths
 
 

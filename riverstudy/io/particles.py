@@ -251,12 +251,13 @@ class ParticleSequenceReader:
         value = self.attrs[key]
         try:
             number = float(np.asarray(value).item())
+            shown = repr(number)
         except (TypeError, ValueError):
-            number = float("nan")
+            number, shown = float("nan"), repr(value)[:80]
         low, high = allowed
         if not (math.isfinite(number) and low <= number <= high):
             raise ParticleFileError(
-                f"{self.path}: root attribute '{key}' is {value!r}; expected a finite number of {unit} "
+                f"{self.path}: root attribute '{key}' is {shown}; expected a finite number of {unit} "
                 f"in [{low:g}, {high:g}]")
         return number
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import pandas as pd
 import yaml
 
-from riverstudy.io.atomic import atomic_output, write_text_atomic
+from riverstudy.io.atomic import atomic_output, atomic_outputs, write_text_atomic
 from riverstudy.io.paths import missing_reason
 from riverstudy.io.provenance import provenance_header
 
@@ -115,10 +115,11 @@ def latex_table(table: pd.DataFrame, caption: str = "", label: str = "", float_f
 
 def write_renderings(stem: str | os.PathLike, table: pd.DataFrame, caption: str = "", label: str = "",
                      header: str = "") -> list[Path]:
-    """Write ``stem.csv`` (under ``header``), ``stem.md`` and ``stem.tex`` atomically; return the paths."""
+    """Write ``stem.csv`` (under ``header``), ``stem.md`` and ``stem.tex`` atomically, together; return the paths."""
     stem = Path(stem)
     paths = [stem.with_suffix(".csv"), stem.with_suffix(".md"), stem.with_suffix(".tex")]
-    write_csv(paths[0], table, header)
-    write_text_atomic(paths[1], markdown_table(table))
-    write_text_atomic(paths[2], latex_table(table, caption=caption, label=label))
+    with atomic_outputs(*paths) as (csv, markdown, latex):
+        write_csv(csv, table, header)
+        write_text_atomic(markdown, markdown_table(table))
+        write_text_atomic(latex, latex_table(table, caption=caption, label=label))
     return paths

@@ -17,21 +17,21 @@ from riverstudy.io.tables import read_table, write_renderings
 from riverstudy.metrics.summary import read_summary
 from riverstudy.metrics.timing import read_benchmark
 from riverstudy.report.table1 import DISPLAY_COLUMNS, caption, table1
-from riverstudy.stage import add_config_argument, load_stage_config, split_assignment
+from riverstudy.stage import INPUT, NAMED_INPUT, OUTPUT, add_config_argument, load_stage_config, split_assignment
 
 log = logging.getLogger(__name__)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--summary", required=True, help="study summary table (CSV from 'riverstudy summarize')")
-    parser.add_argument("--timings", help="stage timings table (CSV from 'riverstudy summarize --timings'): "
+    parser.add_argument("--summary", required=True, type=INPUT, help="study summary table (CSV from 'riverstudy summarize')")
+    parser.add_argument("--timings", type=INPUT, help="stage timings table (CSV from 'riverstudy summarize --timings'): "
                                           "method B's split into target simulation and fit")
-    parser.add_argument("--stage", action="append", default=[], metavar="NAME=TSV",
+    parser.add_argument("--stage", action="append", default=[], metavar="NAME=TSV", type=NAMED_INPUT,
                         help="method B's split given as Snakemake benchmark files, in order (repeatable), e.g. "
                              "'low-res target simulation=benchmarks/simulate/bend/low-seed3.tsv'; overrides --timings")
     parser.add_argument("--terrain", help="terrain (default: the first of the config's deformations)")
-    parser.add_argument("--out", required=True, help="output stem: STEM.csv, STEM.md and STEM.tex are written")
+    parser.add_argument("--out", required=True, type=OUTPUT.stem(".csv", ".md", ".tex"), help="output stem: STEM.csv, STEM.md and STEM.tex are written")
 
 
 def run(args: argparse.Namespace) -> None:
