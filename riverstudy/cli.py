@@ -80,6 +80,11 @@ def main(argv: list[str] | None = None) -> int:
         except (ConfigError, StageError, ValueError, FileNotFoundError, OSError) as err:
             print(f"riverstudy {args._stage}: error: {err}", file=sys.stderr)
             return 2
+        except MemoryError:
+            print(f"riverstudy {args._stage}: error: out of memory (MemoryError); lower the sizes the config sets "
+                  "(frames, groups, lattice or voxel counts), or study.memory_budget_mb below what this machine has "
+                  "so that the stage refuses before allocating", file=sys.stderr)
+            return 2
         except interrupts.Interrupted as interrupt:
             print(f"riverstudy {args._stage}: error: {interrupt}; unfinished outputs were discarded",
                   file=sys.stderr)

@@ -18,6 +18,25 @@ PCA_METHODS = ("B", "B-flow")
 CONFIG_DIGEST_LENGTH = 16  # hex digits of the effective config's SHA-256 in its file name
 
 
+class ConfigParam:
+    """The effective config's path as a rule's ``config`` param: the shell command gets the path
+    (``str``), while Snakemake's params rerun trigger skips the value (it records only builtin types),
+    so a rule re-runs when the config sections it reads change (its ``fingerprint`` param), not
+    whenever the file name - the digest of the whole config - does."""
+
+    def __init__(self, path: Path | str):
+        self.path = str(path)
+
+    def __str__(self) -> str:
+        return self.path
+
+    def __fspath__(self) -> str:
+        return self.path
+
+    def __repr__(self) -> str:
+        return f"ConfigParam({self.path!r})"
+
+
 class Study:
     """One study: ``config`` (validated, defaults filled) with its results under ``results``."""
 
@@ -57,6 +76,10 @@ class Study:
         by its content, so a file a running job reads is never rewritten (another invocation with an
         edited config, even ``snakemake -n``, writes a file of another name)."""
         return self.results / "configs" / f"{short_digest(self._config_text().encode(), CONFIG_DIGEST_LENGTH)}.yaml"
+
+    def config_param(self) -> ConfigParam:
+        """``write_config``'s path for the rules' params (see ``ConfigParam``)."""
+        return ConfigParam(self.write_config())
 
     def write_config(self) -> Path:
         """Write ``config_file`` unless it exists (same name, same content: it is never rewritten)."""

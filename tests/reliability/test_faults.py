@@ -276,6 +276,24 @@ def test_a_second_invocation_with_another_config_leaves_the_running_jobs_config_
     assert not (workdir / "results" / "tiny" / "config.yaml").exists()  # no shared, rewritten file
 
 
+@pytest.mark.slow
+def test_an_edited_config_reruns_only_what_reads_the_edit_and_keeps_the_finished_config(tiny_study, tmp_path):
+    """On the finished tiny study, a dry run with method_b.groups edited plans the method B jobs
+    (their fingerprint changed) and what depends on them - not the simulations, terrains or method
+    A, although the effective config's file name changed - and leaves the config the finished
+    jobs read as it was."""
+    from tests.workflow.helpers import planned_jobs
+
+    configs = tiny_study / "results" / "tiny" / "configs"
+    finished = {path: path.read_bytes() for path in configs.iterdir()}
+    assert len(finished) == 1
+    edited = write_config(tmp_path / "edited.yaml", method_b={"groups": 3})
+    run = run_snakemake_cli("--configfile", str(edited), "-n", cwd=tiny_study)
+    jobs = planned_jobs(run.stdout + run.stderr)
+    assert "deform_pca" in jobs and not {"terrain", "simulate", "deform_field"} & set(jobs), jobs
+    assert {path: path.read_bytes() for path in finished} == finished
+
+
 def test_the_effective_config_file_is_named_by_its_content_and_never_rewritten(tmp_path):
     tiny = load_config(TINY)
     study = Study.from_config(tiny, tmp_path)

@@ -25,10 +25,10 @@ THREADS = config["study"]["threads"]
 METRICS_THREADS = config["study"]["metrics_threads"]
 # The effective (validated, defaults filled) config every stage CLI reads: results/<study>/configs/
 # <digest>.yaml, named by its content and never rewritten, so a second invocation with an edited
-# config (even `snakemake -n`) cannot change what the running jobs of the first read. The rules name
-# it in their shell command, not in their params: they re-run on changes of the config sections they
-# use (the params' fingerprint), not on every change of the config.
-STUDY_CONFIG = str(study.write_config())
+# config (even `snakemake -n`) cannot change what the running jobs of the first read. Rules take it
+# as params.config, a value Snakemake does not track (riverstudy.study.model.ConfigParam): they
+# re-run on changes of the config sections they use (params.fingerprint), not on every change.
+STUDY_CONFIG = study.config_param()
 ENV = "../envs/riverstudy.yaml"
 # The params of each rule carry code=stage_code_digest("<stage>") - the digest of the package code
 # its `riverstudy <stage>` runs (riverstudy.io.provenance) - so a code change re-runs exactly the

@@ -17,6 +17,7 @@ rule deform_field:
     wildcard_constraints:
         stem=rf"A{VARIANT}(-plus)?",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("deform-field"),
         fingerprint=lambda wc: study.method_fingerprint(wc.stem, "method_a"),
         overrides=lambda wc: set_arguments(core_stem(wc.stem)),
@@ -31,7 +32,7 @@ rule deform_field:
     conda:
         ENV
     shell:
-        "riverstudy deform-field --config {STUDY_CONFIG} {params.overrides} --threads {threads} "
+        "riverstudy deform-field --config {params.config} {params.overrides} --threads {threads} "
         "--reference {input.reference} --base-terrain {input.base} --deformed-terrain {input.deformed} "
         "--out {output.run} --field {output.field} --diagnostics {output.diagnostics} {params.correct} > {log} 2>&1"
 
@@ -49,6 +50,7 @@ rule deform_pca:
     wildcard_constraints:
         stem=rf"(B|B-flow){VARIANT}(-plus)?",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("deform-pca"),
         fingerprint=lambda wc: study.method_fingerprint(wc.stem, "method_b"),
         variant=lambda wc: {"B": "standard", "B-flow": "flow"}[split_variant(core_stem(wc.stem))[0]],
@@ -64,7 +66,7 @@ rule deform_pca:
     conda:
         ENV
     shell:
-        "riverstudy deform-pca --config {STUDY_CONFIG} {params.overrides} --threads {threads} "
+        "riverstudy deform-pca --config {params.config} {params.overrides} --threads {threads} "
         "--reference {input.reference} --target {input.target} "
         "--base-terrain {input.base} --deformed-terrain {input.deformed} --variant {params.variant} "
         "--out {output.run} --groups {output.groups} --diagnostics {output.diagnostics} {params.correct} > {log} 2>&1"

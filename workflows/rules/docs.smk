@@ -15,6 +15,7 @@ rule docs:
         page=DOCS / "results.md",
         figures=[DOCS / "figures" / f"{name}.png" for name in study.report_figures()],
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("docs"),
         fingerprint=study.config_hash("study", "metrics", "render"),
         tables=lambda wc: " ".join(f"{name}={path}" for name, path in study.report_tables().items()),
@@ -31,6 +32,6 @@ rule docs:
     conda:
         ENV
     shell:
-        "riverstudy docs --config {STUDY_CONFIG} --template {input.template} "
+        "riverstudy docs --config {params.config} --template {input.template} "
         "--summary-template {input.summary_template} --table {params.tables} --figure {params.figures} "
         "--out {output.page} --figures-dir {params.figures_dir} {params.readme} > {log} 2>&1"

@@ -16,6 +16,7 @@ rule figure_scenes:
         fig6=report(RESULTS / "figures" / "fig6_{deformation}.png", caption="../report/fig6.rst", category="Figures 6-7"),
         fig7=report(RESULTS / "figures" / "fig7_{deformation}.png", caption="../report/fig7.rst", category="Figures 6-7"),
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("figure-scenes"),
         fingerprint=study.config_hash("render"),
         extras=lambda wc: " ".join(f"--extra {m}={p}" for m, p in study.extra_results(wc.deformation).items()),
@@ -29,7 +30,7 @@ rule figure_scenes:
     conda:
         ENV
     shell:
-        "riverstudy figure-scenes --config {STUDY_CONFIG} --base-terrain {input.base} "
+        "riverstudy figure-scenes --config {params.config} --base-terrain {input.base} "
         "--deformed-terrain {input.deformed} --reference {input.reference} --target {input.target} "
         "--method-a {input.method_a} --method-b {input.method_b} --truth {input.truth} {params.extras} "
         "--fig6 {output.fig6} --fig7 {output.fig7} > {log} 2>&1"
@@ -44,6 +45,7 @@ rule figure_groups:
     output:
         report(RESULTS / "figures" / "fig5_{deformation}.png", caption="../report/fig5.rst", category="Method B"),
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("figure-groups"),
         fingerprint=study.config_hash("render"),
     log:
@@ -56,7 +58,7 @@ rule figure_groups:
     conda:
         ENV
     shell:
-        "riverstudy figure-groups --config {STUDY_CONFIG} --groups {input.groups} --groups-flow {input.flow} "
+        "riverstudy figure-groups --config {params.config} --groups {input.groups} --groups-flow {input.flow} "
         "--base-terrain {input.base} --deformed-terrain {input.deformed} "
         "--title 'method B groups: {wildcards.deformation}' --out {output} > {log} 2>&1"
 
@@ -68,6 +70,7 @@ rule figure_width:
     output:
         report(RESULTS / "figures" / "width_{deformation}.png", caption="../report/width.rst", category="Accuracy"),
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("figure-width"),
         fingerprint=study.config_hash("render"),
     log:
@@ -80,7 +83,7 @@ rule figure_width:
     conda:
         ENV
     shell:
-        "riverstudy figure-width --config {STUDY_CONFIG} --profiles {input.profiles} "
+        "riverstudy figure-width --config {params.config} --profiles {input.profiles} "
         "--noise-floor {input.floor} --terrain {wildcards.deformation} "
         "--title 'flow width along the channel: {wildcards.deformation}' --out {output} > {log} 2>&1"
 
@@ -91,6 +94,7 @@ rule figure_accuracy:
     output:
         report(RESULTS / "figures" / "speed_accuracy.png", caption="../report/speed_accuracy.rst", category="Accuracy"),
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("figure-accuracy"),
         fingerprint=study.config_hash("render", "metrics"),
     log:
@@ -103,7 +107,7 @@ rule figure_accuracy:
     conda:
         ENV
     shell:
-        "riverstudy figure-accuracy --config {STUDY_CONFIG} --summary {input} "
+        "riverstudy figure-accuracy --config {params.config} --summary {input} "
         "--title 'speed versus accuracy' --out {output} > {log} 2>&1"
 
 
@@ -116,6 +120,7 @@ rule table1:
         markdown=RESULTS / "tables" / "table1.md",
         latex=RESULTS / "tables" / "table1.tex",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("table1"),
         fingerprint=study.config_hash("simulation"),
         stem=RESULTS / "tables" / "table1",
@@ -130,7 +135,7 @@ rule table1:
     conda:
         ENV
     shell:
-        "riverstudy table1 --config {STUDY_CONFIG} --summary {input.summary} --timings {input.timings} "
+        "riverstudy table1 --config {params.config} --summary {input.summary} --timings {input.timings} "
         "--terrain {params.terrain} --out {params.stem} > {log} 2>&1"
 
 
@@ -140,6 +145,7 @@ rule figure_sweep:
     output:
         report(RESULTS / "figures" / "sweep.png", caption="../report/sweep.rst", category="Sweeps"),
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("figure-sweep"),
         fingerprint=study.config_hash("render", "metrics"),
         deformation=SWEEP_DEFORMATION,
@@ -153,7 +159,7 @@ rule figure_sweep:
     conda:
         ENV
     shell:
-        "riverstudy figure-sweep --config {STUDY_CONFIG} --sweep {input} "
+        "riverstudy figure-sweep --config {params.config} --sweep {input} "
         "--title 'parameter sweeps ({params.deformation})' --out {output} > {log} 2>&1"
 
 
@@ -165,6 +171,7 @@ rule figure_stability:
         points=RESULTS / "tables" / "stability.csv",
         onsets=RESULTS / "tables" / "stability_onsets.csv",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("figure-stability"),
         fingerprint=study.config_hash("render", "metrics"),
     log:
@@ -177,7 +184,7 @@ rule figure_stability:
     conda:
         ENV
     shell:
-        "riverstudy figure-stability --config {STUDY_CONFIG} --sweep {input} "
+        "riverstudy figure-stability --config {params.config} --sweep {input} "
         "--title 'stability map: error against deformation strength' "
         "--out {output.figure} --points {output.points} --onsets {output.onsets} > {log} 2>&1"
 
@@ -191,6 +198,7 @@ rule report:
         markdown=RESULTS / "report" / "study.md",
         html=report(RESULTS / "report" / "study.html", caption="../report/study.rst", category="Report"),
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("report"),
         fingerprint=study.config_hash("study", "metrics", "render"),
         tables=lambda wc: " ".join(f"{name}={path}" for name, path in study.report_tables().items()),
@@ -205,7 +213,7 @@ rule report:
     conda:
         ENV
     shell:
-        "riverstudy report --config {STUDY_CONFIG} --template {input.template} "
+        "riverstudy report --config {params.config} --template {input.template} "
         "--table {params.tables} --figure {params.figures} "
         "--out-markdown {output.markdown} --out-html {output.html} > {log} 2>&1"
 
@@ -216,6 +224,7 @@ rule report_pdf:
     output:
         RESULTS / "report" / "study.pdf",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("report-pdf"),
     log:
         study.log_path("report_pdf", "study"),
@@ -227,4 +236,4 @@ rule report_pdf:
     conda:
         ENV
     shell:
-        "riverstudy report-pdf --config {STUDY_CONFIG} --html {input} --out {output} > {log} 2>&1"
+        "riverstudy report-pdf --config {params.config} --html {input} --out {output} > {log} 2>&1"

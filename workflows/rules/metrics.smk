@@ -12,6 +12,7 @@ rule metrics:
         table=RESULTS / "metrics" / "{deformation}" / "{label}.csv",
         profile=RESULTS / "metrics" / "{deformation}" / "{label}_profile.csv",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("metrics"),
         fingerprint=study.config_hash("study", "simulation", "metrics"),
         label=lambda wc: label_of(wc.deformation, wc.label),
@@ -27,7 +28,7 @@ rule metrics:
     conda:
         ENV
     shell:
-        "riverstudy metrics --config {STUDY_CONFIG} --threads {threads} "
+        "riverstudy metrics --config {params.config} --threads {threads} "
         "--candidate {input.candidate} --truth {input.truth} --terrain {input.terrain} "
         "--label '{params.label}' --terrain-name '{params.terrain}' {params.diagnostics} "
         "--out {output.table} --profile {output.profile} > {log} 2>&1"
@@ -42,6 +43,7 @@ rule summarize:
         markdown=RESULTS / "tables" / "summary.md",
         timings=RESULTS / "tables" / "stage_timings.csv",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("summarize"),
         fingerprint=study.config_hash("study", "metrics"),
         costs=study.summarize_arguments(study.comparisons),
@@ -55,6 +57,6 @@ rule summarize:
     conda:
         ENV
     shell:
-        "riverstudy summarize --config {STUDY_CONFIG} --comparisons {input.comparisons} "
+        "riverstudy summarize --config {params.config} --comparisons {input.comparisons} "
         "--noise-floor {input.floors} {params.costs} "
         "--out {output.summary} --markdown {output.markdown} --timings {output.timings} > {log} 2>&1"

@@ -12,6 +12,7 @@ rule simulate:
         resolution=rf"(low|medium|high){VARIANT}",
         seed=r"\d+",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("simulate"),
         fingerprint=study.config_hash("study", "simulation"),
         resolution=lambda wc: split_variant(wc.resolution)[0],
@@ -26,7 +27,7 @@ rule simulate:
     conda:
         ENV
     shell:
-        "riverstudy simulate --config {STUDY_CONFIG} {params.overrides} --threads {threads} "
+        "riverstudy simulate --config {params.config} {params.overrides} --threads {threads} "
         "--terrain {input.terrain} --resolution {params.resolution} --seed {wildcards.seed} "
         "--out {output.run} --diagnostics {output.diagnostics} > {log} 2>&1"
 
@@ -36,6 +37,7 @@ rule validation_tank:
         run=RESULTS / "validation" / "tank.h5",
         diagnostics=RESULTS / "validation" / "tank.csv",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("scene"),
         fingerprint=study.config_hash("simulation"),
     log:
@@ -48,7 +50,7 @@ rule validation_tank:
     conda:
         ENV
     shell:
-        "riverstudy scene --config {STUDY_CONFIG} --threads {threads} --scene tank "
+        "riverstudy scene --config {params.config} --threads {threads} --scene tank "
         "--out {output.run} --diagnostics {output.diagnostics} > {log} 2>&1"
 
 
@@ -58,6 +60,7 @@ rule validation_dambreak:
         diagnostics=RESULTS / "validation" / "dambreak.csv",
         front=RESULTS / "validation" / "dambreak_front.csv",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("scene"),
         fingerprint=study.config_hash("simulation"),
     log:
@@ -70,5 +73,5 @@ rule validation_dambreak:
     conda:
         ENV
     shell:
-        "riverstudy scene --config {STUDY_CONFIG} --threads {threads} --scene dambreak "
+        "riverstudy scene --config {params.config} --threads {threads} --scene dambreak "
         "--out {output.run} --diagnostics {output.diagnostics} --front {output.front} > {log} 2>&1"

@@ -8,6 +8,7 @@ rule sweep_point:
     output:
         summary=RESULTS / "sweep" / f"{SWEEP.wildcard_pattern if SWEEP else 'none'}" / "summary.csv",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("summarize"),
         fingerprint=study.config_hash("study", "metrics", "sweeps"),
         costs=lambda wc: study.summarize_arguments(study.sweep_comparisons(sweep_point(wc))),
@@ -22,7 +23,7 @@ rule sweep_point:
     conda:
         ENV
     shell:
-        "riverstudy summarize --config {STUDY_CONFIG} --comparisons {input.comparisons} "
+        "riverstudy summarize --config {params.config} --comparisons {input.comparisons} "
         "--noise-floor {input.floor} {params.costs} {params.point} --out {output.summary} > {log} 2>&1"
 
 
@@ -32,6 +33,7 @@ rule sweep_table:
     output:
         table=RESULTS / "tables" / "sweep.csv",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("sweep-table"),
         fingerprint=study.config_hash("sweeps"),
     log:
@@ -44,5 +46,5 @@ rule sweep_table:
     conda:
         ENV
     shell:
-        "riverstudy sweep-table --config {STUDY_CONFIG} --summaries {input} "
+        "riverstudy sweep-table --config {params.config} --summaries {input} "
         "--out {output.table} > {log} 2>&1"

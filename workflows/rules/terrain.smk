@@ -6,6 +6,7 @@ rule terrain:
         terrain=RESULTS / "terrain" / "{terrain}.h5",
         mesh=RESULTS / "terrain" / "{terrain}.vtp",
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("terrain"),
         fingerprint=study.config_hash("study", "terrain", "deformations"),
         name=lambda wc: split_variant(wc.terrain)[0],
@@ -20,7 +21,7 @@ rule terrain:
     conda:
         ENV
     shell:
-        "riverstudy terrain --config {STUDY_CONFIG} {params.overrides} --name {params.name} "
+        "riverstudy terrain --config {params.config} {params.overrides} --name {params.name} "
         "--out {output.terrain} --mesh {output.mesh} > {log} 2>&1"
 
 
@@ -34,6 +35,7 @@ rule render_terrain:
             category="Terrains",
         ),
     params:
+        config=STUDY_CONFIG,
         code=stage_code_digest("render-terrain"),
         fingerprint=study.config_hash("render"),
     log:
@@ -46,5 +48,5 @@ rule render_terrain:
     conda:
         ENV
     shell:
-        "riverstudy render-terrain --config {STUDY_CONFIG} --terrain {input} "
+        "riverstudy render-terrain --config {params.config} --terrain {input} "
         "--title 'terrain: {wildcards.terrain}' --out {output} > {log} 2>&1"
