@@ -33,8 +33,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--label", required=True, help="name of the candidate in the tables (unique per study, e.g. bend/A)")
     parser.add_argument("--terrain-name", help="terrain name in the tables (default: the terrain file's terrain_name)")
     parser.add_argument("--out", required=True, type=OUTPUT, help="comparison table (CSV)")
-    parser.add_argument("--profile", type=OUTPUT.derived(lambda args: str(default_profile_path(args.out))), help="width profile table (CSV); default <out stem>_profile.csv")
-    parser.add_argument("--method-diagnostics", type=INPUT, help="the method's diagnostics JSON; its 'volume_change' entry is reported")
+    parser.add_argument("--profile", type=OUTPUT.derived(lambda args: str(default_profile_path(args.out))),
+                        help="width profile table (CSV); default <out stem>_profile.csv")
+    parser.add_argument("--method-diagnostics", type=INPUT,
+                        help="the method's diagnostics JSON; its 'volume_change' entry is reported")
     parser.add_argument("--no-density", action="store_true", help="skip the SPH density statistics")
 
 

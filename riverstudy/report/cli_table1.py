@@ -31,7 +31,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="method B's split given as Snakemake benchmark files, in order (repeatable), e.g. "
                              "'low-res target simulation=benchmarks/simulate/bend/low-seed3.tsv'; overrides --timings")
     parser.add_argument("--terrain", help="terrain (default: the first of the config's deformations)")
-    parser.add_argument("--out", required=True, type=OUTPUT.stem(".csv", ".md", ".tex"), help="output stem: STEM.csv, STEM.md and STEM.tex are written")
+    parser.add_argument("--out", required=True, type=OUTPUT.stem(".csv", ".md", ".tex"),
+                        help="output stem: STEM.csv, STEM.md and STEM.tex are written")
 
 
 def run(args: argparse.Namespace) -> None:

@@ -17,6 +17,7 @@ import json
 import logging
 import time
 
+from riverstudy.deform import stage as deform_stage
 from riverstudy.deform.field.sequence import (
     METHOD,
     FieldSettings,
@@ -25,14 +26,6 @@ from riverstudy.deform.field.sequence import (
     field_image,
     load_terrains,
     write_field,
-)
-from riverstudy.deform.stage import (
-    add_correct_argument,
-    correcting_writer,
-    derived_writer,
-    method_seconds,
-    write_method_diagnostics,
-    written_method,
 )
 from riverstudy.io.atomic import atomic_outputs, save_mesh
 from riverstudy.io.particles import ParticleSequenceReader
@@ -52,8 +45,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=OUTPUT, help="deformed particle sequence (H5Part)")
     parser.add_argument("--field", required=True, type=OUTPUT, help="the displacement field on its lattice (HDF5)")
     parser.add_argument("--field-vti", type=OUTPUT, help="also write the field as VTK image data (.vti) for ParaView")
-    parser.add_argument("--diagnostics", required=True, type=OUTPUT, help="diagnostics JSON (timings, clamping, volume change)")
-    add_correct_argument(parser)
+    parser.add_argument("--diagnostics", required=True, type=OUTPUT,
+                        help="diagnostics JSON (timings, clamping, volume change)")
+    deform_stage.add_correct_argument(parser)
 
 
 def run(args: argparse.Namespace) -> None:
@@ -71,7 +65,7 @@ def run(args: argparse.Namespace) -> None:
         config,
         settings.seed,
         stage=STAGE,
-        method=written_method(METHOD, args.correct),
+        method=deform_stage.written_method(METHOD, args.correct),
         reference_file=str(args.reference),
         base_terrain_file=str(args.base_terrain or ""),
         deformed_terrain_file=str(args.deformed_terrain or ""),
@@ -80,12 +74,13 @@ def run(args: argparse.Namespace) -> None:
     with ParticleSequenceReader(args.reference) as reference, \
             atomic_outputs(args.out, args.field, args.field_vti, args.diagnostics) as temporaries:
         out_tmp, field_tmp, vti_tmp, diagnostics_tmp = temporaries
-        with derived_writer(out_tmp, reference, provenance, "reference") as writer:
-            front = correcting_writer(args, config, writer, args.deformed_terrain,
-                                      terrains[-1] if args.deformed_terrain else None)
+        with deform_stage.derived_writer(out_tmp, reference, provenance, "reference") as writer:
+            front = deform_stage.correcting_writer(args, config, writer, args.deformed_terrain,
+                                                   terrains[-1] if args.deformed_terrain else None)
             field_run = deform_sequence(reference, front or writer, terrains, settings,
                                         config["study"]["memory_budget_mb"])
-            timings = dict(field_run.timings, apply_s=method_seconds(field_run.timings["apply_s"], front))
+            apply_seconds = deform_stage.method_seconds(field_run.timings["apply_s"], front)
+            timings = dict(field_run.timings, apply_s=apply_seconds)
 
             write_field(field_tmp, field_run, provenance)
             if vti_tmp is not None:
@@ -95,7 +90,8 @@ def run(args: argparse.Namespace) -> None:
             writer.set_attrs(method_a_diagnostics=json.dumps({k: diagnostics[k] for k in ("timings", "volume_change")}))
             if front:
                 writer.set_attrs(timings=json.dumps(dict(timings, correction=front.timings)))
-        write_method_diagnostics(diagnostics_tmp, diagnostics, front, config, METHOD, provenance, STAGE, args.out)
+        deform_stage.write_method_diagnostics(diagnostics_tmp, diagnostics, front, config, METHOD, provenance,
+                                              STAGE, args.out)
     log.info(
         "method A: %d frames, field %.2f s, apply %.2f s, %d clamped -> %s", len(field_run.clamped_per_frame),
         timings["field_build_s"], timings["apply_s"], sum(field_run.clamped_per_frame), args.out,

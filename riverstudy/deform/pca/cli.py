@@ -18,6 +18,8 @@ import json
 import logging
 import time
 
+from riverstudy.budget import check_memory
+from riverstudy.deform import stage as deform_stage
 from riverstudy.deform.pca.method import PcaSettings
 from riverstudy.deform.pca.sequence import (
     VARIANTS,
@@ -27,15 +29,6 @@ from riverstudy.deform.pca.sequence import (
     fit_sequence,
     groups_table,
 )
-from riverstudy.deform.stage import (
-    add_correct_argument,
-    correcting_writer,
-    derived_writer,
-    method_seconds,
-    write_method_diagnostics,
-    written_method,
-)
-from riverstudy.budget import check_memory
 from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs, provenance_header, provenance_json
@@ -52,23 +45,26 @@ GROUP_BYTES = 4096
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--reference", required=True, type=INPUT, help="high-res particle sequence on the base terrain (H5Part)")
-    parser.add_argument("--target", required=True, type=INPUT, help="low-res particle sequence on the deformed terrain (H5Part)")
+    parser.add_argument("--reference", required=True, type=INPUT,
+                        help="high-res particle sequence on the base terrain (H5Part)")
+    parser.add_argument("--target", required=True, type=INPUT,
+                        help="low-res particle sequence on the deformed terrain (H5Part)")
     parser.add_argument("--base-terrain", required=True, type=INPUT, help="terrain file the reference was simulated on")
     parser.add_argument("--deformed-terrain", required=True, type=INPUT, help="terrain file the target was simulated on")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="standard",
                         help="standard: group by distance from the emitter (B); flow: by channel arc length (B-flow)")
     parser.add_argument("--out", required=True, type=OUTPUT, help="deformed particle sequence (H5Part)")
     parser.add_argument("--groups", required=True, type=OUTPUT, help="per-group table (CSV)")
-    parser.add_argument("--diagnostics", required=True, type=OUTPUT, help="timings, degenerate cases, provenance (JSON)")
-    add_correct_argument(parser)
+    parser.add_argument("--diagnostics", required=True, type=OUTPUT,
+                        help="timings, degenerate cases, provenance (JSON)")
+    deform_stage.add_correct_argument(parser)
 
 
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     settings = PcaSettings.from_config(config["method_b"])
     method = VARIANTS[args.variant]
-    written = written_method(method, args.correct)
+    written = deform_stage.written_method(method, args.correct)
     start = time.perf_counter()
     base, deformed = load_terrain(args.base_terrain), load_terrain(args.deformed_terrain)
     ref_corr = Correspondence(args.variant, base)
@@ -87,11 +83,11 @@ def run(args: argparse.Namespace) -> None:
         table = groups_table(fitted)
         provenance = provenance_attrs(config, seed, stage=STAGE, method=written, variant=args.variant,
                                       inputs=inputs)
-        with derived_writer(out_tmp, reference, provenance, "reference") as writer:
-            front = correcting_writer(args, config, writer, args.deformed_terrain, deformed)
+        with deform_stage.derived_writer(out_tmp, reference, provenance, "reference") as writer:
+            front = deform_stage.correcting_writer(args, config, writer, args.deformed_terrain, deformed)
             apply_start = time.perf_counter()
             apply_sequence(reference, front or writer, ref_corr, fitted)
-            apply_seconds = method_seconds(time.perf_counter() - apply_start, front)
+            apply_seconds = deform_stage.method_seconds(time.perf_counter() - apply_start, front)
             timings = {"fit_s": fit_seconds, "apply_s": apply_seconds,
                        "total_s": time.perf_counter() - start}
             if front:
@@ -117,4 +113,5 @@ def run(args: argparse.Namespace) -> None:
             "degenerate": degenerate_reports(fitted),
             "provenance": provenance_json(provenance),
         }
-        write_method_diagnostics(diagnostics_tmp, diagnostics, front, config, method, provenance, STAGE, args.out)
+        deform_stage.write_method_diagnostics(diagnostics_tmp, diagnostics, front, config, method, provenance,
+                                              STAGE, args.out)
