@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -175,6 +176,27 @@ def run_cli(argv: list[str], timeout: float = 300) -> subprocess.CompletedProces
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     return subprocess.run([sys.executable, "-m", "riverstudy.cli", *argv], capture_output=True, text=True,
                           env=env, timeout=timeout, cwd=ROOT)
+
+
+def start_stage(argv: list[str]) -> subprocess.Popen:
+    """``python -m riverstudy.cli -v ARGV`` started in a real process, its log on ``stderr`` (a pipe)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return subprocess.Popen([sys.executable, "-m", "riverstudy.cli", "-v", *argv], stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, text=True, env=env, cwd=ROOT)
+
+
+def lines_until(process: subprocess.Popen, marker: str, wait: float = 300) -> list[str]:
+    """The lines ``process`` logs up to the first containing ``marker`` (within ``wait`` seconds)."""
+    lines = []
+    deadline = time.monotonic() + wait
+    for line in process.stderr:
+        lines.append(line)
+        if marker in line:
+            break
+        assert time.monotonic() < deadline, "".join(lines[-20:])
+    assert any(marker in line for line in lines), "".join(lines[-20:])
+    return lines
 
 
 def copy(path: Path, destination: Path) -> Path:

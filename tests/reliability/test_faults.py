@@ -22,7 +22,6 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -39,16 +38,17 @@ from riverstudy.stage import PathRole
 from riverstudy.study.model import Study
 from riverstudy.terrain.generate import load_terrain
 from tests.reliability.inputs import (
-    ROOT,
     STAGE_ARGV,
     TINY,
     assert_nothing_written,
     copy,
     field_argv,
+    lines_until,
     metrics_argv,
     pca_argv,
     run_cli,
     simulate_argv,
+    start_stage,
     write_config,
     write_water,
 )
@@ -161,21 +161,9 @@ def test_a_refused_write_of_any_output_is_reported_for_that_file(tmp_path):
 
 
 # =============================================================================== signals
-def _start(argv: list[str]) -> subprocess.Popen:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return subprocess.Popen([sys.executable, "-m", "riverstudy.cli", "-v", *argv], stderr=subprocess.PIPE,
-                            stdout=subprocess.DEVNULL, text=True, env=env, cwd=ROOT)
-
-
 def _signal_after_line(process: subprocess.Popen, marker: str, signum: int) -> str:
-    lines = []
-    deadline = time.monotonic() + WAIT
-    for line in process.stderr:
-        lines.append(line)
-        if marker in line:
-            break
-        assert time.monotonic() < deadline, "".join(lines[-20:])
+    """Send ``signum`` once ``process`` logs ``marker``; all it logged."""
+    lines = lines_until(process, marker, WAIT)
     assert process.poll() is None, "the stage ended before the signal:\n" + "".join(lines)
     process.send_signal(signum)
     rest = process.stderr.read()
@@ -202,7 +190,7 @@ def test_a_signal_ends_a_stage_with_one_line_and_no_temporary_file(inputs, tmp_p
         reference = write_water(tmp_path / "long.h5", load_terrain(inputs.base), 0.008, count=2000, frames=150,
                                 seed=3)
         argv, outputs = field_argv(inputs, tmp_path / "out", config=config, reference=reference)
-    process = _start(argv)
+    process = start_stage(argv)
     stderr = _signal_after_line(process, marker, signum)
     assert process.returncode == 128 + signum, stderr[-3000:]
     line = _one_error_line(stderr, stage)

@@ -29,28 +29,16 @@ import pytest
 from riverstudy.cli import main
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.terrain.generate import load_terrain
-from tests.reliability.inputs import ROOT, TINY, field_argv, simulate_argv, write_config, write_water
+from tests.reliability.inputs import (TINY, field_argv, lines_until, simulate_argv, start_stage, write_config,
+                                      write_water)
 from tests.workflow.helpers import SNAKEFILE, snakemake_env
 
 WAIT = 300  # seconds: generous, the machine is shared
 
 
-def _start_stage(argv: list[str]) -> subprocess.Popen:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return subprocess.Popen([sys.executable, "-m", "riverstudy.cli", "-v", *argv], stderr=subprocess.PIPE,
-                            stdout=subprocess.DEVNULL, text=True, env=env, cwd=ROOT)
-
-
 def _kill_after_line(process: subprocess.Popen, marker: str) -> list[str]:
     """SIGKILL ``process`` as soon as it logs a line containing ``marker``; the lines read."""
-    lines = []
-    deadline = time.monotonic() + WAIT
-    for line in process.stderr:
-        lines.append(line)
-        if marker in line:
-            break
-        assert time.monotonic() < deadline, "".join(lines[-20:])
+    lines = lines_until(process, marker, WAIT)
     still_running = process.poll() is None
     process.kill()
     process.wait()
@@ -68,7 +56,7 @@ def _temporaries(folder: Path) -> list[Path]:
 def test_killed_simulation_leaves_no_final_file(inputs, tmp_path):
     config = write_config(tmp_path / "long.yaml", simulation={"frames": 40})
     argv, outputs = simulate_argv(inputs, tmp_path / "out", config=config)
-    _kill_after_line(_start_stage(argv), "frame 1/40")
+    _kill_after_line(start_stage(argv), "frame 1/40")
     assert not any(path.exists() for path in outputs)
     assert [path.name.split(".tmp-")[0] for path in _temporaries(tmp_path / "out")] == ["sim"]
 
@@ -77,7 +65,7 @@ def test_killed_deformation_leaves_no_final_file(inputs, tmp_path):
     frames = 120  # enough that the rest of the run takes seconds after the first frame's log line
     reference = write_water(tmp_path / "long.h5", load_terrain(inputs.base), 0.008, count=2000, frames=frames, seed=3)
     argv, outputs = field_argv(inputs, tmp_path / "out", reference=reference)
-    _kill_after_line(_start_stage(argv), f"method A frame 1/{frames}")
+    _kill_after_line(start_stage(argv), f"method A frame 1/{frames}")
     assert not any(path.exists() for path in outputs)
     assert _temporaries(tmp_path / "out")  # it was killed while writing
     # and the same command, run again, writes every output in spite of the leftover
