@@ -23,6 +23,8 @@ import os
 from pathlib import Path
 from typing import Iterator
 
+from riverstudy.interrupts import deferred
+
 # errno values of a write the storage refused (whatever the file): disk full, quota, file too large,
 # read-only file system, I/O error. Any other error counts as a write error when it names an output.
 WRITE_ERRNOS = frozenset(
@@ -117,9 +119,10 @@ def atomic_outputs(*paths: str | os.PathLike | None) -> Iterator[list[Path | Non
                 raise FileNotFoundError(f"atomic_outputs: nothing was written to {tmp} for {final}")
         for final in given:  # all checked before any is renamed
             _check_can_take(final)
-        for final, tmp in zip(finals, temporaries):
-            if final is not None and tmp != final:
-                os.replace(tmp, final)
+        with deferred():  # a signal does not split the renames
+            for final, tmp in zip(finals, temporaries):
+                if final is not None and tmp != final:
+                    os.replace(tmp, final)
     except BaseException as err:
         for final, tmp in zip(finals, temporaries):
             if final is not None and tmp != final:

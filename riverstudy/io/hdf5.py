@@ -141,7 +141,11 @@ class HDF5Output:
             except BaseException:
                 self.guard.close()
                 raise
-        self.guard.check()
+        try:
+            self.guard.check()
+        except BaseException:
+            self.abort()
+            raise
 
     def check(self) -> None:
         self.guard.check()

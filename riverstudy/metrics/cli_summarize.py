@@ -78,12 +78,7 @@ def run(args: argparse.Namespace) -> None:
             raise StageError(f"--truth-cost: terrain {terrain or '(all)'!r} given twice")
         truth_costs[terrain], _ = _resolve_cost("--truth-cost", spec, named)
 
-    point = {}
-    for text in args.sweep_point:
-        key, value = _split_assignment("--sweep-point", text)
-        if key in point:
-            raise StageError(f"--sweep-point: key {key!r} given twice")
-        point[key] = value
+    point = named_arguments("--sweep-point", args.sweep_point, "KEY=VALUE")
     check_sweep_columns(point, [point[FAMILY_COLUMN]] if FAMILY_COLUMN in point else [], config, "--sweep-point")
 
     comparisons = [read_table(path, COMPARISON_COLUMNS) for path in args.comparisons]

@@ -49,6 +49,7 @@ from tests.reliability.inputs import (
     run_cli,
     simulate_argv,
     start_stage,
+    terrain_argv,
     write_config,
     write_water,
 )
@@ -98,6 +99,8 @@ def small_disk(tmp_path):
 
 FULL_DISK_CASES = {
     # stage: (argv builder, extra config sections, bytes left free)
+    "terrain": (terrain_argv, {}, 24_000),
+    "metrics": (metrics_argv, {}, 2_000),
     "simulate": (simulate_argv, {}, 24_000),
     "deform-field": (field_argv, {"method_a": FAST_A}, 48_000),
     "deform-pca": (pca_argv, {}, 48_000),
