@@ -15,7 +15,7 @@ import logging
 from pathlib import Path
 
 from riverstudy.io.atomic import atomic_output
-from riverstudy.stage import StageError, add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT, StageError, add_config_argument, load_stage_config
 
 log = logging.getLogger(__name__)
 
@@ -111,8 +111,8 @@ def render_document(html_path: str | Path):
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--html", required=True, help="the report's self-contained HTML")
-    parser.add_argument("--out", required=True, help="PDF to write")
+    parser.add_argument("--html", required=True, type=INPUT, help="the report's self-contained HTML")
+    parser.add_argument("--out", required=True, type=OUTPUT, help="PDF to write")
 
 
 def run(args: argparse.Namespace) -> None:

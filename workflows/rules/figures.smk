@@ -220,7 +220,7 @@ rule report:
 # The effective config as a result of the run: the "Configuration" section of `snakemake --report`.
 rule effective_config:
     input:
-        STUDY_CONFIG,
+        str(STUDY_CONFIG),
     output:
         report(RESULTS / "report" / "config.yaml", caption="../report/config.rst", category="Configuration"),
     log:
