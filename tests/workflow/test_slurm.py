@@ -131,13 +131,14 @@ class Run:
     log: str
     run_id: str  # the plugin's SLURM job name for this run
     jobs: dict[str, JobKey]  # SLURM job id -> the Snakemake job it ran
+    logs: dict[str, Path]  # SLURM job id -> the plugin's log of it (kept unless the job completed)
     requested: dict[JobKey, Requested]
     local: set[str]  # rules Snakemake ran on the submitting host
     total: int | None  # the "total" of the job stats
 
 
 BLOCK = re.compile(r"^(local)?rule (\w+):\n((?:    .*\n)+)", re.MULTILINE)
-SUBMITTED = re.compile(r"^Job (\d+) has been submitted with SLURM jobid (\d+)", re.MULTILINE)
+SUBMITTED = re.compile(r"^Job (\d+) has been submitted with SLURM jobid (\d+) \(log: (.+)\)\.$", re.MULTILINE)
 
 
 def _fields(text: str) -> dict[str, str]:
@@ -159,11 +160,20 @@ def parse_log(log: str) -> Run:
         requested[key] = Requested(int(lines.get("threads", 1)), int(resources["mem_mb"]), int(resources["runtime"]),
                                    resources["slurm_partition"])
         by_jobid[lines["jobid"]] = key
-    jobs = {slurm: by_jobid[jobid] for jobid, slurm in SUBMITTED.findall(log)}
+    submitted = SUBMITTED.findall(log)
+    jobs = {slurm: by_jobid[jobid] for jobid, slurm, _ in submitted}
+    logs = {slurm: Path(path) for _, slurm, path in submitted}
     run_id = re.search(r"^SLURM run ID: (\S+)", log, re.MULTILINE)
     total = re.search(r"^total\s+(\d+)$", log, re.MULTILINE)
     assert run_id, log[-3000:]
-    return Run(log, run_id.group(1), jobs, requested, local, int(total.group(1)) if total else None)
+    return Run(log, run_id.group(1), jobs, logs, requested, local, int(total.group(1)) if total else None)
+
+
+def finished_before_cancel(slurm_study, job: str) -> bool:
+    """A job of run 1 that Ctrl-C cancelled in its last moments, after its Snakemake had finished the rule
+    (its outputs complete, as every stage writes atomically): run 2 rightly does not repeat it."""
+    log = slurm_study.first.logs.get(job)
+    return log is not None and log.exists() and "steps (100%) done" in log.read_text(errors="replace")
 
 
 def sacct(workdir: Path, since: str) -> list[dict[str, str]]:
@@ -353,10 +363,17 @@ def test_every_job_ran_through_slurm_with_the_resources_it_asked_for(slurm_study
     completed, cancelled = by_state.pop("COMPLETED", []), by_state.pop("CANCELLED", [])
     assert not by_state, f"SLURM jobs that neither completed nor were cancelled: {by_state}"
     assert VICTIM in cancelled, cancelled
-    assert len(completed) == len(set(completed)) == expected_jobs, (
-        f"{len(completed)} completed SLURM jobs ({len(set(completed))} distinct) for a study of {expected_jobs} jobs")
+    assert len(completed) == len(set(completed)), "a job completed twice"
+    # the cancelled jobs that run 2 did not repeat finished their rule inside SLURM before the cancel
+    not_repeated = {job for job, row in runs_rows(slurm_study, first).items()
+                    if row["State"].startswith("CANCELLED") and first.jobs[job] not in set(completed)}
+    for job in not_repeated:
+        assert first.jobs[job] != VICTIM and finished_before_cancel(slurm_study, job), (
+            f"SLURM job {job} ({first.jobs[job]}) was cancelled and never run again")
+    done = set(completed) | {first.jobs[job] for job in not_repeated}
+    assert len(done) == expected_jobs, f"{len(done)} jobs done in SLURM for a study of {expected_jobs} jobs"
     # every job Snakemake reported as submitted is one of them: none ran anywhere else
-    assert set(first.jobs.values()) | set(second.jobs.values()) == set(completed)
+    assert set(first.jobs.values()) | set(second.jobs.values()) == done
 
     # the stages' threads reach SLURM as they are in the config (not capped by a core count)
     config = load_config(TINY)
@@ -366,6 +383,10 @@ def test_every_job_ran_through_slurm_with_the_resources_it_asked_for(slurm_study
             assert int(row["ReqCPUS"]) == config["study"]["threads"], (key, row)
         if key[0] == "metrics":
             assert int(row["ReqCPUS"]) == config["study"]["metrics_threads"], (key, row)
+
+
+def runs_rows(slurm_study, run: Run) -> dict[str, dict[str, str]]:
+    return {row["JobIDRaw"]: row for row in slurm_study.accounting if row["JobName"] == run.run_id}
 
 
 def test_tables_equal_those_of_a_local_run(slurm_study, request):
@@ -384,8 +405,11 @@ def test_cancelled_job_is_rerun_cleanly(slurm_study):
     assert not after_first["victim output"], "the cancelled simulation left its output"
     assert not after_first["queued"], f"Ctrl-C left SLURM jobs of the run queued or running: {after_first['queued']}"
     # every cancelled job (the victim, and those Ctrl-C cancelled) was run 1's, and run 2 ran it again
-    cancelled = {first.jobs[job] for job, row in rows.items() if row["State"].startswith("CANCELLED")}
+    # (unless it had finished its rule before the cancel: see finished_before_cancel)
     assert all(rows[job]["JobName"] == first.run_id for job, row in rows.items() if row["State"].startswith("CANCELLED"))
+    cancelled = {first.jobs[job] for job, row in rows.items()
+                 if row["State"].startswith("CANCELLED") and not finished_before_cancel(slurm_study, job)}
+    assert VICTIM in cancelled
     rerun = {key: job for job, key in second.jobs.items()}
     assert cancelled <= set(rerun), cancelled - set(rerun)
     assert all(rows[rerun[key]]["State"] == "COMPLETED" for key in cancelled)
