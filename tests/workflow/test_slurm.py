@@ -11,7 +11,10 @@ One study serves every check (the study is the expensive part), in a temporary d
 1. ``snakemake --workflow-profile workflows/profiles/slurm --configfile workflows/config/tiny.yaml``
    with ``--retries 0`` (the profile's one retry would resubmit the job below at once); as soon
    as the reference simulation runs on the cluster and has written its first frame, its SLURM
-   job is cancelled (``scancel``): that run fails.
+   job is cancelled (``scancel``). Snakemake should then report that job failed; with
+   snakemake-executor-plugin-slurm 2.8.0 it waits for it forever instead (sacct says
+   ``CANCELLED by <uid>``, not a state the plugin knows). Either way, a minute later, Ctrl-C
+   (SIGINT): Snakemake cancels its other SLURM jobs and stops.
 2. The same command again (the profile sets ``--rerun-incomplete``) finishes the study.
 
 Then (a) every job of the study ran as a SLURM job and completed, with the CPUs (``threads``),
@@ -19,8 +22,9 @@ memory (``mem_mb``), time limit (``runtime``) and partition that Snakemake asked
 ``sacct`` reports them; the stages' own threads (``study.threads``) reach SLURM. (b) Every
 table under ``tables/``, ``metrics/`` and ``sweep/`` equals the local run's (the session's
 ``tiny_study``) exactly, timing columns aside. (c) The cancelled job is ``CANCELLED`` in
-``sacct``, its output was absent after run 1 and was written in run 2 by a new SLURM job; run 2
-submitted nothing that run 1 had completed.
+``sacct``, its output was absent after run 1 and was written in run 2 by a new SLURM job, as were
+those of the jobs Ctrl-C cancelled (but one that was cancelled after its rule had finished);
+run 2 submitted nothing that run 1 had completed and left nothing marked incomplete.
 
 The only option added for the test, ``--slurm-init-seconds-before-status-checks 5``, makes the
 plugin notice finished jobs sooner (its default waits 40 s, right for a real cluster).
