@@ -113,6 +113,10 @@ def test_every_rule_carries_the_code_digest_of_the_stage_it_runs():
             name = chunk.split(":")[0].removeprefix("rule ")
             runs = re.findall(r'"riverstudy ([a-z0-9-]+) ', chunk)
             digests_of = re.findall(r'code=stage_code_digest\("([a-z0-9-]+)"\)', chunk)
+            if not runs and "riverstudy" not in chunk.split("shell:", 1)[-1]:
+                # a rule that runs no package code (effective_config copies a file) has no digest
+                assert not digests_of, f"rule {name} in {path.name} runs no stage but carries a digest"
+                continue
             assert len(runs) == 1 and digests_of == runs, f"rule {name} in {path.name}"
             assert runs[0] in STAGE_NAMES
     assert rules >= 19
