@@ -9,6 +9,8 @@ import scipy.sparse.linalg as sparse_linalg
 from riverstudy.deform.field.multigrid import (
     MultigridPreconditioner,
     block_pcg,
+    coarse_positions_1d,
+    injection_nodes,
     interpolation_1d,
     jacobi_preconditioner,
     lattice_interpolation,
@@ -29,11 +31,66 @@ def random_problem(shape, fraction, seed):
 @pytest.mark.parametrize("n_fine", [2, 3, 8, 9])
 def test_interpolation_reproduces_linear_functions(n_fine):
     interpolation = interpolation_1d(n_fine)
-    coarse = 2.0 * np.arange(interpolation.shape[1])  # coarse node I sits at fine index 2 I
+    coarse = coarse_positions_1d(n_fine).astype(float)  # fine index of each coarse node
+    assert coarse[0] == 0 and coarse[-1] == n_fine - 1 and len(coarse) == n_fine // 2 + 1
     np.testing.assert_allclose(interpolation @ (3.0 * coarse - 1.0), 3.0 * np.arange(n_fine) - 1.0)
+    # every coarse node sits on a fine node: its row of the interpolation is a unit row
+    np.testing.assert_array_equal(interpolation.toarray()[coarse.astype(int)], np.eye(len(coarse)))
     prolongation, coarse_shape = lattice_interpolation((n_fine, 5, 4))
     assert prolongation.shape == (n_fine * 5 * 4, int(np.prod(coarse_shape)))
     np.testing.assert_allclose(prolongation @ np.ones(prolongation.shape[1]), 1.0)
+
+
+def test_injection_nodes_are_unit_rows_of_the_prolongation():
+    shape = (6, 5, 4)
+    prolongation, coarse_shape = lattice_interpolation(shape)
+    rows = prolongation.toarray()[injection_nodes(shape)]
+    np.testing.assert_array_equal(rows, np.eye(int(np.prod(coarse_shape))))
+
+
+def test_coarse_space_of_a_lone_free_node_between_fixed_ones_is_not_singular():
+    """Two coarse nodes whose only free fine node is the same one: the old rule kept both
+    parallel columns and the coarsest LU failed with 'Factor is exactly singular'."""
+    lattice = Lattice(np.zeros(3), 1.0, (5, 5, 5))
+    fixed = np.ones(lattice.shape, dtype=bool)
+    fixed[1, 0, 0] = fixed[3, 3, 3] = False  # odd nodes: each between two coarse nodes on fixed nodes
+    values = np.where(fixed[..., None], 1.0, 0.0) * np.ones(3)
+    matrix, rhs, free = laplace_system(lattice, fixed, values)
+    preconditioner = MultigridPreconditioner(matrix, lattice.shape, free, coarsest_unknowns=0)
+    solution, _, converged = block_pcg(matrix, rhs, preconditioner, 1e-12, 20)
+    assert converged
+    np.testing.assert_allclose(solution, 1.0)
+
+
+def trilinear_problem(shape, pairs, seed):
+    """Fixed nodes as a trilinear splat leaves them: the 8 corners of random cells."""
+    rng = np.random.default_rng(seed)
+    lattice = Lattice(np.zeros(3), 1.0, shape)
+    corners = rng.integers(0, np.asarray(shape) - 1, size=(pairs, 3))
+    mask = np.zeros(shape, dtype=bool)
+    for offset in np.ndindex(2, 2, 2):
+        index = corners + offset
+        mask[tuple(index.T)] = True
+    values = np.where(mask[..., None], rng.normal(size=shape + (3,)), 0.0)
+    return lattice, *laplace_system(lattice, mask, values)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_every_coarse_operator_is_positive_definite_on_trilinear_splats(seed):
+    lattice, matrix, rhs, free = trilinear_problem((17, 13, 11), 120, seed)
+    preconditioner = MultigridPreconditioner(matrix, lattice.shape, free, coarsest_unknowns=50)
+    assert preconditioner.n_levels >= 3
+    for level in preconditioner.levels[1:]:
+        coarse = level.matrix
+        dense = np.zeros(coarse.shape)
+        for row in range(coarse.shape[0]):
+            span = slice(coarse.indptr[row], coarse.indptr[row + 1])
+            dense[row, coarse.indices[span]] = coarse.data[span]
+        assert np.linalg.eigvalsh(dense).min() > 1e-10 * np.abs(dense).max()
+    exact = sparse_linalg.splu(matrix.tocsc()).solve(rhs)
+    solution, _, converged = block_pcg(matrix, rhs, preconditioner, 1e-12, 200)
+    assert converged
+    np.testing.assert_allclose(solution, exact, atol=1e-9 * np.abs(exact).max())
 
 
 def test_v_cycle_is_symmetric_positive_definite():

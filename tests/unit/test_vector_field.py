@@ -217,9 +217,34 @@ def test_direct_solver_size_guard():
 
 def test_cg_iteration_limit_gives_clear_error():
     lattice, exact, shell, _ = shell_problem()
-    with pytest.raises(ValueError, match="cg_max_iterations = 2"):
+    with pytest.raises(ValueError, match=r"cg_max_iterations = 2 .*still falling steadily: raise"):
         solve_laplace(lattice, shell, np.where(shell[..., None], exact, 0), "cg", tol=1e-14,
                       max_iterations=2, preconditioner="jacobi")
+
+
+def test_cg_failure_advice_tells_stagnation_from_slow_convergence():
+    from riverstudy.deform.field.laplace import cg_failure_advice
+
+    steady = list(0.5 ** np.arange(1, 41))  # halves each iteration: 1e-12 at about 40 + 0.1
+    advice = cg_failure_advice(steady, 1e-14)
+    assert "raise method_a.cg_max_iterations (about 47 " in advice
+    stalled = list(np.r_[0.5 ** np.arange(1, 11), np.full(30, 1e-3)])
+    advice = cg_failure_advice(stalled, 1e-14)
+    assert "stagnated" in advice and "would not help" in advice and "raise" not in advice
+
+
+@pytest.mark.parametrize("solver, preconditioner", SOLVER_CASES)
+@pytest.mark.parametrize("pairs", [300, 1000, 3000])
+def test_trilinear_splat_recovers_a_translation_with_every_solver(solver, preconditioner, pairs):
+    """A pure translation is harmonic: every node must get it. CG + multigrid used to stop with
+    'Factor is exactly singular' on trilinear splats (a rank-deficient coarse space)."""
+    rng = np.random.default_rng(0)  # with 1000 pairs, 7 of seeds 0-7 hit the singular coarse space
+    lattice = Lattice(np.zeros(3), 0.1, (33, 25, 17))
+    p0 = rng.uniform(lattice.origin, lattice.upper, size=(pairs, 3))
+    shift = np.array([0.3, -0.1, 0.05])
+    mask, values = assign_correspondences(lattice, p0, p0 + shift, splat="trilinear")
+    field = solve_laplace(lattice, mask, values, solver, tol=1e-12, preconditioner=preconditioner)
+    np.testing.assert_allclose(field, np.broadcast_to(shift, field.shape), atol=1e-9)
 
 
 # ------------------------------------------------------------------- interpolation

@@ -226,13 +226,47 @@ def _solve_cg(lattice, matrix, rhs, free_nodes, tol, max_iterations, preconditio
         info["multigrid_levels"] = apply_preconditioner.n_levels
     else:
         apply_preconditioner = jacobi_preconditioner(matrix)
-    solution, iterations, converged = block_pcg(matrix, rhs, apply_preconditioner, tol, max_iterations)
+    history: list[float] = []
+    solution, iterations, converged = block_pcg(matrix, rhs, apply_preconditioner, tol, max_iterations, history)
     info["cg_iterations"] = [int(i) for i in iterations]
     if not converged:
         residual = np.linalg.norm(rhs - matrix @ solution, axis=0) / np.maximum(np.linalg.norm(rhs, axis=0), 1e-300)
         raise ValueError(
             f"CG ({preconditioner} preconditioner) did not reach method_a.cg_tolerance {tol:g} within "
             f"method_a.cg_max_iterations = {max_iterations} iterations (relative residuals x, y, z: "
-            f"{', '.join(f'{r:.3g}' for r in residual)}); raise cg_max_iterations or loosen cg_tolerance"
+            f"{', '.join(f'{r:.3g}' for r in residual)}); {cg_failure_advice(history, tol, preconditioner)}"
         )
     return solution
+
+
+STAGNATION_FACTOR = 10.0  # less residual reduction than this over the second half = stagnation
+STAGNATION_MIN_ITERATIONS = 10  # CG residuals are not monotone: judge only a longer run
+
+
+def cg_failure_advice(history: list[float], tol: float, preconditioner: str = "multigrid") -> str:
+    """What to change after an unconverged CG run, judged by its residual history.
+
+    A run still converging steadily needs more iterations (or a looser tolerance); a run whose
+    residual stopped falling would not reach ``tol`` with more iterations, so it says so and
+    names the solvers that do not depend on the preconditioner.
+    """
+    if len(history) >= 2 and np.isfinite(history[-1]):
+        middle = max(len(history) // 2 - 1, 0)
+        half, final = history[middle], max(history[-1], 1e-300)
+        other = next(p for p in PRECONDITIONERS if p != preconditioner)
+        if len(history) >= STAGNATION_MIN_ITERATIONS and half < STAGNATION_FACTOR * final:
+            return (
+                f"the residual stagnated (it fell less than {STAGNATION_FACTOR:g}x over the last half of the "
+                "iterations), so more iterations would not help: the preconditioned system is ill-conditioned; "
+                f"use method_a.solver: direct (small lattices) or method_a.cg_preconditioner: {other}, "
+                "or loosen method_a.cg_tolerance"
+            )
+        rate = np.log(max(half / final, 1.0 + 1e-12)) / (len(history) - 1 - middle)  # log reduction per iteration
+        needed = int(np.ceil(len(history) + np.log(final / tol) / rate))
+        return (
+            f"the residual was still falling steadily: raise method_a.cg_max_iterations (about {needed} "
+            "at the current rate) or loosen method_a.cg_tolerance"
+        )
+    if history and not np.isfinite(history[-1]):
+        return "the residual is not finite: the system or the preconditioner is broken; use method_a.solver: direct"
+    return "raise method_a.cg_max_iterations or loosen method_a.cg_tolerance"

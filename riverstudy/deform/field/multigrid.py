@@ -4,11 +4,18 @@ Method A's system has a few thousand scattered fixed nodes in a lattice of 10^5-
 so most of the lattice is far from any Dirichlet value: Jacobi-preconditioned CG needs
 hundreds of iterations and a sparse LU fills in to 10^8 entries. A geometric multigrid
 V-cycle fixes both: coarse lattices halve every axis, prolongation is trilinear
-interpolation (restricted to the unknowns, so fixed nodes need no special coarse treatment),
-coarse operators are Galerkin products P^T A P, smoothing is damped Jacobi (parallel Numba
+interpolation restricted to the unknowns, coarse operators are Galerkin products P^T A P, smoothing is damped Jacobi (parallel Numba
 kernels on CSR matrices). With equal pre- and post-smoothing the V-cycle is a symmetric
 positive definite preconditioner, so CG converges in a dozen or so iterations whatever the
 lattice size.
+
+A coarse node is kept only where the fine node it sits on (its injection node) is free; a
+coarse node on a fixed node is a Dirichlet node of the coarse problem, as in any geometric
+multigrid. That rule is what keeps P of full column rank: each kept column has a row (its
+injection node) where every other column is zero, so P^T A P is positive definite whatever
+the pattern of fixed nodes. Keeping every coarse node that reaches *some* free node instead
+fails: a trilinear splat fixes the 8 corners of a cell, two coarse nodes can then reach only
+the same free node, their columns are parallel and the coarse operator is singular.
 
 Everything works on blocks of right-hand sides (n, k) so the x, y and z components share
 each pass over the matrices.
@@ -26,15 +33,32 @@ MIN_REDUCTION = 0.7  # stop coarsening once a level keeps more than this fractio
 SMOOTHING_SWEEPS = 2
 
 
+def coarse_positions_1d(n_fine: int) -> np.ndarray:
+    """Fine index of each of the n_fine // 2 + 1 coarse nodes: 2 I, the last one on the last
+    fine node (index n_fine - 1, a half cell, when n_fine is even), so every coarse node has
+    an injection node."""
+    return np.minimum(2 * np.arange(n_fine // 2 + 1), n_fine - 1)
+
+
 def interpolation_1d(n_fine: int) -> sparse.csr_matrix:
-    """Linear interpolation from n_fine // 2 + 1 coarse nodes (fine index 2 I) to n_fine nodes."""
-    n_coarse = n_fine // 2 + 1
+    """Linear interpolation from the coarse nodes at ``coarse_positions_1d`` to n_fine nodes."""
+    positions = coarse_positions_1d(n_fine)
     fine = np.arange(n_fine)
-    even = fine % 2 == 0
-    rows = np.concatenate([fine[even], fine[~even], fine[~even]])
-    cols = np.concatenate([fine[even] // 2, (fine[~even] - 1) // 2, (fine[~even] + 1) // 2])
-    vals = np.concatenate([np.ones(even.sum()), np.full(2 * (~even).sum(), 0.5)])
-    return sparse.csr_matrix((vals, (rows, cols)), shape=(n_fine, n_coarse))
+    right = np.clip(np.searchsorted(positions, fine, side="left"), 0, len(positions) - 1)
+    on_node = positions[right] == fine
+    left = np.where(on_node, right, right - 1)
+    weight_right = np.where(on_node, 1.0, (fine - positions[left]) / np.maximum(positions[right] - positions[left], 1))
+    rows = np.concatenate([fine, fine[~on_node]])
+    cols = np.concatenate([right, left[~on_node]])
+    vals = np.concatenate([weight_right, 1.0 - weight_right[~on_node]])
+    return sparse.csr_matrix((vals, (rows, cols)), shape=(n_fine, len(positions)))
+
+
+def injection_nodes(shape: tuple[int, int, int]) -> np.ndarray:
+    """Flat fine index of the node each coarse node (C order) sits on."""
+    axes = [coarse_positions_1d(n) for n in shape]
+    grid = np.meshgrid(*axes, indexing="ij")
+    return np.ravel_multi_index(tuple(g.ravel() for g in grid), shape)
 
 
 def lattice_interpolation(shape: tuple[int, int, int]) -> tuple[sparse.csr_matrix, tuple[int, int, int]]:
@@ -147,18 +171,27 @@ class MultigridPreconditioner:
         self.levels = [_Level(matrix)]
         while matrix.shape[0] > coarsest_unknowns:
             full, coarse_shape = lattice_interpolation(shape)
-            prolongation = full[nodes]
-            reached = np.flatnonzero(prolongation.getnnz(axis=0) > 0)
-            if len(reached) > MIN_REDUCTION * len(nodes):
+            is_unknown = np.zeros(int(np.prod(shape)), dtype=bool)
+            is_unknown[nodes] = True
+            kept = np.flatnonzero(is_unknown[injection_nodes(shape)])
+            if len(kept) == 0 or len(kept) > MIN_REDUCTION * len(nodes):
                 break
-            prolongation = prolongation[:, reached].tocsr()
+            prolongation = full[nodes][:, kept].tocsr()
             restriction = prolongation.T.tocsr()
             matrix = (restriction @ matrix @ prolongation).tocsr()
             level = self.levels[-1]
             level.prolongation, level.restriction = CsrOperator(prolongation), CsrOperator(restriction)
             self.levels.append(_Level(matrix))
-            shape, nodes = coarse_shape, reached
-        self.coarsest = sparse_linalg.splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
+            shape, nodes = coarse_shape, kept
+        try:
+            self.coarsest = sparse_linalg.splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A")
+        except RuntimeError as err:  # cannot happen for an SPD fine matrix (see the module doc)
+            raise RuntimeError(
+                f"multigrid: the coarsest operator ({matrix.shape[0]} unknowns, level {len(self.levels)}) "
+                f"is singular ({err}); the fine matrix is not positive definite or the coarse space "
+                "lost rank. Work around it with method_a.cg_preconditioner: jacobi or "
+                "method_a.solver: direct, and report the case"
+            ) from err
 
     @property
     def n_levels(self) -> int:
@@ -192,11 +225,13 @@ def block_pcg(
     preconditioner,
     tol: float,
     max_iterations: int,
+    history: list | None = None,
 ) -> tuple[np.ndarray, np.ndarray, bool]:
     """Independent preconditioned CG runs for the columns of ``rhs`` (n, k), in lockstep.
 
     Each column stops at ||r|| <= tol ||b||; a zero column stays exactly zero. Returns
-    (solution, iterations per column, converged).
+    (solution, iterations per column, converged). ``history``, if given, receives the
+    largest relative residual over the columns after each iteration.
     """
     operator = CsrOperator(matrix)
     rhs = np.asarray(rhs, dtype=np.float64)
@@ -220,7 +255,10 @@ def block_pcg(
         x += step * direction
         residual -= step * product
         iterations[columns] += running
-        running &= np.linalg.norm(residual, axis=0) > target
+        residual_norms = np.linalg.norm(residual, axis=0)
+        if history is not None:
+            history.append(float(np.max(residual_norms / norms[columns])))
+        running &= residual_norms > target
         if not running.any():
             break
         z = preconditioner(residual)
