@@ -124,7 +124,7 @@ def test_streamed_superimposed_fit_equals_in_memory_fit(study):
     def stats(frames, corr, radius):
         points = np.vstack([frame.positions for frame in frames])
         return set_statistics(points, corr.coordinate(points), method_b["groups"], method_b["binning"],
-                              origin=corr.origin, quantum=method_b["bin_quantum"] * radius)
+                              origin=corr.origin, quantum=method_b["bin_quantum"] * radius, trim=method_b["range_trim"])
 
     fit = fit_transforms(stats(reference, ref_corr, radii["high"]), stats(target, tgt_corr, radii["low"]),
                          FitOptions.from_config(method_b, radii["high"]))

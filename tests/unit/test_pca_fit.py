@@ -429,3 +429,49 @@ def test_pooled_statistics_equal_superimposed_sums():
     assert pooled.counts.sum() == 6000
     np.testing.assert_array_equal(pooled.edges, stats[1].edges)
     np.testing.assert_allclose(pooled.sums.sum_position, sum(s.sums.sum_position for s in stats))
+
+
+# ------------------------------------------------------------------------ stray particles
+def test_one_stray_particle_does_not_move_the_group_borders():
+    """Equal-width borders from the set's own min..max: one particle far downstream used to
+    stretch every group of its set, and the fit then mapped each reference group onto the
+    wrong slice of the target. The quantile-trimmed range (method_b.range_trim) ignores it."""
+    rng = np.random.default_rng(31)
+    ref = tube(rng, 20000)
+    rotation, shift = rigid()
+    emitter = np.array([-0.1, 0.0, 0.0])
+    tgt_emitter = rotation @ emitter + shift
+    tgt = ref @ rotation.T + shift
+    stray = tgt_emitter + np.array([6.0, 0.0, 0.0])  # three tube lengths away
+    tgt_with_stray = np.vstack([tgt, stray])
+    q_ref, q_tgt = distance(ref, emitter), distance(tgt_with_stray, tgt_emitter)
+    n_groups, trim = 8, 0.001
+    clean = set_statistics(tgt, distance(tgt, tgt_emitter), n_groups, origin=tgt_emitter, quantum=1e-4, trim=trim)
+    for trimmed in (True, False):
+        ref_stats = set_statistics(ref, q_ref, n_groups, origin=emitter, quantum=1e-4, trim=trim if trimmed else 0)
+        tgt_stats = set_statistics(tgt_with_stray, q_tgt, n_groups, origin=tgt_emitter, quantum=1e-4,
+                                   trim=trim if trimmed else 0)
+        fit = fit_transforms(ref_stats, tgt_stats, OPTIONS)
+        moved, _ = fit.apply(ref, q_ref)
+        # the stray joins the last group, which the group before blends with
+        interior = group_indices(q_ref, ref_stats.edges) < n_groups - 2
+        error = np.linalg.norm(moved - tgt, axis=1)[interior].max()
+        if trimmed:
+            assert np.abs(tgt_stats.edges[:-1] - clean.edges[:-1]).max() <= 1e-3  # a few quanta; groups are 0.25 wide
+            assert abs(tgt_stats.edges[-1] - clean.edges[-1]) <= 1e-3 and q_tgt.max() > clean.edges[-1] + 3.0
+            assert error < 2e-3  # only the few-quanta border shifts remain (tube half width 0.15)
+        else:
+            assert tgt_stats.edges[-1] == q_tgt.max()
+            assert error > 0.1  # the untrimmed borders really do break the fit
+
+
+def test_trimmed_range_leaves_out_the_given_fraction_at_each_end():
+    rng = np.random.default_rng(32)
+    q = rng.uniform(0.0, 10.0, 100000)
+    sums = BinnedSums(1e-3, np.zeros(3))
+    sums.add(np.zeros((len(q), 3)), q)
+    assert sums.trimmed_range(0.0) == (q.min(), q.max())
+    low, high = sums.trimmed_range(0.01)
+    np.testing.assert_allclose([low, high], np.quantile(q, [0.01, 0.99]), atol=1e-3)
+    with pytest.raises(ValueError, match=r"range_trim 0\.5 .* < 0\.5"):
+        sums.trimmed_range(0.5)

@@ -244,6 +244,7 @@ properties:
       scale_limit: {type: number, minimum: 1, default: 10.0, description: "per-axis scales are clamped to [1/scale_limit, scale_limit] (reported)"}
       isotropy_tolerance: {type: number, minimum: 0, maximum: 1, default: 0.05, description: "cross-sections whose two principal std devs differ by less than this fraction use the plane frame (lateral, up) as axes"}
       range_tolerance: {type: number, minimum: 0, default: 0.1, description: "reference and target grouping ranges differing by more than this fraction of the reference range are reported as a mismatch"}
+      range_trim: {type: number, minimum: 0, exclusiveMaximum: 0.5, default: 0.001, description: "fraction of each set's particles left out at each end of its grouping-coordinate range when placing the group borders (they join the end groups), so a few stray particles do not move every equal-width border; 0 = borders over the full min..max range"}
 
   correction:
     type: object

@@ -9,7 +9,10 @@ Steps (the paper's numbering, section 4)
 1. **Grouping** (4.1). Every particle gets a scalar *grouping coordinate* q: the straight-line
    distance from the emitter (method B) or the arc length s along the channel centerline
    (variant B-flow). Reference and target are binned separately into the same number G of
-   groups over each set's own q range, equal width in q (default) or equal count.
+   groups over each set's own q range, equal width in q (default) or equal count. The
+   range is quantile-trimmed (``range_trim`` of the particles at each end left out, to the
+   fine bin): the particles beyond it join the end groups, so a few stray particles far
+   from the water do not move every equal-width border.
    Statistics are accumulated as per-group sums (count, sum q, sum p, sum p p^T), so frames
    can be streamed and superimposed (Figure 3(b)) without holding them. For streaming, the
    sums are first collected in fine bins of width ``quantum`` (a fraction of the particle
@@ -134,6 +137,7 @@ class PcaSettings:
     scale_limit: float
     isotropy_tolerance: float
     range_tolerance: float  # reference/target grouping ranges differing by more are a mismatch
+    range_trim: float  # fraction of each set left out at each end of its q range for the borders
 
     @classmethod
     def from_config(cls, method_b: dict) -> "PcaSettings":
@@ -144,6 +148,7 @@ class PcaSettings:
             min_group_particles=int(m["min_group_particles"]), bin_quantum=float(m["bin_quantum"]),
             min_std_dev=float(m["min_std_dev"]), scale_limit=float(m["scale_limit"]),
             isotropy_tolerance=float(m["isotropy_tolerance"]), range_tolerance=float(m["range_tolerance"]),
+            range_trim=float(m["range_trim"]),
         )
 
     def fit_options(self, particle_radius: float) -> FitOptions:
@@ -349,18 +354,43 @@ class BinnedSums:
         self.q_min = min(self.q_min, float(coordinate.min()))
         self.q_max = max(self.q_max, float(coordinate.max()))
 
-    def groups(self, n_groups: int, binning: str) -> GroupStatistics:
-        """Merge the fine bins into ``n_groups`` groups, ``equal_width`` or ``equal_count``."""
+    def trimmed_range(self, trim: float) -> tuple[float, float]:
+        """The q range without the ``trim`` fraction of the particles at each end, to the fine bin.
+
+        The lower end is the lower border of the fine bin holding rank ``trim * total``, the
+        upper end the upper border of the bin holding rank ``(1 - trim) * total``, both within
+        [q_min, q_max]; ``trim`` 0 gives exactly [q_min, q_max].
+        """
+        if not 0.0 <= trim < 0.5:
+            raise ValueError(f"method_b.range_trim {trim} is not allowed; allowed: 0 <= range_trim < 0.5")
+        if trim == 0.0:
+            return self.q_min, self.q_max
+        cumulative = np.cumsum(self.sums.count)
+        total = cumulative[-1]
+        first = int(np.searchsorted(cumulative, trim * total, side="right"))
+        last = int(np.searchsorted(cumulative, (1.0 - trim) * total, side="left"))
+        first, last = min(first, len(self.keys) - 1), min(max(last, first), len(self.keys) - 1)
+        low = max(self.q_min, float(self.keys[first]) * self.quantum)
+        high = min(self.q_max, float(self.keys[last] + 1) * self.quantum)
+        return low, max(high, low)
+
+    def groups(self, n_groups: int, binning: str, trim: float = 0.0) -> GroupStatistics:
+        """Merge the fine bins into ``n_groups`` groups, ``equal_width`` or ``equal_count``.
+
+        ``trim``: the fraction of particles at each end of the q range left out when placing the
+        borders (``trimmed_range``); fine bins beyond the trimmed range join the end groups.
+        """
         if self.total == 0:
             raise ValueError("cannot group an empty particle set")
+        q_low, q_high = self.trimmed_range(trim)
         if binning == "equal_width":
-            if self.q_max - self.q_min < self.quantum:
+            if q_high - q_low < self.quantum:
                 # Zero-width range (every particle at one q): all in the first group, the rest
                 # empty, the same way for reference and target.
                 labels = np.zeros(len(self.keys), dtype=np.int64)
             else:
-                centres = np.clip((self.keys + 0.5) * self.quantum, self.q_min, self.q_max)
-                labels = group_indices(centres, equal_width_edges(self.q_min, self.q_max, n_groups))
+                centres = np.clip((self.keys + 0.5) * self.quantum, q_low, q_high)
+                labels = group_indices(centres, equal_width_edges(q_low, q_high, n_groups))
         elif binning == "equal_count":
             # A fine bin goes to the group its middle rank falls in, so counts are equal up to
             # one fine bin's population and groups stay contiguous in q.
@@ -369,24 +399,27 @@ class BinnedSums:
             labels = np.minimum((middle * n_groups / counts.sum()).astype(np.int64), n_groups - 1)
         else:
             raise ValueError(f"binning {binning!r} is not allowed; allowed: equal_width, equal_count")
-        return GroupStatistics(self._edges(labels, n_groups), self.sums.merged(labels, n_groups),
-                               (self.q_min, self.q_max))
+        return GroupStatistics(self._edges(labels, n_groups, q_low, q_high), self.sums.merged(labels, n_groups),
+                               (q_low, q_high))
 
-    def _edges(self, labels: np.ndarray, n_groups: int) -> np.ndarray:
+    def _edges(self, labels: np.ndarray, n_groups: int, q_low: float, q_high: float) -> np.ndarray:
         # Lower border of each group = lower border of its first fine bin; an empty group
-        # gets zero width at the next group's border.
+        # gets zero width at the next group's border. The outer borders are the (trimmed)
+        # range's ends: particles beyond them belong to the end groups.
         first = np.searchsorted(labels, np.arange(n_groups), side="left")
         starts = np.append(self.keys, self.keys[-1] + 1)[first] * self.quantum
-        edges = np.append(starts, self.q_max)
-        edges[0] = self.q_min
-        return np.clip(np.maximum.accumulate(edges), self.q_min, self.q_max)
+        edges = np.append(starts, q_high)
+        edges[0] = q_low
+        return np.clip(np.maximum.accumulate(edges), q_low, q_high)
 
 
 def set_statistics(points: np.ndarray, coordinate: np.ndarray, n_groups: int, binning: str = "equal_width",
-                   origin: np.ndarray | None = None, quantum: float | None = None) -> GroupStatistics:
+                   origin: np.ndarray | None = None, quantum: float | None = None,
+                   trim: float = 0.0) -> GroupStatistics:
     """Groups of one in-memory point set: a ``BinnedSums`` with a single ``add``.
 
-    ``quantum`` defaults to 1e-4 of a group's width, i.e. effectively exact borders.
+    ``quantum`` defaults to 1e-4 of a group's width, i.e. effectively exact borders; ``trim``
+    is ``BinnedSums.groups``'s (0: borders over the full range).
     """
     coordinate = np.asarray(coordinate, dtype=np.float64)
     if quantum is None:
@@ -395,7 +428,7 @@ def set_statistics(points: np.ndarray, coordinate: np.ndarray, n_groups: int, bi
         quantum = max(span / (n_groups * 1e4), 1e-9 * magnitude, 1e-12)
     sums = BinnedSums(quantum, np.zeros(3) if origin is None else origin)
     sums.add(points, coordinate)
-    return sums.groups(n_groups, binning)
+    return sums.groups(n_groups, binning, trim)
 
 
 def valid_groups(ref_counts: np.ndarray, tgt_counts: np.ndarray, min_particles: int) -> np.ndarray:

@@ -86,7 +86,7 @@ def _progress(iterable, total: int, description: str):
 
 
 def superimposed_statistics(reader: ParticleSequenceReader, correspondence: Correspondence, quantum: float,
-                            n_groups: int, binning: str, label: str) -> tuple[GroupStatistics, int]:
+                            n_groups: int, binning: str, label: str, trim: float = 0.0) -> tuple[GroupStatistics, int]:
     """Groups of all frames superimposed, and the number of particles added."""
     sums = BinnedSums(quantum, correspondence.origin)
     for frame in _progress(reader, len(reader), f"B statistics {label}"):
@@ -94,11 +94,11 @@ def superimposed_statistics(reader: ParticleSequenceReader, correspondence: Corr
     log.info("%s: %d particles over %d frames in %d fine bins", label, sums.total, len(reader), len(sums.keys))
     if sums.total == 0:
         raise ValueError(f"{reader.path}: the {label} holds no particle in any frame; method B has nothing to fit")
-    return sums.groups(n_groups, binning), sums.total
+    return sums.groups(n_groups, binning, trim), sums.total
 
 
 def per_frame_statistics(reader: ParticleSequenceReader, correspondence: Correspondence, quantum: float,
-                         n_groups: int, binning: str, label: str) -> tuple[list[GroupStatistics], int]:
+                         n_groups: int, binning: str, label: str, trim: float = 0.0) -> tuple[list[GroupStatistics], int]:
     stats = []
     total = 0
     for index, frame in enumerate(_progress(reader, len(reader), f"B statistics {label}")):
@@ -109,7 +109,7 @@ def per_frame_statistics(reader: ParticleSequenceReader, correspondence: Corresp
                 f"{reader.path}: frame {index} of the {label} holds no particle; method_b.grouping = per_frame "
                 "needs particles in every frame (use all_frames)"
             )
-        stats.append(sums.groups(n_groups, binning))
+        stats.append(sums.groups(n_groups, binning, trim))
         total += sums.total
     return stats, total
 
@@ -135,11 +135,12 @@ def fit_sequence(ref_reader: ParticleSequenceReader, tgt_reader: ParticleSequenc
     tgt_quantum = settings.bin_width(tgt_reader.particle_radius)
     options = settings.fit_options(ref_reader.particle_radius)
     terrains = (ref_corr.frame_terrain, tgt_corr.frame_terrain)
-    tolerance = settings.range_tolerance
+    tolerance, trim = settings.range_tolerance, settings.range_trim
     if settings.grouping == "all_frames":
         ref_stats, ref_total = superimposed_statistics(ref_reader, ref_corr, ref_quantum, n_groups, binning,
-                                                       "reference")
-        tgt_stats, tgt_total = superimposed_statistics(tgt_reader, tgt_corr, tgt_quantum, n_groups, binning, "target")
+                                                       "reference", trim)
+        tgt_stats, tgt_total = superimposed_statistics(tgt_reader, tgt_corr, tgt_quantum, n_groups, binning, "target",
+                                                       trim)
         try:
             fit = fit_transforms(ref_stats, tgt_stats, options, *terrains)
         except ValueError as err:
@@ -153,8 +154,9 @@ def fit_sequence(ref_reader: ParticleSequenceReader, tgt_reader: ParticleSequenc
             f"method_b.grouping = per_frame pairs frames, but {ref_reader.path} holds {len(ref_reader)} frames "
             f"and {tgt_reader.path} holds {len(tgt_reader)}"
         )
-    ref_frames, ref_total = per_frame_statistics(ref_reader, ref_corr, ref_quantum, n_groups, binning, "reference")
-    tgt_frames, tgt_total = per_frame_statistics(tgt_reader, tgt_corr, tgt_quantum, n_groups, binning, "target")
+    ref_frames, ref_total = per_frame_statistics(ref_reader, ref_corr, ref_quantum, n_groups, binning, "reference",
+                                                 trim)
+    tgt_frames, tgt_total = per_frame_statistics(tgt_reader, tgt_corr, tgt_quantum, n_groups, binning, "target", trim)
     window = settings.smoothing_window
     fits, ranges = [], []
     for index, (ref_stats, tgt_stats) in enumerate(zip(smoothed(ref_frames, window), smoothed(tgt_frames, window))):
