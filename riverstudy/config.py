@@ -1,7 +1,10 @@
 """Study configuration: load YAML, validate against the JSON schema, fill defaults.
 
 The same schema (``workflows/schemas/config.schema.yaml``) serves the Snakefile and the
-``riverstudy`` CLI, so a stage run by hand accepts exactly what the workflow accepts.
+``riverstudy`` CLI, so a stage run by hand accepts exactly what the workflow accepts. The
+package ships it as ``riverstudy/schemas/config.schema.yaml`` (in the source tree a symlink
+to the workflow's file, in a wheel a copy), so an installed package, editable or not, loads
+configs.
 Every error names the key, the offending value (a short prefix of it) and what is allowed,
 and is raised before any compute. Every number must be finite (YAML's ``.inf`` and ``.nan`` are
 numbers to JSON schema) unless its schema says ``allowNonFinite: true``; a config that expands to
@@ -15,6 +18,7 @@ import copy
 import math
 import os
 from functools import lru_cache
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +27,7 @@ import yaml
 
 from riverstudy.io.paths import missing_reason
 
-SCHEMA_PATH = Path(__file__).resolve().parent.parent / "workflows" / "schemas" / "config.schema.yaml"
+SCHEMA_RESOURCE = ("riverstudy.schemas", "config.schema.yaml")
 
 
 class ConfigError(ValueError):
@@ -88,10 +92,9 @@ FiniteValidator = jsonschema.validators.extend(jsonschema.Draft202012Validator, 
 
 @lru_cache(maxsize=1)
 def load_schema() -> dict:
-    # The project is installed in editable mode (README), so the schema beside the
-    # workflow is the single source for both the Snakefile and the CLI.
-    with open(SCHEMA_PATH) as handle:
-        return yaml.safe_load(handle)
+    # Package data, not a path beside the package: a wheel install has no workflows/ folder.
+    package, name = SCHEMA_RESOURCE
+    return yaml.safe_load(resources.files(package).joinpath(name).read_text(encoding="utf-8"))
 
 
 def _key_path(error: jsonschema.ValidationError) -> str:

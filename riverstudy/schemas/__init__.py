@@ -1,0 +1,1 @@
+"""Package data: the study config schema (config.schema.yaml), loaded by riverstudy.config."""

@@ -1,0 +1,1 @@
+../../workflows/schemas/config.schema.yaml
