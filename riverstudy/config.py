@@ -191,6 +191,25 @@ def validate_config(config: dict, source: str = "config") -> dict:
     return filled
 
 
+LIBRARY_STUDY = {"name": "library", "seed": 0}  # the study a library call outside a workflow belongs to
+
+
+def default_config(overrides: dict | None = None, source: str = "library settings") -> dict:
+    """The validated config of a library call: the schema's defaults with ``overrides`` applied.
+
+    ``overrides`` maps sections to keys, e.g. ``{"method_a": {"splat": "trilinear"}}``; the
+    study section defaults to ``LIBRARY_STUDY``. Errors name the key, the value and what is
+    allowed, as for a config file. This is where the settings objects' defaults come from
+    (``FieldSettings.defaults`` and the like), so they cannot disagree with the config's.
+    """
+    config = copy.deepcopy(overrides or {})
+    if not isinstance(config, dict):
+        raise ConfigError(f"{source}: overrides must map config sections to keys, got {type(config).__name__}")
+    config["study"] = dict(LIBRARY_STUDY, **config.get("study", {}))
+    config.setdefault("terrain", {})
+    return validate_config(config, source)
+
+
 def _check_cross_fields(config: dict, source: str) -> None:
     """Constraints JSON schema cannot express (relations between keys)."""
     sim = config["simulation"]

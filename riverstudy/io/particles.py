@@ -369,6 +369,64 @@ class ParticleSequenceReader:
         self.close()
 
 
+class InMemorySequence:
+    """Frames held in memory, read like a ``ParticleSequenceReader``.
+
+    The methods' sequence functions stream frames from a reader; the library API
+    (``riverstudy.methods``) hands them its callers' arrays through this, so a call from
+    Python and a stage run on files go through the same code.
+    """
+
+    def __init__(self, frames: list[Frame], particle_radius: float, frame_rate: float = 1.0,
+                 label: str = "frames", attrs: dict | None = None):
+        self.frames = list(frames)
+        if not self.frames:
+            raise ParticleFileError(f"{label}: no frames")
+        self.path = label
+        self.particle_radius = float(particle_radius)
+        if not (math.isfinite(self.particle_radius) and RADIUS_RANGE[0] <= self.particle_radius <= RADIUS_RANGE[1]):
+            raise ParticleFileError(f"{label}: particle radius {particle_radius!r} m is not allowed; allowed: a "
+                                    f"finite number in [{RADIUS_RANGE[0]:g}, {RADIUS_RANGE[1]:g}] m")
+        self.frame_rate = float(frame_rate)
+        self.attrs = dict(attrs or {})
+        self.n_frames = len(self.frames)
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def frame_size(self, index: int) -> int:
+        return len(self.frames[index])
+
+    def time(self, index: int) -> float:
+        return self.frames[index].time
+
+    def frame(self, index: int) -> Frame:
+        return self.frames[index]
+
+    def __iter__(self) -> Iterator[Frame]:
+        return iter(self.frames)
+
+
+class FrameCollector:
+    """A writer that keeps the frames in memory (the library API's counterpart of
+    ``ParticleSequenceWriter``): ``frames`` in write order, ``attrs`` as set."""
+
+    def __init__(self, particle_radius: float, frame_rate: float = 1.0):
+        self.particle_radius = float(particle_radius)
+        self.frame_rate = float(frame_rate)
+        self.frames: list[Frame] = []
+        self.attrs: dict = {}
+
+    def write(self, frame: Frame) -> None:
+        self.frames.append(frame)
+
+    def write_frame(self, time: float, positions, velocities, density, ids) -> None:
+        self.write(Frame(float(time), *_check_frame_arrays(positions, velocities, density, ids)))
+
+    def set_attrs(self, **attrs) -> None:
+        self.attrs.update(attrs)
+
+
 def read_sequence(path: str | os.PathLike) -> list[Frame]:
     """All frames at once: for small sequences (tests, figures of a few frames) only."""
     with ParticleSequenceReader(path) as reader:

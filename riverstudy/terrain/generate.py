@@ -18,19 +18,15 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-from scipy.spatial import cKDTree
 
 from riverstudy.io.atomic import atomic_output
 from riverstudy.io.hdf5 import hdf5_output
 from riverstudy.io.paths import missing_reason
 from riverstudy.io.provenance import provenance_attrs
-from riverstudy.terrain.projection import project_to_centerline
+from riverstudy.terrain.centerline import Centerline
 
 ROUGHNESS_MODES = 8  # random plane waves summed for the seeded bed roughness
-PARALLEL_QUERY_POINTS = 20000
 BAND_SEARCH_FACTOR = 1.5
-PROJECTION_MAX_REFINEMENTS = 60
-PROJECTION_TOLERANCE = 1e-12  # metres
 
 
 @dataclass(frozen=True)
@@ -101,72 +97,29 @@ class RiverTerrain:
         # tight bends: a few hundred samples per metre and at least 8 per grid cell.
         count = int(max(2000, 8 * p["length"] / p["grid_spacing"], 400 * p["length"]))
         x = np.linspace(self.x_range[0], self.x_range[1], count)
-        points = np.column_stack([x, self.centerline_y(x)])
-        segments = np.diff(points, axis=0)
-        seg_length = np.linalg.norm(segments, axis=1)
-        self.cl_points = points
-        self.cl_s = np.concatenate([[0.0], np.cumsum(seg_length)])
-        self.length = float(self.cl_s[-1])
-        tangent = np.gradient(points, self.cl_s, axis=0)
-        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-        self.cl_tangent = tangent
-        self.cl_normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])  # left of the flow
-        self._seg_dir = segments / seg_length[:, None]
-        self._seg_length = seg_length
-        self._tree = cKDTree(points)
+        self.centerline = centerline = Centerline(np.column_stack([x, self.centerline_y(x)]))
+        self.cl_points, self.cl_s, self.length = centerline.points, centerline.s, centerline.length
+        self.cl_tangent, self.cl_normal = centerline.tangent, centerline.normal
+        self._seg_length = centerline.seg_length
+
+    # channel coordinates are the centerline's (riverstudy.terrain.centerline)
+    def nearest_sample(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return self.centerline.nearest_sample(x, y)
+
+    def to_channel(self, x: np.ndarray, y: np.ndarray, near: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        return self.centerline.to_channel(x, y, near)
+
+    def centerline_frame(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.centerline.centerline_frame(s)
+
+    def from_channel(self, s: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.centerline.from_channel(s, n)
 
     def halfwidth(self, s: np.ndarray) -> np.ndarray:
         p = self.params
         fraction = np.clip(np.asarray(s, dtype=np.float64) / self.length, 0.0, 1.0)
         return 0.5 * p["channel_width"] * (1.0 + p["width_change"] * fraction)
-
-    def _query(self, xy: np.ndarray, **options) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest centerline sample (distance, index) of points xy (N, 2)."""
-        # Threads pay off only for large queries: starting them costs about 0.5 ms, as much as
-        # a thousand single-thread lookups (the correction asks for a few hundred per call).
-        return self._tree.query(xy, workers=-1 if len(xy) > PARALLEL_QUERY_POINTS else 1, **options)
-
-    def nearest_sample(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Index of the centerline sample nearest to each point (x, y), flattened."""
-        return self._query(np.column_stack([np.ravel(x), np.ravel(y)]).astype(np.float64))[1]
-
-    def to_channel(self, x: np.ndarray, y: np.ndarray, near: np.ndarray | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
-        """Channel coordinates (s, n) of points (x, y): foot point on the centerline polyline.
-
-        Points beyond the ends get s < 0 or s > L along the end tangents. ``near`` (flattened,
-        one per point) is the ``nearest_sample`` of points within a few millimetres, if known:
-        the refinement below reaches the same foot point from it, and the tree search, most
-        of the cost, is saved.
-        """
-        xy = np.column_stack([np.ravel(x), np.ravel(y)]).astype(np.float64)
-        nearest = self.nearest_sample(x, y) if near is None else np.ravel(near)
-        # The refinement makes the round trip point -> (s, n) -> point exact to rounding
-        # against the smooth frame that from_channel uses.
-        s, n = project_to_centerline(
-            xy, nearest.astype(np.int64), self.cl_s, self.cl_points, self.cl_tangent, self._seg_dir,
-            self._seg_length, PROJECTION_MAX_REFINEMENTS, PROJECTION_TOLERANCE, 10.0 * self._seg_length.max(),
-        )
-        shape = np.shape(x)
-        return s.reshape(shape), n.reshape(shape)
-
-    def centerline_frame(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Centerline point, unit tangent and unit left normal (all 2D) at arc lengths s."""
-        s = np.ravel(np.asarray(s, dtype=np.float64))
-        inside = np.clip(s, 0.0, self.length)
-        point = np.column_stack([np.interp(inside, self.cl_s, self.cl_points[:, k]) for k in range(2)])
-        tangent = np.column_stack([np.interp(inside, self.cl_s, self.cl_tangent[:, k]) for k in range(2)])
-        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-        # Beyond the ends the centerline continues straight along the end tangent.
-        point = point + (s - inside)[:, None] * tangent
-        normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
-        return point, tangent, normal
-
-    def from_channel(self, s: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        shape = np.shape(s)
-        point, _, normal = self.centerline_frame(s)
-        xy = point + np.ravel(n)[:, None] * normal
-        return xy[:, 0].reshape(shape), xy[:, 1].reshape(shape)
 
     # -------------------------------------------------------------------- heights
     def _build_roughness(self) -> None:
@@ -281,7 +234,7 @@ class RiverTerrain:
         # shipped studies' bands unchanged.) Points beyond either end are measured along the
         # end tangents, away from every sample: they are always projected.
         reach = BAND_SEARCH_FACTOR * (float(self.halfwidth(self.cl_s).max()) + margin) + float(self._seg_length.max())
-        distance, nearest = self._query(xy, distance_upper_bound=reach)
+        distance, nearest = self.centerline.query(xy, distance_upper_bound=reach)
         before = (xy - self.cl_points[0]) @ self.cl_tangent[0] < 0.0
         after = (xy - self.cl_points[-1]) @ self.cl_tangent[-1] > 0.0
         found = np.isfinite(distance)
@@ -289,7 +242,7 @@ class RiverTerrain:
         # The bounded search found the nearest sample of the points within its reach; the
         # others (beyond the ends) need a search of their own.
         unbounded = candidates[~found[candidates]]
-        nearest[unbounded] = self._query(xy[unbounded])[1]
+        nearest[unbounded] = self.centerline.query(xy[unbounded])[1]
         s, n = self.to_channel(xy[candidates, 0], xy[candidates, 1], near=nearest[candidates])
         inside = np.zeros(len(xy), dtype=bool)
         inside[candidates] = np.abs(n) <= self.halfwidth(s) + margin

@@ -117,7 +117,7 @@ def test_streamed_superimposed_fit_equals_in_memory_fit(study):
     reference, target = read_sequence(root / "ref.h5"), read_sequence(root / "target.h5")
     base = terrain_from_config(config, "base")
     deformed = terrain_from_config(config, "bend")
-    ref_corr, tgt_corr = Correspondence("standard", base), Correspondence("standard", deformed)
+    ref_corr, tgt_corr = Correspondence.for_terrain("standard", base), Correspondence.for_terrain("standard", deformed)
     method_b = config["method_b"]
     radii = config["simulation"]["resolutions"]
 

@@ -58,7 +58,7 @@ def test_flow_grouping_is_monotone_in_s_where_straight_line_grouping_is_not(terr
     order = np.argsort(s)
     labels = {}
     for variant in ("standard", "flow"):
-        correspondence = Correspondence(variant, deformed)
+        correspondence = Correspondence.for_terrain(variant, deformed)
         q = correspondence.coordinate(points)
         stats = set_statistics(points, q, GROUPS, origin=correspondence.origin)
         labels[variant] = group_indices(q, stats.edges)[order]
@@ -84,7 +84,7 @@ def test_flow_variant_fits_a_bent_back_target_better(terrains):
     options = FitOptions(min_std=1e-4)
     errors = {}
     for variant in ("standard", "flow"):
-        ref_corr, tgt_corr = Correspondence(variant, base), Correspondence(variant, deformed)
+        ref_corr, tgt_corr = Correspondence.for_terrain(variant, base), Correspondence.for_terrain(variant, deformed)
         ref_q, tgt_q = ref_corr.coordinate(ref), tgt_corr.coordinate(tgt)
         fit = fit_transforms(
             set_statistics(ref, ref_q, GROUPS, origin=ref_corr.origin),

@@ -49,6 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from riverstudy.config import default_config
 from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient, fluid_volume_of, spacing_of, support_radius_of
 from riverstudy.sph.neighbors import SortedPoints, cell_indices, cell_span, grid_for_points, sort_cells, sort_into_cells
 
@@ -80,6 +81,11 @@ class CorrectionSettings:
     interior_min_neighbours: int  # metrics.interior_min_neighbours
     dead_band: float  # compression rho/rho0 - 1 up to which a particle does not act (<= tolerance)
     late_band: float  # once the mean is met, the band in units of max_compression
+
+    @classmethod
+    def defaults(cls, **keys) -> "CorrectionSettings":
+        """The config's ``correction`` (schema defaults), with ``keys`` overridden and validated."""
+        return cls.from_config(default_config({"correction": keys}))
 
     @classmethod
     def from_config(cls, config: dict) -> "CorrectionSettings":

@@ -54,17 +54,19 @@ class FrameCorrector:
     setup_seconds: float = 0.0  # terrain samples, floor table and index
 
     @classmethod
-    def for_terrain(cls, config: dict, terrain, particle_radius: float, grid: tuple | None = None) -> "FrameCorrector":
+    def for_terrain(cls, config: dict, terrain, particle_radius: float, grid: tuple | None = None,
+                    settings: CorrectionSettings | None = None) -> "FrameCorrector":
         """Boundary samples and floor of ``terrain`` for particles of ``particle_radius``.
 
         ``grid = (xs, ys, heights)`` is the terrain's height-field grid if already at hand
         (e.g. read from the terrain file); otherwise it is sampled from the terrain.
+        ``settings`` replace the config's ``correction`` section (library calls).
         """
         from riverstudy.sph.boundary import terrain_boundary
 
         start = time.perf_counter()
         simulation = config["simulation"]
-        settings = CorrectionSettings.from_config(config)
+        settings = CorrectionSettings.from_config(config) if settings is None else settings
         boundary_positions, boundary_volumes = terrain_boundary(
             terrain, particle_radius, simulation["boundary_margin"], simulation.get("boundary_spacing"))
         floor = TerrainFloor(terrain, settings.terrain_clearance * particle_radius, grid)
@@ -74,13 +76,14 @@ class FrameCorrector:
                    float(config["metrics"]["density_excess"]), time.perf_counter() - start)
 
     @classmethod
-    def for_terrain_file(cls, config: dict, path, particle_radius: float, terrain=None) -> "FrameCorrector":
+    def for_terrain_file(cls, config: dict, path, particle_radius: float, terrain=None,
+                         settings: CorrectionSettings | None = None) -> "FrameCorrector":
         """As ``for_terrain`` for the terrain file ``path`` (``terrain``: the same terrain, if already loaded);
         the floor table is the height-field grid stored in the file."""
         from riverstudy.terrain.generate import load_terrain
 
         return cls.for_terrain(config, terrain if terrain is not None else load_terrain(path), particle_radius,
-                               terrain_grid(path))
+                               terrain_grid(path), settings)
 
     def correct(self, positions: np.ndarray) -> CorrectionResult:
         return correct_positions(positions, self.particle_radius, self.settings, floor=self.floor,

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit, prange
 
+from riverstudy.config import default_config
 from riverstudy.deform.field.lattice import Lattice
 from riverstudy.io.paths import missing_reason
 
@@ -62,6 +63,12 @@ class FieldSettings:
             cg_tolerance=float(m["cg_tolerance"]), cg_max_iterations=int(m["cg_max_iterations"]),
             direct_max_unknowns=int(m["direct_max_unknowns"]), seed=int(seed),
         )
+
+    @classmethod
+    def defaults(cls, seed: int = 0, **keys) -> "FieldSettings":
+        """The config's ``method_a`` (schema defaults), with ``keys`` overridden and validated."""
+        config = default_config({"method_a": keys, "study": {"seed": seed}})
+        return cls.from_config(config["method_a"], config["study"]["seed"])
 
     @property
     def correspondence_source(self) -> str:

@@ -32,6 +32,7 @@ from riverstudy.deform.field.method import (
     FieldSettings,
     StreamingSummary,
     assign_correspondences,
+    check_correspondences,
     deform_frame,
     read_correspondence_csv,
 )
@@ -108,13 +109,20 @@ def frame_box(reader: ParticleSequenceReader, index: int) -> np.ndarray:
 
 
 def deform_sequence(reference: ParticleSequenceReader, writer, terrains: list[RiverTerrain],
-                    settings: FieldSettings, memory_budget_mb: float | None = None) -> FieldRun:
+                    settings: FieldSettings, memory_budget_mb: float | None = None,
+                    pairs: tuple[np.ndarray, np.ndarray] | None = None) -> FieldRun:
     """Build the field (``terrains``: [base, deformed], or those given with a correspondence file)
     and write every reference frame moved by it to ``writer`` (anything with ``write(frame)``);
-    a lattice needing more than ``memory_budget_mb`` (study.memory_budget_mb) is refused."""
+    a lattice needing more than ``memory_budget_mb`` (study.memory_budget_mb) is refused.
+
+    ``reference`` is anything read like a ``ParticleSequenceReader`` (``len``, iteration,
+    ``frame(i)``, ``frame_size(i)``), e.g. an ``InMemorySequence``. ``pairs`` = (p0, p1) are
+    given correspondences (the library call's); then the terrains, if any, only widen the
+    lattice box.
+    """
     timings: dict[str, float] = {}
     build_start = time.perf_counter()
-    p0, p1 = correspondences(settings, terrains)
+    p0, p1 = check_correspondences(*pairs) if pairs is not None else correspondences(settings, terrains)
     timings["correspondences_s"] = time.perf_counter() - build_start
 
     tick = time.perf_counter()

@@ -67,8 +67,8 @@ def run(args: argparse.Namespace) -> None:
     written = deform_stage.written_method(method, args.correct)
     start = time.perf_counter()
     base, deformed = load_terrain(args.base_terrain), load_terrain(args.deformed_terrain)
-    ref_corr = Correspondence(args.variant, base)
-    tgt_corr = Correspondence(args.variant, deformed)
+    ref_corr = Correspondence.for_terrain(args.variant, base)
+    tgt_corr = Correspondence.for_terrain(args.variant, deformed)
     inputs = {"reference": args.reference, "target": args.target,
               "base_terrain": args.base_terrain, "deformed_terrain": args.deformed_terrain}
     seed = config["study"]["seed"]

@@ -81,6 +81,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit, prange
 
+from riverstudy.config import default_config
+
 UP = np.array([0.0, 0.0, 1.0])
 # Relative length below which a direction is treated as undefined (normalisation guard).
 DIRECTION_EPS = 1e-9
@@ -150,6 +152,11 @@ class PcaSettings:
             isotropy_tolerance=float(m["isotropy_tolerance"]), range_tolerance=float(m["range_tolerance"]),
             range_trim=float(m["range_trim"]),
         )
+
+    @classmethod
+    def defaults(cls, **keys) -> "PcaSettings":
+        """The config's ``method_b`` (schema defaults), with ``keys`` overridden and validated."""
+        return cls.from_config(default_config({"method_b": keys})["method_b"])
 
     def fit_options(self, particle_radius: float) -> FitOptions:
         """The fit's options for a reference of ``particle_radius`` (lengths to metres)."""

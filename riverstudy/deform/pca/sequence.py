@@ -42,27 +42,40 @@ VARIANTS = {"standard": "B", "flow": "B-flow"}
 
 @dataclass(frozen=True)
 class Correspondence:
-    """How one particle set gets its grouping coordinate q."""
+    """How one particle set gets its grouping coordinate q.
+
+    ``standard``: the distance from ``origin`` (the emitter's centre); ``flow``: the arc length
+    s along ``channel`` (anything with ``to_channel(x, y)`` and ``centerline_frame(s)``: a
+    ``Centerline`` or a terrain), whose tangents also give the cross-section frames.
+    """
 
     variant: str  # "standard" | "flow"
-    terrain: object  # RiverTerrain the set was simulated on
+    origin: np.ndarray  # (3,) statistics' origin; the distance is measured from it (standard)
+    channel: object | None = None  # the set's channel centerline (flow)
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ValueError(f"variant {self.variant!r} is not allowed; allowed: {', '.join(VARIANTS)}")
+        origin = np.asarray(self.origin, dtype=np.float64).reshape(-1)
+        if origin.shape != (3,) or not np.isfinite(origin).all():
+            raise ValueError(f"the grouping origin must be 3 finite numbers (x, y, z), got {self.origin!r}")
+        object.__setattr__(self, "origin", origin)
+        if self.variant == "flow" and self.channel is None:
+            raise ValueError("variant 'flow' (B-flow) groups by arc length along a channel: give its centerline")
 
-    @property
-    def origin(self) -> np.ndarray:
-        return np.asarray(self.terrain.emitter.center, dtype=np.float64)
+    @classmethod
+    def for_terrain(cls, variant: str, terrain) -> "Correspondence":
+        """The grouping of a set simulated on ``terrain``: from its emitter, or along its channel."""
+        return cls(variant, terrain.emitter.center, terrain if variant == "flow" else None)
 
     @property
     def frame_terrain(self):
-        """Terrain whose channel gives the cross-section frames (B-flow), else None."""
-        return self.terrain if self.variant == "flow" else None
+        """Channel whose centerline gives the cross-section frames (B-flow), else None."""
+        return self.channel if self.variant == "flow" else None
 
     def coordinate(self, positions: np.ndarray) -> np.ndarray:
         if self.variant == "flow":
-            s, _ = self.terrain.to_channel(positions[:, 0], positions[:, 1])
+            s, _ = self.channel.to_channel(positions[:, 0], positions[:, 1])
             return s
         return np.linalg.norm(positions - self.origin, axis=1)
 
