@@ -8,6 +8,8 @@ them all at the end of the block, after checking that every final path can take 
 a directory), or renames none and removes every temporary file when the block fails. A writer
 given a path that already is this process's temporary (``temporary_path``) writes it in place,
 so the writers stay atomic on their own and join a stage's group of outputs unchanged.
+A *companion* (``add_companion``: e.g. the ``.xdmf`` index beside a particle file) appears
+under its final name together with the output it describes and is removed with it.
 
 An operating-system error while writing (disk full, quota, read-only file system, I/O error, no
 permission) becomes ``OutputWriteError``, naming the final path.
@@ -99,6 +101,26 @@ def write_error(err: OSError, final: Path) -> OutputWriteError:
     return OutputWriteError(final_of(Path(final)) or Path(final), err)
 
 
+# temporary output -> [(temporary companion, final companion)], renamed with the output
+_COMPANIONS: dict[Path, list[tuple[Path, Path]]] = {}
+
+
+def add_companion(output: str | os.PathLike, final_companion: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``final_companion``, a file that describes ``output`` and must appear only with it.
+
+    If ``output`` is already under its final name the companion is written now (atomically);
+    if it is a temporary of an ``atomic_outputs`` block, the companion waits under a temporary
+    name and is renamed when the block renames ``output`` (removed when it fails).
+    """
+    output, final_companion = Path(output), Path(final_companion)
+    if final_of(output) is None:
+        write_text_atomic(final_companion, text)
+        return
+    tmp = temporary_path(final_companion)
+    tmp.write_text(text)
+    _COMPANIONS.setdefault(output, []).append((tmp, final_companion))
+
+
 @contextlib.contextmanager
 def atomic_outputs(*paths: str | os.PathLike | None) -> Iterator[list[Path | None]]:
     """Temporary paths for ``paths`` (None stays None: an optional output not asked for); all are
@@ -123,10 +145,14 @@ def atomic_outputs(*paths: str | os.PathLike | None) -> Iterator[list[Path | Non
             for final, tmp in zip(finals, temporaries):
                 if final is not None and tmp != final:
                     os.replace(tmp, final)
+                    for companion, final_companion in _COMPANIONS.pop(tmp, []):
+                        os.replace(companion, final_companion)
     except BaseException as err:
         for final, tmp in zip(finals, temporaries):
             if final is not None and tmp != final:
                 tmp.unlink(missing_ok=True)
+                for companion, _ in _COMPANIONS.pop(tmp, []):
+                    companion.unlink(missing_ok=True)
         pairs = [(final, tmp) for final, tmp in zip(finals, temporaries) if final is not None]
         if is_write_error(err, [path for pair in pairs for path in pair]):
             named = [final for final, tmp in pairs if str(err.filename) in (str(final), str(tmp))]

@@ -5,7 +5,9 @@ frame rate, ...); groups ``Step#0``, ``Step#1``, ... each hold the 1-D datasets
 ``x, y, z, vx, vy, vz, density`` (float64) and ``id`` (int64) of equal length, with the
 attributes ``TimeValue`` and ``crc32`` (the CRC-32 of each dataset's bytes in that order,
 checked on every read when present). Frames are streamed: the writer appends one step at a time and
-the reader loads one step at a time, so no sequence is ever held whole in memory.
+the reader loads one step at a time, so no sequence is ever held whole in memory. Beside each
+file the writer leaves ``<name>.xdmf``, an index that ParaView and pyvista open directly
+(``riverstudy.io.vtk``).
 """
 
 from __future__ import annotations
@@ -22,9 +24,10 @@ import h5py
 import numpy as np
 
 from riverstudy.interrupts import deferred
-from riverstudy.io.atomic import atomic_output
+from riverstudy.io.atomic import add_companion, atomic_output, final_of
 from riverstudy.io.hdf5 import HDF5Output
 from riverstudy.io.paths import missing_reason
+from riverstudy.io.vtk import index_path, particle_index_xdmf
 
 FLOAT_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "density")
 FIELDS = FLOAT_FIELDS + ("id",)
@@ -112,6 +115,7 @@ class ParticleSequenceWriter:
             raise
         self.particle_radius = float(particle_radius)
         self.n_frames = 0
+        self._steps: list[tuple[float, int]] = []  # (time, particles) per step, for the XDMF index
 
     def write_frame(self, time: float, positions, velocities, density, ids) -> None:
         positions, velocities, density, ids = _check_frame_arrays(positions, velocities, density, ids)
@@ -132,6 +136,7 @@ class ParticleSequenceWriter:
             del group
         self._h5.check()
         self.n_frames += 1
+        self._steps.append((float(time), len(ids)))
 
     def write(self, frame: Frame) -> None:
         self.write_frame(frame.time, frame.positions, frame.velocities, frame.density, frame.ids)
@@ -153,6 +158,9 @@ class ParticleSequenceWriter:
             self._output.__exit__(type(err), err, err.__traceback__)
             raise
         self._output.close()  # renames the file to its final name
+        # the viewers' index beside it (riverstudy.io.vtk), appearing with the file
+        final = final_of(self.path) or self.path
+        add_companion(self.path, index_path(final), particle_index_xdmf(final.name, self._steps, STEP_PREFIX))
 
     def abort(self) -> None:
         """Discard the file (nothing appears under the final name)."""

@@ -13,6 +13,8 @@ rule deform_field:
     output:
         run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
         field=RESULTS / "deform" / "{deformation}" / "{stem}-field.h5",
+        # the same field as VTK image data, for ParaView
+        field_vti=RESULTS / "deform" / "{deformation}" / "{stem}-field.vti",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
         stem=rf"A{VARIANT}(-plus)?",
@@ -34,7 +36,8 @@ rule deform_field:
     shell:
         "riverstudy deform-field --config {params.config} {params.overrides} --threads {threads} "
         "--reference {input.reference} --base-terrain {input.base} --deformed-terrain {input.deformed} "
-        "--out {output.run} --field {output.field} --diagnostics {output.diagnostics} {params.correct} > {log} 2>&1"
+        "--out {output.run} --field {output.field} --field-vti {output.field_vti} --diagnostics {output.diagnostics} "
+        "{params.correct} > {log} 2>&1"
 
 
 rule deform_pca:
