@@ -33,6 +33,7 @@ include: "workflows/rules/metrics.smk"
 include: "workflows/rules/sweep.smk"
 include: "workflows/rules/figures.smk"
 include: "workflows/rules/docs.smk"
+include: "workflows/rules/export.smk"
 
 
 rule all:

@@ -34,6 +34,7 @@ STAGES = [
     ("figure-width", "riverstudy.viz.cli_width", "width and depth ratio profiles along the channel, per label"),
     ("figure-sweep", "riverstudy.viz.cli_sweep", "error and wall time of each method against each swept parameter"),
     ("figure-stability", "riverstudy.viz.cli_stability", "error against deformation strength, breakdowns marked"),
+    ("export", "riverstudy.io.cli_export", "export a particle sequence for Blender/Houdini: PLY points, USD cache, surface meshes"),
     ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
     ("report-pdf", "riverstudy.report.pdf", "print the study write-up's HTML to PDF (WeasyPrint, optional extra 'pdf')"),
     ("docs", "riverstudy.report.docs", "write docs/results.md, its figures and the README's summary from results"),

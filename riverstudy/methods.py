@@ -18,6 +18,11 @@ A frame is a ``Frame`` (``time``, ``positions`` (N, 3), ``velocities`` (N, 3), `
 optional) or a bare (N, 3) position array, and always return ``Frame`` objects. Lengths are
 metres; ``particle_radius`` is r of the particle set (spacing 2 r, see docs/conventions.md).
 
+Files: ``read_frames(path)`` reads an H5Part file or a folder / pattern of per-frame .vtp or
+.ply files (``.frames``, ``.particle_radius``, ``.format``), ``write_frames(path, frames,
+format, particle_radius)`` writes them back in that format (``riverstudy.io.formats``);
+``frame_polydata`` / ``read_polydata`` give ``pyvista.PolyData`` per frame.
+
 Example (also in the README, where a test runs it)::
 
     import numpy as np
@@ -45,12 +50,15 @@ from riverstudy.deform.correction.method import CorrectionSettings
 from riverstudy.deform.field.method import FieldSettings, read_correspondence_csv
 from riverstudy.deform.field.lattice import Lattice
 from riverstudy.deform.pca.method import PcaSettings
+from riverstudy.io.formats import read_frames, write_frames
 from riverstudy.io.particles import Frame, FrameCollector, InMemorySequence
+from riverstudy.io.vtk import frame_polydata, read_polydata
 from riverstudy.terrain.centerline import Centerline
 
 __all__ = [
     "Frame", "FieldSettings", "PcaSettings", "CorrectionSettings", "Centerline",
     "as_frames", "deform_field", "deform_pca", "correct", "FieldResult", "PcaResult", "CorrectionResult",
+    "read_frames", "write_frames", "frame_polydata", "read_polydata",
 ]
 
 
