@@ -1,0 +1,147 @@
+"""The outputs opened by the real clients: ParaView (pvpython under xvfb-run) and Blender
+headless (``blender -b --python-expr``), each reporting what it read as JSON.
+
+Both are Debian packages (``.ci/run`` installs them where it runs as root: paraview,
+python3-paraview, blender, xvfb); a test skips, saying which program is missing, where one is
+absent. Known limits of Debian's builds, checked rather than hidden: ParaView 5.11 picks its
+Xdmf3 reader for ``.xdmf``, which reads no HDF5 data there, so the XDMF index is opened with
+the XDMF (2) reader, as pyvista does; Blender 3.4 is built without USD (the USD test skips
+when ``bpy.app.build_options.usd`` is off).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from riverstudy.cli import main
+from riverstudy.io.particles import Frame, ParticleSequenceWriter
+from riverstudy.io.vtk import index_path
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = ROOT / "workflows" / "config" / "tiny.yaml"
+RADIUS = 0.01
+FRAME_RATE = 20.0
+COUNTS = (300, 320, 340)
+
+pytestmark = pytest.mark.slow
+
+
+def _need(*programs: str) -> None:
+    missing = [program for program in programs if shutil.which(program) is None]
+    if missing:
+        pytest.skip(f"{', '.join(missing)} not installed (Debian: apt-get install paraview python3-paraview "
+                    "blender xvfb; .ci/run does this as root)")
+
+
+def _client_json(command: list[str], timeout: float = 300) -> dict:
+    result = subprocess.run(command, capture_output=True, text=True, timeout=timeout)
+    lines = [line[len("RESULT "):] for line in result.stdout.splitlines() if line.startswith("RESULT ")]
+    assert result.returncode == 0 and lines, f"{command[0]} failed ({result.returncode}):\n{result.stdout}\n{result.stderr}"
+    return json.loads(lines[-1])
+
+
+@pytest.fixture(scope="module")
+def outputs(tmp_path_factory):
+    """A particle sequence (H5Part + its XDMF index), PLY points, a USD cache and surface meshes."""
+    root = tmp_path_factory.mktemp("clients")
+    rng = np.random.default_rng(0)
+    sequence = root / "run.h5"
+    with ParticleSequenceWriter(sequence, {}, RADIUS, FRAME_RATE) as writer:
+        for index, count in enumerate(COUNTS):
+            positions = rng.uniform([0, 0, 0], [0.3, 0.15, 0.08], (count, 3))
+            writer.write(Frame(index / FRAME_RATE, positions, rng.normal(size=(count, 3)), np.full(count, 1000.0),
+                               np.arange(count, dtype=np.int64)))
+    for kind, out in (("points-ply", root / "ply"), ("surface-obj", root / "obj"), ("surface-ply", root / "mesh"),
+                      ("points-usd", root / "points.usdc")):
+        assert main(["export", "--config", str(TINY), "--input", str(sequence), "--kind", kind, "--out", str(out)]) == 0
+    return root
+
+
+PARAVIEW_SCRIPT = r"""
+import json, sys
+from paraview.simple import *
+root = sys.argv[1]
+out = {}
+xdmf = XDMFReader(FileNames=[root + "/run.xdmf"])
+out["xdmf_times"] = list(xdmf.TimestepValues)
+out["xdmf_points"], out["xdmf_velocity_components"] = [], []
+for time in xdmf.TimestepValues:
+    xdmf.UpdatePipeline(time)
+    out["xdmf_points"].append(xdmf.GetDataInformation().GetNumberOfPoints())
+    out["xdmf_velocity_components"].append(xdmf.PointData["velocity"].GetNumberOfComponents())
+h5part = H5PartReader(FileName=root + "/run.h5")
+h5part.UpdatePipeline(max(h5part.TimestepValues))
+out["h5part_times"] = list(h5part.TimestepValues)
+out["h5part_points_last"] = h5part.GetDataInformation().GetNumberOfPoints()
+for name in ("obj/frame_00002.obj", "mesh/frame_00002.ply"):
+    mesh = OpenDataFile(root + "/" + name)
+    mesh.UpdatePipeline()
+    out[name] = mesh.GetDataInformation().GetNumberOfCells()
+print("RESULT " + json.dumps(out))
+"""
+
+
+def test_paraview_reads_the_particle_files_and_the_meshes(outputs):
+    _need("pvpython", "xvfb-run")
+    import pyvista as pv
+
+    script = outputs / "paraview_check.py"
+    script.write_text(PARAVIEW_SCRIPT)
+    assert index_path(outputs / "run.h5").exists()
+    read = _client_json(["xvfb-run", "-a", "pvpython", str(script), str(outputs)])
+    times = [index / FRAME_RATE for index in range(len(COUNTS))]
+    assert read["xdmf_times"] == pytest.approx(times) and read["h5part_times"] == pytest.approx(times)
+    assert read["xdmf_points"] == list(COUNTS) and read["h5part_points_last"] == COUNTS[-1]
+    assert read["xdmf_velocity_components"] == [3] * len(COUNTS)  # one vector, not vx vy vz
+    for name in ("obj/frame_00002.obj", "mesh/frame_00002.ply"):
+        assert read[name] == pv.read(outputs / name).n_cells > 0
+
+
+BLENDER_SCRIPT = r"""
+import bpy, glob, json, os, sys
+root = sys.argv[sys.argv.index("--") + 1]
+out = {"usd_built": bool(getattr(bpy.app.build_options, "usd", False))}
+def imported(before):
+    return [o for o in bpy.data.objects if o.name not in before]
+counts = []
+for path in sorted(glob.glob(os.path.join(root, "ply", "*.ply"))):
+    before = {o.name for o in bpy.data.objects}
+    bpy.ops.import_mesh.ply(filepath=path)
+    counts.append(sum(len(o.data.vertices) for o in imported(before)))
+out["ply_vertices"] = counts
+before = {o.name for o in bpy.data.objects}
+bpy.ops.wm.obj_import(filepath=os.path.join(root, "obj", "frame_00002.obj"))
+out["obj_faces"] = sum(len(o.data.polygons) for o in imported(before))
+if out["usd_built"]:
+    bpy.ops.wm.usd_import(filepath=os.path.join(root, "points.usdc"))
+    scene = bpy.context.scene
+    out["usd_frames"] = [scene.frame_start, scene.frame_end]
+print("RESULT " + json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def blender_read(outputs) -> dict:
+    _need("blender")
+    return _client_json(["blender", "-b", "--factory-startup", "--python-expr", BLENDER_SCRIPT, "--", str(outputs)])
+
+
+def test_blender_imports_the_ply_points_and_a_surface_mesh(outputs, blender_read):
+    import pyvista as pv
+
+    assert blender_read["ply_vertices"] == list(COUNTS)  # every frame, every particle
+    # Blender's OBJ importer merges nothing: as many faces as the file's triangles
+    assert blender_read["obj_faces"] == pv.read(outputs / "obj" / "frame_00002.obj").n_cells > 0
+
+
+def test_blender_imports_the_usd_point_cache(blender_read):
+    if not blender_read["usd_built"]:
+        pytest.skip("Blender here is built without USD (bpy.app.build_options.usd is off): "
+                    "the USD point cache is checked with usd-core only (tests/unit/test_formats_export.py)")
+    assert blender_read["usd_frames"] == [0, len(COUNTS) - 1]
