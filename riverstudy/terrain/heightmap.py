@@ -1,0 +1,178 @@
+"""A user's terrain from a height map: z = H(x, y) on a regular grid, with an optional channel
+centerline.
+
+``HeightMapTerrain`` answers what the methods ask of a terrain (heights, gradients, its grid
+and box; with a centerline the channel coordinates (s, n), the band the water can reach and
+``surface_point``), so the correction (A+, B+) runs on it, method B-flow groups along it and
+``riverstudy.terrain.deform.sample_correspondences`` pairs two versions of it through equal
+(s, n), exactly as for the procedural terrains. Heights between grid nodes are bilinear.
+
+Files: ``read_height_map`` reads NumPy ``.npy`` (any float or integer array, rows along y) or
+a 16-bit grayscale PNG (Pillow); integer maps are scaled as ``offset + scale * value``.
+``read_centerline`` reads a CSV with columns x, y (one point per row, in the flow direction).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from riverstudy.io.paths import missing_reason
+from riverstudy.terrain.centerline import Centerline
+
+HEIGHT_MAP_SUFFIXES = (".npy", ".png")
+
+
+def read_height_map(path: str | os.PathLike, scale: float = 1.0, offset: float = 0.0) -> np.ndarray:
+    """Heights (ny, nx) in metres from ``.npy`` or a 16-bit grayscale PNG: ``offset + scale * value``."""
+    path = Path(path)
+    missing = missing_reason(path)
+    if missing:
+        raise FileNotFoundError(f"{path}: height map {missing}")
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
+        values = np.load(path, allow_pickle=False)
+    elif suffix == ".png":
+        from PIL import Image
+
+        with Image.open(path) as image:
+            if image.mode not in ("I;16", "I;16B", "I", "L"):
+                raise ValueError(f"{path}: PNG mode {image.mode!r} is not a grayscale height map; allowed: 16-bit "
+                                 "(I;16) or 8-bit (L) grayscale")
+            values = np.asarray(image)
+    else:
+        raise ValueError(f"{path}: height map format {suffix!r} is not allowed; allowed: {', '.join(HEIGHT_MAP_SUFFIXES)}")
+    values = np.asarray(values, dtype=np.float64)
+    if values.ndim != 2 or min(values.shape) < 2:
+        raise ValueError(f"{path}: a height map is a 2D array of at least 2 x 2 samples, got shape {values.shape}")
+    if not np.isfinite(values).all():
+        raise ValueError(f"{path}: the height map holds NaN or inf")
+    return offset + scale * values
+
+
+def read_centerline(path: str | os.PathLike) -> Centerline:
+    """A centerline from a CSV with columns x, y (``#`` comments allowed), in the flow direction."""
+    import pandas as pd
+
+    path = Path(path)
+    missing = missing_reason(path)
+    if missing:
+        raise FileNotFoundError(f"{path}: centerline file {missing}")
+    table = pd.read_csv(path, comment="#", skipinitialspace=True)
+    table.columns = [str(c).strip() for c in table.columns]
+    if not {"x", "y"} <= set(table.columns):
+        raise ValueError(f"{path}: a centerline file needs the columns x,y (found: {','.join(table.columns)})")
+    try:
+        return Centerline(table[["x", "y"]].to_numpy(np.float64))
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from err
+
+
+class HeightMapTerrain:
+    """z = H(x, y): ``heights[j, i]`` at (origin_x + i dx, origin_y + j dy), bilinear in between."""
+
+    def __init__(self, heights: np.ndarray, spacing, origin=(0.0, 0.0), centerline: Centerline | None = None,
+                 channel_halfwidth: float | None = None):
+        heights = np.asarray(heights, dtype=np.float64)
+        if heights.ndim != 2 or min(heights.shape) < 2 or not np.isfinite(heights).all():
+            raise ValueError(f"heights must be a finite 2D array of at least 2 x 2, got shape {heights.shape}")
+        spacing = np.broadcast_to(np.asarray(spacing, dtype=np.float64), (2,))
+        if not (np.isfinite(spacing).all() and (spacing > 0).all()):
+            raise ValueError(f"height map spacing must be positive, got {spacing.tolist()}")
+        self.heights = heights
+        self.spacing = (float(spacing[0]), float(spacing[1]))
+        self.origin = np.array([float(origin[0]), float(origin[1])])
+        ny, nx = heights.shape
+        self.xs = self.origin[0] + self.spacing[0] * np.arange(nx)
+        self.ys = self.origin[1] + self.spacing[1] * np.arange(ny)
+        self.x_range = (float(self.xs[0]), float(self.xs[-1]))
+        self.y_range = (float(self.ys[0]), float(self.ys[-1]))
+        self.centerline = centerline
+        if centerline is not None and not (channel_halfwidth and channel_halfwidth > 0):
+            raise ValueError("a terrain with a centerline needs its channel half width (> 0, metres)")
+        self.channel_halfwidth = None if channel_halfwidth is None else float(channel_halfwidth)
+
+    @classmethod
+    def from_files(cls, heights_path, spacing, origin=(0.0, 0.0), centerline_path=None,
+                   channel_halfwidth: float | None = None, scale: float = 1.0, offset: float = 0.0):
+        centerline = read_centerline(centerline_path) if centerline_path is not None else None
+        return cls(read_height_map(heights_path, scale, offset), spacing, origin, centerline, channel_halfwidth)
+
+    # ----------------------------------------------------------------------- heights
+    def _cells(self, x, y):
+        u = np.clip((np.asarray(x, dtype=np.float64) - self.origin[0]) / self.spacing[0], 0, len(self.xs) - 1)
+        v = np.clip((np.asarray(y, dtype=np.float64) - self.origin[1]) / self.spacing[1], 0, len(self.ys) - 1)
+        i = np.minimum(np.floor(u).astype(np.int64), len(self.xs) - 2)
+        j = np.minimum(np.floor(v).astype(np.int64), len(self.ys) - 2)
+        return i, j, u - i, v - j
+
+    def height(self, x, y, near=None) -> np.ndarray:
+        """Bilinear height; outside the grid the edge value continues."""
+        i, j, a, b = self._cells(x, y)
+        h = self.heights
+        return ((1 - a) * (1 - b) * h[j, i] + a * (1 - b) * h[j, i + 1] + (1 - a) * b * h[j + 1, i]
+                + a * b * h[j + 1, i + 1])
+
+    def gradient(self, x, y, step=None, near=None) -> tuple[np.ndarray, np.ndarray]:
+        """(dH/dx, dH/dy) of the bilinear surface (within the cell)."""
+        i, j, a, b = self._cells(x, y)
+        h = self.heights
+        dx = ((1 - b) * (h[j, i + 1] - h[j, i]) + b * (h[j + 1, i + 1] - h[j + 1, i])) / self.spacing[0]
+        dy = ((1 - a) * (h[j + 1, i] - h[j, i]) + a * (h[j + 1, i + 1] - h[j, i + 1])) / self.spacing[1]
+        return dx, dy
+
+    def grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(xs, ys, heights (ny, nx)): the grid itself, the correction's floor table."""
+        return self.xs, self.ys, self.heights
+
+    def bounds(self) -> np.ndarray:
+        return np.array([[self.x_range[0], self.y_range[0], self.heights.min()],
+                         [self.x_range[1], self.y_range[1], self.heights.max()]])
+
+    # ------------------------------------------------------------------------ channel
+    def _channel(self):
+        if self.centerline is None:
+            raise ValueError("this height-map terrain has no centerline: give one (a CSV of x,y) for channel "
+                             "coordinates, B-flow and centreline correspondences")
+        return self.centerline
+
+    @property
+    def length(self) -> float:
+        return self._channel().length
+
+    @property
+    def cl_s(self) -> np.ndarray:
+        return self._channel().s
+
+    def halfwidth(self, s) -> np.ndarray:
+        self._channel()
+        return np.full(np.shape(s), self.channel_halfwidth)
+
+    def to_channel(self, x, y, near=None):
+        return self._channel().to_channel(x, y, near)
+
+    def from_channel(self, s, n):
+        return self._channel().from_channel(s, n)
+
+    def centerline_frame(self, s):
+        return self._channel().centerline_frame(s)
+
+    def surface_point(self, s, n) -> np.ndarray:
+        x, y = self.from_channel(s, n)
+        return np.stack([x, y, self.height(x, y)], axis=-1)
+
+    def band(self, x, y, margin: float) -> tuple[np.ndarray, np.ndarray]:
+        """Points the water can reach: within the channel plus ``margin`` (everywhere without a
+        centerline), and, flattened, their nearest centerline sample (-1 elsewhere, or without one)."""
+        x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+        if self.centerline is None:
+            return np.ones(x.shape, dtype=bool), np.full(x.size, -1, dtype=np.int64)
+        nearest = self.centerline.nearest_sample(x, y)
+        s, n = self.centerline.to_channel(x, y, nearest)
+        inside = (np.abs(n) <= self.channel_halfwidth + margin) & (s >= -margin) & (s <= self.length + margin)
+        return inside, np.where(inside.ravel(), nearest, -1)
+
+    def band_mask(self, x, y, margin: float) -> np.ndarray:
+        return self.band(x, y, margin)[0]
