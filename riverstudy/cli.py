@@ -34,6 +34,7 @@ STAGES = [
     ("figure-width", "riverstudy.viz.cli_width", "width and depth ratio profiles along the channel, per label"),
     ("figure-sweep", "riverstudy.viz.cli_sweep", "error and wall time of each method against each swept parameter"),
     ("figure-stability", "riverstudy.viz.cli_stability", "error against deformation strength, breakdowns marked"),
+    ("convert", "riverstudy.io.cli_convert", "convert a particle sequence between H5Part and per-frame .vtp/.ply files"),
     ("export", "riverstudy.io.cli_export", "export a particle sequence for Blender/Houdini: PLY points, USD cache, surface meshes"),
     ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
     ("report-pdf", "riverstudy.report.pdf", "print the study write-up's HTML to PDF (WeasyPrint, optional extra 'pdf')"),

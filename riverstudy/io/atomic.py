@@ -186,6 +186,29 @@ def save_mesh(mesh, path: str | os.PathLike) -> None:
         vtkLogger.SetStderrVerbosity(verbosity)
 
 
+@contextlib.contextmanager
+def atomic_folder(path: str | os.PathLike) -> Iterator[Path]:
+    """A temporary folder beside ``path``, replacing ``path`` (a folder of per-frame files) only
+    when the block succeeds; removed when it fails."""
+    import shutil
+
+    final = Path(path)
+    if final.exists() and not final.is_dir():
+        raise OutputPathError(f"output {final} is a file; expected the path of a folder")
+    staging = temporary_path(final)
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    try:
+        yield staging
+        with deferred():
+            if final.exists():
+                shutil.rmtree(final)
+            staging.rename(final)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     with atomic_output(path) as tmp:
         tmp.write_text(text)

@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import argparse
 import logging
-import shutil
 from pathlib import Path
 
-from riverstudy.io.atomic import temporary_path
+from riverstudy.io.atomic import atomic_folder
 from riverstudy.io.export import KINDS, export_points_ply, export_points_usd, export_surfaces
 from riverstudy.io.formats import open_sequence
 from riverstudy.io.provenance import provenance_attrs
@@ -50,18 +49,10 @@ def run(args: argparse.Namespace) -> None:
                                                                     input=str(args.input)))
         else:
             # the folder appears under its name only when every frame is written
-            staging = temporary_path(out)
-            shutil.rmtree(staging, ignore_errors=True)
-            try:
+            with atomic_folder(out) as staging:
                 if args.kind == "points-ply":
                     count = export_points_ply(reader, staging)
                 else:
                     count = export_surfaces(reader, staging, args.kind.split("-")[1],
                                             surface_settings(config["render"], reader.particle_radius))
-                if out.exists():
-                    shutil.rmtree(out)
-                staging.rename(out)
-            except BaseException:
-                shutil.rmtree(staging, ignore_errors=True)
-                raise
     log.info("export %s: %d frames of %s -> %s", args.kind, count, args.input, out)

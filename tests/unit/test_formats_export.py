@@ -140,3 +140,33 @@ def test_export_surface_meshes(h5_sequence, tmp_path):
         expected = particle_surface(written[-1].positions, RADIUS, **surface_settings(config["render"], RADIUS))
         assert mesh.n_cells == expected.n_cells and mesh.n_cells > 100
         np.testing.assert_allclose(mesh.bounds, expected.bounds, atol=1e-5)
+
+
+def test_a_ply_cache_through_the_method_a_stage_and_back_to_ply(tmp_path):
+    """From the CLI: convert the cache in, deform it, convert the result back like the cache."""
+    import pandas as pd
+
+    written = frames(count=2)
+    write_frames(tmp_path / "cache", written, "ply", RADIUS)
+    rng = np.random.default_rng(6)
+    p0 = rng.uniform([-0.1, -0.1, -0.1], [0.5, 0.3, 0.2], (300, 3))
+    csv = tmp_path / "pairs.csv"
+    pd.DataFrame(np.hstack([p0, p0 + [0.03, 0.0, 0.0]]), columns=["x0", "y0", "z0", "x1", "y1", "z1"]).to_csv(
+        csv, index=False)
+    common = ["--config", str(TINY)]
+    assert main(["convert", *common, "--input", str(tmp_path / "cache"), "--out", str(tmp_path / "cache.h5")]) == 0
+    assert main(["deform-field", *common, "--set", f"method_a.correspondence_file={csv}",
+                 "--set", "method_a.lattice_spacing=0.05", "--reference", str(tmp_path / "cache.h5"),
+                 "--out", str(tmp_path / "A.h5"), "--field", str(tmp_path / "A-field.h5"),
+                 "--diagnostics", str(tmp_path / "A.json")]) == 0
+    assert main(["convert", *common, "--input", str(tmp_path / "A.h5"), "--out", str(tmp_path / "A-ply"),
+                 "--like", str(tmp_path / "cache")]) == 0
+    back = read_frames(tmp_path / "A-ply")
+    assert back.format == "ply"
+    for before, after in zip(written, back.frames):
+        np.testing.assert_allclose(after.positions, before.positions + [0.03, 0.0, 0.0], atol=1e-9)
+        np.testing.assert_array_equal(after.ids, before.ids)
+    # a second run replaces the folder (not refused, not merged)
+    assert main(["convert", *common, "--input", str(tmp_path / "cache.h5"), "--out", str(tmp_path / "A-ply"),
+                 "--format", "ply"]) == 0
+    np.testing.assert_array_equal(read_frames(tmp_path / "A-ply").frames[0].positions, written[0].positions)

@@ -1,0 +1,63 @@
+"""Convert a particle sequence between H5Part and per-frame .vtp / .ply files.
+
+Brings a user's cache into the stages (``--out seq.h5``: the method stages read H5Part) and
+their results back out in the format the cache came in (``--like <the original cache>``), or
+in the ``--format`` given. ``riverstudy.io.formats`` says which attributes are read and
+written; frames without a particle radius or time need ``--particle-radius`` / ``--frame-rate``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from riverstudy.io.atomic import atomic_folder
+from riverstudy.io.formats import FRAME_WRITERS, format_of, open_sequence, sequence_writer
+from riverstudy.io.provenance import provenance_attrs
+from riverstudy.stage import add_config_argument, load_stage_config
+
+log = logging.getLogger(__name__)
+
+STAGE = "convert"
+FORMATS = ("h5part",) + tuple(FRAME_WRITERS)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_config_argument(parser)
+    parser.add_argument("--input", required=True, help="H5Part file, or folder/pattern of per-frame .vtp/.ply files")
+    parser.add_argument("--out", required=True, help="H5Part file (.h5) or folder of per-frame files")
+    target = parser.add_mutually_exclusive_group()
+    target.add_argument("--format", choices=FORMATS, help="output format (default: from --out: .h5 is h5part)")
+    target.add_argument("--like", help="write in the format of this sequence (e.g. the cache a result came from)")
+    parser.add_argument("--particle-radius", type=float, help="particle radius (m) of frames that do not record it")
+    parser.add_argument("--frame-rate", type=float, help="frames per second of frames without times "
+                                                          "(default: simulation.frame_rate)")
+
+
+def output_format(args: argparse.Namespace) -> str:
+    if args.like:
+        return format_of(args.like)
+    if args.format:
+        return args.format
+    if Path(args.out).suffix.lower() in (".h5", ".h5part", ".hdf5"):
+        return "h5part"
+    raise ValueError(f"--out {args.out}: give --format ({', '.join(FORMATS)}) or --like for a folder of frames")
+
+
+def run(args: argparse.Namespace) -> None:
+    config = load_stage_config(args)
+    file_format = output_format(args)
+    frame_rate = args.frame_rate or config["simulation"]["frame_rate"]
+    with open_sequence(args.input, args.particle_radius, frame_rate, config["simulation"]["rest_density"]) as reader:
+        attrs = provenance_attrs(config, config["study"]["seed"], stage=STAGE, input=str(args.input))
+        if file_format == "h5part":
+            with sequence_writer(args.out, "h5part", reader.particle_radius, reader.frame_rate, attrs) as writer:
+                for frame in reader:
+                    writer.write(frame)
+        else:
+            with atomic_folder(args.out) as staging, \
+                    sequence_writer(staging, file_format, reader.particle_radius, reader.frame_rate) as writer:
+                for frame in reader:
+                    writer.write(frame)
+        log.info("convert: %d frames of %s -> %s (%s)", len(reader), args.input, args.out, file_format)
