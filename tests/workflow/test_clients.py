@@ -19,7 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from riverstudy import methods
 from riverstudy.cli import main
+from riverstudy.io.atomic import save_mesh
 from riverstudy.io.particles import Frame, ParticleSequenceWriter
 from riverstudy.io.vtk import index_path
 
@@ -60,6 +62,11 @@ def outputs(tmp_path_factory):
     for kind, out in (("points-ply", root / "ply"), ("surface-obj", root / "obj"), ("surface-ply", root / "mesh"),
                       ("points-usd", root / "points.usdc")):
         assert main(["export", "--config", str(TINY), "--input", str(sequence), "--kind", kind, "--out", str(out)]) == 0
+    # method A's field as VTK image data, as the deform-field stage writes it (--field-vti)
+    p0 = rng.uniform([-0.05, -0.05, -0.05], [0.35, 0.2, 0.13], (200, 3))
+    field = methods.deform_field([np.zeros((1, 3)) + 0.1], (p0, p0 + [0.0, 0.02, 0.0]),
+                                 methods.FieldSettings.defaults(lattice_spacing=0.05))
+    save_mesh(field.field_image(), root / "field.vti")
     return root
 
 
@@ -83,6 +90,11 @@ for name in ("obj/frame_00002.obj", "mesh/frame_00002.ply"):
     mesh = OpenDataFile(root + "/" + name)
     mesh.UpdatePipeline()
     out[name] = mesh.GetDataInformation().GetNumberOfCells()
+field = OpenDataFile(root + "/field.vti")
+field.UpdatePipeline()
+out["field_points"] = field.GetDataInformation().GetNumberOfPoints()
+out["field_displacement_components"] = field.PointData["displacement"].GetNumberOfComponents()
+out["field_displacement_y_range"] = list(field.PointData["displacement"].GetRange(1))
 print("RESULT " + json.dumps(out))
 """
 
@@ -101,6 +113,9 @@ def test_paraview_reads_the_particle_files_and_the_meshes(outputs):
     assert read["xdmf_velocity_components"] == [3] * len(COUNTS)  # one vector, not vx vy vz
     for name in ("obj/frame_00002.obj", "mesh/frame_00002.ply"):
         assert read[name] == pv.read(outputs / name).n_cells > 0
+    field = pv.read(outputs / "field.vti")
+    assert read["field_points"] == field.n_points and read["field_displacement_components"] == 3
+    assert read["field_displacement_y_range"] == pytest.approx([0.02, 0.02], abs=1e-8)  # the pure shift
 
 
 BLENDER_SCRIPT = r"""
