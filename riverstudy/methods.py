@@ -122,6 +122,7 @@ class FieldResult:
     field: np.ndarray  # (nx, ny, nz, 3) displacement [m] at node lattice.origin + spacing * (i, j, k)
     fixed_mask: np.ndarray  # (nx, ny, nz) nodes fixed by a correspondence
     diagnostics: dict  # solver, timings, clamped particles, volume change det(I + grad v) - 1
+    correspondences: tuple[np.ndarray, np.ndarray]  # the pairs (p0, p1) used (given or sampled)
 
     def field_image(self):
         """The field as ``pyvista.ImageData`` (point data displacement, magnitude, fixed): save as .vti."""
@@ -132,29 +133,37 @@ class FieldResult:
 
 def deform_field(frames, correspondences, settings: FieldSettings | None = None, *,
                  memory_budget_mb: float | None = None) -> FieldResult:
-    """Method A on ``frames`` with the terrain correspondences (p0, p1) or a CSV x0,y0,z0,x1,y1,z1.
+    """Method A on ``frames`` with the terrain correspondences: point pairs (p0, p1), a CSV
+    x0,y0,z0,x1,y1,z1, or a terrain pair (old, new) with channel coordinates (a procedural
+    terrain or a ``HeightMapTerrain`` with its centerline), on which
+    ``settings.correspondences`` pairs are sampled through equal (s, n) with ``settings.seed``.
 
-    The lattice encloses the pairs and every particle (plus ``settings.lattice_padding``);
-    ``settings`` defaults to ``FieldSettings.defaults()`` (the config's ``method_a``).
+    The lattice encloses the pairs, the terrains and every particle (plus
+    ``settings.lattice_padding``); ``settings`` defaults to ``FieldSettings.defaults()``
+    (the config's ``method_a``).
     """
     from riverstudy.deform.field.sequence import deform_sequence
 
     settings = FieldSettings.defaults() if settings is None else settings
+    terrains: list = []
     if isinstance(correspondences, (str, os.PathLike)):
         pairs = read_correspondence_csv(correspondences)
     else:
         pairs = tuple(correspondences)
         if len(pairs) != 2:
-            raise ValueError("correspondences are a pair (p0, p1) of (N, 3) arrays or a CSV file path")
+            raise ValueError("correspondences are a pair (p0, p1) of (N, 3) arrays, a terrain pair (old, new) "
+                             "or a CSV file path")
+        if all(hasattr(terrain, "surface_point") for terrain in pairs):
+            terrains, pairs = list(pairs), None
     reference = _sequence(frames, None, "frames")
     collector = FrameCollector(reference.particle_radius)
-    run = deform_sequence(reference, collector, [], settings, memory_budget_mb, pairs=pairs)
+    run = deform_sequence(reference, collector, terrains, settings, memory_budget_mb, pairs=pairs)
     diagnostics = {
         "solver": run.solver_stats, "timings": run.timings, "clamped_per_frame": run.clamped_per_frame,
         "volume_change": run.volume_change, "inverted_particle_frames": run.inverted_particles,
         "correspondences": len(run.p0),
     }
-    return FieldResult(collector.frames, run.lattice, run.field, run.fixed_mask, diagnostics)
+    return FieldResult(collector.frames, run.lattice, run.field, run.fixed_mask, diagnostics, (run.p0, run.p1))
 
 
 # ------------------------------------------------------------------------------ method B

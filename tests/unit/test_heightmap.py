@@ -89,6 +89,13 @@ def test_own_terrain_pair_through_methods_a_b_and_the_correction(tmp_path):
     np.testing.assert_allclose(p1[:, 2], moved.height(p1[:, 0], p1[:, 1]))
     water = water_in_channel(base, rng, 1500)
     a = methods.deform_field([water], (p0, p1), methods.FieldSettings.defaults(lattice_spacing=0.03))
+    # the terrain pair itself: the same pairs, sampled with the settings' count and seed
+    settings = methods.FieldSettings.defaults(lattice_spacing=0.03, correspondences=3000, seed=11)
+    from_terrains = methods.deform_field([water], (base, moved), settings)
+    sampled = sample_correspondences(base, moved, 3000, settings.correspondence_band, np.random.default_rng(11))
+    for mine, expected in zip(from_terrains.correspondences, sampled):
+        np.testing.assert_array_equal(mine, expected)
+    assert abs(np.median(from_terrains.frames[0].positions[:, 1] - water[:, 1]) - 0.08) < 0.01
     shift = a.frames[0].positions - water
     assert abs(np.median(shift[:, 1]) - 0.08) < 0.01 and np.abs(np.median(shift[:, [0, 2]], axis=0)).max() < 0.01
     target = [water_in_channel(moved, rng, 600)]

@@ -97,6 +97,10 @@ def same_terrain(first: RiverTerrain, second: RiverTerrain) -> bool:
     def essential(params: dict) -> dict:
         return dict(params, bends=[bend for bend in params["bends"] if bend["amplitude"] != 0.0])
 
+    if first is second:
+        return True
+    if not (hasattr(first, "params") and hasattr(second, "params")):  # e.g. height-map terrains
+        return False
     return essential(first.params) == essential(second.params)
 
 
