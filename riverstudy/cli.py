@@ -18,6 +18,7 @@ from riverstudy.stage import StageError, check_stage_paths
 # (subcommand, module, one-line help) in data-flow order
 STAGES = [
     ("terrain", "riverstudy.terrain.cli", "generate a base or deformed river terrain (+ mesh)"),
+    ("terrain-import", "riverstudy.terrain.cli_import", "a user's terrain from a height map and a centerline CSV"),
     ("render-terrain", "riverstudy.viz.cli_terrain", "render a terrain off-screen to PNG"),
     ("simulate", "riverstudy.sph.cli", "DFSPH river simulation on a terrain (reference, ground truth, target)"),
     ("scene", "riverstudy.sph.cli_scene", "DFSPH validation scene: hydrostatic tank or dam break"),

@@ -284,8 +284,12 @@ class TerrainFileError(ValueError):
     """A terrain file is missing or unreadable."""
 
 
+HEIGHT_MAP_KIND = "height_map"
+
+
 def load_terrain(path: str | os.PathLike) -> RiverTerrain:
-    """Rebuild the analytic terrain from the parameters stored in its file."""
+    """Rebuild the analytic terrain from the parameters stored in its file (a height-map
+    terrain from its stored grid and centerline)."""
     path = Path(path)
     missing = missing_reason(path)
     if missing:
@@ -293,6 +297,11 @@ def load_terrain(path: str | os.PathLike) -> RiverTerrain:
     try:
         with h5py.File(path, "r") as handle:
             params = json.loads(handle.attrs["params"])
+            if params.get("kind") == HEIGHT_MAP_KIND:  # a user's terrain (riverstudy.terrain.heightmap)
+                from riverstudy.terrain.heightmap import HeightMapTerrain
+
+                centerline = handle["centerline/xy"][()] if "centerline" in handle else None
+                return HeightMapTerrain.from_stored(params, handle["height"][()], centerline)
     except (OSError, KeyError) as err:
         raise TerrainFileError(f"{path}: not a riverstudy terrain file (truncated, corrupted or no 'params'): {err}") from err
     return RiverTerrain(params)

@@ -21,6 +21,7 @@ import numpy as np
 
 from riverstudy.io.paths import missing_reason
 from riverstudy.terrain.centerline import Centerline
+from riverstudy.terrain.generate import HEIGHT_MAP_KIND as KIND  # the kind load_terrain dispatches on
 
 HEIGHT_MAP_SUFFIXES = (".npy", ".png")
 
@@ -74,7 +75,8 @@ class HeightMapTerrain:
     """z = H(x, y): ``heights[j, i]`` at (origin_x + i dx, origin_y + j dy), bilinear in between."""
 
     def __init__(self, heights: np.ndarray, spacing, origin=(0.0, 0.0), centerline: Centerline | None = None,
-                 channel_halfwidth: float | None = None):
+                 channel_halfwidth: float | None = None, emitter_s: float = 0.0, emitter_height: float = 0.0,
+                 outlet_margin: float = 0.0):
         heights = np.asarray(heights, dtype=np.float64)
         if heights.ndim != 2 or min(heights.shape) < 2 or not np.isfinite(heights).all():
             raise ValueError(f"heights must be a finite 2D array of at least 2 x 2, got shape {heights.shape}")
@@ -93,6 +95,18 @@ class HeightMapTerrain:
         if centerline is not None and not (channel_halfwidth and channel_halfwidth > 0):
             raise ValueError("a terrain with a centerline needs its channel half width (> 0, metres)")
         self.channel_halfwidth = None if channel_halfwidth is None else float(channel_halfwidth)
+        # what a terrain file stores besides the grid and the centerline (riverstudy.terrain.generate)
+        self.params = {"kind": KIND, "spacing": list(self.spacing), "origin": self.origin.tolist(),
+                       "grid_spacing": self.spacing[0], "channel_halfwidth": self.channel_halfwidth,
+                       "emitter": {"s": float(emitter_s), "height": float(emitter_height)},
+                       "outlet_margin": float(outlet_margin)}
+
+    @classmethod
+    def from_stored(cls, params: dict, heights: np.ndarray, centerline_points: np.ndarray | None):
+        """The terrain ``save_terrain`` wrote (``params`` and its datasets)."""
+        centerline = None if centerline_points is None else Centerline(centerline_points)
+        return cls(heights, params["spacing"], params["origin"], centerline, params["channel_halfwidth"],
+                   params["emitter"]["s"], params["emitter"]["height"], params["outlet_margin"])
 
     @classmethod
     def from_files(cls, heights_path, spacing, origin=(0.0, 0.0), centerline_path=None,
@@ -145,6 +159,30 @@ class HeightMapTerrain:
     @property
     def cl_s(self) -> np.ndarray:
         return self._channel().s
+
+    @property
+    def cl_points(self) -> np.ndarray:
+        return self._channel().points
+
+    @property
+    def cl_tangent(self) -> np.ndarray:
+        return self._channel().tangent
+
+    @property
+    def emitter(self):
+        """The inflow cross-section at ``emitter_s``: across the channel, on the terrain at the centerline."""
+        from riverstudy.terrain.generate import Emitter
+
+        s = self.params["emitter"]["s"]
+        point, tangent, normal = self.centerline_frame(np.array([s]))
+        return Emitter(s=s, center=np.array([point[0, 0], point[0, 1], float(self.height(point[:, 0], point[:, 1])[0])]),
+                       tangent=np.array([tangent[0, 0], tangent[0, 1], 0.0]),
+                       lateral=np.array([normal[0, 0], normal[0, 1], 0.0]),
+                       width=2.0 * self.channel_halfwidth, height=self.params["emitter"]["height"])
+
+    @property
+    def outlet_s(self) -> float:
+        return self.length - self.params["outlet_margin"]
 
     def halfwidth(self, s) -> np.ndarray:
         self._channel()

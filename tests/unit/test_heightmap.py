@@ -3,6 +3,8 @@ correspondences through equal channel coordinates, and the methods run on them f
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -14,6 +16,7 @@ from riverstudy.terrain.deform import sample_correspondences
 from riverstudy.terrain.heightmap import HeightMapTerrain, read_centerline, read_height_map
 
 SPACING = 0.01
+TINY = Path(__file__).resolve().parents[2] / "workflows" / "config" / "tiny.yaml"
 HALFWIDTH = 0.12
 DEPTH = 0.06
 
@@ -111,3 +114,52 @@ def test_own_terrain_pair_through_methods_a_b_and_the_correction(tmp_path):
     assert report["after_compression_mean"] <= report["before_compression_mean"]
     samples, volumes = terrain_boundary(moved, 0.005, 0.02)
     assert len(samples) > 1000 and (volumes > 0).all()
+
+
+def test_own_scene_from_the_command_line(tmp_path):
+    """Height maps and centerlines imported as terrain files, a PLY cache converted in, methods
+    A (correspondences sampled on the two terrains), B-flow and the correction run as stages,
+    and the result converted back to PLY."""
+    from riverstudy.cli import main
+    from riverstudy.io.formats import read_frames, write_frames
+    from riverstudy.io.particles import Frame
+    from riverstudy.terrain.generate import load_terrain
+
+    config = ["--config", str(TINY)]
+    files = {}
+    for name, shift in (("base", 0.0), ("moved", 0.08)):
+        height_path, centerline_path, _ = scene_files(tmp_path, name, shift, as_png=(name == "moved"))
+        scale = ["--scale", "0.001", "--offset", "-0.1"] if name == "moved" else []
+        files[name] = tmp_path / f"{name}.h5"
+        assert main(["terrain-import", *config, "--heights", str(height_path), "--spacing", str(SPACING),
+                     "--origin", "0", "-0.5", *scale, "--centerline", str(centerline_path),
+                     "--halfwidth", str(HALFWIDTH), "--emitter-s", "0.2", "--out", str(files[name]),
+                     "--mesh", str(tmp_path / f"{name}.vtp")]) == 0
+    base, moved = load_terrain(files["base"]), load_terrain(files["moved"])
+    assert isinstance(moved, HeightMapTerrain) and moved.emitter.s == 0.2
+    np.testing.assert_allclose(moved.height(1.0, 0.08 + 0.05 * np.sin(2.0)), valley(0.08, 1.0, 0.08 + 0.05 * np.sin(2.0)),
+                               atol=1e-3)
+    rng = np.random.default_rng(8)
+    cache = [Frame(0.1 * k, water_in_channel(base, rng, 800), np.zeros((800, 3)), np.full(800, 1000.0),
+                   np.arange(800)) for k in range(2)]
+    write_frames(tmp_path / "cache", cache, "ply", 0.005)
+    target = [Frame(0.1 * k, water_in_channel(moved, rng, 300), np.zeros((300, 3)), np.full(300, 1000.0),
+                    np.arange(300)) for k in range(2)]
+    write_frames(tmp_path / "target.h5", target, "h5part", 0.008)
+    assert main(["convert", *config, "--input", str(tmp_path / "cache"), "--out", str(tmp_path / "cache.h5")]) == 0
+    common = [*config, "--reference", str(tmp_path / "cache.h5"), "--base-terrain", str(files["base"]),
+              "--deformed-terrain", str(files["moved"])]
+    assert main(["deform-field", *common, "--set", "method_a.lattice_spacing=0.03", "--out", str(tmp_path / "A.h5"),
+                 "--field", str(tmp_path / "A-field.h5"), "--diagnostics", str(tmp_path / "A.json")]) == 0
+    assert main(["deform-pca", *common, "--target", str(tmp_path / "target.h5"), "--variant", "flow",
+                 "--set", "method_b.groups=6", "--out", str(tmp_path / "B.h5"), "--groups", str(tmp_path / "B.csv"),
+                 "--diagnostics", str(tmp_path / "B.json")]) == 0
+    assert main(["correct", *config, "--input", str(tmp_path / "A.h5"), "--terrain", str(files["moved"]),
+                 "--out", str(tmp_path / "A-plus.h5"), "--diagnostics", str(tmp_path / "A-plus.json")]) == 0
+    for result in ("A", "B", "A-plus"):
+        assert main(["convert", *config, "--input", str(tmp_path / f"{result}.h5"), "--out", str(tmp_path / result),
+                     "--like", str(tmp_path / "cache")]) == 0
+        back = read_frames(tmp_path / result)
+        assert back.format == "ply" and len(back.frames) == 2
+        shift = np.median(back.frames[0].positions[:, 1] - cache[0].positions[:, 1])
+        assert abs(shift - 0.08) < 0.015, (result, shift)

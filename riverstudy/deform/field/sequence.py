@@ -99,8 +99,8 @@ def same_terrain(first: RiverTerrain, second: RiverTerrain) -> bool:
 
     if first is second:
         return True
-    if not (hasattr(first, "params") and hasattr(second, "params")):  # e.g. height-map terrains
-        return False
+    if not all("bends" in getattr(terrain, "params", {}) for terrain in (first, second)):
+        return False  # a height-map terrain: the identity only for the same object
     return essential(first.params) == essential(second.params)
 
 
