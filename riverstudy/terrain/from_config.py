@@ -24,8 +24,31 @@ def terrain_params(config: dict, name: str) -> dict:
 TERRAIN_CELL_BYTES = 128  # per height-field cell: heights, channel coordinates, their temporaries
 
 
+def height_map_settings(config: dict, name: str) -> dict | None:
+    """The ``height_map`` settings of terrain ``name`` (a deformation's over the base's), or None
+    for the procedural terrains."""
+    base = config["terrain"].get("height_map")
+    if base is None:
+        return None
+    if name == "base":
+        return dict(base)
+    own = config["deformations"].get(name, {}).get("height_map")
+    if own is None:
+        raise ConfigError(f"key 'deformations.{name}.height_map' is missing: with terrain.height_map every "
+                          "deformed terrain gives its own height map and centerline (heights, centerline)")
+    return dict(base, **own)
+
+
 def terrain_from_config(config: dict, name: str) -> RiverTerrain:
     """The terrain called ``name`` (``base`` or a deformation's name) of a validated config."""
+    own = height_map_settings(config, name)
+    if own is not None:
+        from riverstudy.terrain.heightmap import HeightMapTerrain
+
+        terrain_params(config, name)  # the name must be base or a deformation
+        return HeightMapTerrain.from_files(own["heights"], own["spacing"], own["origin"], own["centerline"],
+                                           own["halfwidth"], own["scale"], own["offset"], own["emitter_s"],
+                                           own["emitter_height"], own["outlet_margin"])
     params = terrain_params(config, name)
     cells = (params["length"] / params["grid_spacing"] + 1) * (params["width"] / params["grid_spacing"] + 1)
     check_memory(f"terrain {name!r}'s height field of {cells:,.0f} cells", cells * TERRAIN_CELL_BYTES, config,

@@ -100,6 +100,16 @@ class HeightMapTerrain:
                        "grid_spacing": self.spacing[0], "channel_halfwidth": self.channel_halfwidth,
                        "emitter": {"s": float(emitter_s), "height": float(emitter_height)},
                        "outlet_margin": float(outlet_margin)}
+        if centerline is not None:
+            self.params["channel_depth"] = max(self._channel_depth(), 0.0)  # the renders lift labels by it
+
+    def _channel_depth(self) -> float:
+        """Median depth of the channel: bank height (at +-halfwidth) above the centerline bed."""
+        s = np.linspace(0.0, self.centerline.length, 64)
+        bed = self.bed_height(s)
+        banks = [self.height(*self.from_channel(s, np.full_like(s, side * self.channel_halfwidth)))
+                 for side in (-1.0, 1.0)]
+        return float(np.median(0.5 * (banks[0] + banks[1]) - bed))
 
     @classmethod
     def from_stored(cls, params: dict, heights: np.ndarray, centerline_points: np.ndarray | None):
@@ -110,9 +120,11 @@ class HeightMapTerrain:
 
     @classmethod
     def from_files(cls, heights_path, spacing, origin=(0.0, 0.0), centerline_path=None,
-                   channel_halfwidth: float | None = None, scale: float = 1.0, offset: float = 0.0):
+                   channel_halfwidth: float | None = None, scale: float = 1.0, offset: float = 0.0,
+                   emitter_s: float = 0.0, emitter_height: float = 0.0, outlet_margin: float = 0.0):
         centerline = read_centerline(centerline_path) if centerline_path is not None else None
-        return cls(read_height_map(heights_path, scale, offset), spacing, origin, centerline, channel_halfwidth)
+        return cls(read_height_map(heights_path, scale, offset), spacing, origin, centerline, channel_halfwidth,
+                   emitter_s, emitter_height, outlet_margin)
 
     # ----------------------------------------------------------------------- heights
     def _cells(self, x, y):
@@ -196,6 +208,18 @@ class HeightMapTerrain:
 
     def centerline_frame(self, s):
         return self._channel().centerline_frame(s)
+
+    def bed_height(self, s) -> np.ndarray:
+        """Height at the centerline (arc lengths s): the bed the width metrics measure depth from."""
+        x, y = self.from_channel(np.asarray(s, dtype=np.float64), np.zeros(np.shape(s)))
+        return self.height(x, y)
+
+    def plain(self, x) -> np.ndarray:
+        """The floodplain height along x (the renders colour the relief above it): the highest
+        height of the grid column at x."""
+        i = np.clip(np.rint((np.asarray(x, dtype=np.float64) - self.origin[0]) / self.spacing[0]).astype(np.int64),
+                    0, len(self.xs) - 1)
+        return self.heights.max(axis=0)[i]
 
     def surface_point(self, s, n) -> np.ndarray:
         x, y = self.from_channel(s, n)

@@ -163,3 +163,26 @@ def test_own_scene_from_the_command_line(tmp_path):
         assert back.format == "ply" and len(back.frames) == 2
         shift = np.median(back.frames[0].positions[:, 1] - cache[0].positions[:, 1])
         assert abs(shift - 0.08) < 0.015, (result, shift)
+
+
+def test_config_section_replaces_the_procedural_terrain(tmp_path):
+    from riverstudy.config import ConfigError, validate_config
+    from riverstudy.terrain.from_config import terrain_from_config
+
+    paths = {name: scene_files(tmp_path, name, shift, as_png=False)[:2] for name, shift in (("base", 0.0),
+                                                                                            ("moved", 0.08))}
+    section = {"heights": str(paths["base"][0]), "centerline": str(paths["base"][1]), "spacing": SPACING,
+               "origin": [0.0, -0.5], "halfwidth": HALFWIDTH, "emitter_s": 0.3}
+    config = validate_config({"study": {"name": "scene"}, "terrain": {"height_map": section},
+                              "deformations": {"moved": {"height_map": {"heights": str(paths["moved"][0]),
+                                                                         "centerline": str(paths["moved"][1])}}}})
+    assert config["terrain"]["height_map"]["scale"] == 1.0  # schema defaults inside the section
+    base, moved = terrain_from_config(config, "base"), terrain_from_config(config, "moved")
+    assert isinstance(moved, HeightMapTerrain) and moved.emitter.s == 0.3  # inherited from the base's section
+    np.testing.assert_allclose(moved.emitter.center[1] - base.emitter.center[1], 0.08, atol=1e-9)
+    assert base.params["channel_depth"] == pytest.approx(DEPTH, rel=0.05)
+    with pytest.raises(ConfigError, match="deformations.other.height_map"):
+        terrain_from_config(dict(config, deformations={"other": {}}), "other")
+    with pytest.raises(ConfigError, match=r"terrain.height_map.*'halfwidth' is a required property"):
+        no_width = {key: value for key, value in section.items() if key != "halfwidth"}
+        validate_config({"study": {"name": "s"}, "terrain": {"height_map": no_width}})

@@ -50,6 +50,23 @@ properties:
       meander_amplitude: {type: number, default: 0.2}
       meander_wavelength: {type: number, exclusiveMinimum: 0, default: 2.4}
       meander_phase: {type: number, default: 0.0, description: "radians"}
+      height_map:
+        type: ["object", "null"]
+        default: null
+        additionalProperties: false
+        required: [heights, centerline, spacing, halfwidth]
+        description: "a user's terrain instead of the procedural one: a height map (.npy or 16-bit grayscale .png) and its channel centerline (CSV x,y); every other key of this section is then unused. Each deformation gives its own heights and centerline (deformations.<name>.height_map); relative paths are read from the folder Snakemake runs in"
+        properties:
+          heights: {type: string, minLength: 1, description: "height map file: heights[row j, column i] at origin + spacing * (i, j)"}
+          centerline: {type: string, minLength: 1, description: "channel centerline CSV with columns x, y, in the flow direction"}
+          spacing: {type: number, exclusiveMinimum: 0, description: "grid spacing in metres (x and y)"}
+          origin: {type: array, items: {type: number}, minItems: 2, maxItems: 2, default: [0.0, 0.0], description: "position of the first sample (m)"}
+          scale: {type: number, exclusiveMinimum: 0, default: 1.0, description: "metres per height-map unit"}
+          offset: {type: number, default: 0.0, description: "height (m) of the value 0"}
+          halfwidth: {type: number, exclusiveMinimum: 0, description: "channel half width (m) on each side of the centerline"}
+          emitter_s: {type: number, minimum: 0, default: 0.0, description: "arc length (m) of the inflow cross-section"}
+          emitter_height: {type: number, minimum: 0, default: 0.05, description: "height (m) of the inflow cross-section above the bed"}
+          outlet_margin: {type: number, minimum: 0, default: 0.0, description: "outflow this far (m) before the centerline's end"}
       bends:
         type: array
         default: []
@@ -100,6 +117,18 @@ properties:
       additionalProperties: false
       properties:
         strength: {type: number, minimum: 0, default: 1.0, description: "0 = identical to the base terrain"}
+        height_map:
+          type: object
+          additionalProperties: false
+          required: [heights, centerline]
+          description: "with terrain.height_map: this deformed terrain's own height map and centerline (the other height_map keys are the base's unless given)"
+          properties:
+            heights: {type: string, minLength: 1}
+            centerline: {type: string, minLength: 1}
+            scale: {type: number, exclusiveMinimum: 0}
+            offset: {type: number}
+            halfwidth: {type: number, exclusiveMinimum: 0}
+            emitter_s: {type: number, minimum: 0}
         change:
           type: object
           default: {}
