@@ -152,8 +152,7 @@ def _first_per_key(errors) -> list[jsonschema.ValidationError]:
 
 def _fill_defaults(instance: Any, schema: dict) -> None:
     """Recursively set ``default`` values of missing properties (objects only)."""
-    types = schema.get("type")
-    if not isinstance(instance, dict) or "object" not in (types if isinstance(types, list) else [types]):
+    if not isinstance(instance, dict) or schema.get("type") != "object":
         return
     properties = schema.get("properties", {})
     for name, subschema in properties.items():

@@ -27,8 +27,8 @@ TERRAIN_CELL_BYTES = 128  # per height-field cell: heights, channel coordinates,
 def height_map_settings(config: dict, name: str) -> dict | None:
     """The ``height_map`` settings of terrain ``name`` (a deformation's over the base's), or None
     for the procedural terrains."""
-    base = config["terrain"].get("height_map")
-    if base is None:
+    base = config["terrain"].get("height_map") or {}
+    if "heights" not in base:  # the procedural terrain (the section's defaults alone)
         return None
     if name == "base":
         return dict(base)

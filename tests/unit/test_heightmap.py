@@ -183,6 +183,6 @@ def test_config_section_replaces_the_procedural_terrain(tmp_path):
     assert base.params["channel_depth"] == pytest.approx(DEPTH, rel=0.05)
     with pytest.raises(ConfigError, match="deformations.other.height_map"):
         terrain_from_config(dict(config, deformations={"other": {}}), "other")
-    with pytest.raises(ConfigError, match=r"terrain.height_map.*'halfwidth' is a required property"):
+    with pytest.raises(ConfigError, match=r"terrain.height_map.*'halfwidth' is a dependency of 'heights'"):
         no_width = {key: value for key, value in section.items() if key != "halfwidth"}
         validate_config({"study": {"name": "s"}, "terrain": {"height_map": no_width}})

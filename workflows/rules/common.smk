@@ -89,3 +89,12 @@ def report_pdf_wanted():
 
 
 REPORT_PDF = report_pdf_wanted()
+
+
+def terrain_source_files(wildcards):
+    """A height-map terrain's files (terrain.height_map): the terrain rule's inputs, so editing
+    one reruns the terrain and what depends on it (none for the procedural terrains)."""
+    from riverstudy.terrain.from_config import height_map_settings
+
+    settings = height_map_settings(config, split_variant(wildcards.terrain)[0])
+    return [] if settings is None else [settings["heights"], settings["centerline"]]

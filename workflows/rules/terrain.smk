@@ -2,6 +2,8 @@
 
 
 rule terrain:
+    input:
+        terrain_source_files,
     output:
         terrain=RESULTS / "terrain" / "{terrain}.h5",
         mesh=RESULTS / "terrain" / "{terrain}.vtp",

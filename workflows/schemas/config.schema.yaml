@@ -51,11 +51,10 @@ properties:
       meander_wavelength: {type: number, exclusiveMinimum: 0, default: 2.4}
       meander_phase: {type: number, default: 0.0, description: "radians"}
       height_map:
-        type: ["object", "null"]
-        default: null
+        type: object
         additionalProperties: false
-        required: [heights, centerline, spacing, halfwidth]
-        description: "a user's terrain instead of the procedural one: a height map (.npy or 16-bit grayscale .png) and its channel centerline (CSV x,y); every other key of this section is then unused. Each deformation gives its own heights and centerline (deformations.<name>.height_map); relative paths are read from the folder Snakemake runs in"
+        dependentRequired: {heights: [centerline, spacing, halfwidth]}
+        description: "a user's terrain instead of the procedural one (when 'heights' is given): a height map (.npy or 16-bit grayscale .png) and its channel centerline (CSV x,y); every other key of this section is then unused. Each deformation gives its own heights and centerline (deformations.<name>.height_map); relative paths are read from the folder Snakemake runs in"
         properties:
           heights: {type: string, minLength: 1, description: "height map file: heights[row j, column i] at origin + spacing * (i, j)"}
           centerline: {type: string, minLength: 1, description: "channel centerline CSV with columns x, y, in the flow direction"}
