@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 from riverstudy.budget import check_memory
 from riverstudy.io.particles import ParticleSequenceReader, check_paired
-from riverstudy.metrics import shape, width
+from riverstudy.metrics import motion, shape, width
 from riverstudy.sph.density import DENSITY_METRICS
 from riverstudy.sph.kernels import spacing_of
 from riverstudy.terrain.generate import RiverTerrain
@@ -36,7 +36,9 @@ log = logging.getLogger(__name__)
 LENGTH = ("m", "spacing")
 RATIO = ("1",)
 COUNT = ("count",)
-VOXEL_BYTES = 128  # per voxel of the occupancy grid (measured: 80): deposits, time averages, IoU temporaries
+# per voxel of the occupancy grid (measured: 80 before the motion metrics): deposits of volume and momentum
+# (32 bytes per set), the previous frame's volume fractions, time averages, IoU and velocity temporaries
+VOXEL_BYTES = 256
 
 # name -> (units, level, meaning); level "frame" rows have frame >= 0, "sequence" rows frame = -1.
 METRICS: dict[str, tuple[tuple[str, ...], str, str]] = {
@@ -65,6 +67,7 @@ METRICS: dict[str, tuple[tuple[str, ...], str, str]] = {
     "volume_ratio_time_averaged": (RATIO, "sequence", "occupied volume ratio of the frame-averaged fields"),
     "empty_frames": (COUNT, "sequence", "frames where either set is empty"),
     "occupancy_support_radius": (LENGTH, "sequence", "reach of the volume-deposit kernel used for both sets"),
+    **motion.METRICS,
     "volume_change_*": (RATIO, "sequence", "the method's own volume-change statistics, from its diagnostics JSON "
                         "(volume_change_inverted_fraction: share of particle-frames method A maps through det <= 0)"),
 }
@@ -77,6 +80,7 @@ PROFILE_METRICS: dict[str, tuple[tuple[str, ...], str]] = {
     "depth_truth": (LENGTH, "frame-averaged depth above the centreline bed, truth"),
     "depth_ratio": (RATIO, "depth_candidate / depth_truth"),
     "frames": (COUNT, "frames in which both sets have water in the bin (averaged over)"),
+    **motion.PROFILE_METRICS,
 }
 
 COMPARISON_COLUMNS = ["label", "terrain", "frame", "time", "metric", "value", "unit"]
@@ -96,6 +100,7 @@ class MetricSettings:
     width_percentiles: tuple[float, float]
     width_min_particles: int
     hausdorff_percentile: float
+    motion: motion.MotionSettings
     workers: int = 1  # KD-tree query threads
     memory_budget_mb: float | None = None  # study.memory_budget_mb (None: unchecked)
 
@@ -110,6 +115,7 @@ class MetricSettings:
             width_percentiles=tuple(float(p) for p in metrics["width_percentiles"]),
             width_min_particles=int(metrics["width_min_particles"]),
             hausdorff_percentile=float(metrics["hausdorff_percentile"]),
+            motion=motion.MotionSettings.from_config(config),
             workers=int(workers),
             memory_budget_mb=config["study"].get("memory_budget_mb"),
         )
@@ -199,6 +205,7 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
     averaged = {"candidate": shape.TimeAveragedField(grid), "truth": shape.TimeAveragedField(grid)}
     profiles = {"candidate": width.ProfileAverage(s_edges), "truth": width.ProfileAverage(s_edges)}
     readers = {"candidate": candidate, "truth": truth}
+    motions = motion.MotionComparison(terrain, s_edges, settings.motion, truth.frame_rate, truth.particle_radius)
     time_tolerance = 0.5 / truth.frame_rate
     empty_frames = 0
 
@@ -218,12 +225,17 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
         rows.add(index, time, "empty_frame", float(empty), ("flag",))
 
         fields, frame_profiles, outside = {}, {}, 0.0
+        moving = {role: motion.RoleFrame(frame.positions, frame.velocities, frame.ids, readers[role].particle_radius)
+                  for role, frame in frames.items()}
         for role, points in positions.items():
             radius = readers[role].particle_radius
             if len(points):
-                fields[role] = shape.volume_fraction(grid, points, radius, support)
+                fields[role], moving[role].momentum = shape.volume_and_momentum(grid, points, frames[role].velocities,
+                                                                                radius, support)
+                moving[role].fraction = fields[role]
                 outside = max(outside, shape.volume_outside(grid, fields[role], len(points), radius))
                 s, n, height = channel(points)
+                moving[role].s = s
                 frame_profiles[role] = width.width_profile(s, n, height, radius, s_edges, settings.width_percentiles,
                                                            settings.width_min_particles)
             else:
@@ -269,13 +281,16 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
         rows.add(index, time, "width_bins_missing", nan if empty else np.count_nonzero(has_truth & ~has_candidate),
                  COUNT)
 
+        motions.frame(rows.add, index, time, moving)
+
         if density is not None:
             stats = density(positions["candidate"]) if len(positions["candidate"]) else dict.fromkeys(DENSITY_METRICS, nan)
             for name in DENSITY_METRICS:
                 rows.add(index, time, name, stats[name], RATIO)
 
     _sequence_rows(rows, averaged, profiles, settings, support, empty_frames, volume_change)
-    profile_table = _profile_table(label, terrain_name, spacing, profiles)
+    motions.sequence(rows.add)
+    profile_table = _profile_table(label, terrain_name, spacing, profiles, motions.profile_columns())
     return Comparison(rows.frame(), profile_table, spacing)
 
 
@@ -298,7 +313,7 @@ def _sequence_rows(rows: _Rows, averaged, profiles, settings: MetricSettings, su
         rows.add(-1, nan, f"volume_change_{key}", value, RATIO)
 
 
-def _profile_table(label: str, terrain_name: str, spacing: float, profiles) -> pd.DataFrame:
+def _profile_table(label: str, terrain_name: str, spacing: float, profiles, extra: dict[str, np.ndarray]) -> pd.DataFrame:
     mean = {role: profile.mean() for role, profile in profiles.items()}
     edges = mean["truth"].s_edges
     values = {
@@ -309,6 +324,7 @@ def _profile_table(label: str, terrain_name: str, spacing: float, profiles) -> p
         "depth_truth": mean["truth"].depth,
         "depth_ratio": width.ratio_profile(mean["candidate"].depth, mean["truth"].depth),
         "frames": mean["truth"].count,
+        **extra,
     }
     rows = []
     for b in range(len(edges) - 1):

@@ -130,11 +130,13 @@ def _stencil_weight(dx, dy, dz, inv_support_sq):
 
 
 @njit(cache=True)
-def _deposit_volume(positions, volume_per_cell, support_radius, origin, voxel_size, field):
+def _deposit_volume(positions, values, volume_per_cell, support_radius, origin, voxel_size, field):
     # Serial on purpose: a parallel scatter into one grid would race; one frame is ~10^7 cheap
     # stencil evaluations. Weights are normalised over the particle's whole stencil, including
     # voxels outside the grid, so what leaves the grid is lost rather than piled onto the edge.
-    nx, ny, nz = field.shape
+    # field[..., c] receives each particle's volume fraction times values[p, c] (a column of ones:
+    # the volume fraction itself; velocities: the volume-weighted momentum), one stencil for all.
+    nx, ny, nz, channels = field.shape
     reach = support_radius / voxel_size
     inv_support_sq = 1.0 / (support_radius * support_radius)
     for p in range(positions.shape[0]):
@@ -162,15 +164,11 @@ def _deposit_volume(positions, volume_per_cell, support_radius, origin, voxel_si
                     w = _stencil_weight((i - cx) * voxel_size, (j - cy) * voxel_size, (k - cz) * voxel_size,
                                         inv_support_sq)
                     if w > 0.0:
-                        field[i, j, k] += scale * w
+                        for c in range(channels):
+                            field[i, j, k, c] += scale * w * values[p, c]
 
 
-def volume_fraction(grid: VoxelGrid, positions: np.ndarray, particle_radius: float, support_radius: float) -> np.ndarray:
-    """Water volume fraction per voxel: each particle's volume (2r)^3 spread over its kernel stencil.
-
-    Volume is conserved exactly (up to what falls outside the grid): ``field.sum() * cell_volume``
-    equals ``len(positions) * (2r)^3``.
-    """
+def _check_deposit(grid: VoxelGrid, positions: np.ndarray, support_radius: float) -> np.ndarray:
     positions = np.ascontiguousarray(positions, dtype=np.float64)
     if positions.ndim != 2 or positions.shape[1] != 3:
         raise ValueError(f"positions must be (N, 3), got {positions.shape}")
@@ -179,10 +177,39 @@ def volume_fraction(grid: VoxelGrid, positions: np.ndarray, particle_radius: flo
             f"support_radius {support_radius} cannot reach a voxel centre from every point of voxels of "
             f"size {grid.voxel_size}; use at least one voxel (see occupancy_support_radius)"
         )
-    field = np.zeros(grid.shape, dtype=np.float64)
-    _deposit_volume(positions, particle_volume(particle_radius) / grid.cell_volume, float(support_radius),
+    return positions
+
+
+def _deposit(grid: VoxelGrid, positions: np.ndarray, values: np.ndarray, particle_radius: float,
+             support_radius: float) -> np.ndarray:
+    field = np.zeros(grid.shape + (values.shape[1],), dtype=np.float64)
+    _deposit_volume(positions, np.ascontiguousarray(values, dtype=np.float64),
+                    particle_volume(particle_radius) / grid.cell_volume, float(support_radius),
                     np.asarray(grid.origin, dtype=np.float64), float(grid.voxel_size), field)
     return field
+
+
+def volume_fraction(grid: VoxelGrid, positions: np.ndarray, particle_radius: float, support_radius: float) -> np.ndarray:
+    """Water volume fraction per voxel: each particle's volume (2r)^3 spread over its kernel stencil.
+
+    Volume is conserved exactly (up to what falls outside the grid): ``field.sum() * cell_volume``
+    equals ``len(positions) * (2r)^3``.
+    """
+    positions = _check_deposit(grid, positions, support_radius)
+    return _deposit(grid, positions, np.ones((len(positions), 1)), particle_radius, support_radius)[..., 0]
+
+
+def volume_and_momentum(grid: VoxelGrid, positions: np.ndarray, velocities: np.ndarray, particle_radius: float,
+                        support_radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """``volume_fraction`` and, with the same stencil, the volume-weighted velocity sum per voxel
+    (nx, ny, nz, 3): their quotient is the voxel's mean particle velocity (``velocity.cell_velocity``)."""
+    positions = _check_deposit(grid, positions, support_radius)
+    velocities = np.asarray(velocities, dtype=np.float64)
+    if velocities.shape != positions.shape:
+        raise ValueError(f"velocities must match positions {positions.shape}, got {velocities.shape}")
+    field = _deposit(grid, positions, np.column_stack([np.ones(len(positions)), velocities]), particle_radius,
+                     support_radius)
+    return field[..., 0], field[..., 1:]
 
 
 def volume_outside(grid: VoxelGrid, field: np.ndarray, particle_count: int, particle_radius: float) -> float:

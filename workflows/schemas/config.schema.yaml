@@ -282,6 +282,10 @@ properties:
       occupancy_support_voxels: {type: number, minimum: 1, default: 2.0, description: "support radius of the kernel that deposits particle volume onto the voxel grid, in voxels; the particles' own support radius 4r is used where larger"}
       width_min_particles: {type: integer, minimum: 1, maximum: 1000000000, default: 20, description: "an s-bin with fewer particles of either set has no width/depth (NaN)"}
       density_excess: {type: number, exclusiveMinimum: 0, default: 0.01, description: "relative density error above which an interior particle counts as compressed (or expanded) in the fraction statistics"}
+      wasserstein_projections: {type: integer, minimum: 1, maximum: 100000, default: 32, description: "random unit directions of the sliced Wasserstein distance (drawn once from study.seed, the same for every frame and label); the estimate's relative spread over direction sets is about 0.45 / sqrt(projections)"}
+      wasserstein_max_particles: {type: integer, minimum: 100, maximum: 1000000000, default: 20000, description: "each set is subsampled (fixed seed, study.seed) to at most this many particles before the sliced Wasserstein distance (cost ~ projections x particles x log particles); below the set's size the subsample adds sampling noise that can dominate small distances such as the noise floor's (tests/unit/test_metrics_motion.py)"}
+      wasserstein_velocity_time: {type: number, exclusiveMinimum: 0, default: 0.05, description: "seconds: velocities enter the phase-space Wasserstein distance times this (a velocity error of 1 m/s weighs like a position error of this many metres)"}
+      wasserstein_frame_stride: {type: integer, minimum: 1, maximum: 100000, default: 3, description: "the sliced Wasserstein distances are computed on every this-many-th frame (frames 0, k, 2k, ...) to bound the metrics' cost"}
 
   render:
     type: object

@@ -1,0 +1,93 @@
+"""The motion, mass, distribution and flicker rows of ``compare_sequences`` on synthetic sequences."""
+
+import numpy as np
+import pytest
+
+from riverstudy.config import load_config
+from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
+from riverstudy.metrics import width
+from riverstudy.metrics.compare import MetricSettings, compare_sequences
+from riverstudy.metrics.synthetic import channel_slab
+from riverstudy.terrain.from_config import terrain_from_config
+
+FRAMES = 4
+RATE = 20.0
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    config = load_config("workflows/config/tiny.yaml")
+    terrain = terrain_from_config(config, "bend")
+    radius = config["simulation"]["resolutions"]["high"]
+    slab = channel_slab(terrain, radius, 0.16, 0.04, (terrain.emitter.s, terrain.outlet_s))
+    s = terrain.to_channel(slab[:, 0], slab[:, 1])[0]
+    tangent = terrain.centerline_frame(s)[1]
+    flow = 0.4 * np.column_stack([tangent, np.zeros(len(s))])  # 0.4 m/s down the channel
+    return config, terrain, radius, slab, flow, s, tmp_path_factory.mktemp("motion")
+
+
+def _write(path, frames, radius):
+    with ParticleSequenceWriter(path, {}, radius, RATE) as writer:
+        for index, (positions, velocities) in enumerate(frames):
+            count = len(positions)
+            writer.write_frame(0.2 + index / RATE, positions, velocities, np.full(count, 1000.0), np.arange(count))
+    return path
+
+
+def _compare(setup, candidate_frames, truth_frames, name):
+    config, terrain, radius, *_, folder = setup
+    candidate = _write(folder / f"{name}_candidate.h5", candidate_frames, radius)
+    truth = _write(folder / f"{name}_truth.h5", truth_frames, radius)
+    with ParticleSequenceReader(candidate) as c, ParticleSequenceReader(truth) as t:
+        return compare_sequences(c, t, terrain, MetricSettings.from_config(config), name)
+
+
+def _value(table, metric, frame=None, unit=None):
+    rows = table[(table.metric == metric) & ((table.unit == unit) if unit else True)]
+    rows = rows[rows.frame >= 0] if frame is None else rows[rows.frame == frame]
+    return rows.value.to_numpy()
+
+
+def test_identical_sequences_score_zero_and_doubled_velocities_four_times_the_energy(setup):
+    *_, slab, flow, _, _ = setup
+    frames = [(slab, flow)] * FRAMES
+    same = _compare(setup, frames, frames, "same").table
+    for metric in ("velocity_error", "velocity_cells_mismatch", "kinetic_energy_error", "flow_velocity_ratio_mad",
+                   "volume_profile_error", "volume_deficit_max", "sliced_wasserstein", "sliced_wasserstein_phase",
+                   "occupancy_change_candidate", "acceleration_rms_candidate"):
+        np.testing.assert_allclose(_value(same, metric), 0.0, atol=1e-12, err_msg=metric)
+    for metric in ("flicker_occupancy_error", "flicker_acceleration_error", "volume_profile_error",
+                   "flow_velocity_ratio_mad"):
+        assert _value(same, metric, frame=-1) == pytest.approx([0.0], abs=1e-12), metric
+    assert len(_value(same, "sliced_wasserstein", unit="m")) == len(range(0, FRAMES, 3))  # the frame stride
+    doubled = _compare(setup, [(slab, 2 * flow)] * FRAMES, frames, "doubled").table
+    np.testing.assert_allclose(_value(doubled, "kinetic_energy_ratio"), 4.0, rtol=1e-12)
+    np.testing.assert_allclose(_value(doubled, "velocity_error"), 1.0, rtol=1e-9)
+    np.testing.assert_allclose(_value(doubled, "flow_velocity_ratio_mad"), 1.0, rtol=1e-9)
+    np.testing.assert_allclose(_value(doubled, "volume_profile_error"), 0.0, atol=1e-12)
+
+
+def test_a_candidate_missing_one_reach_has_its_deficit_there(setup):
+    config, terrain, radius, slab, flow, s, _ = setup
+    edges = width.s_bin_edges(terrain, config["metrics"]["s_bins"])
+    gap = (s >= edges[4]) & (s < edges[5])
+    result = _compare(setup, [(slab[~gap], flow[~gap])] * FRAMES, [(slab, flow)] * FRAMES, "gap")
+    np.testing.assert_allclose(_value(result.table, "volume_deficit_max"), 1.0)
+    np.testing.assert_allclose(_value(result.table, "volume_deficit_s"), 0.5 * (edges[4] + edges[5]))
+    profile = result.profile[result.profile.metric == "volume_ratio"].set_index("s_bin")["value"]
+    assert profile[4] == 0.0
+    np.testing.assert_allclose(profile.drop(4), 1.0)
+
+
+def test_a_candidate_jumping_between_two_states_flickers_against_a_slowly_moving_truth(setup):
+    config, terrain, radius, slab, flow, *_ = setup
+    step = np.array([0.0, 0.0, 0.1 * radius])  # the truth rises slowly: a little change each frame
+    truth = [(slab + k * step, flow) for k in range(FRAMES)]
+    jump = np.array([0.0, 0.0, 3.0 * radius])
+    candidate = [(slab + (k % 2) * jump, flow) for k in range(FRAMES)]
+    table = _compare(setup, candidate, truth, "flicker").table
+    assert _value(table, "flicker_occupancy_ratio", frame=-1)[0] > 5.0
+    assert _value(table, "flicker_acceleration_ratio", frame=-1)[0] > 1e3  # the truth moves uniformly: ~0
+    accelerations = _value(table, "acceleration_rms_candidate")
+    np.testing.assert_allclose(accelerations, 2 * np.linalg.norm(jump) * RATE**2, rtol=1e-9)
+    np.testing.assert_allclose(_value(table, "acceleration_rms_truth"), 0.0, atol=1e-9)  # uniform motion
