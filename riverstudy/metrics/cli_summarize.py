@@ -83,7 +83,8 @@ def run(args: argparse.Namespace) -> None:
 
     comparisons = [read_table(path, COMPARISON_COLUMNS) for path in args.comparisons]
     floors = [read_table(path, COMPARISON_COLUMNS) for path in args.noise_floor]
-    summary = summarize(comparisons, floors, config["metrics"]["breakdown_multiple"], costs, truth_costs)
+    summary = summarize(comparisons, floors, config["metrics"]["breakdown_multiple"], costs, truth_costs,
+                        breakdown_errors=config["metrics"]["breakdown_errors"])
     summary.insert(summary.columns.get_loc("wall_time_s"), "cost_stages",
                    summary["label"].map(cost_names).fillna(""))
     for position, (key, value) in enumerate(point.items()):

@@ -36,6 +36,18 @@ FRAME_COLUMNS = [
     ("expansion_max", "expansion_max", "1", "max"),
     ("expansion_fraction", "expansion_fraction", "1", "mean"),
     ("interior_fraction", "interior_fraction", "1", "mean"),
+    ("velocity_error", "velocity_error", "1", "mean"),
+    ("velocity_cells_mismatch", "velocity_cells_mismatch", "1", "mean"),
+    ("kinetic_energy_ratio", "kinetic_energy_ratio", "1", "mean"),
+    ("kinetic_energy_error", "kinetic_energy_error", "1", "mean"),
+    ("flow_velocity_ratio_mad_per_frame", "flow_velocity_ratio_mad", "1", "mean"),
+    ("volume_total_ratio", "volume_total_ratio", "1", "mean"),
+    ("volume_profile_error_per_frame", "volume_profile_error", "1", "mean"),
+    ("volume_deficit_max_per_frame", "volume_deficit_max", "1", "mean"),
+    ("sliced_wasserstein_m", "sliced_wasserstein", "m", "mean"),
+    ("sliced_wasserstein_spacing", "sliced_wasserstein", "spacing", "mean"),
+    ("sliced_wasserstein_phase_m", "sliced_wasserstein_phase", "m", "mean"),
+    ("sliced_wasserstein_phase_spacing", "sliced_wasserstein_phase", "spacing", "mean"),
 ]
 # (summary column, metric, unit) of frame = -1 rows
 SEQUENCE_COLUMNS = [
@@ -44,6 +56,14 @@ SEQUENCE_COLUMNS = [
     ("width_ratio_mad", "width_ratio_mad", "1"),
     ("depth_ratio_mad", "depth_ratio_mad", "1"),
     ("empty_frames", "empty_frames", "count"),
+    ("flow_velocity_ratio_mad", "flow_velocity_ratio_mad", "1"),
+    ("volume_profile_error", "volume_profile_error", "1"),
+    ("volume_deficit_max", "volume_deficit_max", "1"),
+    ("volume_deficit_s", "volume_deficit_s", "m"),
+    ("flicker_occupancy_ratio", "flicker_occupancy_ratio", "1"),
+    ("flicker_occupancy_error", "flicker_occupancy_error", "1"),
+    ("flicker_acceleration_ratio", "flicker_acceleration_ratio", "1"),
+    ("flicker_acceleration_error", "flicker_acceleration_error", "1"),
 ]
 # (multiple column, summary column, kind): "distance" errors divide directly; for an IoU the
 # error is 1 - IoU.
@@ -54,7 +74,17 @@ FLOOR_COLUMNS = [
     ("iou_time_averaged_error_x_floor", "iou_time_averaged", "one_minus"),
     ("width_ratio_mad_x_floor", "width_ratio_mad", "distance"),
     ("depth_ratio_mad_x_floor", "depth_ratio_mad", "distance"),
+    ("velocity_error_x_floor", "velocity_error", "distance"),
+    ("kinetic_energy_error_x_floor", "kinetic_energy_error", "distance"),
+    ("flow_velocity_ratio_mad_x_floor", "flow_velocity_ratio_mad", "distance"),
+    ("volume_profile_error_x_floor", "volume_profile_error", "distance"),
+    ("volume_deficit_max_x_floor", "volume_deficit_max", "distance"),
+    ("sliced_wasserstein_x_floor", "sliced_wasserstein_m", "distance"),
+    ("sliced_wasserstein_phase_x_floor", "sliced_wasserstein_phase_m", "distance"),
+    ("flicker_occupancy_error_x_floor", "flicker_occupancy_error", "distance"),
+    ("flicker_acceleration_error_x_floor", "flicker_acceleration_error", "distance"),
 ]
+WORST_COLUMN = "worst_x_floor"  # the largest of the metrics.breakdown_errors multiples
 VOLUME_CHANGE_PREFIX = "volume_change_"
 SUMMARY_COLUMNS = ["terrain", "label", "is_noise_floor", "wall_time_s", "truth_wall_time_s"]  # read_summary requires
 
@@ -102,14 +132,27 @@ def floor_multiple(error: float, floor: float, kind: str) -> float:
     return float(error / floor)
 
 
+def breakdown_columns(errors) -> list[str]:
+    """The floor multiples of ``metrics.breakdown_errors`` (the criterion), checked against ``FLOOR_COLUMNS``."""
+    known = [column for column, _, _ in FLOOR_COLUMNS]
+    unknown = [e for e in errors if e not in known]
+    if unknown or not errors:
+        raise ValueError(f"metrics.breakdown_errors: {list(errors)!r}: unknown or none; allowed: {known}")
+    return list(errors)
+
+
 def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame], breakdown_multiple: float,
               costs: dict[str, StageCost] | None = None,
-              truth_costs: dict[str, StageCost] | None = None) -> pd.DataFrame:
+              truth_costs: dict[str, StageCost] | None = None, breakdown_errors=None) -> pd.DataFrame:
     """One row per label of ``comparisons`` and ``noise_floors``.
 
     ``costs`` maps labels to their cost; ``truth_costs`` maps terrain names to the cost of the
-    ground-truth re-simulation there (key ``""``: every terrain without its own entry).
+    ground-truth re-simulation there (key ``""``: every terrain without its own entry). A label
+    breaks down where the largest of its ``breakdown_errors`` floor multiples (``worst_x_floor``;
+    None: every one of ``FLOOR_COLUMNS``) exceeds ``breakdown_multiple``.
     """
+    criterion = breakdown_columns(breakdown_errors) if breakdown_errors is not None else [
+        column for column, _, _ in FLOOR_COLUMNS]
     costs = dict(costs or {})
     truth_costs = dict(truth_costs or {})
     floors: dict[str, dict] = {}
@@ -136,9 +179,9 @@ def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame],
             log.warning("no noise floor for terrain %r: %s has no floor multiples", row["terrain"], row["label"])
         for column, source, kind in FLOOR_COLUMNS:
             row[column] = floor_multiple(row[source], floor[source], kind) if floor else float("nan")
-        multiples = np.array([row[column] for column, _, _ in FLOOR_COLUMNS], dtype=np.float64)
+        multiples = np.array([row[column] for column in criterion], dtype=np.float64)
         known = multiples[~np.isnan(multiples)]
-        row["worst_x_floor"] = float(known.max()) if len(known) else float("nan")
+        row[WORST_COLUMN] = float(known.max()) if len(known) else float("nan")
         row["breaks_down"] = bool(len(known) and known.max() > breakdown_multiple)
 
         cost = costs.get(row["label"])

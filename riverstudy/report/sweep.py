@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from riverstudy.metrics.summary import FLOOR_COLUMNS
+from riverstudy.metrics.summary import FLOOR_COLUMNS, breakdown_columns
 from riverstudy.io.tables import read_table, write_table
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.study.sweeps import FAMILY_COLUMN, SWEEP_KEYS, check_sweep_columns, point_deformation, varied_values
@@ -38,11 +38,13 @@ def point_parameters(summary: pd.DataFrame, path) -> dict[str, float | str]:
     return parameters
 
 
-def breakdown_reason(row: pd.Series, multiple: float) -> str:
-    """Why a method breaks down at this point, or '' where it holds."""
+def breakdown_reason(row: pd.Series, multiple: float, errors=None) -> str:
+    """Why a method breaks down at this point, or '' where it holds: the worst of the ``errors``
+    floor multiples (``metrics.breakdown_errors``; None: all of ``FLOOR_COLUMNS``) above ``multiple``."""
     if row.get("is_noise_floor", False):
         return ""
-    multiples = {column: row.get(column, np.nan) for column, _, _ in FLOOR_COLUMNS}
+    columns = breakdown_columns(errors) if errors is not None else [column for column, _, _ in FLOOR_COLUMNS]
+    multiples = {column: row.get(column, np.nan) for column in columns}
     if all(not np.isfinite(value) for value in multiples.values()):
         return "no result (metrics NaN)"
     worst_column = max((c for c, v in multiples.items() if np.isfinite(v)), key=lambda c: multiples[c])
@@ -67,7 +69,8 @@ def sweep_table(summaries: list[Path], config: dict) -> pd.DataFrame:
         for position, (key, value) in enumerate(parameters.items()):
             summary.insert(position, key, value)
         summary["method"] = summary["label"].str.split("/", n=1).str[1].str.split("@").str[0]
-        summary["reason"] = summary.apply(breakdown_reason, axis=1, multiple=multiple)
+        summary["reason"] = summary.apply(breakdown_reason, axis=1, multiple=multiple,
+                                          errors=config["metrics"]["breakdown_errors"])
         frames.append(summary)
     if not frames:
         raise ValueError("sweep-table: no sweep summaries given")

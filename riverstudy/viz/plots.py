@@ -58,6 +58,15 @@ ERROR_NAMES = {
     "iou_time_averaged_error_x_floor": "1 - IoU of the mean flow",
     "width_ratio_mad_x_floor": "width-ratio deviation",
     "depth_ratio_mad_x_floor": "depth-ratio deviation",
+    "velocity_error_x_floor": "velocity-field error",
+    "kinetic_energy_error_x_floor": "kinetic-energy error",
+    "flow_velocity_ratio_mad_x_floor": "flow-velocity deviation along s",
+    "volume_profile_error_x_floor": "water misplaced along s",
+    "volume_deficit_max_x_floor": "largest water deficit of a reach",
+    "sliced_wasserstein_x_floor": "sliced Wasserstein (positions)",
+    "sliced_wasserstein_phase_x_floor": "sliced Wasserstein (positions + velocities)",
+    "flicker_occupancy_error_x_floor": "flicker (occupancy change)",
+    "flicker_acceleration_error_x_floor": "flicker (particle acceleration)",
     "worst_x_floor": "worst error",
 }
 

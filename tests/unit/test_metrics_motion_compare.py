@@ -1,12 +1,15 @@
 """The motion, mass, distribution and flicker rows of ``compare_sequences`` on synthetic sequences."""
 
 import numpy as np
+import pandas as pd
 import pytest
+import yaml
 
 from riverstudy.config import load_config
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
 from riverstudy.metrics import width
-from riverstudy.metrics.compare import MetricSettings, compare_sequences
+from riverstudy.metrics.compare import COMPARISON_COLUMNS, MetricSettings, compare_sequences
+from riverstudy.metrics.summary import FLOOR_COLUMNS, WORST_COLUMN, summarize
 from riverstudy.metrics.synthetic import channel_slab
 from riverstudy.terrain.from_config import terrain_from_config
 
@@ -91,3 +94,39 @@ def test_a_candidate_jumping_between_two_states_flickers_against_a_slowly_moving
     accelerations = _value(table, "acceleration_rms_candidate")
     np.testing.assert_allclose(accelerations, 2 * np.linalg.norm(jump) * RATE**2, rtol=1e-9)
     np.testing.assert_allclose(_value(table, "acceleration_rms_truth"), 0.0, atol=1e-9)  # uniform motion
+
+
+def _table(label, values):
+    rows = []
+    for metric, value in values.items():
+        frame, unit = (-1, "1") if metric.startswith(("flicker", "volume_profile_error", "flow_velocity")) else (0, "1")
+        for u in (("m", "spacing") if metric.startswith("sliced") else (unit,)):
+            rows.append((label, "bend", frame, np.nan if frame < 0 else 0.0, metric, value, u))
+    return pd.DataFrame(rows, columns=COMPARISON_COLUMNS)
+
+
+def test_summary_gives_the_new_metrics_floor_multiples_and_the_configured_criterion():
+    floor = {"velocity_error": 0.1, "kinetic_energy_error": 0.05, "sliced_wasserstein": 0.002,
+             "flicker_occupancy_error": 0.2, "volume_profile_error": 0.01, "flow_velocity_ratio_mad": 0.1}
+    method = {"velocity_error": 0.3, "kinetic_energy_error": 0.05, "sliced_wasserstein": 0.02,
+              "flicker_occupancy_error": 0.1, "volume_profile_error": 0.01, "flow_velocity_ratio_mad": 0.1}
+    tables = [_table("bend/B", method)], [_table("bend/floor", floor)]
+    row = summarize(*tables, 4.0).set_index("label").loc["bend/B"]
+    assert row.velocity_error_x_floor == pytest.approx(3.0)
+    assert row.kinetic_energy_error_x_floor == pytest.approx(1.0)
+    assert row.sliced_wasserstein_x_floor == pytest.approx(10.0)
+    assert row.flicker_occupancy_error_x_floor == pytest.approx(0.5)
+    assert row.breaks_down and row.worst_x_floor == pytest.approx(10.0)  # all multiples count by default
+    held = summarize(*tables, 4.0, breakdown_errors=["velocity_error_x_floor", "flicker_occupancy_error_x_floor"])
+    held = held.set_index("label").loc["bend/B"]
+    assert not held.breaks_down and held.worst_x_floor == pytest.approx(3.0)
+    with pytest.raises(ValueError, match="breakdown_errors"):
+        summarize(*tables, 4.0, breakdown_errors=["chamfer"])
+
+
+def test_schema_lists_every_floor_multiple_for_charts_and_criterion():
+    schema = yaml.safe_load(open("workflows/schemas/config.schema.yaml"))["properties"]
+    multiples = [column for column, _, _ in FLOOR_COLUMNS]
+    assert schema["metrics"]["properties"]["breakdown_errors"]["items"]["enum"] == multiples
+    for key in ("accuracy_errors", "stability_errors"):
+        assert schema["render"]["properties"][key]["items"]["enum"] == multiples + [WORST_COLUMN]

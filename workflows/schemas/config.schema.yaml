@@ -279,6 +279,13 @@ properties:
       hausdorff_percentile: {type: number, minimum: 50, maximum: 100, default: 95}
       interior_min_neighbours: {type: integer, minimum: 1, maximum: 100000, default: 25, description: "particles with fewer fluid+boundary neighbours count as free surface"}
       breakdown_multiple: {type: number, exclusiveMinimum: 1, default: 4.0, description: "a method breaks down where its error exceeds this multiple of the noise floor"}
+      breakdown_errors:
+        type: array
+        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "velocity_error_x_floor", "kinetic_energy_error_x_floor", "flow_velocity_ratio_mad_x_floor", "volume_profile_error_x_floor", "volume_deficit_max_x_floor", "sliced_wasserstein_x_floor", "sliced_wasserstein_phase_x_floor", "flicker_occupancy_error_x_floor", "flicker_acceleration_error_x_floor"]}
+        minItems: 1
+        uniqueItems: true
+        default: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor"]
+        description: "the breakdown criterion: a label breaks down (summary breaks_down, sweep reason) where the largest of these noise-floor multiples (summary worst_x_floor) exceeds breakdown_multiple"
       occupancy_support_voxels: {type: number, minimum: 1, default: 2.0, description: "support radius of the kernel that deposits particle volume onto the voxel grid, in voxels; the particles' own support radius 4r is used where larger"}
       width_min_particles: {type: integer, minimum: 1, maximum: 1000000000, default: 20, description: "an s-bin with fewer particles of either set has no width/depth (NaN)"}
       density_excess: {type: number, exclusiveMinimum: 0, default: 0.01, description: "relative density error above which an interior particle counts as compressed (or expanded) in the fraction statistics"}
@@ -302,13 +309,13 @@ properties:
       view_margin: {type: number, minimum: 0, default: 1.0, description: "scene figures frame the channel plus this many channel half-widths on each side"}
       accuracy_errors:
         type: array
-        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "worst_x_floor"]}
+        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "velocity_error_x_floor", "kinetic_energy_error_x_floor", "flow_velocity_ratio_mad_x_floor", "volume_profile_error_x_floor", "volume_deficit_max_x_floor", "sliced_wasserstein_x_floor", "sliced_wasserstein_phase_x_floor", "flicker_occupancy_error_x_floor", "flicker_acceleration_error_x_floor", "worst_x_floor"]}
         minItems: 1
         default: ["chamfer_x_floor", "width_ratio_mad_x_floor", "iou_time_averaged_error_x_floor"]
         description: "summary columns (noise-floor multiples) plotted against wall time, one panel each, and against the sweep parameters"
       stability_errors:
         type: array
-        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "worst_x_floor"]}
+        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "velocity_error_x_floor", "kinetic_energy_error_x_floor", "flow_velocity_ratio_mad_x_floor", "volume_profile_error_x_floor", "volume_deficit_max_x_floor", "sliced_wasserstein_x_floor", "sliced_wasserstein_phase_x_floor", "flicker_occupancy_error_x_floor", "flicker_acceleration_error_x_floor", "worst_x_floor"]}
         minItems: 1
         uniqueItems: true
         default: ["chamfer_x_floor", "width_ratio_mad_x_floor", "iou_time_averaged_error_x_floor", "worst_x_floor"]
