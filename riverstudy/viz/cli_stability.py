@@ -13,7 +13,7 @@ import logging
 from riverstudy.io.tables import write_table
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.viz.metadata import figure_metadata
-from riverstudy.viz.sweep_plot import breakdown_onsets, first_breakdown, read_sweep, stability_figure
+from riverstudy.viz.sweep_plot import breakdown_brackets, breakdown_onsets, first_breakdown, read_sweep, stability_figure
 
 log = logging.getLogger(__name__)
 
@@ -26,6 +26,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--points", type=OUTPUT, help="also write the breakdown of every point (CSV)")
     parser.add_argument("--onsets", type=OUTPUT, help="also write, per family and method, the strength where each error breaks "
                                          "down (CSV)")
+    parser.add_argument("--brackets", type=OUTPUT, help="also write, per family, method and error, the onset, the last "
+                                           "holding strength below it and whether the sweep brackets it (CSV)")
 
 
 def run(args: argparse.Namespace) -> None:
@@ -37,9 +39,14 @@ def run(args: argparse.Namespace) -> None:
                               metadata=metadata)
     if args.points:
         write_table(args.points, points, config, stage="figure-stability", sweep=args.sweep, errors=",".join(errors))
+    criterion = dict(errors=",".join(errors), breakdown_multiple=config["metrics"]["breakdown_multiple"],
+                     breakdown_errors=",".join(config["metrics"]["breakdown_errors"]))
     if args.onsets:
         write_table(args.onsets, breakdown_onsets(points), config, stage="figure-stability", sweep=args.sweep,
-                    errors=",".join(errors))
+                    **criterion)
+    if args.brackets:
+        write_table(args.brackets, breakdown_brackets(points), config, stage="figure-stability", sweep=args.sweep,
+                    **criterion)
     for label, strength in first_breakdown(points).items():
         log.info("%s breaks down at strength %g", label, strength)
     log.info("stability of %d labels -> %s", points["label"].nunique(), args.out)

@@ -212,15 +212,58 @@ def first_breakdown(points: pd.DataFrame, parameter: str = "strength") -> dict[s
     return {"/".join(str(k) for k in key): float(group[parameter].min()) for key, group in broken.groupby(keys)}
 
 
+BRACKET_POINTS = 2  # an onset is bracketed by this many holding points below it and broken points from it on
+BRACKET_COLUMNS = ["terrain", "method", "error_name", "onset", "last_holding", "holding_below", "broken_from_onset",
+                   "bracketed", "verdict"]
+
+
+def onset_bracket(panel: pd.DataFrame, parameter: str = "strength") -> dict:
+    """Where one (family, method)'s error breaks down and how well the sweep brackets it.
+
+    The onset is the smallest ``parameter`` at which the error broke down; ``last_holding`` the
+    largest one below it at which it held. It is ``bracketed`` when at least ``BRACKET_POINTS``
+    points below the onset hold and at least as many from the onset on are broken (a breakdown
+    that comes and goes between tested points is not). The verdict says it in words: 'breaks
+    down at 2 (holds at 1.5)', 'broken from the first point (0.5)' or 'holds to 3'.
+    """
+    values = panel.sort_values(parameter)
+    broken = values.loc[values["broken"], parameter]
+    if broken.empty:
+        top = values[parameter].max()
+        return {"onset": float("nan"), "last_holding": float(top), "holding_below": int(len(values)),
+                "broken_from_onset": 0, "bracketed": len(values) >= BRACKET_POINTS, "verdict": f"holds to {top:g}"}
+    onset = float(broken.min())
+    below = values[values[parameter] < onset]
+    after = values[values[parameter] >= onset]
+    holding_below, broken_after = int(len(below)), int(after["broken"].sum())
+    bracketed = holding_below >= BRACKET_POINTS and broken_after >= BRACKET_POINTS and bool(after["broken"].all())
+    if below.empty:
+        verdict = f"broken from the first point ({onset:g})"
+        last = float("nan")
+    else:
+        last = float(below[parameter].max())
+        verdict = f"{onset:g} (holds at {last:g})"
+    return {"onset": onset, "last_holding": last, "holding_below": holding_below, "broken_from_onset": broken_after,
+            "bracketed": bracketed, "verdict": verdict}
+
+
+def breakdown_brackets(points: pd.DataFrame, parameter: str = "strength") -> pd.DataFrame:
+    """``onset_bracket`` of every (terrain family, method, error): one row each (``BRACKET_COLUMNS``)."""
+    rows = []
+    for (terrain, method, error), panel in points.groupby(["terrain", "method", "error_name"], sort=False):
+        rows.append({"terrain": terrain, "method": method, "error_name": error} | onset_bracket(panel, parameter))
+    return pd.DataFrame(rows, columns=BRACKET_COLUMNS)
+
+
 def breakdown_onsets(points: pd.DataFrame, parameter: str = "strength") -> pd.DataFrame:
-    """One row per (terrain family, method), one column per error: the smallest ``parameter`` at
-    which that error broke down, or 'holds to <largest tested>'."""
+    """One row per (terrain family, method), one column per error: the verdict of ``onset_bracket``,
+    the smallest ``parameter`` at which that error broke down with the largest holding one below
+    it, or 'holds to <largest tested>'."""
     rows = []
     for (terrain, method), group in points.groupby(["terrain", "method"], sort=False):
         row = {"terrain": terrain, "method": method}
         for error, panel in group.groupby("error_name", sort=False):
-            broken = panel.loc[panel["broken"], parameter]
-            row[error] = f"{broken.min():g}" if len(broken) else f"holds to {panel[parameter].max():g}"
+            row[error] = onset_bracket(panel, parameter)["verdict"]
         rows.append(row)
     return pd.DataFrame(rows)
 

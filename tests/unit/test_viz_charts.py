@@ -195,7 +195,7 @@ def test_sweep_and_stability_cli(tmp_path):
     _png(tmp_path / "sweep.png")
     assert main(["figure-stability", "--config", str(TINY), "--sweep", str(tmp_path / "sweep.csv"),
                  "--out", str(tmp_path / "stability.png"), "--points", str(tmp_path / "points.csv"),
-                 "--onsets", str(tmp_path / "onsets.csv")]) == 0
+                 "--onsets", str(tmp_path / "onsets.csv"), "--brackets", str(tmp_path / "brackets.csv")]) == 0
     _png(tmp_path / "stability.png")
     points = pd.read_csv(tmp_path / "points.csv", comment="#")
     # one panel per render.stability_errors, each error deciding alone: A crosses 4 x floor by its
@@ -206,10 +206,19 @@ def test_sweep_and_stability_cli(tmp_path):
                       "width_ratio_mad_x_floor": ["bend@strength=3/A", "bend@strength=3/B"],
                       "iou_time_averaged_error_x_floor": ["bend@strength=3/A", "bend@strength=3/B"]}
     onsets = pd.read_csv(tmp_path / "onsets.csv", comment="#", dtype=str).set_index("method")
-    assert onsets.loc["A", "worst_x_floor"] == "2" and onsets.loc["A", "chamfer_x_floor"] == "3"
-    assert onsets.loc["B", "worst_x_floor"] == "3"  # no result there
+    assert onsets.loc["A", "worst_x_floor"] == "2 (holds at 1)" and onsets.loc["A", "chamfer_x_floor"] == "3 (holds at 2)"
+    assert onsets.loc["B", "worst_x_floor"] == "3 (holds at 2.5)"  # no result there
     held = sweep_plot.breakdown_onsets(points[points["strength"] <= 1.0])
     assert held.set_index("method").loc["A", "chamfer_x_floor"] == "holds to 1"
+    # strengths 0, 0.5, 1 hold and 2, 3 break: A's worst error is bracketed by two points on each side;
+    # its Chamfer error breaks at 3 only, one broken point: not bracketed
+    brackets = pd.read_csv(tmp_path / "brackets.csv", comment="#").set_index(["method", "error_name"])
+    assert brackets.loc[("A", "worst_x_floor"), ["holding_below", "broken_from_onset"]].tolist() == [3, 2]
+    assert bool(brackets.loc[("A", "worst_x_floor"), "bracketed"])
+    assert not bool(brackets.loc[("A", "chamfer_x_floor"), "bracketed"])
+    first = sweep_plot.onset_bracket(points[(points.method == "A") & (points.error_name == "worst_x_floor")
+                                            & (points.strength >= 2.0)])
+    assert first["verdict"] == "broken from the first point (2)" and not first["bracketed"]
     write_csv(tmp_path / "flat.csv", synthetic_sweep().drop(columns=["strength", "groups"]))
     assert main(["figure-sweep", "--config", str(TINY), "--sweep", str(tmp_path / "flat.csv"),
                  "--out", str(tmp_path / "flat.png")]) == 2

@@ -169,6 +169,7 @@ rule figure_stability:
         figure=report(RESULTS / "figures" / "stability.png", caption="../report/stability.rst", category="Sweeps"),
         points=RESULTS / "tables" / "stability.csv",
         onsets=report(RESULTS / "tables" / "stability_onsets.csv", caption="../report/onsets.rst", category="Sweeps"),
+        brackets=RESULTS / "tables" / "stability_brackets.csv",
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("figure-stability"),
@@ -185,7 +186,8 @@ rule figure_stability:
     shell:
         "riverstudy figure-stability --config {params.config} --sweep {input} "
         "--title 'stability map: error against deformation strength' "
-        "--out {output.figure} --points {output.points} --onsets {output.onsets} > {log} 2>&1"
+        "--out {output.figure} --points {output.points} --onsets {output.onsets} --brackets {output.brackets} "
+        "> {log} 2>&1"
 
 
 rule report:
