@@ -215,6 +215,8 @@ class Study:
         terrain = variant(point_deformation(point, self.config), values, "terrain")
         stems = [method_stem(method, values) for method in self.config["sweeps"]["methods"]]
         stems.append(variant("low", values, "low"))
+        if self.config["sweeps"]["medium_reference"]:  # the stability map's second reference line
+            stems.append("medium")
         return [(terrain, stem) for stem in stems]
 
     def sweep_point_inputs(self, point: dict) -> dict[str, list | Path]:

@@ -247,6 +247,15 @@ def test_sweep_comparisons_of_sweep_points(study):
     assert study.sweep_comparisons({FAMILY_COLUMN: "wiggle", "strength": 1.0})[0] == ("wiggle@strength=1", "A")
 
 
+def test_medium_reference_adds_the_medium_re_simulation_at_every_sweep_point(config):
+    medium = Study(validate_config({**config, "sweeps": {**config["sweeps"], "medium_reference": True}}), "results")
+    assert medium.sweep_comparisons({"strength": 0.5, "groups": 6})[-2:] == [
+        ("bend@strength=0.5", "low"), ("bend@strength=0.5", "medium")]
+    assert medium.candidate_run("bend@strength=0.5", "medium").as_posix().endswith(
+        f"sim/bend@strength=0.5/medium-seed{medium.target_seed}.h5")
+    assert label_of("bend@strength=0.5", "medium") == "bend@strength~0.5/medium-res"
+
+
 def test_sweep_point_inputs_and_arguments(study):
     inputs = study.sweep_point_inputs({"strength": 0.5, "groups": 6})
     assert relative(study, [inputs["floor"]]) == ["metrics/bend@strength=0.5/floor.csv"]

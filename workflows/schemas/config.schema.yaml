@@ -336,3 +336,4 @@ properties:
         uniqueItems: true
         default: ["A", "B", "B-flow", "A+", "B+"]
         description: "methods evaluated at every sweep point (the low-res baseline always is)"
+      medium_reference: {type: boolean, default: false, description: "also re-simulate at medium resolution (simulation.resolutions.medium, seed simulation.seeds.target) at every sweep point: the medium-res re-simulation's error is the stability map's second reference line beside the seed floor, the honest cheap alternative (costs one medium-res run per swept terrain)"}

@@ -1,0 +1,14 @@
+# The stability map with its onsets bracketed (issue 18 item 7): an overlay on quick.yaml, run as
+#   snakemake --cores all --configfile workflows/config/quick.yaml workflows/config/stability.yaml
+# (Snakemake merges the two; this file alone is not a study). Strengths from 0 (the unchanged
+# terrain: method A gives back the reference exactly) in steps fine enough below 0.5, where quick's
+# sweep already finds every method broken by width and mean-flow IoU, that each onset has two
+# holding points below it and two broken ones above; the medium-res re-simulation at every point
+# is the second reference line. Each strength costs two high-res runs (truth and noise-floor seed),
+# a low- and a medium-res run and the sweep's methods: far beyond quick's 20 minutes, so the fine
+# points live here and quick keeps its own sweep table.
+study:
+  name: stability
+sweeps:
+  table: workflows/config/sweeps/stability.tsv
+  medium_reference: true
