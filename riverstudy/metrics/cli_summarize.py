@@ -29,7 +29,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
     parser.add_argument("--comparisons", nargs="+", required=True, type=INPUT, help="comparison tables from 'riverstudy metrics'")
     parser.add_argument("--noise-floor", nargs="+", default=[], type=INPUT,
-                        help="comparison table(s) of the two ground-truth runs, one per terrain")
+                        help="comparison table(s) of pairs of ground-truth runs (one or more per terrain: their median is the floor)")
     parser.add_argument("--benchmarks", nargs="*", default=[], type=NAMED_INPUT, metavar="NAME=PATH",
                         help="named Snakemake benchmark TSV files (every stage's cost is listed in --timings)")
     parser.add_argument("--cost", nargs="*", default=[], metavar="LABEL=STAGE[+STAGE...]",
@@ -84,7 +84,8 @@ def run(args: argparse.Namespace) -> None:
     comparisons = [read_table(path, COMPARISON_COLUMNS) for path in args.comparisons]
     floors = [read_table(path, COMPARISON_COLUMNS) for path in args.noise_floor]
     summary = summarize(comparisons, floors, config["metrics"]["breakdown_multiple"], costs, truth_costs,
-                        breakdown_errors=config["metrics"]["breakdown_errors"])
+                        breakdown_errors=config["metrics"]["breakdown_errors"],
+                        interval_percentiles=config["metrics"]["interval_percentiles"])
     summary.insert(summary.columns.get_loc("wall_time_s"), "cost_stages",
                    summary["label"].map(cost_names).fillna(""))
     for position, (key, value) in enumerate(point.items()):

@@ -9,6 +9,7 @@ ground-truth runs that differ only by emitter seed): 1 means "as good as re-simu
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -141,29 +142,70 @@ def breakdown_columns(errors) -> list[str]:
     return list(errors)
 
 
+def floor_error(value: float, kind: str) -> float:
+    """The error a summary value stands for: itself for a distance, 1 - value for an IoU."""
+    return 1.0 - value if kind == "one_minus" else value
+
+
+@dataclass(frozen=True)
+class Floor:
+    """A terrain's noise floor over its seed pairs: per summary column, the median error and the
+    interval (the pairs' ``percentiles``) in error space (``floor_error``)."""
+
+    terrain: str
+    pairs: int
+    median: dict[str, float]
+    low: dict[str, float]
+    high: dict[str, float]
+
+    @classmethod
+    def of(cls, rows: list[dict], percentiles=(0.0, 100.0)) -> "Floor":
+        median, low, high = {}, {}, {}
+        for _, source, kind in FLOOR_COLUMNS:
+            errors = np.array([floor_error(row[source], kind) for row in rows], dtype=np.float64)
+            errors = errors[np.isfinite(errors)]
+            if len(errors) == 0:
+                median[source] = low[source] = high[source] = float("nan")
+                continue
+            median[source] = float(np.median(errors))
+            low[source], high[source] = (float(v) for v in np.percentile(errors, list(percentiles)))
+        return cls(rows[0]["terrain"], len(rows), median, low, high)
+
+    def multiples(self, row: dict, column: str, source: str, kind: str) -> tuple[float, float, float]:
+        """(multiple of the median floor, its interval's lower and upper end) of one error of ``row``."""
+        error = floor_error(row[source], kind)
+        return (floor_multiple(error, self.median[source], "distance"),
+                floor_multiple(error, self.high[source], "distance"),
+                floor_multiple(error, self.low[source], "distance"))
+
+
 def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame], breakdown_multiple: float,
               costs: dict[str, StageCost] | None = None,
-              truth_costs: dict[str, StageCost] | None = None, breakdown_errors=None) -> pd.DataFrame:
+              truth_costs: dict[str, StageCost] | None = None, breakdown_errors=None,
+              interval_percentiles=(0.0, 100.0)) -> pd.DataFrame:
     """One row per label of ``comparisons`` and ``noise_floors``.
 
     ``costs`` maps labels to their cost; ``truth_costs`` maps terrain names to the cost of the
-    ground-truth re-simulation there (key ``""``: every terrain without its own entry). A label
-    breaks down where the largest of its ``breakdown_errors`` floor multiples (``worst_x_floor``;
-    None: every one of ``FLOOR_COLUMNS``) exceeds ``breakdown_multiple``.
+    ground-truth re-simulation there (key ``""``: every terrain without its own entry).
+
+    A terrain may have several noise floors (pairs of ground-truth seeds): its floor is their
+    median, and each floor multiple ``m`` comes with the interval [``m_lo``, ``m_hi``] that the
+    pairs' spread (their ``interval_percentiles``) gives it. A label breaks down where the lower
+    end of the largest of its ``breakdown_errors`` multiples (``worst_x_floor_lo``; None: every
+    one of ``FLOOR_COLUMNS``) exceeds ``breakdown_multiple``: only where it is significant. With a
+    single pair the interval is the value itself.
     """
     criterion = breakdown_columns(breakdown_errors) if breakdown_errors is not None else [
         column for column, _, _ in FLOOR_COLUMNS]
     costs = dict(costs or {})
     truth_costs = dict(truth_costs or {})
-    floors: dict[str, dict] = {}
+    floor_rows: dict[str, list[dict]] = {}
     for table in noise_floors:
-        floor = label_metrics(table)
-        if floor["terrain"] in floors:
-            raise ValueError(f"two noise floors for terrain {floor['terrain']!r}: {floors[floor['terrain']]['label']!r} "
-                             f"and {floor['label']!r}")
-        floor["is_noise_floor"] = True
-        floors[floor["terrain"]] = floor
-    rows = [label_metrics(table) | {"is_noise_floor": False} for table in comparisons] + list(floors.values())
+        floor = label_metrics(table) | {"is_noise_floor": True}
+        floor_rows.setdefault(floor["terrain"], []).append(floor)
+    floors = {terrain: Floor.of(rows, interval_percentiles) for terrain, rows in floor_rows.items()}
+    rows = [label_metrics(table) | {"is_noise_floor": False} for table in comparisons] + [
+        row for terrain_rows in floor_rows.values() for row in terrain_rows]
     labels = [row["label"] for row in rows]
     duplicates = sorted({label for label in labels if labels.count(label) > 1})
     if duplicates:
@@ -173,23 +215,27 @@ def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame],
     if unknown:
         raise ValueError(f"costs given for label(s) {unknown} that no comparison holds (labels: {labels})")
 
+    nan = float("nan")
     for row in rows:
         floor = floors.get(row["terrain"])
         if floor is None:
             log.warning("no noise floor for terrain %r: %s has no floor multiples", row["terrain"], row["label"])
+        row["floor_pairs"] = floor.pairs if floor else 0
         for column, source, kind in FLOOR_COLUMNS:
-            row[column] = floor_multiple(row[source], floor[source], kind) if floor else float("nan")
-        multiples = np.array([row[column] for column in criterion], dtype=np.float64)
-        known = multiples[~np.isnan(multiples)]
-        row[WORST_COLUMN] = float(known.max()) if len(known) else float("nan")
-        row["breaks_down"] = bool(len(known) and known.max() > breakdown_multiple)
+            row[column], row[f"{column}_lo"], row[f"{column}_hi"] = (
+                floor.multiples(row, column, source, kind) if floor else (nan, nan, nan))
+        for suffix in ("", "_lo", "_hi"):
+            multiples = np.array([row[f"{column}{suffix}"] for column in criterion], dtype=np.float64)
+            known = multiples[~np.isnan(multiples)]
+            row[f"{WORST_COLUMN}{suffix}"] = float(known.max()) if len(known) else nan
+        row["breaks_down"] = bool(row[f"{WORST_COLUMN}_lo"] > breakdown_multiple)  # significant: NaN is not
 
         cost = costs.get(row["label"])
         truth_cost = truth_costs.get(row["terrain"], truth_costs.get(""))
-        row["wall_time_s"] = cost.wall_time if cost else float("nan")
-        row["max_rss_mb"] = cost.max_rss if cost else float("nan")
-        row["truth_wall_time_s"] = truth_cost.wall_time if truth_cost else float("nan")
-        row["speedup"] = speedup(truth_cost.wall_time, cost.wall_time) if (cost and truth_cost) else float("nan")
+        row["wall_time_s"] = cost.wall_time if cost else nan
+        row["max_rss_mb"] = cost.max_rss if cost else nan
+        row["truth_wall_time_s"] = truth_cost.wall_time if truth_cost else nan
+        row["speedup"] = speedup(truth_cost.wall_time, cost.wall_time) if (cost and truth_cost) else nan
 
     table = pd.DataFrame(rows)
     leading = ["terrain", "label", "is_noise_floor", "frames"]

@@ -44,7 +44,9 @@ def breakdown_reason(row: pd.Series, multiple: float, errors=None) -> str:
     if row.get("is_noise_floor", False):
         return ""
     columns = breakdown_columns(errors) if errors is not None else [column for column, _, _ in FLOOR_COLUMNS]
-    multiples = {column: row.get(column, np.nan) for column in columns}
+    # the lower end of each multiple's interval (the summary's *_lo; the value itself without one):
+    # a breakdown is called only where it is significant
+    multiples = {column: row.get(f"{column}_lo", row.get(column, np.nan)) for column in columns}
     if all(not np.isfinite(value) for value in multiples.values()):
         return "no result (metrics NaN)"
     worst_column = max((c for c, v in multiples.items() if np.isfinite(v)), key=lambda c: multiples[c])

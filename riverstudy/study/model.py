@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 
 from riverstudy.io.provenance import short_digest
-from riverstudy.study.names import (METHOD_STEMS, core_stem, display, is_corrected, is_method, label_of, method_of,
-                                    method_stem, split_variant, variant)
+from riverstudy.study.names import (METHOD_STEMS, core_stem, display, floor_pair, floor_stems, is_corrected, is_method,
+                                    label_of, method_of, method_stem, split_variant, variant)
 from riverstudy.study.sweeps import point_deformation, variant_values
 
 # Benchmarks of the stages a label's cost is made of: rule name -> prefix of its readable name
@@ -45,7 +45,9 @@ class Study:
         self.results = Path(results)
         seeds = config["simulation"]["seeds"]
         self.reference_seed = seeds["reference"]
-        self.truth_seed, self.floor_seed = seeds["ground_truth"]
+        self.ground_truth_seeds = list(seeds["ground_truth"])
+        self.truth_seed, self.floor_seed = self.ground_truth_seeds[:2]
+        self.floor_stems = floor_stems(self.ground_truth_seeds)  # every pair of ground-truth seeds
         self.target_seed = seeds["target"]
         self.methods = config["study"]["methods"]
         self.baselines = config["study"]["baselines"]
@@ -130,8 +132,17 @@ class Study:
         """The low-res target run a method-B variant (or the low baseline) was fitted to."""
         return variant("low", split_variant(core_stem(stem))[1], "low")
 
+    def comparison_truth(self, deformation: str, stem: str) -> Path:
+        """The ground truth a label is compared with: the first ground-truth seed's run, or for a
+        further noise-floor pair 'floor-<a>-<b>' seed a's."""
+        pair = floor_pair(stem)
+        return self.truth_run(deformation, pair[0] if pair else None)
+
     def candidate_run(self, deformation: str, stem: str) -> Path:
         """The particle sequence a label compares with the ground truth."""
+        pair = floor_pair(stem)
+        if pair:
+            return self.truth_run(deformation, pair[1])
         if is_method(stem):
             return self.deform_path(deformation, stem)
         base = method_of(stem)
@@ -221,7 +232,11 @@ class Study:
 
     def sweep_point_inputs(self, point: dict) -> dict[str, list | Path]:
         comparisons = self.sweep_comparisons(point)
-        return self.summarize_inputs(comparisons) | {"floor": self.metrics_table(comparisons[0][0], "floor")}
+        return self.summarize_inputs(comparisons) | {"floor": self.floor_tables(comparisons[0][0])}
+
+    def floor_tables(self, deformation: str) -> list[Path]:
+        """The noise-floor comparisons of a terrain: one per pair of ground-truth seeds."""
+        return [self.metrics_table(deformation, stem) for stem in self.floor_stems]
 
     @staticmethod
     def sweep_point_arguments(point: dict) -> str:

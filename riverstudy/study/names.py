@@ -9,6 +9,9 @@ target radius and groups. A corrected method (A+, B+) is its method's stem with 
 
 from __future__ import annotations
 
+import itertools
+import re
+
 from riverstudy.study.sweeps import SWEEP_KEYS, SWEPT_KEYS
 
 VARIANT = r"(@[a-z_]+=[-+0-9.eE]+)*"  # wildcard pattern of the '@key=value' parts
@@ -19,6 +22,21 @@ PRODUCT_KEYS = {product: tuple(key.name for key in SWEPT_KEYS if product in key.
 METHOD_STEMS = {"A": "A", "B": "B", "B-flow": "B-flow", "A+": "A-plus", "B+": "B-plus"}
 BASELINE_LABELS = {"low": "low-res", "medium": "medium-res", "floor": "noise floor"}
 PLUS = "-plus"  # stem suffix of a corrected method
+FLOOR = "floor"  # the noise floor: the first two ground-truth seeds against each other
+FLOOR_PAIR = re.compile(r"^floor-(\d+)-(\d+)$")  # a further pair of ground-truth seeds: floor-<truth>-<other>
+
+
+def floor_stems(seeds) -> list[str]:
+    """Stems of the noise-floor comparisons of every pair of ground-truth ``seeds``: 'floor' for the
+    first two (the study's noise floor of before), 'floor-<a>-<b>' (seed b against seed a) for the rest."""
+    pairs = list(itertools.combinations(seeds, 2))
+    return [FLOOR] + [f"floor-{a}-{b}" for a, b in pairs[1:]]
+
+
+def floor_pair(stem: str) -> tuple[int, int] | None:
+    """(truth seed, other seed) of a 'floor-<a>-<b>' stem; None for any other stem (also 'floor')."""
+    match = FLOOR_PAIR.match(str(stem))
+    return (int(match[1]), int(match[2])) if match else None
 
 
 def split_variant(name) -> tuple[str, dict[str, str]]:
@@ -78,5 +96,9 @@ def display(name) -> str:
 def label_of(deformation: str, stem: str) -> str:
     """Display label in tables: '<terrain>/<method or baseline>[@key~value]'."""
     base, values = split_variant(core_stem(stem))
-    name = base + ("+" if is_corrected(stem) else "") if is_method(stem) else BASELINE_LABELS[base]
+    pair = floor_pair(base)
+    if pair:
+        name = f"{BASELINE_LABELS[FLOOR]} {pair[0]}-{pair[1]}"
+    else:
+        name = base + ("+" if is_corrected(stem) else "") if is_method(stem) else BASELINE_LABELS[base]
     return display(f"{deformation}/{name}" + "".join(f"@{k}={v}" for k, v in values.items()))

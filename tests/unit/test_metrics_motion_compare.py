@@ -130,3 +130,28 @@ def test_schema_lists_every_floor_multiple_for_charts_and_criterion():
     assert schema["metrics"]["properties"]["breakdown_errors"]["items"]["enum"] == multiples
     for key in ("accuracy_errors", "stability_errors"):
         assert schema["render"]["properties"][key]["items"]["enum"] == multiples + [WORST_COLUMN]
+
+
+def test_several_floor_pairs_give_a_median_floor_intervals_and_a_significant_breakdown_only():
+    # five seed pairs of floor Chamfer 1, 2, 3, 4, 10 mm: the floor is their median 3 mm; B's 15 mm
+    # is 5x it, within [15/10, 15/1] = [1.5, 15]: above 4x at the median, not significantly so
+    floors = [_table(f"bend/noise floor {k}", {"sliced_wasserstein": v}) for k, v in
+              enumerate([0.001, 0.002, 0.003, 0.004, 0.010])]
+    methods = [_table("bend/B", {"sliced_wasserstein": 0.015}), _table("bend/A", {"sliced_wasserstein": 0.15})]
+    criterion = ["sliced_wasserstein_x_floor"]
+    table = summarize(methods, floors, 4.0, breakdown_errors=criterion).set_index("label")
+    b, a = table.loc["bend/B"], table.loc["bend/A"]
+    assert b.floor_pairs == 5
+    assert (b.sliced_wasserstein_x_floor, b.sliced_wasserstein_x_floor_lo, b.sliced_wasserstein_x_floor_hi) == \
+        pytest.approx((5.0, 1.5, 15.0))
+    assert b.worst_x_floor == pytest.approx(5.0) and not b.breaks_down  # not significant
+    assert a.worst_x_floor_lo == pytest.approx(15.0) and a.breaks_down  # 15x even against the largest pair
+    assert table.loc["bend/noise floor 2"].sliced_wasserstein_x_floor == pytest.approx(1.0)  # the median pair
+    # the interval's percentiles are configurable: the 25th-75th of the pairs (2 and 4 mm)
+    quartiles = summarize(methods, floors, 4.0, breakdown_errors=criterion, interval_percentiles=(25, 75))
+    b = quartiles.set_index("label").loc["bend/B"]
+    assert (b.sliced_wasserstein_x_floor_lo, b.sliced_wasserstein_x_floor_hi) == pytest.approx((15 / 4, 15 / 2))
+    # one pair: the interval is the value itself, and the verdict that of the value
+    single = summarize(methods, floors[2:3], 4.0, breakdown_errors=criterion).set_index("label").loc["bend/B"]
+    assert single.sliced_wasserstein_x_floor_lo == single.sliced_wasserstein_x_floor_hi == pytest.approx(5.0)
+    assert single.breaks_down

@@ -15,8 +15,8 @@ import pytest
 from riverstudy.config import load_config, validate_config
 from riverstudy.io.tables import check_name
 from riverstudy.study.model import Study
-from riverstudy.study.names import (BASELINE_LABELS, METHOD_STEMS, PRODUCT_KEYS, VARIANT, core_stem, is_method,
-                                    label_of, method_stem, set_arguments, split_variant, variant)
+from riverstudy.study.names import (BASELINE_LABELS, METHOD_STEMS, PRODUCT_KEYS, VARIANT, core_stem, floor_stems,
+                                    is_method, label_of, method_stem, set_arguments, split_variant, variant)
 from riverstudy.study.sweeps import (FAMILY_COLUMN, PARAMETER_NAMES, SWEEP_KEYS, SWEPT_KEYS, check_sweep_columns,
                                      varied_values)
 
@@ -256,9 +256,26 @@ def test_medium_reference_adds_the_medium_re_simulation_at_every_sweep_point(con
     assert label_of("bend@strength=0.5", "medium") == "bend@strength~0.5/medium-res"
 
 
+def test_every_pair_of_ground_truth_seeds_is_a_noise_floor(config):
+    seeds = {**config["simulation"]["seeds"], "ground_truth": [4, 5, 6]}
+    five = Study(validate_config({**config, "simulation": {**config["simulation"], "seeds": seeds}}), "results")
+    assert five.floor_stems == ["floor", "floor-4-6", "floor-5-6"]
+    assert (five.truth_seed, five.floor_seed) == (4, 5)
+    runs = {stem: (five.candidate_run("bend", stem).name, five.comparison_truth("bend", stem).name)
+            for stem in five.floor_stems}
+    assert runs == {"floor": ("high-seed5.h5", "high-seed4.h5"), "floor-4-6": ("high-seed6.h5", "high-seed4.h5"),
+                    "floor-5-6": ("high-seed6.h5", "high-seed5.h5")}
+    assert five.comparison_truth("bend", "B").name == "high-seed4.h5"  # every label is compared with the first
+    assert [label_of("bend", stem) for stem in five.floor_stems] == [
+        "bend/noise floor", "bend/noise floor 4-6", "bend/noise floor 5-6"]
+    assert relative(five, five.sweep_point_inputs({"strength": 0.5})["floor"]) == [
+        f"metrics/bend@strength=0.5/{stem}.csv" for stem in five.floor_stems]
+    assert len(floor_stems([1, 2, 3, 4, 5])) == 10  # all pairs
+
+
 def test_sweep_point_inputs_and_arguments(study):
     inputs = study.sweep_point_inputs({"strength": 0.5, "groups": 6})
-    assert relative(study, [inputs["floor"]]) == ["metrics/bend@strength=0.5/floor.csv"]
+    assert relative(study, inputs["floor"]) == ["metrics/bend@strength=0.5/floor.csv"]
     assert relative(study, inputs["comparisons"])[-1] == "metrics/bend@strength=0.5/low.csv"
     assert Study.sweep_point_arguments({"deformation": "bend", "strength": 0.5, "groups": 6}) == \
         "--sweep-point deformation=bend strength=0.5 groups=6"

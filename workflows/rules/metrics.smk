@@ -1,11 +1,11 @@
 # Stage 4: every candidate against the high-res ground truth on the same terrain, the
-# noise floor (the two ground-truth seeds against each other), and the study summary.
+# noise floor (every pair of ground-truth seeds against each other), and the study summary.
 
 
 rule metrics:
     input:
         candidate=lambda wc: study.candidate_run(wc.deformation, wc.label),
-        truth=lambda wc: study.truth_run(wc.deformation),
+        truth=lambda wc: study.comparison_truth(wc.deformation, wc.label),
         terrain=RESULTS / "terrain" / "{deformation}.h5",
         diagnostics=lambda wc: study.method_diagnostics(wc.deformation, wc.label),
     output:
@@ -37,7 +37,7 @@ rule metrics:
 rule summarize:
     input:
         **study.summarize_inputs(study.comparisons),
-        floors=[study.metrics_table(d, "floor") for d in study.deformations],
+        floors=[table for d in study.deformations for table in study.floor_tables(d)],
     output:
         summary=report(RESULTS / "tables" / "summary.csv", caption="../report/summary.rst", category="Accuracy"),
         markdown=RESULTS / "tables" / "summary.md",

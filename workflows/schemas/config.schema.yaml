@@ -206,7 +206,7 @@ properties:
         default: {}
         properties:
           reference: {type: integer, minimum: 0, maximum: 4294967295, default: 1}
-          ground_truth: {type: array, items: {type: integer, minimum: 0, maximum: 4294967295}, minItems: 2, maxItems: 2, uniqueItems: true, default: [1, 2], description: "two seeds: the second gives the noise floor"}
+          ground_truth: {type: array, items: {type: integer, minimum: 0, maximum: 4294967295}, minItems: 2, maxItems: 16, uniqueItems: true, default: [1, 2], description: "ground-truth emitter seeds: the first is the ground truth every label is compared with; every pair of them is a noise-floor comparison (the summary's floor is their median, its interval their spread, metrics.interval_percentiles); each seed costs one high-res run per terrain, also at every sweep point"}
           target: {type: integer, minimum: 0, maximum: 4294967295, default: 1}
 
   method_a:
@@ -279,6 +279,13 @@ properties:
       hausdorff_percentile: {type: number, minimum: 50, maximum: 100, default: 95}
       interior_min_neighbours: {type: integer, minimum: 1, maximum: 100000, default: 25, description: "particles with fewer fluid+boundary neighbours count as free surface"}
       breakdown_multiple: {type: number, exclusiveMinimum: 1, default: 4.0, description: "a method breaks down where its error exceeds this multiple of the noise floor"}
+      interval_percentiles:
+        type: array
+        items: {type: number, minimum: 0, maximum: 100}
+        minItems: 2
+        maxItems: 2
+        default: [0, 100]
+        description: "the spread of the noise floor over its seed pairs reported as the summary's interval (columns *_lo, *_hi): these percentiles of the pairs' values ([0, 100]: smallest to largest); a breakdown is called only when the lower end of the worst multiple's interval exceeds breakdown_multiple"
       breakdown_errors:
         type: array
         items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "velocity_error_x_floor", "kinetic_energy_error_x_floor", "flow_velocity_ratio_mad_x_floor", "volume_profile_error_x_floor", "volume_deficit_max_x_floor", "sliced_wasserstein_x_floor", "sliced_wasserstein_phase_x_floor", "flicker_occupancy_error_x_floor", "flicker_acceleration_error_x_floor"]}
