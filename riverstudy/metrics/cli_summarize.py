@@ -30,6 +30,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--comparisons", nargs="+", required=True, type=INPUT, help="comparison tables from 'riverstudy metrics'")
     parser.add_argument("--noise-floor", nargs="+", default=[], type=INPUT,
                         help="comparison table(s) of pairs of ground-truth runs (one or more per terrain: their median is the floor)")
+    parser.add_argument("--replicates", nargs="*", default=[], type=INPUT,
+                        help="further comparison tables of --comparisons labels, made with other seeds of their own "
+                             "random inputs: medians and intervals over all of a label's tables")
     parser.add_argument("--benchmarks", nargs="*", default=[], type=NAMED_INPUT, metavar="NAME=PATH",
                         help="named Snakemake benchmark TSV files (every stage's cost is listed in --timings)")
     parser.add_argument("--cost", nargs="*", default=[], metavar="LABEL=STAGE[+STAGE...]",
@@ -85,14 +88,15 @@ def run(args: argparse.Namespace) -> None:
     floors = [read_table(path, COMPARISON_COLUMNS) for path in args.noise_floor]
     summary = summarize(comparisons, floors, config["metrics"]["breakdown_multiple"], costs, truth_costs,
                         breakdown_errors=config["metrics"]["breakdown_errors"],
-                        interval_percentiles=config["metrics"]["interval_percentiles"])
+                        interval_percentiles=config["metrics"]["interval_percentiles"],
+                        replicates=[read_table(path, COMPARISON_COLUMNS) for path in args.replicates])
     summary.insert(summary.columns.get_loc("wall_time_s"), "cost_stages",
                    summary["label"].map(cost_names).fillna(""))
     for position, (key, value) in enumerate(point.items()):
         summary.insert(position, key, value)
 
     provenance = dict(stage="summarize", config_file=str(args.config), comparisons=" ".join(args.comparisons),
-                      noise_floor=" ".join(args.noise_floor), benchmarks=" ".join(args.benchmarks),
+                      noise_floor=" ".join(args.noise_floor), replicates=" ".join(args.replicates), benchmarks=" ".join(args.benchmarks),
                       cost=" ".join(args.cost), truth_cost=" ".join(args.truth_cost))
     if point:
         provenance["sweep_point"] = " ".join(args.sweep_point)

@@ -171,18 +171,34 @@ class Floor:
             low[source], high[source] = (float(v) for v in np.percentile(errors, list(percentiles)))
         return cls(rows[0]["terrain"], len(rows), median, low, high)
 
-    def multiples(self, row: dict, column: str, source: str, kind: str) -> tuple[float, float, float]:
-        """(multiple of the median floor, its interval's lower and upper end) of one error of ``row``."""
-        error = floor_error(row[source], kind)
-        return (floor_multiple(error, self.median[source], "distance"),
-                floor_multiple(error, self.high[source], "distance"),
-                floor_multiple(error, self.low[source], "distance"))
+    def multiples(self, errors: np.ndarray, source: str, percentiles) -> tuple[float, float, float]:
+        """(multiple of the median floor, its interval's lower and upper end) of one error of a label,
+        given per replicate (``errors``; one value without replicates): the median error over the
+        median floor, the low percentile of the errors over the floor's high end, the high one over
+        its low end."""
+        errors = np.asarray(errors, dtype=np.float64)
+        errors = errors[np.isfinite(errors)] if np.isfinite(errors).any() else errors[:1]
+        median = float(np.median(errors))
+        low, high = (float(v) for v in np.percentile(errors, list(percentiles)))
+        return (floor_multiple(median, self.median[source], "distance"),
+                floor_multiple(low, self.high[source], "distance"),
+                floor_multiple(high, self.low[source], "distance"))
+
+
+def _replicate_row(rows: list[dict]) -> dict:
+    """One summary row of a label's replicates: each numeric value their median (NaN-aware)."""
+    merged = dict(rows[0])
+    for key, value in rows[0].items():
+        if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
+            values = np.array([row.get(key, np.nan) for row in rows], dtype=np.float64)
+            merged[key] = float(np.nanmedian(values)) if np.isfinite(values).any() else float("nan")
+    return merged
 
 
 def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame], breakdown_multiple: float,
               costs: dict[str, StageCost] | None = None,
               truth_costs: dict[str, StageCost] | None = None, breakdown_errors=None,
-              interval_percentiles=(0.0, 100.0)) -> pd.DataFrame:
+              interval_percentiles=(0.0, 100.0), replicates: list[pd.DataFrame] | None = None) -> pd.DataFrame:
     """One row per label of ``comparisons`` and ``noise_floors``.
 
     ``costs`` maps labels to their cost; ``truth_costs`` maps terrain names to the cost of the
@@ -194,6 +210,10 @@ def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame],
     end of the largest of its ``breakdown_errors`` multiples (``worst_x_floor_lo``; None: every
     one of ``FLOOR_COLUMNS``) exceeds ``breakdown_multiple``: only where it is significant. With a
     single pair the interval is the value itself.
+
+    ``replicates`` are further comparison tables of labels in ``comparisons``, made with other
+    seeds of the label's own random inputs: the label's values are then medians over all its
+    tables (``replicates`` column: how many), and its intervals span the replicates' spread too.
     """
     criterion = breakdown_columns(breakdown_errors) if breakdown_errors is not None else [
         column for column, _, _ in FLOOR_COLUMNS]
@@ -206,6 +226,13 @@ def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame],
     floors = {terrain: Floor.of(rows, interval_percentiles) for terrain, rows in floor_rows.items()}
     rows = [label_metrics(table) | {"is_noise_floor": False} for table in comparisons] + [
         row for terrain_rows in floor_rows.values() for row in terrain_rows]
+    replicate_rows: dict[str, list[dict]] = {}
+    for table in replicates or []:
+        replicate = label_metrics(table) | {"is_noise_floor": False}
+        replicate_rows.setdefault(replicate["label"], []).append(replicate)
+    unmatched = sorted(set(replicate_rows) - {row["label"] for row in rows if not row["is_noise_floor"]})
+    if unmatched:
+        raise ValueError(f"replicates of label(s) {unmatched} that no comparison holds")
     labels = [row["label"] for row in rows]
     duplicates = sorted({label for label in labels if labels.count(label) > 1})
     if duplicates:
@@ -216,14 +243,18 @@ def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame],
         raise ValueError(f"costs given for label(s) {unknown} that no comparison holds (labels: {labels})")
 
     nan = float("nan")
-    for row in rows:
+    for index, row in enumerate(rows):
+        copies = [row] + replicate_rows.get(row["label"], []) if not row["is_noise_floor"] else [row]
+        errors = {source: np.array([floor_error(copy[source], kind) for copy in copies])
+                  for _, source, kind in FLOOR_COLUMNS}
+        row = rows[index] = _replicate_row(copies) | {"replicates": len(copies)}
         floor = floors.get(row["terrain"])
         if floor is None:
             log.warning("no noise floor for terrain %r: %s has no floor multiples", row["terrain"], row["label"])
         row["floor_pairs"] = floor.pairs if floor else 0
         for column, source, kind in FLOOR_COLUMNS:
             row[column], row[f"{column}_lo"], row[f"{column}_hi"] = (
-                floor.multiples(row, column, source, kind) if floor else (nan, nan, nan))
+                floor.multiples(errors[source], source, interval_percentiles) if floor else (nan, nan, nan))
         for suffix in ("", "_lo", "_hi"):
             multiples = np.array([row[f"{column}{suffix}"] for column in criterion], dtype=np.float64)
             known = multiples[~np.isnan(multiples)]

@@ -155,3 +155,17 @@ def test_several_floor_pairs_give_a_median_floor_intervals_and_a_significant_bre
     single = summarize(methods, floors[2:3], 4.0, breakdown_errors=criterion).set_index("label").loc["bend/B"]
     assert single.sliced_wasserstein_x_floor_lo == single.sliced_wasserstein_x_floor_hi == pytest.approx(5.0)
     assert single.breaks_down
+
+
+def test_replicates_of_a_label_give_its_median_and_widen_its_interval():
+    floors = [_table("bend/noise floor", {"sliced_wasserstein": 0.002})]
+    seeds = [0.006, 0.010, 0.020]  # B with three seeds of its target: 3x, 5x, 10x the floor
+    main, *others = [_table("bend/B", {"sliced_wasserstein": v}) for v in seeds]
+    table = summarize([main], floors, 4.0, breakdown_errors=["sliced_wasserstein_x_floor"], replicates=others)
+    b = table.set_index("label").loc["bend/B"]
+    assert b.replicates == 3 and b.sliced_wasserstein_m == pytest.approx(0.010)
+    assert (b.sliced_wasserstein_x_floor, b.sliced_wasserstein_x_floor_lo, b.sliced_wasserstein_x_floor_hi) == \
+        pytest.approx((5.0, 3.0, 10.0))
+    assert not b.breaks_down  # 5x at the median, but one seed's 3x holds: not significant
+    with pytest.raises(ValueError, match="replicates of label"):
+        summarize([main], floors, 4.0, replicates=[_table("bend/C", {"sliced_wasserstein": 0.01})])
