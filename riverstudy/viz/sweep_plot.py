@@ -33,6 +33,7 @@ SWEEP_PARAMETERS = tuple(SWEEP_KEYS)  # the swept keys (riverstudy.study.sweeps)
 VARIED = "varied"
 DEFAULT_POINT = "default"
 BROKEN_COLOR = "black"  # not a method colour: the marks stay readable on every line
+MEDIUM_REFERENCE = "medium-res"  # the medium-res re-simulation (sweeps.medium_reference): a reference line
 
 
 def read_sweep(path, columns=()) -> pd.DataFrame:
@@ -185,23 +186,26 @@ def breakdown_points(rows: pd.DataFrame, error: str, threshold: float, parameter
     out = []
     for row in rows.to_dict("records"):
         value = float(row[error]) if row[error] is not None else float("nan")
+        # the interval of the multiple (summary *_lo, *_hi; the value itself without one): the error
+        # breaks down only where the interval's lower end is above the threshold (significantly)
+        low, high = (float(row.get(f"{error}{end}", value)) for end in ("_lo", "_hi"))
         if row["reason"] and not own_error_only:
             reason = row["reason"]
         elif math.isnan(value):
             reason = "no result (NaN error)"
         elif math.isinf(value):
             reason = "infinite error"
-        elif value > threshold:
+        elif low > threshold:
             reason = f"{error_name(error)} > {threshold:g} x floor"
         elif row["breaks_down"] and not own_error_only:
             reason = f"another error > {threshold:g} x floor"
         else:
             reason = ""
         out.append({"label": row["label"], "terrain": row["terrain"], "method": row["method"],
-                    parameter: row[parameter], "error_name": error, "error": value, "broken": bool(reason),
-                    "reason": reason})
-    return pd.DataFrame(out, columns=["label", "terrain", "method", parameter, "error_name", "error", "broken",
-                                      "reason"])
+                    parameter: row[parameter], "error_name": error, "error": value, "error_lo": low,
+                    "error_hi": high, "broken": bool(reason), "reason": reason})
+    return pd.DataFrame(out, columns=["label", "terrain", "method", parameter, "error_name", "error", "error_lo",
+                                      "error_hi", "broken", "reason"])
 
 
 def first_breakdown(points: pd.DataFrame, parameter: str = "strength") -> dict[str, float]:
@@ -278,7 +282,13 @@ def _stability_panel(ax, points: pd.DataFrame, error: str, breakdown_multiple: f
         values = line["error"].to_numpy(dtype=float)
         plotted = np.where(np.isfinite(values) & (values > 0), values, np.nan)
         color, marker = methods[method]
-        ax.plot(line["strength"], plotted, ls=families[terrain], marker=marker, ms=4, color=color)
+        reference = method == MEDIUM_REFERENCE  # the honest cheap alternative: drawn as a reference line
+        ax.plot(line["strength"], plotted, ls=families[terrain], marker=marker, ms=4, color=color,
+                lw=2.2 if reference else 1.5, alpha=0.6 if reference else 1.0)
+        low, high = (line[end].to_numpy(dtype=float) for end in ("error_lo", "error_hi"))
+        spread = np.isfinite(low) & np.isfinite(high) & (low > 0) & (high > low)
+        if spread.any():  # the interval of the multiple (seed pairs of the floor, replicates)
+            ax.vlines(line["strength"].to_numpy()[spread], low[spread], high[spread], color=color, lw=0.9, alpha=0.7)
         broken = line[line["broken"]]
         y = np.where(np.isfinite(broken["error"]) & (broken["error"] > 0), broken["error"], top / 1.5)
         ax.scatter(broken["strength"], y, marker="x", s=36, linewidths=1.2, color=BROKEN_COLOR, zorder=4)

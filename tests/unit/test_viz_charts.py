@@ -398,3 +398,20 @@ def test_group_numbers_do_not_crowd_and_flags_are_listed_once():
     rows = _groups_table(flags={1: "too_few", 3: "too_few", 4: "empty"})
     assert groups_plot.flag_summary(rows) == "flagged: too_few (1, 3); empty (4)"
     assert groups_plot.flag_summary(_groups_table()) == ""
+
+
+def test_stability_calls_a_breakdown_only_where_the_interval_is_above_the_threshold():
+    table = sweep_plot.prepare(synthetic_sweep())
+    # A's worst error is 4.5x at strength 2 and 6.75x at 3: above 4x, but with intervals reaching down
+    # to a third of that (a wide floor spread) neither is significant; at 3, a tight interval is
+    wide = table.assign(worst_x_floor_lo=table["worst_x_floor"] / 3, worst_x_floor_hi=table["worst_x_floor"] * 2)
+    points = sweep_plot.breakdown_points(sweep_plot.sweep_rows(wide, "strength"), "worst_x_floor", 4.0,
+                                         own_error_only=True)
+    a = points[points.method == "A"].set_index("strength")
+    assert not a["broken"].any()
+    assert a.loc[2.0, "error_lo"] == pytest.approx(1.5) and a.loc[2.0, "error_hi"] == pytest.approx(9.0)
+    tight = table.assign(worst_x_floor_lo=table["worst_x_floor"] * np.where(table["strength"] >= 3.0, 0.9, 0.5))
+    points = sweep_plot.breakdown_points(sweep_plot.sweep_rows(tight, "strength"), "worst_x_floor", 4.0,
+                                         own_error_only=True)
+    broken = points[(points.method == "A") & points.broken]["strength"].tolist()
+    assert broken == [3.0]
