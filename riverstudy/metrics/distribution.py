@@ -10,12 +10,17 @@ unit directions; in phase space the velocities enter scaled by a time
 The 1-D costs are computed here, exactly (the integral of the squared difference of the two
 quantile functions, piecewise constant between the merged steps i/n and j/m), rather than with
 POT's ``ot.sliced_wasserstein_distance``, which gives the same value (the tests check it) but
-took 50-100 times longer on sets of 20 000 particles (``benchmarks/sliced_wasserstein.py``).
+took 4-7 times longer on sets of 4 000-60 000 particles (``benchmarks/sliced_wasserstein.py``);
+POT is a test dependency only.
 
-Cost is bounded: each set is subsampled to at most ``metrics.wasserstein_max_particles``
-particles with a fixed seed (the benchmark and ``tests/unit/test_metrics_motion.py`` show how
-little that moves the value), and the directions are drawn once from the same seed, so every
-frame and every label is measured along the same directions.
+Cost is bounded: the distances are computed on every ``metrics.wasserstein_frame_stride``-th
+frame, and each set is subsampled to at most ``metrics.wasserstein_max_particles`` particles with
+a fixed seed. The subsample barely moves a large distance (under 1 % at 4 000 of 32 000
+particles) but it adds sampling noise of order extent / sqrt(m) that dominates small distances
+such as two ground-truth seeds' (4-20 times the full sets' value at 4 000-20 000 of 32 000: the
+benchmark and ``tests/unit/test_metrics_motion.py``), so the default bound lies above the study
+sets' sizes. The directions are drawn once from the seed, so every frame and every label is
+measured along the same directions.
 """
 
 from __future__ import annotations

@@ -62,7 +62,8 @@ def test_identical_sequences_score_zero_and_doubled_velocities_four_times_the_en
     for metric in ("flicker_occupancy_error", "flicker_acceleration_error", "volume_profile_error",
                    "flow_velocity_ratio_mad"):
         assert _value(same, metric, frame=-1) == pytest.approx([0.0], abs=1e-12), metric
-    assert len(_value(same, "sliced_wasserstein", unit="m")) == len(range(0, FRAMES, 3))  # the frame stride
+    stride = setup[0]["metrics"]["wasserstein_frame_stride"]
+    assert len(_value(same, "sliced_wasserstein", unit="m")) == len(range(0, FRAMES, stride))
     doubled = _compare(setup, [(slab, 2 * flow)] * FRAMES, frames, "doubled").table
     np.testing.assert_allclose(_value(doubled, "kinetic_energy_ratio"), 4.0, rtol=1e-12)
     np.testing.assert_allclose(_value(doubled, "velocity_error"), 1.0, rtol=1e-9)
