@@ -8,7 +8,8 @@ from pathlib import Path
 
 from riverstudy.io.provenance import short_digest
 from riverstudy.study.names import (METHOD_STEMS, core_stem, display, floor_pair, floor_stems, is_corrected, is_method,
-                                    label_of, method_of, method_stem, split_variant, variant)
+                                    label_of, method_of, method_stem, replicate_stem, split_replicate, split_variant,
+                                    variant)
 from riverstudy.study.sweeps import point_deformation, variant_values
 
 # Benchmarks of the stages a label's cost is made of: rule name -> prefix of its readable name
@@ -45,10 +46,15 @@ class Study:
         self.results = Path(results)
         seeds = config["simulation"]["seeds"]
         self.reference_seed = seeds["reference"]
+        self.target_seed = seeds["target"]
         self.ground_truth_seeds = list(seeds["ground_truth"])
         self.truth_seed, self.floor_seed = self.ground_truth_seeds[:2]
         self.floor_stems = floor_stems(self.ground_truth_seeds)  # every pair of ground-truth seeds
-        self.target_seed = seeds["target"]
+        self.replicate_seeds = list(seeds["replicates"])
+        clash = sorted(set(self.replicate_seeds) & {self.reference_seed, self.target_seed})
+        if clash:
+            raise ValueError(f"simulation.seeds.replicates {self.replicate_seeds} repeats the reference or target "
+                             f"seed {clash}: a replicate must come from inputs of other seeds")
         self.methods = config["study"]["methods"]
         self.baselines = config["study"]["baselines"]
         self.deformations = sorted(config["deformations"])
@@ -56,6 +62,9 @@ class Study:
         self.first_deformation = self.deformations[0]
         self.compared = [METHOD_STEMS[m] for m in self.methods] + list(self.baselines)  # stems of every label
         self.comparisons = [(d, stem) for d in self.deformations for stem in self.compared]
+        # every label again from inputs of each replicate seed (reference and target runs)
+        self.replicate_comparisons = [(d, replicate_stem(stem, seed)) for d, stem in self.comparisons
+                                      for seed in self.replicate_seeds]
         self.has_sweep = bool(config["sweeps"]["table"])
         # per-deformation figures; Figure 5 needs both B variants, Figures 6-7 A and B
         self.figure_kinds = ["width"] + (["fig6", "fig7"] if {"A", "B"} <= set(self.methods) else []) + (
@@ -115,22 +124,29 @@ class Study:
     def sim_path(self, terrain: str, resolution: str, seed: int, ext: str = "h5") -> Path:
         return self.results / "sim" / terrain / f"{resolution}-seed{seed}.{ext}"
 
-    def reference_run(self) -> Path:
-        return self.sim_path("base", "high", self.reference_seed)
+    def reference_run(self, stem: str = "") -> Path:
+        """The stored high-res run on the base terrain a method deforms (a replicate's: its seed's)."""
+        seed = split_replicate(stem)[1] if stem else None
+        return self.sim_path("base", "high", self.reference_seed if seed is None else seed)
 
     def truth_run(self, deformation: str, seed: int | None = None) -> Path:
         return self.sim_path(deformation, "high", self.truth_seed if seed is None else seed)
 
     def target_run(self, deformation: str, resolution: str = "low") -> Path:
-        return self.sim_path(deformation, resolution, self.target_seed)
+        """The low-res target run (``resolution`` a low-res variant, or a replicate 'low-r<seed>')."""
+        resolution, seed = split_replicate(resolution)
+        return self.sim_path(deformation, resolution, self.target_seed if seed is None else seed)
 
     def deform_path(self, deformation: str, stem: str, suffix: str = ".h5") -> Path:
         return self.results / "deform" / deformation / f"{stem}{suffix}"
 
     @staticmethod
     def target_of(stem: str) -> str:
-        """The low-res target run a method-B variant (or the low baseline) was fitted to."""
-        return variant("low", split_variant(core_stem(stem))[1], "low")
+        """The low-res target run a method-B variant (or the low baseline) was fitted to (with its
+        replicate part: 'B-r11' was fitted to 'low-r11')."""
+        unreplicated, seed = split_replicate(stem)
+        target = variant("low", split_variant(core_stem(unreplicated))[1], "low")
+        return target if seed is None else f"{target}-r{seed}"
 
     def comparison_truth(self, deformation: str, stem: str) -> Path:
         """The ground truth a label is compared with: the first ground-truth seed's run, or for a
@@ -149,7 +165,8 @@ class Study:
         if base == "low":
             return self.target_run(deformation, stem)
         if base == "medium":
-            return self.sim_path(deformation, "medium", self.target_seed)
+            seed = split_replicate(stem)[1]
+            return self.sim_path(deformation, "medium", self.target_seed if seed is None else seed)
         return self.truth_run(deformation, self.floor_seed)
 
     def method_diagnostics(self, deformation: str, stem: str) -> list[Path]:

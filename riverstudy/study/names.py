@@ -26,6 +26,24 @@ FLOOR = "floor"  # the noise floor: the first two ground-truth seeds against eac
 FLOOR_PAIR = re.compile(r"^floor-(\d+)-(\d+)$")  # a further pair of ground-truth seeds: floor-<truth>-<other>
 
 
+REPLICATE = re.compile(r"^(.+)-r(\d+)$")  # '<stem>-r<seed>': the product made from inputs of another seed
+REPLICATE_PATTERN = r"(-r\d+)?"  # its wildcard pattern, after the method name and before '-plus'
+
+
+def replicate_stem(stem: str, seed: int) -> str:
+    """'A' -> 'A-r11', 'B-plus' -> 'B-r11-plus': a label's replicate from inputs of emitter seed ``seed``."""
+    corrected = is_corrected(stem)
+    return f"{core_stem(stem)}-r{int(seed)}" + (PLUS if corrected else "")
+
+
+def split_replicate(stem: str) -> tuple[str, int | None]:
+    """'B-r11-plus' -> ('B-plus', 11); a stem without a replicate part -> (stem, None)."""
+    match = REPLICATE.match(core_stem(str(stem)))
+    if not match:
+        return str(stem), None
+    return match[1] + (PLUS if is_corrected(stem) else ""), int(match[2])
+
+
 def floor_stems(seeds) -> list[str]:
     """Stems of the noise-floor comparisons of every pair of ground-truth ``seeds``: 'floor' for the
     first two (the study's noise floor of before), 'floor-<a>-<b>' (seed b against seed a) for the rest."""
@@ -69,8 +87,9 @@ def is_corrected(stem: str) -> bool:
 
 
 def method_of(stem: str) -> str:
-    """'B@groups=8-plus' -> 'B' (the method or baseline a stem names, without variant parts)."""
-    return split_variant(core_stem(stem))[0]
+    """'B@groups=8-plus' -> 'B', 'B-r11' -> 'B' (the method or baseline a stem names, without variant
+    or replicate parts)."""
+    return split_variant(core_stem(split_replicate(stem)[0]))[0]
 
 
 def is_method(stem: str) -> bool:
@@ -94,7 +113,9 @@ def display(name) -> str:
 
 
 def label_of(deformation: str, stem: str) -> str:
-    """Display label in tables: '<terrain>/<method or baseline>[@key~value]'."""
+    """Display label in tables: '<terrain>/<method or baseline>[@key~value]'; a replicate ('-r<seed>')
+    has its label's name: the summary pools them."""
+    stem = split_replicate(stem)[0]
     base, values = split_variant(core_stem(stem))
     pair = floor_pair(base)
     if pair:

@@ -16,7 +16,8 @@ from riverstudy.config import load_config, validate_config
 from riverstudy.io.tables import check_name
 from riverstudy.study.model import Study
 from riverstudy.study.names import (BASELINE_LABELS, METHOD_STEMS, PRODUCT_KEYS, VARIANT, core_stem, floor_stems,
-                                    is_method, label_of, method_stem, set_arguments, split_variant, variant)
+                                    is_method, label_of, method_of, method_stem, replicate_stem, set_arguments,
+                                    split_replicate, split_variant, variant)
 from riverstudy.study.sweeps import (FAMILY_COLUMN, PARAMETER_NAMES, SWEEP_KEYS, SWEPT_KEYS, check_sweep_columns,
                                      varied_values)
 
@@ -271,6 +272,30 @@ def test_every_pair_of_ground_truth_seeds_is_a_noise_floor(config):
     assert relative(five, five.sweep_point_inputs({"strength": 0.5})["floor"]) == [
         f"metrics/bend@strength=0.5/{stem}.csv" for stem in five.floor_stems]
     assert len(floor_stems([1, 2, 3, 4, 5])) == 10  # all pairs
+
+
+def test_replicates_rerun_every_label_from_inputs_of_their_seed(config):
+    seeds = {**config["simulation"]["seeds"], "replicates": [21]}
+    replicated = Study(validate_config({**config, "simulation": {**config["simulation"], "seeds": seeds}}), "results")
+    assert replicated.replicate_comparisons == [(d, f"{stem}-r21" if not stem.endswith("-plus") else
+                                                 stem.replace("-plus", "-r21-plus"))
+                                                for d in replicated.deformations for stem in replicated.compared]
+    assert split_replicate("B-r21-plus") == ("B-plus", 21) and split_replicate("B-flow") == ("B-flow", None)
+    assert replicate_stem("B-plus", 21) == "B-r21-plus" and method_of("B-flow-r21") == "B-flow"
+    # the same label as the label it replicates (the summary pools them), its own inputs
+    assert label_of("bend", "B-r21-plus") == label_of("bend", "B-plus") == "bend/B+"
+    assert replicated.reference_run("A-r21").name == "high-seed21.h5"
+    assert replicated.reference_run("A").name == f"high-seed{replicated.reference_seed}.h5"
+    assert replicated.target_of("B-r21-plus") == "low-r21"
+    assert replicated.target_run("bend", replicated.target_of("B-r21")).name == "low-seed21.h5"
+    assert replicated.candidate_run("bend", "low-r21").name == "low-seed21.h5"
+    assert replicated.candidate_run("bend", "medium-r21").name == "medium-seed21.h5"
+    assert replicated.candidate_run("bend", "B-r21").as_posix().endswith("deform/bend/B-r21.h5")
+    assert replicated.comparison_truth("bend", "B-r21") == replicated.truth_run("bend")  # one ground truth
+    assert replicated.method_diagnostics("bend", "A-r21")[0].name == "A-r21.json"
+    clash = {**seeds, "replicates": [replicated.reference_seed]}
+    with pytest.raises(ValueError, match="replicates"):
+        Study(validate_config({**config, "simulation": {**config["simulation"], "seeds": clash}}), "results")
 
 
 def test_sweep_point_inputs_and_arguments(study):

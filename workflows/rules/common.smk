@@ -11,7 +11,8 @@ from snakemake.utils import Paramspace, validate
 from riverstudy.config import validate_config
 from riverstudy.io.provenance import stage_code_digest
 from riverstudy.study.model import Study
-from riverstudy.study.names import VARIANT, core_stem, correct_option, display, label_of, set_arguments, split_variant
+from riverstudy.study.names import (REPLICATE_PATTERN, VARIANT, core_stem, correct_option, display, label_of,
+                                    method_of, set_arguments, split_variant)
 from riverstudy.study.sweeps import FAMILY_COLUMN, check_sweep_columns
 
 # Our validator first: its errors name the key, the value and what is allowed.

@@ -7,7 +7,7 @@
 
 rule deform_field:
     input:
-        reference=study.reference_run(),
+        reference=lambda wc: study.reference_run(wc.stem),
         base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
     output:
@@ -15,7 +15,7 @@ rule deform_field:
         field=RESULTS / "deform" / "{deformation}" / "{stem}-field.h5",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
-        stem=rf"A{VARIANT}(-plus)?",
+        stem=rf"A{REPLICATE_PATTERN}{VARIANT}(-plus)?",
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("deform-field"),
@@ -39,7 +39,7 @@ rule deform_field:
 
 rule deform_pca:
     input:
-        reference=study.reference_run(),
+        reference=lambda wc: study.reference_run(wc.stem),
         target=lambda wc: study.target_run(wc.deformation, study.target_of(wc.stem)),
         base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
@@ -48,12 +48,12 @@ rule deform_pca:
         groups=RESULTS / "deform" / "{deformation}" / "{stem}-groups.csv",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
-        stem=rf"(B|B-flow){VARIANT}(-plus)?",
+        stem=rf"(B|B-flow){REPLICATE_PATTERN}{VARIANT}(-plus)?",
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("deform-pca"),
         fingerprint=lambda wc: study.method_fingerprint(wc.stem, "method_b"),
-        variant=lambda wc: {"B": "standard", "B-flow": "flow"}[split_variant(core_stem(wc.stem))[0]],
+        variant=lambda wc: {"B": "standard", "B-flow": "flow"}[method_of(wc.stem)],
         overrides=lambda wc: set_arguments(core_stem(wc.stem)),
         correct=lambda wc: correct_option(wc.stem),
     log:

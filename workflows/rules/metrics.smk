@@ -38,6 +38,7 @@ rule summarize:
     input:
         **study.summarize_inputs(study.comparisons),
         floors=[table for d in study.deformations for table in study.floor_tables(d)],
+        replicates=[study.metrics_table(d, stem) for d, stem in study.replicate_comparisons],
     output:
         summary=report(RESULTS / "tables" / "summary.csv", caption="../report/summary.rst", category="Accuracy"),
         markdown=RESULTS / "tables" / "summary.md",
@@ -58,5 +59,5 @@ rule summarize:
         ENV
     shell:
         "riverstudy summarize --config {params.config} --comparisons {input.comparisons} "
-        "--noise-floor {input.floors} {params.costs} "
+        "--noise-floor {input.floors} --replicates {input.replicates} {params.costs} "
         "--out {output.summary} --markdown {output.markdown} --timings {output.timings} > {log} 2>&1"

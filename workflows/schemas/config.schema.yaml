@@ -208,6 +208,7 @@ properties:
           reference: {type: integer, minimum: 0, maximum: 4294967295, default: 1}
           ground_truth: {type: array, items: {type: integer, minimum: 0, maximum: 4294967295}, minItems: 2, maxItems: 16, uniqueItems: true, default: [1, 2], description: "ground-truth emitter seeds: the first is the ground truth every label is compared with; every pair of them is a noise-floor comparison (the summary's floor is their median, its interval their spread, metrics.interval_percentiles); each seed costs one high-res run per terrain, also at every sweep point"}
           target: {type: integer, minimum: 0, maximum: 4294967295, default: 1}
+          replicates: {type: array, items: {type: integer, minimum: 0, maximum: 4294967295}, maxItems: 16, uniqueItems: true, default: [], description: "further seeds of every label's own random inputs, other than reference and target: per seed k each method runs again from the reference run and the target run of emitter seed k, and the low- and medium-res baselines are re-simulated with seed k; the summary gives each label's median over all its seeds and widens its intervals by their spread (each seed costs one high-res run on the base terrain and a low- and a medium-res run per deformed terrain; sweep points have none)"}
 
   method_a:
     type: object
