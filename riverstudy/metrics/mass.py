@@ -60,21 +60,3 @@ def compare_volumes(candidate: np.ndarray, truth: np.ndarray, s_edges: np.ndarra
         deficit_s=float(centre) if deficit_max > 0 else float("nan"),
         total_ratio=float(candidate.sum() / total),
     )
-
-
-class VolumeAverage:
-    """Frame-averaged volume profile (every frame counts, an empty frame as no water)."""
-
-    def __init__(self, s_edges: np.ndarray):
-        self.s_edges = np.asarray(s_edges, dtype=np.float64)
-        self._sum = np.zeros(len(s_edges) - 1)
-        self.frames = 0
-
-    def add(self, profile: np.ndarray) -> None:
-        self._sum += profile
-        self.frames += 1
-
-    def mean(self) -> np.ndarray:
-        if self.frames == 0:
-            raise ValueError("VolumeAverage.mean: no frames added")
-        return self._sum / self.frames

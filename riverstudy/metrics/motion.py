@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 
 from riverstudy.metrics import distribution, mass, temporal, velocity, width
-from riverstudy.metrics.shape import particle_volume
+from riverstudy.metrics.shape import RunningMean, particle_volume
 
 LENGTH, RATIO = ("m", "spacing"), ("1",)
 ROLES = ("candidate", "truth")
@@ -130,7 +130,7 @@ class MotionComparison:
         self.terrain, self.s_edges, self.settings, self.frame_rate = terrain, np.asarray(s_edges), settings, frame_rate
         bins = len(s_edges) - 1
         self._flow = {role: _BinMean(bins) for role in ROLES}
-        self._volume = {role: mass.VolumeAverage(s_edges) for role in ROLES}
+        self._volume = {role: RunningMean(bins) for role in ROLES}  # every frame counts, an empty one as dry
         self._previous: dict[str, np.ndarray | None] = dict.fromkeys(ROLES)
         self._history = {role: temporal.History() for role in ROLES}
         self._change = {role: [] for role in ROLES}

@@ -235,21 +235,28 @@ def iou(occupied: np.ndarray, other: np.ndarray) -> float:
     return np.count_nonzero(occupied & other) / union
 
 
-class TimeAveragedField:
-    """Running mean of per-frame volume-fraction fields (the mean flow shape), one frame at a time."""
+class RunningMean:
+    """Running mean of equally shaped arrays, one frame at a time; a frame without data still counts."""
 
-    def __init__(self, grid: VoxelGrid):
-        self.grid = grid
-        self._sum = np.zeros(grid.shape, dtype=np.float64)
+    def __init__(self, shape):
+        self._sum = np.zeros(shape, dtype=np.float64)
         self.frames = 0
 
-    def add(self, field: np.ndarray | None) -> None:
-        """Add one frame's field; ``None`` is a frame without water (it still counts)."""
-        if field is not None:
-            self._sum += field
+    def add(self, values: np.ndarray | None) -> None:
+        """Add one frame's values; ``None`` is a frame without water (it still counts)."""
+        if values is not None:
+            self._sum += values
         self.frames += 1
 
     def mean(self) -> np.ndarray:
         if self.frames == 0:
-            raise ValueError("TimeAveragedField.mean: no frames added")
+            raise ValueError(f"{type(self).__name__}.mean: no frames added")
         return self._sum / self.frames
+
+
+class TimeAveragedField(RunningMean):
+    """Running mean of per-frame volume-fraction fields (the mean flow shape), one frame at a time."""
+
+    def __init__(self, grid: VoxelGrid):
+        super().__init__(grid.shape)
+        self.grid = grid

@@ -45,6 +45,15 @@ ONSET_HEADERS = {
     "iou_time_averaged_error_x_floor": "1 − IoU of the mean flow",
     "width_ratio_mad_x_floor": "width error",
     "depth_ratio_mad_x_floor": "depth error",
+    "velocity_error_x_floor": "velocity field",
+    "kinetic_energy_error_x_floor": "kinetic energy",
+    "flow_velocity_ratio_mad_x_floor": "flow velocity along s",
+    "volume_profile_error_x_floor": "water along s",
+    "volume_deficit_max_x_floor": "largest deficit",
+    "sliced_wasserstein_x_floor": "sliced Wasserstein",
+    "sliced_wasserstein_phase_x_floor": "sliced Wasserstein (with velocities)",
+    "flicker_occupancy_error_x_floor": "flicker (occupancy)",
+    "flicker_acceleration_error_x_floor": "flicker (acceleration)",
     "worst_x_floor": "worst error",
 }
 
