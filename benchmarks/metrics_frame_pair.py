@@ -3,7 +3,8 @@
     PYTHONPATH=. python benchmarks/metrics_frame_pair.py [--config workflows/config/quick.yaml] [--threads 2]
 
 Builds a slab of ~10^5 particles (radius --radius) on the config's first deformed terrain and a perturbed copy, writes them as
-one-frame sequences, and times ``compare_sequences`` per stage (shape, occupancy, width, density).
+one-frame sequences, and times ``compare_sequences`` per stage (shape, occupancy, width, the motion
+metrics' deposit and sliced Wasserstein distances, density).
 """
 
 import argparse
@@ -15,7 +16,7 @@ import numpy as np
 
 from riverstudy.config import load_config
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
-from riverstudy.metrics import shape, width
+from riverstudy.metrics import distribution, shape, width
 from riverstudy.metrics.compare import MetricSettings, compare_sequences
 from riverstudy.metrics.synthetic import channel_slab
 from riverstudy.stage import set_threads
@@ -71,6 +72,14 @@ def main():
         "channel coords + width (2 sets)": lambda: [
             width.width_profile(*channel(p), radius, edges, settings.width_percentiles, 20) for p in (candidate, truth)],
     }
+    velocities = {id(p): np.random.default_rng(2).normal(size=p.shape) for p in (candidate, truth)}
+    stages["occupancy + momentum (2 sets)"] = lambda: [
+        shape.volume_and_momentum(grid, p, velocities[id(p)], radius, support) for p in (candidate, truth)]
+    sw = settings.motion.wasserstein
+    stages["sliced Wasserstein, positions"] = lambda: sw.distance(candidate, truth)
+    stages["sliced Wasserstein, phase space"] = lambda: sw.distance(
+        distribution.phase_space(candidate, velocities[id(candidate)], settings.motion.velocity_time),
+        distribution.phase_space(truth, velocities[id(truth)], settings.motion.velocity_time))
     if density is not None:
         stages["density (candidate)"] = lambda: density(candidate)
     for name, stage in stages.items():

@@ -12,3 +12,9 @@ study:
 sweeps:
   table: workflows/config/sweeps/stability.tsv
   medium_reference: true
+render:
+  # the shape errors of quick's map beside what a viewer sees: motion, water along the river,
+  # distribution and flicker (metrics.breakdown_errors, the criterion, stays quick's)
+  stability_errors: [chamfer_x_floor, width_ratio_mad_x_floor, iou_time_averaged_error_x_floor,
+                     velocity_error_x_floor, volume_deficit_max_x_floor, sliced_wasserstein_phase_x_floor,
+                     flicker_acceleration_error_x_floor, worst_x_floor]

@@ -17,3 +17,7 @@ simulation:
     replicates: [11, 12]
 sweeps:
   table: null
+render:
+  accuracy_errors: [chamfer_x_floor, width_ratio_mad_x_floor, iou_time_averaged_error_x_floor,
+                    velocity_error_x_floor, volume_deficit_max_x_floor, sliced_wasserstein_phase_x_floor,
+                    flicker_acceleration_error_x_floor]
