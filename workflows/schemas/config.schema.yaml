@@ -300,7 +300,7 @@ properties:
       wasserstein_projections: {type: integer, minimum: 1, maximum: 100000, default: 32, description: "random unit directions of the sliced Wasserstein distance (drawn once from study.seed, the same for every frame and label); the estimate's relative spread over direction sets is about 0.45 / sqrt(projections)"}
       wasserstein_max_particles: {type: integer, minimum: 100, maximum: 1000000000, default: 100000, description: "each set is subsampled (fixed seed, study.seed) to at most this many particles before the sliced Wasserstein distance (cost ~ projections x particles x log particles, 0.2 s for 2 x 20 000 particles and 32 directions); below the set's size the subsample adds sampling noise of order extent / sqrt(m) that dominates small distances such as the noise floor's (4-20x at 4 000-20 000 of 32 000 particles, benchmarks/sliced_wasserstein.py), so keep it above the sets' sizes and bound the cost with wasserstein_frame_stride"}
       wasserstein_velocity_time: {type: number, exclusiveMinimum: 0, default: 0.05, description: "seconds: velocities enter the phase-space Wasserstein distance times this (a velocity error of 1 m/s weighs like a position error of this many metres)"}
-      wasserstein_frame_stride: {type: integer, minimum: 1, maximum: 100000, default: 6, description: "the sliced Wasserstein distances are computed on every this-many-th frame (frames 0, k, 2k, ...) to bound the metrics' cost"}
+      wasserstein_frame_stride: {type: integer, minimum: 1, maximum: 100000, default: 10, description: "the sliced Wasserstein distances are computed on every this-many-th frame (frames 0, k, 2k, ...) to bound the metrics' cost"}
 
   render:
     type: object
