@@ -41,7 +41,6 @@ rule all:
         expand(RESULTS / "terrain" / "{terrain}.h5", terrain=study.terrains),
         expand(RESULTS / "figures" / "terrain_{terrain}.png", terrain=study.terrains),
         RESULTS / "report" / "study.html",
-        RESULTS / "report" / "config.yaml",
         [RESULTS / "report" / "study.pdf"] if REPORT_PDF else [],
         RESULTS / "tables" / "summary.csv",
         RESULTS / "tables" / "table1.csv",

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from matplotlib.ticker import MaxNLocator
 
 from riverstudy.io.tables import read_table
 from riverstudy.viz.plots import FIGURE_WIDTH, plt, save_figure
@@ -146,6 +147,7 @@ def _scale_panel(ax, rows: pd.DataFrame) -> None:
         ax.scatter(rows["group"][bad], rows["det_S"][bad], s=70, facecolors="none", edgecolors="#c44e52", lw=1.1,
                    zorder=4)
     ax.set_xlabel("group" + (f"\n{flag_summary(rows)}" if bad.any() else ""))
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("scale")
     ax.set_title(f"det(S): mean {rows['det_S'].mean():.3g}, range {rows['det_S'].min():.3g} to "
                  f"{rows['det_S'].max():.3g}", fontsize=7.5)

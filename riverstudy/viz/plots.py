@@ -78,16 +78,17 @@ def axis_name(column: str) -> str:
 
 # leading digits labelled on a log axis, by how many decades it spans (fewer labels the more
 # it spans, so neighbours never collide: "8 9 10" on a short axis is "5 10" instead)
+X_LABEL_DECADES = 1.6
 _LOG_LABELS = [(0.45, (1, 2, 3, 4, 5, 6, 7, 8, 9)), (1.0, (1, 2, 3, 5)), (1.8, (1, 2, 5)), (3.5, (1, 3)),
                (float("inf"), (1,))]
 
 
 def log_labels(low: float, high: float, axis: str = "y") -> tuple[int, ...]:
     """The leading digits whose ticks are labelled on a log axis from ``low`` to ``high`` (x axes,
-    whose labels are wider than tall, count the span as half a decade more)."""
+    whose labels are wider than tall, count the span as 1.6 decades more)."""
     if not (low > 0 and high > low):
         return (1,)
-    decades = np.log10(high / low) + (0.5 if axis == "x" else 0.0)
+    decades = np.log10(high / low) + (X_LABEL_DECADES if axis == "x" else 0.0)
     return next(labels for limit, labels in _LOG_LABELS if decades < limit)
 
 
@@ -105,7 +106,7 @@ def plain_log_ticks(ax, axis: str = "y") -> None:
         exponent = np.floor(np.log10(value) + 1e-9)
         leading = int(round(value / 10.0 ** exponent))
         if leading in log_labels(low, high, axis) and np.isclose(value, leading * 10.0 ** exponent):
-            return f"{value:g}"
+            return f"{value / 1000:g}k" if value >= 10000 else f"{value:g}"
         return ""
 
     target.set_major_formatter(FuncFormatter(label))
@@ -151,6 +152,19 @@ def method_order(labels) -> list[str]:
     rank = {name: index for index, name in enumerate(METHOD_STYLES)}
     labels = list(dict.fromkeys(str(label) for label in labels))
     return sorted(labels, key=lambda label: (rank.get(display_name(label), len(rank)), labels.index(label)))
+
+
+def dodge(x: np.ndarray, index: int, count: int, span: tuple[float, float], log: bool = False,
+          share: float = 0.012) -> np.ndarray:
+    """``x`` shifted for the ``index``-th of ``count`` series by ``share`` of the axis ``span`` per
+    step (centred; in log space on a log axis), so series that coincide stay visible side by side."""
+    if count < 2:
+        return np.asarray(x, dtype=float)
+    step = (index - 0.5 * (count - 1)) * share
+    low, high = span
+    if log and low > 0 and high > 0:
+        return np.asarray(x, dtype=float) * (high / low) ** step
+    return np.asarray(x, dtype=float) + step * (high - low)
 
 
 def method_style(names) -> dict[str, tuple[str, str]]:

@@ -26,8 +26,9 @@ from riverstudy.io.tables import as_bool, read_table
 from riverstudy.study.sweeps import PARAMETER_NAMES, SWEEP_KEYS
 from matplotlib.lines import Line2D
 
-from riverstudy.viz.plots import (BREAKDOWN_STYLE, FLOOR_STYLE, TIMES, axis_name, error_name, family_lines, figure,
-                                  legend_below, method_order, method_style, plain_log_ticks, save_figure, style_legend)
+from riverstudy.viz.plots import (BREAKDOWN_STYLE, FLOOR_STYLE, TIMES, axis_name, dodge, error_name, family_lines,
+                                  figure, legend_below, method_order, method_style, plain_log_ticks, save_figure,
+                                  style_legend)
 
 SWEEP_PARAMETERS = tuple(SWEEP_KEYS)  # the swept keys (riverstudy.study.sweeps), in the study's order
 VARIED = "varied"
@@ -105,20 +106,24 @@ def _styles(table: pd.DataFrame):
     return method_style(method_order(table["method"])), family_lines(table["terrain"])
 
 
-def _lines(ax, rows: pd.DataFrame, x: str, y: str, methods, families) -> set[str]:
+def _lines(ax, rows: pd.DataFrame, x: str, y: str, methods, families, log_x: bool = False) -> set[str]:
     """One line per (terrain, method) that the sweep moves (a method at one value only, e.g. A in a
     method-B parameter's sweep, is left out, unless the sweep has one value only: then each
-    method is its point): colour and marker the method's, line style the family's. Returns the
-    methods drawn."""
+    method is its point): colour and marker the method's, line style the family's, each method
+    offset a little along x (``dodge``) so coinciding lines stay apart. Returns the methods drawn."""
     drawn = set()
     single = rows[x].nunique() < 2
+    span = (float(rows[x].min()), float(rows[x].max())) if len(rows) else (0.0, 1.0)
+    order = list(methods)
     for (terrain, method), line in rows.groupby(["terrain", "method"], sort=False):
         if line[x].nunique() < 2 and not single:
             continue
         values = line[y].to_numpy(dtype=float)
         values = np.where(np.isfinite(values) & (values > 0), values, np.nan)  # log axes: unshowable -> gap
         color, marker = methods[method]
-        ax.plot(line[x], values, ls=families[terrain], marker=marker, ms=4, color=color)
+        shifted = line[x] if single else dodge(line[x].to_numpy(dtype=float), order.index(method), len(order), span,
+                                               log_x)
+        ax.plot(shifted, values, ls=families[terrain], marker=marker, ms=4, color=color)
         drawn.add(method)
     if single and len(rows):
         ax.set_xticks(sorted(rows[x].unique()))
@@ -148,10 +153,11 @@ def sweep_figure(path, table: pd.DataFrame, errors: list[str], breakdown_multipl
         for ax, column in zip(row_axes, columns):
             if index == 0:  # each column's measure named once, above it
                 ax.set_title("wall time" if column == "wall_time_s" else axis_name(column))
-            drawn |= _lines(ax, rows, parameter, column, methods, families)
+            log_x = _log_scale_fits(rows[parameter].to_numpy(dtype=float))
+            drawn |= _lines(ax, rows, parameter, column, methods, families, log_x)
             ax.set_yscale("log")
             plain_log_ticks(ax, "y")
-            if _log_scale_fits(rows[parameter].to_numpy(dtype=float)):
+            if log_x:
                 ax.set_xscale("log")
                 plain_log_ticks(ax, "x")
             if column == "wall_time_s":
@@ -230,16 +236,19 @@ def _stability_panel(ax, points: pd.DataFrame, error: str, breakdown_multiple: f
     finite = shown[np.isfinite(shown) & (shown > 0)]
     top = max(float(finite.max()) if len(finite) else 1.0, breakdown_multiple) * 3.0
     bottom = min(float(finite.min()) if len(finite) else 1.0, 1.0) / 3.0
+    span = (float(points["strength"].min()), float(points["strength"].max())) if len(points) else (0.0, 1.0)
+    order = list(methods)
     for (terrain, method), line in points.groupby(["terrain", "method"], sort=False):
         line = line.sort_values("strength")
         values = line["error"].to_numpy(dtype=float)
         plotted = np.where(np.isfinite(values) & (values > 0), values, np.nan)
         color, marker = methods[method]
-        ax.plot(line["strength"], plotted, ls=families[terrain], marker=marker, ms=4, color=color)
-        broken = line[line["broken"]]
-        y = np.where(np.isfinite(broken["error"]) & (broken["error"] > 0), broken["error"], top / 1.5)
-        ax.scatter(broken["strength"], y, marker="x", s=36, linewidths=1.2, color=BROKEN_COLOR, zorder=4)
-        for x_value, y_value, reason in zip(broken["strength"], y, broken["reason"]):
+        x = dodge(line["strength"].to_numpy(dtype=float), order.index(method), len(order), span)  # apart, not on top
+        ax.plot(x, plotted, ls=families[terrain], marker=marker, ms=4, color=color)
+        broken = line["broken"].to_numpy()
+        y = np.where(np.isfinite(values[broken]) & (values[broken] > 0), values[broken], top / 1.5)
+        ax.scatter(x[broken], y, marker="x", s=36, linewidths=1.2, color=BROKEN_COLOR, zorder=4)
+        for x_value, y_value, reason in zip(x[broken], y, line["reason"].to_numpy()[broken]):
             if reason.startswith("no result") or reason == "infinite error":
                 ax.annotate(reason, (x_value, y_value), textcoords="offset points", xytext=(-6, -2), fontsize=6,
                             color=BROKEN_COLOR, ha="right", va="center")

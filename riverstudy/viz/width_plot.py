@@ -16,9 +16,11 @@ from riverstudy.metrics.compare import PROFILE_COLUMNS
 from riverstudy.viz.plots import display_name, figure, legend_below, method_order, method_style, save_figure, style_legend
 
 FLOOR_COLOR = "#8c8c8c"
-# two series closer than this everywhere (ratios; widths relative to the truth) are drawn as
-# coinciding: offset along s and dashed, and the legend says which they match
-COINCIDE = 0.01
+# two series of a panel closer than this share of the panel's range wherever both have a value
+# (and sharing most of their bins) look like one line: the later is offset along s and dashed,
+# and the legend says which it matches
+COINCIDE = 0.015
+SHARED_BINS = 0.7
 DODGE = 0.18  # offset along s of coinciding series, in bin widths
 
 
@@ -58,8 +60,12 @@ def mean_ratio_error(series: pd.DataFrame) -> float:
 
 
 def coinciding(series: dict[str, np.ndarray], tolerance: float = COINCIDE) -> dict[str, str]:
-    """{label: the earlier label it coincides with} for series (equal-length arrays, NaN = no
-    value) that differ by at most ``tolerance`` wherever both have a value."""
+    """{label: the earlier label it coincides with} for the series of one panel (equal-length
+    arrays by bin, NaN = no value): closer than ``tolerance`` times the panel's range wherever
+    both have a value, in at least ``SHARED_BINS`` of the bins either has."""
+    values = np.concatenate([np.ravel(v) for v in series.values()]) if series else np.array([])
+    values = values[np.isfinite(values)]
+    reach = tolerance * (float(np.ptp(values)) if len(values) else 0.0)
     matches = {}
     labels = list(series)
     for index, label in enumerate(labels):
@@ -68,11 +74,30 @@ def coinciding(series: dict[str, np.ndarray], tolerance: float = COINCIDE) -> di
                 continue
             a, b = series[label], series[earlier]
             both = np.isfinite(a) & np.isfinite(b)
-            if both.any() and np.array_equal(np.isfinite(a), np.isfinite(b)) and \
-                    np.max(np.abs(a[both] - b[both])) <= tolerance:
+            either = np.isfinite(a) | np.isfinite(b)
+            if both.sum() >= max(1, SHARED_BINS * either.sum()) and np.max(np.abs(a[both] - b[both])) <= reach:
                 matches[label] = earlier
                 break
     return matches
+
+
+def panel_series(profiles: pd.DataFrame, labels: list[str]) -> dict[str, dict[str, np.ndarray]]:
+    """{panel metric: {label: values by s-bin}} of the three panels, on one common set of bins."""
+    panels = {}
+    for metric, unit in (("width_candidate", "m"), ("width_ratio", "1"), ("depth_ratio", "1")):
+        frames = {label: profile_series(profiles, label, metric, unit).set_index("s_bin")["value"] for label in labels}
+        bins = sorted(set().union(*(frame.index for frame in frames.values())))
+        panels[metric] = {label: frame.reindex(bins).to_numpy(dtype=float) for label, frame in frames.items()}
+    return panels
+
+
+def coinciding_labels(profiles: pd.DataFrame, labels: list[str]) -> dict[str, str]:
+    """Labels that coincide with an earlier one in any panel (``coinciding``), and which."""
+    same: dict[str, str] = {}
+    for series in panel_series(profiles, labels).values():
+        for label, earlier in coinciding(series).items():
+            same.setdefault(label, same.get(earlier, earlier))
+    return same
 
 
 def width_figure(path, profiles: pd.DataFrame, floor: pd.DataFrame | None = None, title: str = "",
@@ -82,9 +107,7 @@ def width_figure(path, profiles: pd.DataFrame, floor: pd.DataFrame | None = None
     s, dashed, and named in the legend ("= A")."""
     labels = method_order(profiles["label"])
     styles = method_style(labels)
-    ratios = {label: np.concatenate([profile_series(profiles, label, metric, "1")["value"].to_numpy(dtype=float)
-                                     for metric in ("width_ratio", "depth_ratio")]) for label in labels}
-    same = coinciding(ratios)
+    same = coinciding_labels(profiles, labels)
     groups: dict[str, list[str]] = {}
     for label in labels:
         groups.setdefault(same.get(label, label), []).append(label)
@@ -118,7 +141,7 @@ def width_figure(path, profiles: pd.DataFrame, floor: pd.DataFrame | None = None
             ax.plot(series["s"] + shift, series["value"], **line)
             errors.append(f"{mean_ratio_error(series):.3g}")
         name = display_name(label)
-        note = f" (= {display_name(same[label])})" if label in same else ""
+        note = f" (\u2248 {display_name(same[label])})" if label in same else ""
         names[label] = f"{name}{note}: {errors[0]} / {errors[1]}"
     axes[0].set_ylabel("wetted width [m]")
     axes[1].set_ylabel("width ratio\n(result / truth)")
@@ -145,6 +168,6 @@ def width_figure(path, profiles: pd.DataFrame, floor: pd.DataFrame | None = None
         extra.append((Patch(color=FLOOR_COLOR, alpha=0.25, lw=0), "noise floor: 1 \u00b1 |second seed's ratio \u2212 1|"))
     more, more_names = style_legend({}, None, extra)
     legend_below(fig, handles + more, legend_names + more_names, columns=3,
-                 title="mean |ratio \u2212 1|, width / depth" + ("; (= X): coincides with X, drawn dashed and offset"
-                                                             if same else ""))
+                 title="mean |ratio \u2212 1|, width / depth" + ("; (\u2248 X): its curve coincides with X's, so it "
+                                                             "is drawn dashed and offset along s" if same else ""))
     save_figure(fig, path, metadata=metadata)

@@ -318,7 +318,7 @@ def test_log_ticks_are_labelled_sparsely_enough_not_to_collide():
 
     assert log_labels(8.0, 10.5) == (1, 2, 3, 4, 5, 6, 7, 8, 9)  # a short axis: every tick
     assert log_labels(1.0, 8.0) == (1, 2, 3, 5)
-    assert log_labels(1.0, 8.0, "x") == (1, 2, 5)  # labels wider than tall: fewer on x
+    assert log_labels(1.0, 8.0, "x") == (1, 3)  # labels wider than tall: fewer on x
     assert log_labels(0.1, 1000.0) == (1,)
 
 
@@ -327,7 +327,7 @@ def test_coinciding_width_profiles_are_named_and_drawn_apart(tmp_path):
     a = synthetic_profile("bend/A", "bend", 0.8 + 0.0 * s, 1.0 + 0.1 * s)
     plus = synthetic_profile("bend/A+", "bend", 0.8 + 0.001 * s, 1.0 + 0.1 * s)  # as good as A's
     b = synthetic_profile("bend/B", "bend", 1.1 + 0.0 * s, 0.9 + 0.0 * s)
-    ratios = {label: np.array(values) for label, values in (("A", [0.8, 0.9]), ("A+", [0.805, 0.9]),
+    ratios = {label: np.array(values) for label, values in (("A", [0.8, 0.9]), ("A+", [0.802, 0.9]),
                                                              ("B", [1.1, 0.9]))}
     assert width_plot.coinciding(ratios) == {"A+": "A"}
     captured = {}
@@ -346,7 +346,7 @@ def test_coinciding_width_profiles_are_named_and_drawn_apart(tmp_path):
         width_plot.width_figure(tmp_path / "w.png", pd.concat([plus, b, a]))
     finally:
         module.save_figure = original
-    assert [name.split(":")[0] for name in captured["legend"][:3]] == ["A", "A+ (= A)", "B"]  # method order
+    assert [name.split(":")[0] for name in captured["legend"][:3]] == ["A", "A+ (\u2248 A)", "B"]  # method order
     drawn = [(x, style) for x, style in captured["lines"] if len(x) == 6]
     assert not np.allclose(drawn[0][0], drawn[1][0]) and drawn[1][1] != "-"  # offset along s, dashed
     _png(tmp_path / "w.png")

@@ -196,6 +196,8 @@ rule report:
     output:
         markdown=RESULTS / "report" / "study.md",
         html=RESULTS / "report" / "study.html",  # not in `snakemake --report`: it embeds every figure again
+        # the effective config the report was made from: the "Configuration" of `snakemake --report`
+        config=report(RESULTS / "report" / "config.yaml", caption="../report/config.rst", category="Configuration"),
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("report"),
@@ -214,24 +216,7 @@ rule report:
     shell:
         "riverstudy report --config {params.config} --template {input.template} "
         "--table {params.tables} --figure {params.figures} "
-        "--out-markdown {output.markdown} --out-html {output.html} > {log} 2>&1"
-
-
-# The effective config as a result of the run: the "Configuration" section of `snakemake --report`.
-rule effective_config:
-    input:
-        STUDY_CONFIG,
-    output:
-        report(RESULTS / "report" / "config.yaml", caption="../report/config.rst", category="Configuration"),
-    log:
-        study.log_path("effective_config", "study"),
-    threads: 1
-    resources:
-        mem_mb=200,
-    conda:
-        ENV
-    shell:
-        "cp {input} {output} 2> {log}"
+        "--out-markdown {output.markdown} --out-html {output.html} --out-config {output.config} > {log} 2>&1"
 
 
 rule report_pdf:
