@@ -76,25 +76,56 @@ def axis_name(column: str) -> str:
     return error_name(column).replace("1 - ", "1 \u2212 ")
 
 
-# leading digits labelled on a log axis, by how many decades it spans (fewer labels the more
-# it spans, so neighbours never collide: "8 9 10" on a short axis is "5 10" instead)
+# leading digits that may be labelled on a log axis, densest first: as many as fit without
+# neighbours colliding ("8 9 10" on a short axis becomes "5 10")
+LOG_LABEL_SETS = [(1, 2, 3, 4, 5, 6, 7, 8, 9), (1, 2, 3, 5), (1, 2, 5), (1, 3), (1,)]
+# without the axis length: by how many decades the axis spans (x labels, wider than tall, count
+# 1.6 decades more)
 X_LABEL_DECADES = 1.6
-_LOG_LABELS = [(0.45, (1, 2, 3, 4, 5, 6, 7, 8, 9)), (1.0, (1, 2, 3, 5)), (1.8, (1, 2, 5)), (3.5, (1, 3)),
-               (float("inf"), (1,))]
+_SPAN_LIMITS = [0.45, 1.0, 1.8, 3.5, float("inf")]
 
 
-def log_labels(low: float, high: float, axis: str = "y") -> tuple[int, ...]:
-    """The leading digits whose ticks are labelled on a log axis from ``low`` to ``high`` (x axes,
-    whose labels are wider than tall, count the span as 1.6 decades more)."""
+def tick_text(value: float) -> str:
+    return f"{value / 1000:g}k" if value >= 10000 else f"{value:g}"
+
+
+def _labelled(low: float, high: float, digits) -> list[float]:
+    exponents = range(int(np.floor(np.log10(low))), int(np.ceil(np.log10(high))) + 1)
+    return [m * 10.0 ** e for e in exponents for m in digits if low <= m * 10.0 ** e <= high * (1 + 1e-9)]
+
+
+def _fits(ticks: list[float], low: float, high: float, axis: str, length: float) -> bool:
+    """Whether the labels of ``ticks`` keep apart on an axis ``length`` inches long."""
+    size = plt.rcParams[f"{axis}tick.labelsize"]
+    size = size if isinstance(size, (int, float)) else plt.rcParams["font.size"]
+    inches = size / 72.0
+    positions = (np.log10(ticks) - np.log10(low)) / np.log10(high / low) * length
+    for (a, b), gap in zip(zip(ticks, ticks[1:]), np.diff(positions)):
+        need = (0.6 * inches * 0.5 * (len(tick_text(a)) + len(tick_text(b))) + 0.6 * inches) if axis == "x" \
+            else 1.5 * inches
+        if gap < need:
+            return False
+    return True
+
+
+def log_labels(low: float, high: float, axis: str = "y", length: float | None = None) -> tuple[int, ...]:
+    """The leading digits whose ticks are labelled on a log axis from ``low`` to ``high``: with the
+    axis ``length`` (inches), the densest set whose labels do not collide; without, by span."""
     if not (low > 0 and high > low):
         return (1,)
+    if length:
+        for digits in LOG_LABEL_SETS:
+            if _fits(_labelled(low, high, digits), low, high, axis, length):
+                return digits
+        return LOG_LABEL_SETS[-1]
     decades = np.log10(high / low) + (X_LABEL_DECADES if axis == "x" else 0.0)
-    return next(labels for limit, labels in _LOG_LABELS if decades < limit)
+    return next(digits for limit, digits in zip(_SPAN_LIMITS, LOG_LABEL_SETS) if decades < limit)
 
 
 def plain_log_ticks(ax, axis: str = "y") -> None:
     """Tick labels of a log axis as plain numbers (2, 5, 10, not powers of ten), as many as fit
-    without colliding (``log_labels``); the other ticks stay unlabelled."""
+    the axis without colliding (``log_labels``); the other ticks stay unlabelled. Minor labels sit
+    level with the major ones."""
     from matplotlib.ticker import FuncFormatter
 
     target = ax.yaxis if axis == "y" else ax.xaxis
@@ -103,14 +134,20 @@ def plain_log_ticks(ax, axis: str = "y") -> None:
         if value <= 0:
             return ""
         low, high = sorted(target.get_view_interval())
+        box = ax.get_position()
+        width, height = ax.figure.get_size_inches()
+        length = box.width * width if axis == "x" else box.height * height
         exponent = np.floor(np.log10(value) + 1e-9)
         leading = int(round(value / 10.0 ** exponent))
-        if leading in log_labels(low, high, axis) and np.isclose(value, leading * 10.0 ** exponent):
-            return f"{value / 1000:g}k" if value >= 10000 else f"{value:g}"
+        if leading in log_labels(low, high, axis, length) and np.isclose(value, leading * 10.0 ** exponent):
+            return tick_text(value)
         return ""
 
     target.set_major_formatter(FuncFormatter(label))
     target.set_minor_formatter(FuncFormatter(label))
+    rc = plt.rcParams
+    ax.tick_params(axis=axis, which="minor", pad=rc[f"{axis}tick.major.size"] + rc[f"{axis}tick.major.pad"]
+                   - rc[f"{axis}tick.minor.size"])
 
 
 def legend_below(fig, handles, labels, columns: int = 4, title: str | None = None):

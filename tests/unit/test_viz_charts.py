@@ -320,6 +320,11 @@ def test_log_ticks_are_labelled_sparsely_enough_not_to_collide():
     assert log_labels(1.0, 8.0) == (1, 2, 3, 5)
     assert log_labels(1.0, 8.0, "x") == (1, 3)  # labels wider than tall: fewer on x
     assert log_labels(0.1, 1000.0) == (1,)
+    # with the axis length: the densest labels that keep apart ("2 3 4 5" on a short range, fewer
+    # on a long range or a short axis; thousands as "10k")
+    assert log_labels(1.7, 5.3, "x", length=1.8) == (1, 2, 3, 4, 5, 6, 7, 8, 9)
+    assert log_labels(300.0, 30000.0, "x", length=0.8) == (1,)
+    assert len(log_labels(300.0, 30000.0, "x", length=3.0)) > 1
 
 
 def test_coinciding_width_profiles_are_named_and_drawn_apart(tmp_path):
