@@ -24,7 +24,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from riverstudy.io.atomic import atomic_output, write_text_atomic
+from riverstudy.io.atomic import atomic_output, atomic_outputs, write_text_atomic
+from riverstudy.io.paths import missing_reason
 from riverstudy.io.provenance import provenance_header
 
 FORBIDDEN_NAME_CHARACTERS = "#,=\n\r\""
@@ -63,8 +64,9 @@ def write_table(path: str | os.PathLike, table: pd.DataFrame, config: dict, **pr
 def read_table(path: str | os.PathLike, required_columns=()) -> pd.DataFrame:
     """Read a table written by ``write_table`` (or any CSV); check its columns."""
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"table {path} does not exist")
+    missing = missing_reason(path)
+    if missing:
+        raise FileNotFoundError(f"table {path} {missing}")
     try:
         table = pd.read_csv(path, comment="#")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
@@ -197,10 +199,11 @@ def latex_table(table: pd.DataFrame, caption: str = "", label: str = "", float_f
 
 def write_renderings(stem: str | os.PathLike, table: pd.DataFrame, caption: str = "", label: str = "",
                      header: str = "") -> list[Path]:
-    """Write ``stem.csv`` (under ``header``), ``stem.md`` and ``stem.tex`` atomically; return the paths."""
+    """Write ``stem.csv`` (under ``header``), ``stem.md`` and ``stem.tex`` atomically, together; return the paths."""
     stem = Path(stem)
     paths = [stem.with_suffix(".csv"), stem.with_suffix(".md"), stem.with_suffix(".tex")]
-    write_csv(paths[0], table, header)
-    write_text_atomic(paths[1], markdown_table(table, digits=3))
-    write_text_atomic(paths[2], latex_table(table, caption=caption, label=label, digits=3))
+    with atomic_outputs(*paths) as (csv, markdown, latex):
+        write_csv(csv, table, header)
+        write_text_atomic(markdown, markdown_table(table, digits=3))
+        write_text_atomic(latex, latex_table(table, caption=caption, label=label, digits=3))
     return paths
