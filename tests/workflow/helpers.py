@@ -23,9 +23,9 @@ def snakemake_env(**extra: str) -> dict:
 
 
 def run_snakemake_cli(*args: str, cwd: Path | None = None, check: bool = True,
-                      env: dict | None = None) -> subprocess.CompletedProcess:
-    """Snakemake on the repository's Snakefile; ``env``: extra environment variables."""
-    command = [sys.executable, "-m", "snakemake", "--snakefile", str(SNAKEFILE), *args]
+                      env: dict | None = None, snakefile: Path = SNAKEFILE) -> subprocess.CompletedProcess:
+    """Snakemake on the repository's Snakefile (or ``snakefile``); ``env``: extra environment variables."""
+    command = [sys.executable, "-m", "snakemake", "--snakefile", str(snakefile), *args]
     result = subprocess.run(command, cwd=cwd or ROOT, env=snakemake_env(**(env or {})), capture_output=True,
                             text=True)
     if check and result.returncode != 0:

@@ -120,29 +120,33 @@ def test_snakemake_report_builds(tiny_study):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "known regression of 2026-12-17's merge: with the effective config passed as an untracked "
-    "ConfigParam (issue 19), `snakemake -n` plans nothing after a code edit although "
-    "--list-params-changes lists the changed jobs; passed on both branches before the merge"))
 def test_a_code_change_reruns_exactly_the_stages_it_touches(tiny_study, tmp_path):
-    """Edit a module that only the metrics stage runs, in a copy of the package the dry run
-    imports: with Snakemake's default rerun triggers the metrics jobs re-run (their ``code``
-    param changed) and what depends on them, exactly as ``--forcerun metrics`` plans; no
-    simulation, terrain or deformation."""
+    """Edit a module that only the metrics stage runs, in a copy of the project: with Snakemake's
+    rerun triggers the metrics jobs re-run (their ``code`` param changed) and what depends on them,
+    exactly as ``--forcerun metrics`` plans; no simulation, terrain or deformation.
+
+    The copy holds the Snakefile too, because Snakemake puts the Snakefile's folder first on
+    ``sys.path``: a copy of the package on ``PYTHONPATH`` alone is never imported by the workflow.
+    Both dry runs use the copy; its templates have other relative paths than the run recorded, so
+    the ``input`` trigger (a changed set of input files) is left out of both (mtimes are kept)."""
     stage = rule = "metrics"
     edited = module_file(dict((name, module) for name, module, _ in STAGES)[stage], package_root())
     assert [name for name, _, _ in STAGES if edited in code_closure(stage_modules(name))] == [stage]
-    code = tmp_path / "code"
-    shutil.copytree(package_root() / "riverstudy", code / "riverstudy", ignore=shutil.ignore_patterns("__pycache__"))
-    shutil.copytree(ROOT / "workflows" / "schemas", code / "workflows" / "schemas")  # read beside the package
-    copy = code / edited.relative_to(package_root())
+    project = tmp_path / "project"
+    ignore = shutil.ignore_patterns("__pycache__", "results", ".snakemake", ".venv", ".git", "*.egg-info")
+    project.mkdir()
+    for part in ("Snakefile", "riverstudy", "workflows", "paper"):
+        source = ROOT / part
+        (shutil.copytree(source, project / part, ignore=ignore) if source.is_dir()
+         else shutil.copy2(source, project / part))
+    copy = project / edited.relative_to(package_root())
     copy.write_text(copy.read_text() + "\n# an edit\n")
-    pythonpath = os.pathsep.join(filter(None, [str(code), os.environ.get("PYTHONPATH")]))
-    dry_run = ("--configfile", str(CONFIGS / "tiny.yaml"), "-n")
+    env = {"PYTHONPATH": os.pathsep.join(filter(None, [str(project), os.environ.get("PYTHONPATH")]))}
+    dry_run = ("--configfile", str(CONFIGS / "tiny.yaml"), "-n", "--rerun-triggers", "mtime", "params", "code")
 
-    run = run_snakemake_cli(*dry_run, cwd=tiny_study, env={"PYTHONPATH": pythonpath})
+    run = run_snakemake_cli(*dry_run, cwd=tiny_study, env=env, snakefile=project / "Snakefile")
     planned = run.stdout + run.stderr
-    run = run_snakemake_cli(*dry_run, "--forcerun", rule, cwd=tiny_study)
+    run = run_snakemake_cli(*dry_run, "--forcerun", rule, cwd=tiny_study, snakefile=ROOT / "Snakefile")
     forced = run.stdout + run.stderr
     jobs = planned_jobs(planned)
     assert jobs == planned_jobs(forced)
