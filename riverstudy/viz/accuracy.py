@@ -7,6 +7,7 @@ ground-truth re-simulation's cost and the breakdown multiple are drawn as lines.
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 
 from riverstudy.viz.plots import speed_accuracy
@@ -45,5 +46,11 @@ def accuracy_figure(path, summary: pd.DataFrame, errors: list[str], breakdown_mu
     speed_accuracy(path, rows["label"].tolist(), rows["wall_time_s"].to_numpy(dtype=float),
                    {column: rows[column].to_numpy(dtype=float) for column in errors},
                    floor_multiple=breakdown_multiple, reference_cost=truth_costs(rows),
-                   title=title, groups=rows["terrain"].tolist(), metadata=metadata)
+                   title=title, groups=rows["terrain"].tolist(), metadata=metadata, intervals=intervals(rows, errors))
     return rows
+
+
+def intervals(rows: pd.DataFrame, errors) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """{error: (low, high)} of the errors whose interval columns (*_lo, *_hi) the summary has."""
+    return {column: tuple(rows[f"{column}{end}"].to_numpy(dtype=float) for end in ("_lo", "_hi"))
+            for column in errors if {f"{column}_lo", f"{column}_hi"} <= set(rows.columns)}

@@ -263,15 +263,17 @@ def plottable(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
 
 def speed_accuracy(path, labels, cost, errors: dict[str, np.ndarray], floor_multiple: float | None = None,
                    reference_cost: float | dict[str, float] | None = None, title: str = "", groups=None,
-                   metadata: dict[str, str] | None = None) -> None:
+                   metadata: dict[str, str] | None = None, intervals=None) -> None:
     """Write the chart of ``speed_accuracy_figure`` (same arguments) to ``path``."""
-    fig = speed_accuracy_figure(labels, cost, errors, floor_multiple, reference_cost, title, groups)
+    fig = speed_accuracy_figure(labels, cost, errors, floor_multiple, reference_cost, title, groups, intervals)
     save_figure(fig, path, metadata=metadata)
 
 
 def speed_accuracy_figure(labels, cost, errors: dict[str, np.ndarray], floor_multiple: float | None = None,
-                          reference_cost: float | dict[str, float] | None = None, title: str = "", groups=None):
-    """One panel per error measure: error (noise-floor units) against wall time, Pareto front marked.
+                          reference_cost: float | dict[str, float] | None = None, title: str = "", groups=None,
+                          intervals: dict[str, tuple[np.ndarray, np.ndarray]] | None = None):
+    """One panel per error measure: error (noise-floor units) against wall time, Pareto front marked;
+    ``intervals`` {error: (low, high)} (the summary's *_lo, *_hi) are drawn as vertical bars.
 
     Points are coloured and marked by method (``method_style``); ``groups`` (e.g. the terrain of
     each point) gets its own Pareto front and, with ``reference_cost`` as {group: cost}, its own
@@ -299,6 +301,12 @@ def speed_accuracy_figure(labels, cost, errors: dict[str, np.ndarray], floor_mul
                 color, marker = styles[display_name(label)]
                 ax.scatter([x], [y], color=color if index == 0 else "none", edgecolors=color, marker=marker, s=30,
                            linewidths=1.1, zorder=3)
+            if intervals and name in intervals:
+                low, high = (np.asarray(end, dtype=float) for end in intervals[name])
+                bars = members & np.isfinite(low) & np.isfinite(high) & (low > 0) & (high > low)
+                if bars.any():
+                    ax.vlines(cost[bars], low[bars], high[bars], color="#555555", lw=0.8, alpha=0.7, zorder=2,
+                              gid=f"interval:{name}")
             front = pareto_front(np.where(members, cost, np.nan), np.where(members, error, np.nan))
             if len(front):
                 ax.step(cost[front], error[front], where="post", color="#333333", ls=lines[group], lw=1.0, alpha=0.8,

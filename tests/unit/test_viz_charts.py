@@ -56,6 +56,20 @@ def test_each_terrain_gets_its_own_pareto_front():
     plt.close(fig)
 
 
+def test_speed_accuracy_draws_the_intervals_of_the_multiples():
+    summary = synthetic_summary()
+    summary["chamfer_x_floor_lo"], summary["chamfer_x_floor_hi"] = summary["chamfer_x_floor"] / 2, summary["chamfer_x_floor"] * 3
+    rows = accuracy.candidates(summary)
+    fig = speed_accuracy_figure(rows["label"], rows["wall_time_s"], {"chamfer_x_floor": rows["chamfer_x_floor"]},
+                                intervals=accuracy.intervals(rows, ["chamfer_x_floor"]))
+    bars = [c for c in fig.axes[0].collections if c.get_gid() == "interval:chamfer_x_floor"]
+    segments = sorted((tuple(s[0]), tuple(s[1])) for s in bars[0].get_segments())
+    expected = sorted(((t, c / 2), (t, c * 3)) for t, c in zip(rows["wall_time_s"], rows["chamfer_x_floor"]))
+    np.testing.assert_allclose(segments, expected)
+    assert accuracy.intervals(rows, ["width_ratio_mad_x_floor"]) == {}  # no interval columns: no bars
+    plt.close(fig)
+
+
 def test_accuracy_terrain_choice_and_unshowable_points(tmp_path):
     summary = synthetic_summary()
     assert accuracy.truth_costs(accuracy.candidates(summary, ["narrow"])) == {"narrow": 150.0}
