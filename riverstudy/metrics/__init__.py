@@ -33,7 +33,8 @@ Width profile (``--profile``): ``label, terrain, s_bin, s, s_lo, s_hi, metric, v
 ``compare.PROFILE_METRICS`` (frame-averaged widths/depths of both sets, their ratios, frames).
 
 Summary (``riverstudy summarize --out``): one row per label; columns in ``summary.FRAME_COLUMNS``,
-``SEQUENCE_COLUMNS``, ``FLOOR_COLUMNS`` (each with its interval ``*_lo``, ``*_hi``) plus
+``SEQUENCE_COLUMNS``, ``FLOOR_COLUMNS`` (each multiple and the error it divides with an interval
+``*_lo``, ``*_hi``: over the floor's seed pairs and the label's replicates) plus
 ``volume_change_*``, ``floor_pairs``, ``replicates``, ``worst_x_floor`` (and ``_lo``, ``_hi``),
 ``breaks_down``, ``cost_stages``, ``wall_time_s``, ``max_rss_mb``, ``truth_wall_time_s``, ``speedup``.
 """

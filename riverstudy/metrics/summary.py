@@ -248,6 +248,11 @@ def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame],
         errors = {source: np.array([floor_error(copy[source], kind) for copy in copies])
                   for _, source, kind in FLOOR_COLUMNS}
         row = rows[index] = _replicate_row(copies) | {"replicates": len(copies)}
+        for _, source, _ in FLOOR_COLUMNS:  # each error's own interval over the label's replicate seeds
+            values = np.array([copy[source] for copy in copies], dtype=np.float64)
+            values = values[np.isfinite(values)]
+            row[f"{source}_lo"], row[f"{source}_hi"] = (
+                (float(v) for v in np.percentile(values, list(interval_percentiles))) if len(values) else (nan, nan))
         floor = floors.get(row["terrain"])
         if floor is None:
             log.warning("no noise floor for terrain %r: %s has no floor multiples", row["terrain"], row["label"])

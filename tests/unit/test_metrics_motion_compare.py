@@ -168,5 +168,6 @@ def test_replicates_of_a_label_give_its_median_and_widen_its_interval():
     assert (b.sliced_wasserstein_x_floor, b.sliced_wasserstein_x_floor_lo, b.sliced_wasserstein_x_floor_hi) == \
         pytest.approx((5.0, 3.0, 10.0))
     assert not b.breaks_down  # 5x at the median, but one seed's 3x holds: not significant
+    assert (b.sliced_wasserstein_m_lo, b.sliced_wasserstein_m_hi) == pytest.approx((0.006, 0.020))  # its own spread
     with pytest.raises(ValueError, match="replicates of label"):
         summarize([main], floors, 4.0, replicates=[_table("bend/C", {"sliced_wasserstein": 0.01})])
