@@ -20,9 +20,11 @@ RADIUS = 0.0023  # small enough that a slab in the tiny channel holds 10^5 parti
 
 
 def _write(path, positions):
+    # moving water (0.3 m/s along x, a little noise): the motion metrics need a truth that moves
+    velocities = np.array([0.3, 0.0, 0.0]) + np.random.default_rng(len(positions)).normal(scale=0.02,
+                                                                                          size=positions.shape)
     with ParticleSequenceWriter(path, {}, RADIUS, 20.0) as writer:
-        writer.write_frame(0.5, positions, np.zeros_like(positions), np.full(len(positions), 1000.0),
-                           np.arange(len(positions)))
+        writer.write_frame(0.5, positions, velocities, np.full(len(positions), 1000.0), np.arange(len(positions)))
     return path
 
 
@@ -45,7 +47,8 @@ def test_frame_pair_of_1e5_particles_gives_finite_metrics(tmp_path):
     with ParticleSequenceReader(paths[0]) as c, ParticleSequenceReader(paths[1]) as t:
         table = compare_sequences(c, t, terrain, settings, "speed", "bend", density=density).table
     assert np.isfinite(table[table.metric == "compression_mean"].value).all()
-    frame = table[table.frame == 0]
-    assert np.isfinite(frame.value).all() and {"chamfer", "iou", "compression_mean"} <= set(frame.metric)
+    frame = table[(table.frame == 0) & (table.metric != "volume_deficit_s")]  # NaN where no reach is short
+    assert np.isfinite(frame.value).all() and {"chamfer", "iou", "compression_mean", "velocity_error",
+                                               "sliced_wasserstein"} <= set(frame.metric)
     # a perturbation of 0.3 r: the Chamfer distance is of that order, far below a spacing
     assert 0 < frame[(frame.metric == "chamfer") & (frame.unit == "m")].value.iloc[0] < RADIUS
