@@ -8,6 +8,7 @@ from riverstudy.config import load_schema, validate_config
 from riverstudy.deform.correction.method import CorrectionSettings
 from riverstudy.deform.field.method import FieldSettings
 from riverstudy.deform.pca.method import FitOptions, PcaSettings
+from riverstudy.deform.transfer.method import TransferSettings
 
 CONFIG = validate_config({"study": {"name": "t", "seed": 3}, "terrain": {}})
 
@@ -46,3 +47,13 @@ def test_fit_options_defaults_are_the_schema_defaults():
 
 def test_correction_settings_have_no_python_defaults():
     assert python_defaults(CorrectionSettings) == {}
+
+
+def test_transfer_settings_hold_every_method_c_key_and_method_as_laplace_keys_as_configured():
+    settings = TransferSettings.from_config(CONFIG["method_c"], CONFIG["method_a"])
+    method_a = CONFIG["method_a"]
+    laplace = {"laplace_solver": method_a["solver"], **{key: method_a[key] for key in (
+        "cg_preconditioner", "cg_tolerance", "cg_max_iterations", "direct_max_unknowns")}}
+    assert dataclasses.asdict(settings) == dict(CONFIG["method_c"], **laplace)
+    assert CONFIG["method_c"] == schema_defaults("method_c")
+    assert python_defaults(TransferSettings) == {}

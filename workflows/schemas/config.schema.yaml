@@ -20,9 +20,9 @@ properties:
       metrics_threads: {type: integer, minimum: 1, maximum: 1024, default: 1, description: "threads per metrics job (not timed): on small frames one thread is faster, and single-thread jobs run side by side"}
       methods:
         type: array
-        items: {enum: ["A", "B", "A+", "B+", "B-flow"]}
+        items: {enum: ["A", "B", "A+", "B+", "B-flow", "C", "C+"]}
         uniqueItems: true
-        default: ["A", "B", "A+", "B+", "B-flow"]
+        default: ["A", "B", "A+", "B+", "B-flow", "C", "C+"]
         description: "deformation methods and variants to run"
       baselines:
         type: array
@@ -245,6 +245,23 @@ properties:
       isotropy_tolerance: {type: number, minimum: 0, maximum: 1, default: 0.05, description: "cross-sections whose two principal std devs differ by less than this fraction use the plane frame (lateral, up) as axes"}
       range_tolerance: {type: number, minimum: 0, default: 0.1, description: "reference and target grouping ranges differing by more than this fraction of the reference range are reported as a mismatch"}
 
+  method_c:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: "method C (beyond the paper): the stored high-res water carried onto the low-res target mass for mass (optimal transport between binned volumes), smoothed by method A's Laplace lattice (its solver keys method_a.solver and cg_*), velocities = the target's large scales + the reference's small scales"
+    properties:
+      cell: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 1.0, description: "node spacing of the transport's bins (each particle's volume splatted trilinearly onto the nodes), in target (low-res) particle spacings"}
+      map_cells: {type: integer, minimum: 1, maximum: 100, default: 2, description: "node spacing of the map's Laplace lattice, in cells: the bin displacements are averaged onto its nodes, so the map is smooth at this scale and keeps the reference's own detail below it"}
+      lattice_padding: {type: number, minimum: 0, maximum: 1000, default: 2.0, description: "the lattice extends this far beyond the particles of both sets, in cells"}
+      solver: {enum: ["exact", "entropic"], default: "exact", description: "transport plan: exact (network simplex, no blur) or entropic (semi-relaxed Sinkhorn, debiased; see benchmarks/transfer_solvers.py)"}
+      blur: {type: number, exclusiveMinimum: 0, maximum: 100, default: 0.5, description: "entropic only: regularisation length in cells (the Sinkhorn epsilon is its square)"}
+      mass_relaxation: {type: ["number", "null"], exclusiveMinimum: 0, maximum: 1000000, default: 3.0, description: "entropic only: the target's marginal is penalised by KL with weight (this length in cells)^2, so water far from where the target has room stays near its own place; null = balanced"}
+      max_iterations: {type: integer, minimum: 1, maximum: 1000000, default: 3000, description: "entropic only: Sinkhorn iterations at most per plan"}
+      tolerance: {type: number, exclusiveMinimum: 0, maximum: 1, default: 1.0e-7, description: "entropic only: Sinkhorn stops once the change of its scaling vectors is below this"}
+      time_window: {type: integer, minimum: 1, maximum: 100000, default: 3, description: "each frame's map is the mean of the maps of this many frames centred on it (truncated at the ends): coherence in time"}
+      velocity_split: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 2.0, description: "scale separating the target's large-scale velocity from the reference's small-scale part, in target particle spacings"}
+
   correction:
     type: object
     additionalProperties: false
@@ -321,7 +338,7 @@ properties:
       deformation: {type: ["string", "null"], default: null, description: "the deformation the sweep rows vary unless they name one (null = the first by name)"}
       methods:
         type: array
-        items: {enum: ["A", "B", "A+", "B+", "B-flow"]}
+        items: {enum: ["A", "B", "A+", "B+", "B-flow", "C", "C+"]}
         uniqueItems: true
-        default: ["A", "B", "B-flow", "A+", "B+"]
+        default: ["A", "B", "B-flow", "A+", "B+", "C", "C+"]
         description: "methods evaluated at every sweep point (the low-res baseline always is)"

@@ -128,6 +128,23 @@ def read_correspondence_csv(path: str | os.PathLike) -> tuple[np.ndarray, np.nda
     return values[:, :3].copy(), values[:, 3:].copy()
 
 
+def corner_weights(lattice: Lattice, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Trilinear weights of points (inside the lattice box) on the 8 corners of their cells:
+    (flat node index, weight, point index), one entry per corner of non-zero weight."""
+    u = lattice.lattice_coordinates(points)
+    base = np.minimum(np.floor(u).astype(np.int64), np.asarray(lattice.shape) - 2)
+    frac = u - base
+    flats, weight_list = [], []
+    for corner in np.ndindex(2, 2, 2):
+        offset = np.asarray(corner)
+        weight_list.append(np.prod(np.where(offset == 1, frac, 1.0 - frac), axis=1))
+        flats.append(np.ravel_multi_index(tuple((base + offset).T), lattice.shape))
+    flat, weights = np.concatenate(flats), np.concatenate(weight_list)
+    rows = np.tile(np.arange(len(u)), 8)
+    keep = weights > 0.0
+    return flat[keep], weights[keep], rows[keep]
+
+
 def assign_correspondences(
     lattice: Lattice,
     p0: np.ndarray,
@@ -154,26 +171,13 @@ def assign_correspondences(
             "or check the correspondences"
         )
     displacement = p1 - p0
-    u = lattice.lattice_coordinates(p0)
-    shape = np.asarray(lattice.shape)
     if splat == "nearest":
+        u = lattice.lattice_coordinates(p0)
         flat = np.ravel_multi_index(tuple(np.rint(u).astype(np.int64).T), lattice.shape)
         weights = np.ones(len(p0))
     else:
-        base = np.minimum(np.floor(u).astype(np.int64), shape - 2)
-        frac = u - base
-        flats, weight_list, rows = [], [], []
-        for corner in np.ndindex(2, 2, 2):
-            offset = np.asarray(corner)
-            w = np.prod(np.where(offset == 1, frac, 1.0 - frac), axis=1)
-            flats.append(np.ravel_multi_index(tuple((base + offset).T), lattice.shape))
-            weight_list.append(w)
-            rows.append(np.arange(len(p0)))
-        flat = np.concatenate(flats)
-        weights = np.concatenate(weight_list)
-        displacement = displacement[np.concatenate(rows)]
-        keep = weights > 0.0
-        flat, weights, displacement = flat[keep], weights[keep], displacement[keep]
+        flat, weights, rows = corner_weights(lattice, p0)
+        displacement = displacement[rows]
     total_weight = np.bincount(flat, weights=weights, minlength=lattice.n_nodes)
     fixed = total_weight > 0.0
     values = np.zeros((lattice.n_nodes, 3))
