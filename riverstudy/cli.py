@@ -23,6 +23,8 @@ STAGES = [
     ("scene", "riverstudy.sph.cli_scene", "DFSPH validation scene: hydrostatic tank or dam break"),
     ("deform-field", "riverstudy.deform.field.cli", "method A: deform stored particles with a terrain vector field"),
     ("deform-pca", "riverstudy.deform.pca.cli", "method B: fit the reference to a low-res target by per-group PCA"),
+    ("deform-transfer", "riverstudy.deform.transfer.cli",
+     "method C: carry the reference onto the low-res target mass for mass (optimal transport, smooth map)"),
     ("correct", "riverstudy.deform.correction.cli", "incompressibility correction of a deformed sequence (A+, B+)"),
     ("metrics", "riverstudy.metrics.cli", "compare a particle sequence with the ground truth (tidy CSV)"),
     ("summarize", "riverstudy.metrics.cli_summarize", "summarise comparisons, noise floors and costs of a study"),

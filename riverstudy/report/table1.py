@@ -36,14 +36,17 @@ STAGE_NAMES = [
     ("sim_high_", "high-res simulation"),
     ("field_", "vector field: build and apply"),
     ("pca_", "per-group PCA fit and apply"),
+    ("transfer_", "transport onto the target and apply"),
 ]
 # corrected variant -> the method it corrects; the difference of their times is the correction's cost
-CORRECTED = {"A+": "A", "B+": "B"}
+CORRECTED = {"A+": "A", "B+": "B", "C+": "C"}
 COST_REFERENCE = "B"  # the correction's cost goal is stated against method B's total cost
 EXTRA_NAMES = {
     "B-flow": "method B-flow (groups by arc length)",
     "A+": "method A + correction (in A's process)",
     "B+": "method B + correction (in B's process)",
+    "C": "method C (the reference carried onto the target, mass for mass)",
+    "C+": "method C + correction (in C's process)",
     "low-res": "low-res simulation as is",
     "medium-res": "medium-res re-simulation",
 }

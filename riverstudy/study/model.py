@@ -12,9 +12,9 @@ from riverstudy.study.names import (METHOD_STEMS, core_stem, display, is_correct
 from riverstudy.study.sweeps import point_deformation, variant_values
 
 # Benchmarks of the stages a label's cost is made of: rule name -> prefix of its readable name
-SIMULATE, FIELD, PCA = "simulate", "deform_field", "deform_pca"
-STAGE_PREFIXES = {SIMULATE: "sim", FIELD: "field", PCA: "pca"}
-PCA_METHODS = ("B", "B-flow")
+SIMULATE, FIELD, PCA, TRANSFER = "simulate", "deform_field", "deform_pca", "deform_transfer"
+STAGE_PREFIXES = {SIMULATE: "sim", FIELD: "field", PCA: "pca", TRANSFER: "transfer"}
+TARGET_METHODS = {"B": PCA, "B-flow": PCA, "C": TRANSFER}  # methods fitted to the low-res target: their stage
 CONFIG_DIGEST_LENGTH = 16  # hex digits of the effective config's SHA-256 in its file name
 
 
@@ -127,7 +127,7 @@ class Study:
 
     @staticmethod
     def target_of(stem: str) -> str:
-        """The low-res target run a method-B variant (or the low baseline) was fitted to."""
+        """The low-res target run a method-B or -C variant (or the low baseline) was fitted to."""
         return variant("low", split_variant(core_stem(stem))[1], "low")
 
     def candidate_run(self, deformation: str, stem: str) -> Path:
@@ -152,7 +152,8 @@ class Study:
 
     def extra_results(self, deformation: str) -> dict[str, Path]:
         """Figure 7's extra panels: the variants beyond the paper's A and B."""
-        return {m: self.deform_path(deformation, METHOD_STEMS[m]) for m in ("B-flow", "A+", "B+") if m in self.methods}
+        return {m: self.deform_path(deformation, METHOD_STEMS[m]) for m in ("B-flow", "A+", "B+", "C", "C+")
+                if m in self.methods}
 
     # ------------------------------------------------------------------ costs
     def stage_costs(self, deformation: str, stem: str) -> list[str]:
@@ -161,9 +162,9 @@ class Study:
         base = method_of(stem)
         if base == "A":  # a corrected variant corrects in the method's own stage
             return [self.benchmark_path(FIELD, f"{d}/{stem}")]
-        if base in PCA_METHODS:
+        if base in TARGET_METHODS:
             return [self.benchmark_path(SIMULATE, f"{d}/{self.target_of(core)}-seed{self.target_seed}"),
-                    self.benchmark_path(PCA, f"{d}/{stem}")]
+                    self.benchmark_path(TARGET_METHODS[base], f"{d}/{stem}")]
         if base == "medium":
             return [self.benchmark_path(SIMULATE, f"{d}/medium-seed{self.target_seed}")]
         # the low-res baseline: the target run as it is

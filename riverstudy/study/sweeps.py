@@ -26,7 +26,7 @@ class SweptKey:
 
 SWEPT_KEYS = (
     SweptKey("strength", "deformations.{deformation}.strength", "deformation strength", ("terrain",)),
-    SweptKey("target_radius", "simulation.resolutions.low", "target particle radius [m]", ("low", "B", "B-flow")),
+    SweptKey("target_radius", "simulation.resolutions.low", "target particle radius [m]", ("low", "B", "B-flow", "C")),
     SweptKey("groups", "method_b.groups", "method B groups", ("B", "B-flow")),
     SweptKey("lattice_spacing", "method_a.lattice_spacing", "method A lattice spacing [m]", ("A",)),
     SweptKey("correspondences", "method_a.correspondences", "method A correspondences", ("A",)),

@@ -134,7 +134,7 @@ GROUP_COLORS = ["#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860"
 # and marker, so two coinciding series still show both)
 METHOD_STYLES = {
     "A": ("#1f5fa8", "o"), "A+": ("#5fb8e6", "D"), "B": ("#d9701e", "s"), "B+": ("#c0392b", "P"),
-    "B-flow": ("#3a9d4a", "^"), "low-res": ("#7b5ea7", "v"), "medium-res": ("#8c6d46", "X"),
+    "B-flow": ("#3a9d4a", "^"), "C": ("#b8336a", "p"), "C+": ("#e377c2", "h"), "low-res": ("#7b5ea7", "v"), "medium-res": ("#8c6d46", "X"),
     "ground truth": ("#000000", "*"), "noise floor": ("#8c8c8c", "."),
 }
 OTHER_MARKERS = ["h", "<", ">", "p", "d", "8"]

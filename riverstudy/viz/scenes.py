@@ -29,6 +29,8 @@ VARIANT_NAMES = {
     "B-flow": "B-flow: groups by arc length",
     "A+": "A+: A with correction",
     "B+": "B+: B with correction",
+    "C": "C: carried onto the target",
+    "C+": "C+: C with correction",
     "low-res": "low-res simulation as is",
     "medium-res": "medium-res re-simulation",
 }

@@ -19,6 +19,7 @@ from riverstudy.deform.transfer.method import (
     transport_plan,
 )
 from riverstudy.sph.kernels import fluid_volume_of, spacing_of
+from riverstudy.sph.scenes import block_lattice
 
 CONFIG = validate_config({"study": {"name": "t"}, "terrain": {}})
 HIGH, LOW = 0.01, 0.02  # particle radii of the reference and the target
@@ -31,10 +32,8 @@ def settings(**changes) -> TransferSettings:
 
 
 def water(radius: float, box=BOX, jitter: float = 0.0, rng=None) -> np.ndarray:
-    """Particles on the cubic lattice of spacing 2 r filling ``box`` (cell centres), optionally jittered."""
-    spacing = spacing_of(radius)
-    axes = [(np.arange(int(round(extent / spacing))) + 0.5) * spacing for extent in box]
-    points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    """Particles on the cubic lattice of spacing 2 r filling ``box``, optionally jittered."""
+    points = block_lattice(np.zeros(3), box, radius)
     if jitter:
         points = points + rng.uniform(-jitter, jitter, points.shape)
     return points

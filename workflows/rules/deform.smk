@@ -71,3 +71,37 @@ rule deform_pca:
         "--base-terrain {input.base} --deformed-terrain {input.deformed} --variant {params.variant} "
         "--out {output.run} --groups {output.groups} --diagnostics {output.diagnostics} {params.correct} > {log} 2>&1"
 
+
+
+# Method C (beyond the paper): the reference carried onto the low-res target, mass for mass
+# (riverstudy.deform.transfer); its cost, like B's, is the target run's plus this stage's.
+rule deform_transfer:
+    input:
+        reference=study.reference_run(),
+        target=lambda wc: study.target_run(wc.deformation, study.target_of(wc.stem)),
+        deformed=RESULTS / "terrain" / "{deformation}.h5",
+    output:
+        run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
+        diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
+    wildcard_constraints:
+        stem=rf"C{VARIANT}(-plus)?",
+    params:
+        config=STUDY_CONFIG,
+        code=stage_code_digest("deform-transfer"),
+        # method C reads method_a's Laplace solver keys besides its own section
+        fingerprint=lambda wc: study.method_fingerprint(wc.stem, "method_c") + study.config_hash("method_a"),
+        overrides=lambda wc: set_arguments(core_stem(wc.stem)),
+        correct=lambda wc: correct_option(wc.stem),
+    log:
+        study.log_path("deform_transfer", "{deformation}/{stem}"),
+    benchmark:
+        study.benchmark_path("deform_transfer", "{deformation}/{stem}")
+    threads: THREADS
+    resources:
+        mem_mb=4000,
+    conda:
+        ENV
+    shell:
+        "riverstudy deform-transfer --config {params.config} {params.overrides} --threads {threads} "
+        "--reference {input.reference} --target {input.target} --deformed-terrain {input.deformed} "
+        "--out {output.run} --diagnostics {output.diagnostics} {params.correct} > {log} 2>&1"

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from riverstudy.budget import check_memory
 from riverstudy.deform.field.laplace import solve_laplace
 from riverstudy.deform.field.lattice import Lattice
 from riverstudy.deform.field.method import assign_correspondences, corner_weights, deform_frame, interpolate
@@ -208,19 +209,21 @@ def refined(lattice: Lattice, factor: int) -> Lattice:
 
 def frame_field(lattice: Lattice, reference_positions: np.ndarray, reference_volume: float,
                 target_positions: np.ndarray, target_volume: float,
-                settings: TransferSettings) -> tuple[np.ndarray, dict]:
+                settings: TransferSettings, memory_budget_mb: float | None = None) -> tuple[np.ndarray, dict]:
     """Steps 1 and 2 for one frame: the displacement field (nx, ny, nz, 3) on the map's ``lattice``
     carrying the reference's water onto the target's, and its statistics. The transport bins are
     the nodes of ``lattice`` refined ``settings.map_cells`` times; their displacements, splatted
     onto the map's coarser nodes, average over the plan's dithering (a discrete plan sends some
     nodes to the floor and others to the ceiling of a sub-cell shift: right on average, half a
     cell off each). An empty set on either side gives the zero field (nothing to carry, or nowhere
-    to go)."""
+    to go). A plan needing more than ``memory_budget_mb`` (study.memory_budget_mb) is refused."""
     if len(reference_positions) == 0 or len(target_positions) == 0:
         return np.zeros(lattice.shape + (3,)), {"empty": True}
     bins_lattice = refined(lattice, settings.map_cells)
     reference = bin_particles(bins_lattice, reference_positions, reference_volume)
     target = bin_particles(bins_lattice, target_positions, target_volume)
+    check_memory(f"method C's transport plan between {len(reference)} and {len(target)} bins",
+                 len(reference) * len(target) * PLAN_PAIR_BYTES, memory_budget_mb, "raise method_c.cell")
     displacement, stats = bin_displacements(reference, target, bins_lattice.spacing, settings)
     field, laplace_stats = displacement_field(lattice, reference, displacement, settings)
     return field, dict(stats, laplace=laplace_stats)
