@@ -70,6 +70,7 @@ def test_each_product_depends_on_the_keys_its_stage_reads():
         "A": ("lattice_spacing", "correspondences"),
         "B": ("target_radius", "groups"),
         "B-flow": ("target_radius", "groups"),
+        "C": ("target_radius",),
     }
     # every swept key changes at least one product, else sweeping it would change nothing
     assert {key for keys in PRODUCT_KEYS.values() for key in keys} == set(SWEEP_KEYS)
@@ -108,7 +109,7 @@ def test_labels_of_every_method_baseline_and_variant(study):
         "bend@strength~2/B-flow@target_radius~0.03@groups~8"
     assert label_of("bend", "low@target_radius=0.03") == "bend/low-res@target_radius~0.03"
     labels = [label_of(d, stem) for d, stem in study.comparisons + [(d, "floor") for d in study.deformations]]
-    assert len(set(labels)) == len(labels) == 2 * 8  # two deformations: 5 methods, 2 baselines, the noise floor
+    assert len(set(labels)) == len(labels) == 2 * 10  # two deformations: 7 methods, 2 baselines, the noise floor
     for label in labels:
         check_name("label", label)  # they go into CSV cells and LABEL=... arguments
         assert "=" not in label
@@ -129,6 +130,7 @@ def test_every_label_compares_its_own_run(study):
     assert runs == {
         "A": "deform/bend/A.h5", "B": "deform/bend/B.h5", "B-flow": "deform/bend/B-flow.h5",
         "A-plus": "deform/bend/A-plus.h5", "B-plus": "deform/bend/B-plus.h5",
+        "C": "deform/bend/C.h5", "C-plus": "deform/bend/C-plus.h5",
         "low": "sim/bend/low-seed11.h5", "medium": "sim/bend/medium-seed11.h5",
         "floor": "sim/bend/high-seed7.h5",  # the second ground-truth seed
     }
@@ -160,6 +162,10 @@ def benchmark_of(study: Study, run: Path) -> str:
     ("B", ["simulate/bend/low-seed11", "deform_pca/bend/B"]),
     ("B-plus", ["simulate/bend/low-seed11", "deform_pca/bend/B-plus"]),
     ("B-flow", ["simulate/bend/low-seed11", "deform_pca/bend/B-flow"]),
+    ("C", ["simulate/bend/low-seed11", "deform_transfer/bend/C"]),
+    ("C-plus", ["simulate/bend/low-seed11", "deform_transfer/bend/C-plus"]),
+    ("C@target_radius=0.03-plus", ["simulate/bend/low@target_radius=0.03-seed11",
+                                   "deform_transfer/bend/C@target_radius=0.03-plus"]),
     ("B@target_radius=0.03@groups=8", ["simulate/bend/low@target_radius=0.03-seed11",
                                        "deform_pca/bend/B@target_radius=0.03@groups=8"]),
     ("medium", ["simulate/bend/medium-seed11"]),
@@ -186,13 +192,15 @@ def test_stage_names(study):
     names = {path: study.stage_name(bench / f"{path}.tsv") for path in (
         "simulate/bend/low-seed11", "simulate/bend/medium-seed11", "simulate/bend/high-seed5",
         "deform_field/bend/A", "deform_field/bend/A-plus", "deform_pca/bend/B", "deform_pca/bend/B-flow",
-        "deform_pca/bend/B-plus", "simulate/bend@strength=2/low-seed11", "deform_pca/bend/B@groups=8")}
+        "deform_pca/bend/B-plus", "simulate/bend@strength=2/low-seed11", "deform_pca/bend/B@groups=8",
+        "deform_transfer/bend/C", "deform_transfer/bend/C-plus")}
     assert names == {
         "simulate/bend/low-seed11": "sim_low_bend", "simulate/bend/medium-seed11": "sim_medium_bend",
         "simulate/bend/high-seed5": "sim_high_bend", "deform_field/bend/A": "field_bend",
         "deform_field/bend/A-plus": "field_A-plus_bend", "deform_pca/bend/B": "pca_B_bend",
         "deform_pca/bend/B-flow": "pca_B-flow_bend", "deform_pca/bend/B-plus": "pca_B-plus_bend",
         "simulate/bend@strength=2/low-seed11": None, "deform_pca/bend/B@groups=8": None,  # variants keep their path
+        "deform_transfer/bend/C": "transfer_C_bend", "deform_transfer/bend/C-plus": "transfer_C-plus_bend",
     }
     for name in names.values():
         if name:
