@@ -26,7 +26,7 @@ import numpy as np
 from riverstudy.config import validate_config
 from riverstudy.deform.transfer.method import TransferSettings, frame_field, transfer_lattice
 from riverstudy.deform.field.method import deform_frame
-from riverstudy.sph.kernels import fluid_volume_of, spacing_of
+from riverstudy.sph.kernels import spacing_of
 from riverstudy.sph.scenes import block_lattice
 
 HIGH, LOW = 0.01, 0.02
@@ -66,7 +66,7 @@ def cases(length: float) -> dict:
 def measure(case: str, reference, target, expected, gap, settings: TransferSettings) -> tuple[float, dict]:
     lattice = transfer_lattice([reference, target], settings.lengths(LOW))
     start = time.perf_counter()
-    field, stats = frame_field(lattice, reference, fluid_volume_of(HIGH), target, fluid_volume_of(LOW), settings)
+    field, stats = frame_field(lattice, reference, HIGH, target, LOW, settings)
     seconds = time.perf_counter() - start
     carried = deform_frame(field, lattice, reference, np.zeros_like(reference)).positions
     spacing = spacing_of(LOW)

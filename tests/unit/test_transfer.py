@@ -91,8 +91,8 @@ def test_total_mass_is_conserved_and_the_plan_meets_both_masses():
     target = water(LOW, box=BOX * [0.8, 1.3, 1.0], jitter=0.005, rng=rng) + [0.1, -0.03, 0.0]
     config = settings()
     lattice = transfer_lattice([reference, target], config.lengths(LOW))
-    ref_bins = bin_particles(lattice, reference, fluid_volume_of(HIGH))
-    tgt_bins = bin_particles(lattice, target, fluid_volume_of(LOW))
+    ref_bins = bin_particles(lattice, reference, HIGH)
+    tgt_bins = bin_particles(lattice, target, LOW)
     assert ref_bins.volumes.sum() == pytest.approx(len(reference) * fluid_volume_of(HIGH), rel=1e-12)
     plan, _ = transport_plan(ref_bins, tgt_bins, lattice.spacing, config)
     # every reference bin's water goes somewhere, every target bin receives its share of it
@@ -101,7 +101,7 @@ def test_total_mass_is_conserved_and_the_plan_meets_both_masses():
     carried, _, _ = transfer(reference, flow(reference), HIGH, target, flow(target), LOW, config, lattice)
     assert carried.positions.shape == reference.shape and np.isfinite(carried.positions).all()
     # the carried water fills the target's box: its bins hold the target's volumes (up to the smoothing)
-    moved_bins = bin_particles(lattice, carried.positions, fluid_volume_of(HIGH))
+    moved_bins = bin_particles(lattice, carried.positions, HIGH)
     inside = np.isin(moved_bins.nodes, tgt_bins.nodes)
     assert moved_bins.volumes[inside].sum() > 0.9 * moved_bins.volumes.sum()
 
@@ -158,7 +158,7 @@ def test_a_stationary_target_gives_successive_maps_within_the_sampling_noise():
     config = settings()
     frames = [water(LOW, jitter=noise, rng=rng) + [0.03, 0.02, 0.0] for _ in range(5)]
     lattice = transfer_lattice([reference, *frames], config.lengths(LOW))
-    fields = [frame_field(lattice, reference, fluid_volume_of(HIGH), frame, fluid_volume_of(LOW), config)[0]
+    fields = [frame_field(lattice, reference, HIGH, frame, LOW, config)[0]
               for frame in frames]
 
     def successive_change(fields):

@@ -119,19 +119,30 @@ class Bins:
         return len(self.nodes)
 
 
-def bin_particles(lattice: Lattice, positions: np.ndarray, particle_volume: float) -> Bins:
-    """Each particle's volume splatted trilinearly onto the 8 corners of its cell (A's
-    ``corner_weights``): a uniform water body gives equal volumes on its interior nodes, so the
-    measure carries no binning noise and a sub-cell shift moves volume between neighbouring nodes
-    (counting particles per node instead left the rigid test at half a target spacing of error)."""
+# A particle of radius r stands for the cube of water of side 2 r around it (its volume (2 r)^3):
+# its volume is deposited from the centres of that cube's 8 half-size sub-cubes, so the binned
+# measure is the water body, not the cloud of particle centres (which lies r inside the water's
+# surface: a low-res cloud is thinner than a high-res one by 2 (r_low - r_high) across every
+# dimension, and carrying the reference onto it squeezed the tiny study's water by 40 %).
+SUB_CUBE_OFFSETS = np.array(list(np.ndindex(2, 2, 2)), dtype=np.float64) - 0.5  # (8, 3) of +-1/2, times r
+
+
+def bin_particles(lattice: Lattice, positions: np.ndarray, particle_radius: float) -> Bins:
+    """The water body of the particles (radius ``particle_radius``) as volumes on the lattice nodes:
+    each particle's cube (``SUB_CUBE_OFFSETS``) splatted trilinearly onto the 8 corners of the cells
+    it reaches (A's ``corner_weights``). A uniform water body gives equal volumes on its interior
+    nodes, so the measure carries no binning noise and a sub-cell shift moves volume between
+    neighbouring nodes (counting particles per node left the rigid test at half a target spacing)."""
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-    inside = lattice.contains(positions)
+    radius = float(particle_radius)
+    points = (positions[:, None, :] + radius * SUB_CUBE_OFFSETS[None, :, :]).reshape(-1, 3)
+    inside = lattice.contains(points)
     if not inside.all():
-        raise ValueError(f"{int((~inside).sum())} of {len(positions)} particle(s) lie outside the transfer lattice "
-                         f"box {lattice.describe_box()}; enlarge method_c.lattice_padding")
-    flat, weights, _ = corner_weights(lattice, positions)
+        raise ValueError(f"{int((~inside).sum())} of {len(points)} particle cube point(s) lie outside the transfer "
+                         f"lattice box {lattice.describe_box()}; enlarge method_c.lattice_padding")
+    flat, weights, _ = corner_weights(lattice, points)
     nodes, inverse = np.unique(flat, return_inverse=True)
-    volumes = np.bincount(inverse, weights=weights, minlength=len(nodes)) * float(particle_volume)
+    volumes = np.bincount(inverse, weights=weights, minlength=len(nodes)) * (fluid_volume_of(radius) / 8.0)
     index = np.stack(np.unravel_index(nodes, lattice.shape), axis=1)
     return Bins(nodes, volumes, lattice.origin + lattice.spacing * index)
 
@@ -207,8 +218,8 @@ def refined(lattice: Lattice, factor: int) -> Lattice:
     return Lattice(lattice.origin, lattice.spacing / factor, tuple((n - 1) * factor + 1 for n in lattice.shape))
 
 
-def frame_field(lattice: Lattice, reference_positions: np.ndarray, reference_volume: float,
-                target_positions: np.ndarray, target_volume: float,
+def frame_field(lattice: Lattice, reference_positions: np.ndarray, reference_radius: float,
+                target_positions: np.ndarray, target_radius: float,
                 settings: TransferSettings, memory_budget_mb: float | None = None) -> tuple[np.ndarray, dict]:
     """Steps 1 and 2 for one frame: the displacement field (nx, ny, nz, 3) on the map's ``lattice``
     carrying the reference's water onto the target's, and its statistics. The transport bins are
@@ -220,8 +231,8 @@ def frame_field(lattice: Lattice, reference_positions: np.ndarray, reference_vol
     if len(reference_positions) == 0 or len(target_positions) == 0:
         return np.zeros(lattice.shape + (3,)), {"empty": True}
     bins_lattice = refined(lattice, settings.map_cells)
-    reference = bin_particles(bins_lattice, reference_positions, reference_volume)
-    target = bin_particles(bins_lattice, target_positions, target_volume)
+    reference = bin_particles(bins_lattice, reference_positions, reference_radius)
+    target = bin_particles(bins_lattice, target_positions, target_radius)
     check_memory(f"method C's transport plan between {len(reference)} and {len(target)} bins",
                  len(reference) * len(target) * PLAN_PAIR_BYTES, memory_budget_mb, "raise method_c.cell")
     displacement, stats = bin_displacements(reference, target, bins_lattice.spacing, settings)
@@ -294,8 +305,8 @@ def transfer(reference_positions: np.ndarray, reference_velocities: np.ndarray, 
     lengths = settings.lengths(target_radius)
     if lattice is None:
         lattice = transfer_lattice([reference_positions, target_positions], lengths)
-    field, stats = frame_field(lattice, reference_positions, fluid_volume_of(reference_radius), target_positions,
-                               fluid_volume_of(target_radius), settings)
+    field, stats = frame_field(lattice, reference_positions, reference_radius, target_positions, target_radius,
+                               settings)
     carried = carry(field, lattice, reference_positions, reference_velocities, target_positions, target_velocities,
                     lengths.velocity_split)
     return carried, field, stats

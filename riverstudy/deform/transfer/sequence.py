@@ -23,7 +23,6 @@ from riverstudy.deform.field.method import StreamingSummary
 from riverstudy.deform.field.sequence import INVERTED_VOLUME_CHANGE, LATTICE_NODE_BYTES, frame_box, inverted_entry
 from riverstudy.deform.transfer.method import FieldWindow, TransferSettings, carry, frame_field
 from riverstudy.io.particles import ParticleSequenceReader, check_paired
-from riverstudy.sph.kernels import fluid_volume_of
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +65,6 @@ def transfer_sequence(reference: ParticleSequenceReader, target: ParticleSequenc
     run.particles_total = int(sum(reference.frame_size(i) for i in range(len(reference))))
     volume_change = StreamingSummary(run.particles_total)
     split = settings.lengths(target.particle_radius).velocity_split
-    ref_volume, tgt_volume = fluid_volume_of(reference.particle_radius), fluid_volume_of(target.particle_radius)
     window = FieldWindow(settings.time_window)
     pending: deque = deque()  # frame pairs waiting for their averaged field
 
@@ -86,8 +84,8 @@ def transfer_sequence(reference: ParticleSequenceReader, target: ParticleSequenc
     for index, (ref_frame, tgt_frame) in enumerate(tqdm(pairs, total=len(reference), desc="method C",
                                                         unit="frame", disable=None)):
         tick = time.perf_counter()
-        field_now, stats = frame_field(lattice, ref_frame.positions, ref_volume, tgt_frame.positions, tgt_volume,
-                                       settings, memory_budget_mb)
+        field_now, stats = frame_field(lattice, ref_frame.positions, reference.particle_radius, tgt_frame.positions,
+                                       target.particle_radius, settings, memory_budget_mb)
         seconds = time.perf_counter() - tick
         run.timings["transport_s"] += seconds
         run.frames.append(dict(stats, frame=index, seconds=seconds, reference=len(ref_frame), target=len(tgt_frame)))
