@@ -2,7 +2,8 @@
 
 - ``field/``: method A, a Laplace-smoothed displacement field from terrain correspondences;
 - ``pca/``: method B, per-group PCA transforms fitting the reference to a low-res target;
-- ``correction/``: the incompressibility correction that turns A and B into A+ and B+;
+- ``transfer/``: method C, the reference carried onto the low-res target by optimal transport;
+- ``correction/``: the incompressibility correction that turns A, B and C into A+, B+ and C+;
 - ``stage.py``: what the deform stage CLIs share (``--correct``, the output writer, diagnostics).
 
 Every room has the same layers, read top to bottom:
