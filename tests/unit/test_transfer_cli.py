@@ -1,0 +1,109 @@
+"""``riverstudy deform-transfer``: the stage over H5Part files, its outputs, C+ and errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from riverstudy.cli import main
+from riverstudy.config import load_config
+from riverstudy.deform.transfer.method import FieldWindow, TransferSettings, carry, frame_field
+from riverstudy.deform.transfer.sequence import sequence_lattice
+from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter, read_sequence
+from riverstudy.terrain.from_config import terrain_from_config
+from riverstudy.terrain.generate import save_terrain
+
+TINY = Path(__file__).resolve().parents[2] / "workflows" / "config" / "tiny.yaml"
+FRAMES = 4
+
+
+def channel_water(terrain, rng, count, frames, drift):
+    """Channel water moving downstream by ``drift`` (m of arc length) per frame."""
+    s = rng.uniform(terrain.emitter.s, 0.7 * terrain.outlet_s, count)
+    n = rng.uniform(-0.7, 0.7, count) * terrain.halfwidth(s)
+    lift = rng.uniform(0.005, 0.05, count)
+    out = []
+    for frame in range(frames):
+        points = terrain.surface_point(s + drift * frame, n)
+        points[:, 2] += lift
+        velocities = np.tile([0.3, 0.0, 0.0], (count, 1)) + rng.normal(0.0, 0.02, (count, 3))
+        out.append((points, velocities))
+    return out
+
+
+def write_sequence(path, frames, radius):
+    with ParticleSequenceWriter(path, {"seed": 1, "config": "x: 1"}, particle_radius=radius, frame_rate=20.0) as writer:
+        for index, (points, velocities) in enumerate(frames):
+            count = len(points)
+            writer.write_frame(0.05 * index, points, velocities, np.full(count, 1000.0), np.arange(count))
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("deform_transfer")
+    config = load_config(TINY)
+    base, deformed = terrain_from_config(config, "base"), terrain_from_config(config, "bend")
+    save_terrain(deformed, root / "T1.h5", config)
+    rng = np.random.default_rng(20)
+    radii = config["simulation"]["resolutions"]
+    write_sequence(root / "ref.h5", channel_water(base, rng, 1500, FRAMES, 0.02), radii["high"])
+    write_sequence(root / "target.h5", channel_water(deformed, rng, 200, FRAMES, 0.02), radii["low"])
+    write_sequence(root / "short.h5", channel_water(deformed, rng, 200, FRAMES - 1, 0.02), radii["low"])
+    (root / "config.yaml").write_text(yaml.safe_dump(config))
+    return root, config
+
+
+def run_stage(root, name, target="target.h5", *extra):
+    return main(["deform-transfer", "--config", str(root / "config.yaml"), "--threads", "1",
+                 "--reference", str(root / "ref.h5"), "--target", str(root / target),
+                 "--deformed-terrain", str(root / "T1.h5"), "--out", str(root / f"{name}.h5"),
+                 "--diagnostics", str(root / f"{name}.json"), *extra])
+
+
+def test_the_stage_writes_what_the_plain_array_api_computes(study):
+    root, config = study
+    assert run_stage(root, "C") == 0
+    written = read_sequence(root / "C.h5")
+    reference, target = read_sequence(root / "ref.h5"), read_sequence(root / "target.h5")
+    assert len(written) == FRAMES
+    settings = TransferSettings.from_config(config["method_c"], config["method_a"])
+    with ParticleSequenceReader(root / "ref.h5") as ref_reader, ParticleSequenceReader(root / "target.h5") as tgt_reader:
+        lattice = sequence_lattice(ref_reader, tgt_reader, settings, None)
+        radii = ref_reader.particle_radius, tgt_reader.particle_radius
+        split = settings.lengths(radii[1]).velocity_split
+    # the stage's frames are the plain-array API's, frame by frame, with the window's averages
+    window = FieldWindow(settings.time_window)
+    fields = [out for ref, tgt in zip(reference, target)
+              for out in window.push(frame_field(lattice, ref.positions, radii[0], tgt.positions, radii[1],
+                                                 settings)[0])] + window.finish()
+    for frame, ref, tgt, field in zip(written, reference, target, fields):
+        expected = carry(field, lattice, ref.positions, ref.velocities, tgt.positions, tgt.velocities, split)
+        np.testing.assert_allclose(frame.positions, expected.positions, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(frame.velocities, expected.velocities, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(frame.ids, ref.ids)
+        assert frame.time == ref.time
+    diagnostics = json.loads((root / "C.json").read_text())
+    assert diagnostics["method"] == "C" and diagnostics["stage"] == "deform-transfer"
+    assert len(diagnostics["frames"]) == FRAMES and diagnostics["particles_total"] == 1500 * FRAMES
+    assert diagnostics["timings"]["transport_s"] > 0
+    assert diagnostics["provenance"]["method"] == "C"
+
+
+def test_correct_gives_c_plus_with_the_correction_diagnostics(study):
+    root, _ = study
+    assert run_stage(root, "C-plus", "target.h5", "--correct") == 0
+    diagnostics = json.loads((root / "C-plus.json").read_text())
+    assert diagnostics["method_diagnostics"]["method"] == "C"
+    with ParticleSequenceReader(root / "C-plus.h5") as reader:
+        assert reader.attrs["method"] == "C+" and len(reader) == FRAMES
+
+
+def test_sequences_of_different_lengths_are_refused_and_nothing_is_written(study, capsys):
+    root, _ = study
+    assert run_stage(root, "bad", "short.h5") != 0
+    assert "frames" in capsys.readouterr().err
+    assert not (root / "bad.h5").exists() and not (root / "bad.json").exists()
