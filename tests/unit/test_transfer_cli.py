@@ -13,9 +13,10 @@ from riverstudy.cli import main
 from riverstudy.config import load_config
 from riverstudy.deform.transfer.method import FieldWindow, TransferSettings, carry, frame_field
 from riverstudy.deform.transfer.sequence import sequence_lattice
-from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter, read_sequence
+from riverstudy.io.particles import ParticleSequenceReader, read_sequence
 from riverstudy.terrain.from_config import terrain_from_config
 from riverstudy.terrain.generate import save_terrain
+from tests.unit.test_pca_cli import write_sequence
 
 TINY = Path(__file__).resolve().parents[2] / "workflows" / "config" / "tiny.yaml"
 FRAMES = 4
@@ -33,13 +34,6 @@ def channel_water(terrain, rng, count, frames, drift):
         velocities = np.tile([0.3, 0.0, 0.0], (count, 1)) + rng.normal(0.0, 0.02, (count, 3))
         out.append((points, velocities))
     return out
-
-
-def write_sequence(path, frames, radius):
-    with ParticleSequenceWriter(path, {"seed": 1, "config": "x: 1"}, particle_radius=radius, frame_rate=20.0) as writer:
-        for index, (points, velocities) in enumerate(frames):
-            count = len(points)
-            writer.write_frame(0.05 * index, points, velocities, np.full(count, 1000.0), np.arange(count))
 
 
 @pytest.fixture(scope="module")
