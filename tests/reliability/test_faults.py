@@ -281,7 +281,7 @@ def test_an_edited_config_reruns_only_what_reads_the_edit_and_keeps_the_finished
     edited = write_config(tmp_path / "edited.yaml", method_b={"groups": 3})
     run = run_snakemake_cli("--configfile", str(edited), "-n", cwd=tiny_study)
     jobs = planned_jobs(run.stdout + run.stderr)
-    assert "deform_pca" in jobs and not {"terrain", "simulate", "deform_field"} & set(jobs), jobs
+    assert "deform_pca" in jobs and not {"terrain", "simulate", "deform_field", "deform_transfer"} & set(jobs), jobs
     assert {path: path.read_bytes() for path in finished} == finished
 
 

@@ -383,7 +383,7 @@ def test_every_job_ran_through_slurm_with_the_resources_it_asked_for(slurm_study
     config = load_config(TINY)
     granted = {key: row for row in slurm_study.accounting for key in [runs[row["JobName"]].jobs[row["JobIDRaw"]]]}
     for key, row in granted.items():
-        if key[0] in {"simulate", "deform_field", "deform_pca"}:
+        if key[0] in {"simulate", "deform_field", "deform_pca", "deform_transfer"}:
             assert int(row["ReqCPUS"]) == config["study"]["threads"], (key, row)
         if key[0] == "metrics":
             assert int(row["ReqCPUS"]) == config["study"]["metrics_threads"], (key, row)

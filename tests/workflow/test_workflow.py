@@ -147,7 +147,8 @@ def test_a_code_change_reruns_exactly_the_stages_it_touches(tiny_study, tmp_path
     jobs = planned_jobs(planned)
     assert jobs == planned_jobs(forced)
     assert jobs[rule] > 1 and {"summarize", "sweep_point", "report"} <= set(jobs)
-    assert not {"terrain", "simulate", "deform_field", "deform_pca", "render_terrain", "figure_scenes"} & set(jobs)
+    assert not {"terrain", "simulate", "deform_field", "deform_pca", "deform_transfer", "render_terrain",
+                "figure_scenes"} & set(jobs)
     downstream = set(jobs) - {rule}
     assert planned_reasons(planned) == {"params have changed since last execution": {rule},
                                         "input files updated by another job": downstream}
