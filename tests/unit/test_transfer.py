@@ -11,8 +11,10 @@ from riverstudy.config import validate_config
 from riverstudy.deform.field.method import interpolate
 from riverstudy.deform.transfer.method import (
     FieldWindow,
+    KeyFrameFields,
     TransferSettings,
     bin_particles,
+    is_key_frame,
     frame_field,
     transfer,
     transfer_lattice,
@@ -186,3 +188,18 @@ def test_field_window_is_the_truncated_centred_mean():
         for got, want in zip(out, expected):
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
         assert len(window.fields) <= size
+
+
+def test_key_frames_and_the_fields_between_them_linear_in_time():
+    assert [i for i in range(8) if is_key_frame(i, 8, 3)] == [0, 3, 6, 7]
+    assert [i for i in range(5) if is_key_frame(i, 5, 1)] == [0, 1, 2, 3, 4]
+    rng = np.random.default_rng(7)
+    start, slope = rng.normal(size=(2, 2, 2, 3)), rng.normal(size=(2, 2, 2, 3))
+    truth = [start + slope * t for t in range(8)]  # a map changing linearly in time is recovered exactly
+    between = KeyFrameFields()
+    fields = [f for i in range(8) if is_key_frame(i, 8, 3) for f in between.add(i, truth[i])]
+    assert len(fields) == 8
+    for got, want in zip(fields, truth):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="increase"):
+        between.add(7, truth[7])

@@ -101,3 +101,15 @@ def test_sequences_of_different_lengths_are_refused_and_nothing_is_written(study
     assert run_stage(root, "bad", "short.h5") != 0
     assert "frames" in capsys.readouterr().err
     assert not (root / "bad.h5").exists() and not (root / "bad.json").exists()
+
+
+def test_a_plan_stride_solves_plans_on_the_key_frames_only(study):
+    root, config = study
+    stride_config = dict(config, method_c=dict(config["method_c"], plan_stride=FRAMES - 1))
+    (root / "stride.yaml").write_text(yaml.safe_dump(stride_config))
+    assert main(["deform-transfer", "--config", str(root / "stride.yaml"), "--threads", "1",
+                 "--reference", str(root / "ref.h5"), "--target", str(root / "target.h5"),
+                 "--out", str(root / "stride.h5"), "--diagnostics", str(root / "stride.json")]) == 0
+    frames = json.loads((root / "stride.json").read_text())["frames"]
+    assert [frame["frame"] for frame in frames if "bins" in frame] == [0, FRAMES - 1]
+    assert len(read_sequence(root / "stride.h5")) == FRAMES

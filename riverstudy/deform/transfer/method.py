@@ -70,6 +70,7 @@ class TransferSettings:
     max_iterations: int  # entropic only: Sinkhorn iterations at most
     tolerance: float  # entropic only: Sinkhorn stop threshold
     time_window: int  # fields averaged over this many frames (centred)
+    plan_stride: int  # a plan every this many frames, fields interpolated in time between
     velocity_split: float  # scale separating large-scale from small-scale velocity, in target spacings
     laplace_solver: str
     cg_preconditioner: str
@@ -85,7 +86,7 @@ class TransferSettings:
             cell=float(m["cell"]), map_cells=int(m["map_cells"]), lattice_padding=float(m["lattice_padding"]), solver=m["solver"],
             blur=float(m["blur"]), mass_relaxation=None if relaxation is None else float(relaxation),
             max_iterations=int(m["max_iterations"]), tolerance=float(m["tolerance"]),
-            time_window=int(m["time_window"]), velocity_split=float(m["velocity_split"]),
+            time_window=int(m["time_window"]), plan_stride=int(m["plan_stride"]), velocity_split=float(m["velocity_split"]),
             laplace_solver=method_a["solver"], cg_preconditioner=method_a["cg_preconditioner"],
             cg_tolerance=float(method_a["cg_tolerance"]), cg_max_iterations=int(method_a["cg_max_iterations"]),
             direct_max_unknowns=int(method_a["direct_max_unknowns"]),
@@ -313,6 +314,34 @@ def transfer(reference_positions: np.ndarray, reference_velocities: np.ndarray, 
 
 
 # ------------------------------------------------------------------------ time
+def is_key_frame(index: int, frames: int, stride: int) -> bool:
+    """Whether frame ``index`` of ``frames`` gets its own plan: every ``stride``-th frame and the last."""
+    return index % stride == 0 or index == frames - 1
+
+
+class KeyFrameFields:
+    """Fields of the frames between two key frames, linear in time between the key frames' fields.
+
+    ``add(index, field)`` takes the field of key frame ``index`` and returns the fields of every frame
+    since the previous key frame up to this one, in frame order (the first key frame: its own).
+    """
+
+    def __init__(self):
+        self.last: tuple[int, np.ndarray] | None = None
+
+    def add(self, index: int, field: np.ndarray) -> list[np.ndarray]:
+        if self.last is None:
+            self.last = (index, field)
+            return [field]
+        start, previous = self.last
+        if index <= start:
+            raise ValueError(f"key frames must increase: {index} after {start}")
+        fields = [previous + (field - previous) * ((frame - start) / (index - start))
+                  for frame in range(start + 1, index)] + [field]
+        self.last = (index, field)
+        return fields
+
+
 class FieldWindow:
     """Centred moving average of per-frame fields over ``window`` frames, truncated at the ends.
 

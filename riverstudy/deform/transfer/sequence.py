@@ -2,9 +2,10 @@
 
 ``transfer_sequence`` reads both sequences one frame pair at a time: every pair gives its
 field on one lattice shared by the whole sequence (enclosing every frame of both sets plus
-``method_c.lattice_padding``), ``FieldWindow`` averages the fields over ``method_c.time_window``
+``method_c.lattice_padding``; a plan every ``method_c.plan_stride`` frames, the fields between
+interpolated linearly by ``KeyFrameFields``), ``FieldWindow`` averages the fields over ``method_c.time_window``
 frames, and each reference frame is carried by its averaged field (velocities from its own
-target frame) into the writer. At most ``time_window`` frame pairs and fields are held.
+target frame) into the writer. At most ``time_window + plan_stride`` frame pairs and fields are held.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from riverstudy.budget import check_memory
 from riverstudy.deform.field.lattice import Lattice
 from riverstudy.deform.field.method import StreamingSummary
 from riverstudy.deform.field.sequence import INVERTED_VOLUME_CHANGE, LATTICE_NODE_BYTES, frame_box, inverted_entry
-from riverstudy.deform.transfer.method import FieldWindow, TransferSettings, carry, frame_field
+from riverstudy.deform.transfer.method import (FieldWindow, KeyFrameFields, TransferSettings, carry, frame_field,
+                                               is_key_frame)
 from riverstudy.io.particles import ParticleSequenceReader, check_paired
 
 log = logging.getLogger(__name__)
@@ -47,10 +49,11 @@ def sequence_lattice(reference: ParticleSequenceReader, target: ParticleSequence
     boxes = [frame_box(reader, index) for reader in (reference, target) for index in range(len(reader))]
     lengths = settings.lengths(target.particle_radius)
     lattice = Lattice.enclosing(boxes, lengths.map_spacing, lengths.padding)
-    # the fields of the time window, and the transport's lattice (map_cells^3 more nodes) while binning
-    nodes = lattice.n_nodes * (settings.time_window + 1 + settings.map_cells**3)
+    # the fields of the time window and of the frames between two plans, and the transport's lattice
+    # (map_cells^3 more nodes) while binning
+    nodes = lattice.n_nodes * (settings.time_window + settings.plan_stride + 1 + settings.map_cells**3)
     check_memory(f"method C's lattice of {lattice.shape} nodes and {settings.time_window} field(s)",
-                 nodes * LATTICE_NODE_BYTES, memory_budget_mb, "raise method_c.cell or lower method_c.time_window")
+                 nodes * LATTICE_NODE_BYTES, memory_budget_mb, "raise method_c.cell or lower method_c.time_window or plan_stride")
     return lattice
 
 
@@ -80,18 +83,25 @@ def transfer_sequence(reference: ParticleSequenceReader, target: ParticleSequenc
             run.frames[index]["uncovered"] = carried.uncovered
             run.timings["apply_s"] += time.perf_counter() - tick
 
+    key_frames = KeyFrameFields()
+    frames = len(reference)
     pairs = zip(reference, target)
-    for index, (ref_frame, tgt_frame) in enumerate(tqdm(pairs, total=len(reference), desc="method C",
-                                                        unit="frame", disable=None)):
+    for index, (ref_frame, tgt_frame) in enumerate(tqdm(pairs, total=frames, desc="method C", unit="frame",
+                                                        disable=None)):
+        run.frames.append({"frame": index, "reference": len(ref_frame), "target": len(tgt_frame)})
+        pending.append((index, ref_frame, tgt_frame))
+        if not is_key_frame(index, frames, settings.plan_stride):
+            continue
         tick = time.perf_counter()
         field_now, stats = frame_field(lattice, ref_frame.positions, reference.particle_radius, tgt_frame.positions,
                                        target.particle_radius, settings, memory_budget_mb)
+        fields = key_frames.add(index, field_now)
         seconds = time.perf_counter() - tick
         run.timings["transport_s"] += seconds
-        run.frames.append(dict(stats, frame=index, seconds=seconds, reference=len(ref_frame), target=len(tgt_frame)))
-        log.debug("method C frame %d/%d: %s", index + 1, len(reference), stats)
-        pending.append((index, ref_frame, tgt_frame))
-        emit(window.push(field_now))
+        run.frames[index].update(stats, seconds=seconds)
+        log.debug("method C frame %d/%d: %s", index + 1, frames, stats)
+        for field_of_frame in fields:
+            emit(window.push(field_of_frame))
     emit(window.finish())
     run.volume_change = volume_change.result()
     if run.inverted_particles:
