@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import platform
 import time
 
 import numpy as np
@@ -26,6 +25,7 @@ import numpy as np
 from riverstudy.config import validate_config
 from riverstudy.deform.transfer.method import TransferSettings, frame_field, transfer_lattice
 from riverstudy.deform.field.method import deform_frame
+from riverstudy.io.provenance import cpu_model
 from riverstudy.sph.kernels import spacing_of
 from riverstudy.sph.scenes import block_lattice
 
@@ -33,17 +33,6 @@ HIGH, LOW = 0.01, 0.02
 SOLVERS = {"exact": {"solver": "exact"},
            "entropic balanced": {"solver": "entropic", "mass_relaxation": None},
            "entropic semi-relaxed": {"solver": "entropic", "mass_relaxation": 3.0}}
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as handle:
-            for line in handle:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def cases(length: float) -> dict:
