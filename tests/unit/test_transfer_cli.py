@@ -11,7 +11,8 @@ import yaml
 
 from riverstudy.cli import main
 from riverstudy.config import load_config
-from riverstudy.deform.transfer.method import FieldWindow, TransferSettings, carry, frame_field
+from riverstudy.deform.transfer.method import (FieldWindow, KeyFrameFields, TransferSettings, carry, frame_field,
+                                               is_key_frame)
 from riverstudy.deform.transfer.sequence import sequence_lattice
 from riverstudy.io.particles import ParticleSequenceReader, read_sequence
 from riverstudy.terrain.from_config import terrain_from_config
@@ -69,11 +70,15 @@ def test_the_stage_writes_what_the_plain_array_api_computes(study):
         lattice = sequence_lattice(ref_reader, tgt_reader, settings, None)
         radii = ref_reader.particle_radius, tgt_reader.particle_radius
         split = settings.lengths(radii[1]).velocity_split
-    # the stage's frames are the plain-array API's, frame by frame, with the window's averages
-    window = FieldWindow(settings.time_window)
-    fields = [out for ref, tgt in zip(reference, target)
-              for out in window.push(frame_field(lattice, ref.positions, radii[0], tgt.positions, radii[1],
-                                                 settings)[0])] + window.finish()
+    # the stage's frames are the plain-array API's, frame by frame: plans on the key frames, the
+    # fields between them interpolated, then the window's averages
+    between, window = KeyFrameFields(), FieldWindow(settings.time_window)
+    fields = [out for index, (ref, tgt) in enumerate(zip(reference, target))
+              if is_key_frame(index, FRAMES, settings.plan_stride)
+              for key_field in between.add(index, frame_field(lattice, ref.positions, radii[0], tgt.positions,
+                                                              radii[1], settings)[0])
+              for out in window.push(key_field)] + window.finish()
+    assert settings.plan_stride > 1  # the default: the test sees interpolated frames
     for frame, ref, tgt, field in zip(written, reference, target, fields):
         expected = carry(field, lattice, ref.positions, ref.velocities, tgt.positions, tgt.velocities, split)
         np.testing.assert_allclose(frame.positions, expected.positions, rtol=0, atol=1e-12)

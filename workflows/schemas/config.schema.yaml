@@ -260,7 +260,7 @@ properties:
       max_iterations: {type: integer, minimum: 1, maximum: 1000000, default: 3000, description: "entropic only: Sinkhorn iterations at most per plan"}
       tolerance: {type: number, exclusiveMinimum: 0, maximum: 1, default: 1.0e-7, description: "entropic only: Sinkhorn stops once the change of its scaling vectors is below this"}
       time_window: {type: integer, minimum: 1, maximum: 100000, default: 3, description: "each frame's map is the mean of the maps of this many frames centred on it (truncated at the ends): coherence in time"}
-      plan_stride: {type: integer, minimum: 1, maximum: 100000, default: 1, description: "a transport plan every this many frames (and the last), the maps of the frames between interpolated linearly in time: the plan is most of method C's cost"}
+      plan_stride: {type: integer, minimum: 1, maximum: 100000, default: 3, description: "a transport plan every this many frames (and the last), the maps of the frames between interpolated linearly in time: the plan is most of method C's cost (measured in benchmarks/README.md)"}
       velocity_split: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 2.0, description: "scale separating the target's large-scale velocity from the reference's small-scale part, in target particle spacings"}
 
   correction:
