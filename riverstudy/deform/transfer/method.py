@@ -3,23 +3,24 @@
 Per frame, three steps on plain arrays:
 
 1. **Mass-preserving correspondence.** Both particle sets are binned on the nodes of a regular
-   lattice of spacing ``cell`` (trilinear splat): each node holds the volume of the particles
-   around it (each particle weighted by its own volume, V = (2 r)^3 of its set). The target's
-   bin volumes are scaled to the reference's total, so the reference's water is what gets
+   lattice of spacing ``cell``: each particle's water body (its cube of side 2 r, volume
+   V = (2 r)^3 of its set) is splatted trilinearly onto the nodes (``bin_particles``). The
+   target's bin volumes are scaled to the reference's total, so the reference's water is what gets
    distributed, in the proportions of the target's. An optimal transport plan P between the two
    bin measures (squared distance cost) says where each reference bin's water goes; each bin's
    displacement is its plan-weighted barycentre: D_k = sum_l P_kl / a_k (y_l - c_k).
-   ``exact``: the network simplex (POT's ``ot.emd``): no blur, and the identity for identical
-   measures; ``entropic``: POT's semi-relaxed Sinkhorn (the target marginal penalised by
-   KL with weight ``mass_relaxation``^2, so a local surplus stays local instead of shifting the
-   whole river), debiased by the reference's transport onto itself so that identical sets give
-   D = 0. ``benchmarks/transfer_solvers.py`` measures both (accuracy and time); ``exact`` is
-   the default.
+   ``exact`` (default): the network simplex (POT's ``ot.emd``): no blur, and the identity for
+   identical measures; ``entropic``: POT's Sinkhorn, balanced or semi-relaxed (the target
+   marginal penalised by KL with weight ``mass_relaxation``^2, so a local surplus stays local
+   instead of shifting the whole river), debiased by the reference's transport onto itself so
+   that identical sets give D = 0. ``benchmarks/transfer_solvers.py`` measured them: the
+   balanced entropic plan is as accurate as the exact one and 8-18x slower, the semi-relaxed one
+   does not follow a rigid motion of a few cells.
 2. **Smooth in space.** The bin displacements are the constraints of method A's Laplace lattice
    (``riverstudy.deform.field``: ``assign_correspondences`` with the trilinear splat, then
-   ``solve_laplace``) on the same lattice; every reference particle moves by the trilinearly
-   interpolated field (``deform_frame``), so neighbours stay neighbours and the high-res
-   detail inside a cell survives.
+   ``solve_laplace``) on the map's lattice, ``map_cells`` bins per node spacing; every reference
+   particle moves by the trilinearly interpolated field (``deform_frame``), so neighbours stay
+   neighbours and the high-res detail inside a map cell survives.
 3. **Velocities.** u' = S_target(x') + (u - S_reference(x)): the target's large-scale velocity at
    the new position plus the reference's small-scale part. S is a normalised trilinear
    convolution at the scale ``velocity_split``: velocities are averaged onto the nodes of a
@@ -29,7 +30,9 @@ Per frame, three steps on plain arrays:
    cell of x', the reference's own large-scale velocity is kept (counted as ``uncovered``).
 
 Coherence in time: ``FieldWindow`` averages the per-frame fields over a centred window of
-frames (truncated at the ends), all frames sharing one lattice; the sequence layer uses it.
+frames (truncated at the ends), all frames sharing one lattice; ``KeyFrameFields`` interpolates
+the fields linearly between frames with a plan (every ``plan_stride``-th); the sequence layer
+uses both.
 
 Identical reference and target give back the reference bit for bit: the exact plan is the
 identity, every D_k is 0 exactly (P_kk / a_k = 1 and y_k - c_k = 0), the all-zero constraints
