@@ -7,14 +7,15 @@ import json
 from pathlib import Path
 
 from riverstudy.io.provenance import short_digest
-from riverstudy.study.names import (METHOD_STEMS, core_stem, display, is_corrected, is_method, label_of, method_of,
-                                    method_stem, split_variant, variant)
+from riverstudy.study.names import (METHOD_STEMS, core_stem, display, floor_pair, floor_stems, is_corrected, is_method,
+                                    label_of, method_of, method_stem, replicate_stem, split_replicate, split_variant,
+                                    variant)
 from riverstudy.study.sweeps import point_deformation, variant_values
 
 # Benchmarks of the stages a label's cost is made of: rule name -> prefix of its readable name
-SIMULATE, FIELD, PCA = "simulate", "deform_field", "deform_pca"
-STAGE_PREFIXES = {SIMULATE: "sim", FIELD: "field", PCA: "pca"}
-PCA_METHODS = ("B", "B-flow")
+SIMULATE, FIELD, PCA, TRANSFER = "simulate", "deform_field", "deform_pca", "deform_transfer"
+STAGE_PREFIXES = {SIMULATE: "sim", FIELD: "field", PCA: "pca", TRANSFER: "transfer"}
+TARGET_METHODS = {"B": PCA, "B-flow": PCA, "C": TRANSFER}  # methods fitted to the low-res target: their stage
 CONFIG_DIGEST_LENGTH = 16  # hex digits of the effective config's SHA-256 in its file name
 
 
@@ -45,8 +46,15 @@ class Study:
         self.results = Path(results)
         seeds = config["simulation"]["seeds"]
         self.reference_seed = seeds["reference"]
-        self.truth_seed, self.floor_seed = seeds["ground_truth"]
         self.target_seed = seeds["target"]
+        self.ground_truth_seeds = list(seeds["ground_truth"])
+        self.truth_seed, self.floor_seed = self.ground_truth_seeds[:2]
+        self.floor_stems = floor_stems(self.ground_truth_seeds)  # every pair of ground-truth seeds
+        self.replicate_seeds = list(seeds["replicates"])
+        clash = sorted(set(self.replicate_seeds) & {self.reference_seed, self.target_seed})
+        if clash:
+            raise ValueError(f"simulation.seeds.replicates {self.replicate_seeds} repeats the reference or target "
+                             f"seed {clash}: a replicate must come from inputs of other seeds")
         self.methods = config["study"]["methods"]
         self.baselines = config["study"]["baselines"]
         self.deformations = sorted(config["deformations"])
@@ -54,6 +62,9 @@ class Study:
         self.first_deformation = self.deformations[0]
         self.compared = [METHOD_STEMS[m] for m in self.methods] + list(self.baselines)  # stems of every label
         self.comparisons = [(d, stem) for d in self.deformations for stem in self.compared]
+        # every label again from inputs of each replicate seed (reference and target runs)
+        self.replicate_comparisons = [(d, replicate_stem(stem, seed)) for d, stem in self.comparisons
+                                      for seed in self.replicate_seeds]
         self.has_sweep = bool(config["sweeps"]["table"])
         # per-deformation figures; Figure 5 needs both B variants, Figures 6-7 A and B
         self.figure_kinds = ["width"] + (["fig6", "fig7"] if {"A", "B"} <= set(self.methods) else []) + (
@@ -113,32 +124,49 @@ class Study:
     def sim_path(self, terrain: str, resolution: str, seed: int, ext: str = "h5") -> Path:
         return self.results / "sim" / terrain / f"{resolution}-seed{seed}.{ext}"
 
-    def reference_run(self) -> Path:
-        return self.sim_path("base", "high", self.reference_seed)
+    def reference_run(self, stem: str = "") -> Path:
+        """The stored high-res run on the base terrain a method deforms (a replicate's: its seed's)."""
+        seed = split_replicate(stem)[1] if stem else None
+        return self.sim_path("base", "high", self.reference_seed if seed is None else seed)
 
     def truth_run(self, deformation: str, seed: int | None = None) -> Path:
         return self.sim_path(deformation, "high", self.truth_seed if seed is None else seed)
 
     def target_run(self, deformation: str, resolution: str = "low") -> Path:
-        return self.sim_path(deformation, resolution, self.target_seed)
+        """The low-res target run (``resolution`` a low-res variant, or a replicate 'low-r<seed>')."""
+        resolution, seed = split_replicate(resolution)
+        return self.sim_path(deformation, resolution, self.target_seed if seed is None else seed)
 
     def deform_path(self, deformation: str, stem: str, suffix: str = ".h5") -> Path:
         return self.results / "deform" / deformation / f"{stem}{suffix}"
 
     @staticmethod
     def target_of(stem: str) -> str:
-        """The low-res target run a method-B variant (or the low baseline) was fitted to."""
-        return variant("low", split_variant(core_stem(stem))[1], "low")
+        """The low-res target run a method-B or -C variant (or the low baseline) was fitted to (with its
+        replicate part: 'B-r11' was fitted to 'low-r11')."""
+        unreplicated, seed = split_replicate(stem)
+        target = variant("low", split_variant(core_stem(unreplicated))[1], "low")
+        return target if seed is None else f"{target}-r{seed}"
+
+    def comparison_truth(self, deformation: str, stem: str) -> Path:
+        """The ground truth a label is compared with: the first ground-truth seed's run, or for a
+        further noise-floor pair 'floor-<a>-<b>' seed a's."""
+        pair = floor_pair(stem)
+        return self.truth_run(deformation, pair[0] if pair else None)
 
     def candidate_run(self, deformation: str, stem: str) -> Path:
         """The particle sequence a label compares with the ground truth."""
+        pair = floor_pair(stem)
+        if pair:
+            return self.truth_run(deformation, pair[1])
         if is_method(stem):
             return self.deform_path(deformation, stem)
         base = method_of(stem)
         if base == "low":
             return self.target_run(deformation, stem)
         if base == "medium":
-            return self.sim_path(deformation, "medium", self.target_seed)
+            seed = split_replicate(stem)[1]
+            return self.sim_path(deformation, "medium", self.target_seed if seed is None else seed)
         return self.truth_run(deformation, self.floor_seed)
 
     def method_diagnostics(self, deformation: str, stem: str) -> list[Path]:
@@ -152,7 +180,8 @@ class Study:
 
     def extra_results(self, deformation: str) -> dict[str, Path]:
         """Figure 7's extra panels: the variants beyond the paper's A and B."""
-        return {m: self.deform_path(deformation, METHOD_STEMS[m]) for m in ("B-flow", "A+", "B+") if m in self.methods}
+        return {m: self.deform_path(deformation, METHOD_STEMS[m]) for m in ("B-flow", "A+", "B+", "C", "C+")
+                if m in self.methods}
 
     # ------------------------------------------------------------------ costs
     def stage_costs(self, deformation: str, stem: str) -> list[str]:
@@ -161,9 +190,9 @@ class Study:
         base = method_of(stem)
         if base == "A":  # a corrected variant corrects in the method's own stage
             return [self.benchmark_path(FIELD, f"{d}/{stem}")]
-        if base in PCA_METHODS:
+        if base in TARGET_METHODS:
             return [self.benchmark_path(SIMULATE, f"{d}/{self.target_of(core)}-seed{self.target_seed}"),
-                    self.benchmark_path(PCA, f"{d}/{stem}")]
+                    self.benchmark_path(TARGET_METHODS[base], f"{d}/{stem}")]
         if base == "medium":
             return [self.benchmark_path(SIMULATE, f"{d}/medium-seed{self.target_seed}")]
         # the low-res baseline: the target run as it is
@@ -215,11 +244,17 @@ class Study:
         terrain = variant(point_deformation(point, self.config), values, "terrain")
         stems = [method_stem(method, values) for method in self.config["sweeps"]["methods"]]
         stems.append(variant("low", values, "low"))
+        if self.config["sweeps"]["medium_reference"]:  # the stability map's second reference line
+            stems.append("medium")
         return [(terrain, stem) for stem in stems]
 
     def sweep_point_inputs(self, point: dict) -> dict[str, list | Path]:
         comparisons = self.sweep_comparisons(point)
-        return self.summarize_inputs(comparisons) | {"floor": self.metrics_table(comparisons[0][0], "floor")}
+        return self.summarize_inputs(comparisons) | {"floor": self.floor_tables(comparisons[0][0])}
+
+    def floor_tables(self, deformation: str) -> list[Path]:
+        """The noise-floor comparisons of a terrain: one per pair of ground-truth seeds."""
+        return [self.metrics_table(deformation, stem) for stem in self.floor_stems]
 
     @staticmethod
     def sweep_point_arguments(point: dict) -> str:

@@ -26,13 +26,15 @@ from riverstudy.io.tables import as_bool, read_table
 from riverstudy.study.sweeps import PARAMETER_NAMES, SWEEP_KEYS
 from matplotlib.lines import Line2D
 
-from riverstudy.viz.plots import (BREAKDOWN_STYLE, FLOOR_STYLE, TIMES, axis_name, error_name, family_lines, figure,
-                                  legend_below, method_order, method_style, plain_log_ticks, save_figure, style_legend)
+from riverstudy.viz.plots import (BREAKDOWN_STYLE, FLOOR_STYLE, TIMES, axis_name, dodge, error_name, family_lines,
+                                  figure, legend_below, method_order, method_style, plain_log_ticks, save_figure,
+                                  style_legend)
 
 SWEEP_PARAMETERS = tuple(SWEEP_KEYS)  # the swept keys (riverstudy.study.sweeps), in the study's order
 VARIED = "varied"
 DEFAULT_POINT = "default"
 BROKEN_COLOR = "black"  # not a method colour: the marks stay readable on every line
+MEDIUM_REFERENCE = "medium-res"  # the medium-res re-simulation (sweeps.medium_reference): a reference line
 
 
 def read_sweep(path, columns=()) -> pd.DataFrame:
@@ -105,20 +107,24 @@ def _styles(table: pd.DataFrame):
     return method_style(method_order(table["method"])), family_lines(table["terrain"])
 
 
-def _lines(ax, rows: pd.DataFrame, x: str, y: str, methods, families) -> set[str]:
+def _lines(ax, rows: pd.DataFrame, x: str, y: str, methods, families, log_x: bool = False) -> set[str]:
     """One line per (terrain, method) that the sweep moves (a method at one value only, e.g. A in a
     method-B parameter's sweep, is left out, unless the sweep has one value only: then each
-    method is its point): colour and marker the method's, line style the family's. Returns the
-    methods drawn."""
+    method is its point): colour and marker the method's, line style the family's, each method
+    offset a little along x (``dodge``) so coinciding lines stay apart. Returns the methods drawn."""
     drawn = set()
     single = rows[x].nunique() < 2
+    span = (float(rows[x].min()), float(rows[x].max())) if len(rows) else (0.0, 1.0)
+    order = list(methods)
     for (terrain, method), line in rows.groupby(["terrain", "method"], sort=False):
         if line[x].nunique() < 2 and not single:
             continue
         values = line[y].to_numpy(dtype=float)
         values = np.where(np.isfinite(values) & (values > 0), values, np.nan)  # log axes: unshowable -> gap
         color, marker = methods[method]
-        ax.plot(line[x], values, ls=families[terrain], marker=marker, ms=4, color=color)
+        shifted = line[x] if single else dodge(line[x].to_numpy(dtype=float), order.index(method), len(order), span,
+                                               log_x)
+        ax.plot(shifted, values, ls=families[terrain], marker=marker, ms=4, color=color)
         drawn.add(method)
     if single and len(rows):
         ax.set_xticks(sorted(rows[x].unique()))
@@ -148,10 +154,11 @@ def sweep_figure(path, table: pd.DataFrame, errors: list[str], breakdown_multipl
         for ax, column in zip(row_axes, columns):
             if index == 0:  # each column's measure named once, above it
                 ax.set_title("wall time" if column == "wall_time_s" else axis_name(column))
-            drawn |= _lines(ax, rows, parameter, column, methods, families)
+            log_x = _log_scale_fits(rows[parameter].to_numpy(dtype=float))
+            drawn |= _lines(ax, rows, parameter, column, methods, families, log_x)
             ax.set_yscale("log")
             plain_log_ticks(ax, "y")
-            if _log_scale_fits(rows[parameter].to_numpy(dtype=float)):
+            if log_x:
                 ax.set_xscale("log")
                 plain_log_ticks(ax, "x")
             if column == "wall_time_s":
@@ -185,23 +192,26 @@ def breakdown_points(rows: pd.DataFrame, error: str, threshold: float, parameter
     out = []
     for row in rows.to_dict("records"):
         value = float(row[error]) if row[error] is not None else float("nan")
+        # the interval of the multiple (summary *_lo, *_hi; the value itself without one): the error
+        # breaks down only where the interval's lower end is above the threshold (significantly)
+        low, high = (float(row.get(f"{error}{end}", value)) for end in ("_lo", "_hi"))
         if row["reason"] and not own_error_only:
             reason = row["reason"]
         elif math.isnan(value):
             reason = "no result (NaN error)"
         elif math.isinf(value):
             reason = "infinite error"
-        elif value > threshold:
+        elif low > threshold:
             reason = f"{error_name(error)} > {threshold:g} x floor"
         elif row["breaks_down"] and not own_error_only:
             reason = f"another error > {threshold:g} x floor"
         else:
             reason = ""
         out.append({"label": row["label"], "terrain": row["terrain"], "method": row["method"],
-                    parameter: row[parameter], "error_name": error, "error": value, "broken": bool(reason),
-                    "reason": reason})
-    return pd.DataFrame(out, columns=["label", "terrain", "method", parameter, "error_name", "error", "broken",
-                                      "reason"])
+                    parameter: row[parameter], "error_name": error, "error": value, "error_lo": low,
+                    "error_hi": high, "broken": bool(reason), "reason": reason})
+    return pd.DataFrame(out, columns=["label", "terrain", "method", parameter, "error_name", "error", "error_lo",
+                                      "error_hi", "broken", "reason"])
 
 
 def first_breakdown(points: pd.DataFrame, parameter: str = "strength") -> dict[str, float]:
@@ -212,15 +222,58 @@ def first_breakdown(points: pd.DataFrame, parameter: str = "strength") -> dict[s
     return {"/".join(str(k) for k in key): float(group[parameter].min()) for key, group in broken.groupby(keys)}
 
 
+BRACKET_POINTS = 2  # an onset is bracketed by this many holding points below it and broken points from it on
+BRACKET_COLUMNS = ["terrain", "method", "error_name", "onset", "last_holding", "holding_below", "broken_from_onset",
+                   "bracketed", "verdict"]
+
+
+def onset_bracket(panel: pd.DataFrame, parameter: str = "strength") -> dict:
+    """Where one (family, method)'s error breaks down and how well the sweep brackets it.
+
+    The onset is the smallest ``parameter`` at which the error broke down; ``last_holding`` the
+    largest one below it at which it held. It is ``bracketed`` when at least ``BRACKET_POINTS``
+    points below the onset hold and at least as many from the onset on are broken (a breakdown
+    that comes and goes between tested points is not). The verdict says it in words: 'breaks
+    down at 2 (holds at 1.5)', 'broken from the first point (0.5)' or 'holds to 3'.
+    """
+    values = panel.sort_values(parameter)
+    broken = values.loc[values["broken"], parameter]
+    if broken.empty:
+        top = values[parameter].max()
+        return {"onset": float("nan"), "last_holding": float(top), "holding_below": int(len(values)),
+                "broken_from_onset": 0, "bracketed": len(values) >= BRACKET_POINTS, "verdict": f"holds to {top:g}"}
+    onset = float(broken.min())
+    below = values[values[parameter] < onset]
+    after = values[values[parameter] >= onset]
+    holding_below, broken_after = int(len(below)), int(after["broken"].sum())
+    bracketed = holding_below >= BRACKET_POINTS and broken_after >= BRACKET_POINTS and bool(after["broken"].all())
+    if below.empty:
+        verdict = f"broken from the first point ({onset:g})"
+        last = float("nan")
+    else:
+        last = float(below[parameter].max())
+        verdict = f"{onset:g} (holds at {last:g})"
+    return {"onset": onset, "last_holding": last, "holding_below": holding_below, "broken_from_onset": broken_after,
+            "bracketed": bracketed, "verdict": verdict}
+
+
+def breakdown_brackets(points: pd.DataFrame, parameter: str = "strength") -> pd.DataFrame:
+    """``onset_bracket`` of every (terrain family, method, error): one row each (``BRACKET_COLUMNS``)."""
+    rows = []
+    for (terrain, method, error), panel in points.groupby(["terrain", "method", "error_name"], sort=False):
+        rows.append({"terrain": terrain, "method": method, "error_name": error} | onset_bracket(panel, parameter))
+    return pd.DataFrame(rows, columns=BRACKET_COLUMNS)
+
+
 def breakdown_onsets(points: pd.DataFrame, parameter: str = "strength") -> pd.DataFrame:
-    """One row per (terrain family, method), one column per error: the smallest ``parameter`` at
-    which that error broke down, or 'holds to <largest tested>'."""
+    """One row per (terrain family, method), one column per error: the verdict of ``onset_bracket``,
+    the smallest ``parameter`` at which that error broke down with the largest holding one below
+    it, or 'holds to <largest tested>'."""
     rows = []
     for (terrain, method), group in points.groupby(["terrain", "method"], sort=False):
         row = {"terrain": terrain, "method": method}
         for error, panel in group.groupby("error_name", sort=False):
-            broken = panel.loc[panel["broken"], parameter]
-            row[error] = f"{broken.min():g}" if len(broken) else f"holds to {panel[parameter].max():g}"
+            row[error] = onset_bracket(panel, parameter)["verdict"]
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -230,16 +283,25 @@ def _stability_panel(ax, points: pd.DataFrame, error: str, breakdown_multiple: f
     finite = shown[np.isfinite(shown) & (shown > 0)]
     top = max(float(finite.max()) if len(finite) else 1.0, breakdown_multiple) * 3.0
     bottom = min(float(finite.min()) if len(finite) else 1.0, 1.0) / 3.0
+    span = (float(points["strength"].min()), float(points["strength"].max())) if len(points) else (0.0, 1.0)
+    order = list(methods)
     for (terrain, method), line in points.groupby(["terrain", "method"], sort=False):
         line = line.sort_values("strength")
         values = line["error"].to_numpy(dtype=float)
         plotted = np.where(np.isfinite(values) & (values > 0), values, np.nan)
         color, marker = methods[method]
-        ax.plot(line["strength"], plotted, ls=families[terrain], marker=marker, ms=4, color=color)
-        broken = line[line["broken"]]
-        y = np.where(np.isfinite(broken["error"]) & (broken["error"] > 0), broken["error"], top / 1.5)
-        ax.scatter(broken["strength"], y, marker="x", s=36, linewidths=1.2, color=BROKEN_COLOR, zorder=4)
-        for x_value, y_value, reason in zip(broken["strength"], y, broken["reason"]):
+        x = dodge(line["strength"].to_numpy(dtype=float), order.index(method), len(order), span)  # apart, not on top
+        reference = method == MEDIUM_REFERENCE  # the honest cheap alternative: drawn as a reference line
+        ax.plot(x, plotted, ls=families[terrain], marker=marker, ms=4, color=color,
+                lw=2.2 if reference else 1.5, alpha=0.6 if reference else 1.0)
+        low, high = (line[end].to_numpy(dtype=float) for end in ("error_lo", "error_hi"))
+        spread = np.isfinite(low) & np.isfinite(high) & (low > 0) & (high > low)
+        if spread.any():  # the interval of the multiple (seed pairs of the floor, replicates)
+            ax.vlines(x[spread], low[spread], high[spread], color=color, lw=0.9, alpha=0.7)
+        broken = line["broken"].to_numpy()
+        y = np.where(np.isfinite(values[broken]) & (values[broken] > 0), values[broken], top / 1.5)
+        ax.scatter(x[broken], y, marker="x", s=36, linewidths=1.2, color=BROKEN_COLOR, zorder=4)
+        for x_value, y_value, reason in zip(x[broken], y, line["reason"].to_numpy()[broken]):
             if reason.startswith("no result") or reason == "infinite error":
                 ax.annotate(reason, (x_value, y_value), textcoords="offset points", xytext=(-6, -2), fontsize=6,
                             color=BROKEN_COLOR, ha="right", va="center")

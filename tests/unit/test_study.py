@@ -15,8 +15,9 @@ import pytest
 from riverstudy.config import load_config, validate_config
 from riverstudy.io.tables import check_name
 from riverstudy.study.model import Study
-from riverstudy.study.names import (BASELINE_LABELS, METHOD_STEMS, PRODUCT_KEYS, VARIANT, core_stem, is_method,
-                                    label_of, method_stem, set_arguments, split_variant, variant)
+from riverstudy.study.names import (BASELINE_LABELS, METHOD_STEMS, PRODUCT_KEYS, VARIANT, core_stem, floor_stems,
+                                    is_method, label_of, method_of, method_stem, replicate_stem, set_arguments,
+                                    split_replicate, split_variant, variant)
 from riverstudy.study.sweeps import (FAMILY_COLUMN, PARAMETER_NAMES, SWEEP_KEYS, SWEPT_KEYS, check_sweep_columns,
                                      varied_values)
 
@@ -70,6 +71,7 @@ def test_each_product_depends_on_the_keys_its_stage_reads():
         "A": ("lattice_spacing", "correspondences"),
         "B": ("target_radius", "groups"),
         "B-flow": ("target_radius", "groups"),
+        "C": ("target_radius",),
     }
     # every swept key changes at least one product, else sweeping it would change nothing
     assert {key for keys in PRODUCT_KEYS.values() for key in keys} == set(SWEEP_KEYS)
@@ -108,7 +110,7 @@ def test_labels_of_every_method_baseline_and_variant(study):
         "bend@strength~2/B-flow@target_radius~0.03@groups~8"
     assert label_of("bend", "low@target_radius=0.03") == "bend/low-res@target_radius~0.03"
     labels = [label_of(d, stem) for d, stem in study.comparisons + [(d, "floor") for d in study.deformations]]
-    assert len(set(labels)) == len(labels) == 2 * 8  # two deformations: 5 methods, 2 baselines, the noise floor
+    assert len(set(labels)) == len(labels) == 2 * 10  # two deformations: 7 methods, 2 baselines, the noise floor
     for label in labels:
         check_name("label", label)  # they go into CSV cells and LABEL=... arguments
         assert "=" not in label
@@ -129,6 +131,7 @@ def test_every_label_compares_its_own_run(study):
     assert runs == {
         "A": "deform/bend/A.h5", "B": "deform/bend/B.h5", "B-flow": "deform/bend/B-flow.h5",
         "A-plus": "deform/bend/A-plus.h5", "B-plus": "deform/bend/B-plus.h5",
+        "C": "deform/bend/C.h5", "C-plus": "deform/bend/C-plus.h5",
         "low": "sim/bend/low-seed11.h5", "medium": "sim/bend/medium-seed11.h5",
         "floor": "sim/bend/high-seed7.h5",  # the second ground-truth seed
     }
@@ -160,6 +163,10 @@ def benchmark_of(study: Study, run: Path) -> str:
     ("B", ["simulate/bend/low-seed11", "deform_pca/bend/B"]),
     ("B-plus", ["simulate/bend/low-seed11", "deform_pca/bend/B-plus"]),
     ("B-flow", ["simulate/bend/low-seed11", "deform_pca/bend/B-flow"]),
+    ("C", ["simulate/bend/low-seed11", "deform_transfer/bend/C"]),
+    ("C-plus", ["simulate/bend/low-seed11", "deform_transfer/bend/C-plus"]),
+    ("C@target_radius=0.03-plus", ["simulate/bend/low@target_radius=0.03-seed11",
+                                   "deform_transfer/bend/C@target_radius=0.03-plus"]),
     ("B@target_radius=0.03@groups=8", ["simulate/bend/low@target_radius=0.03-seed11",
                                        "deform_pca/bend/B@target_radius=0.03@groups=8"]),
     ("medium", ["simulate/bend/medium-seed11"]),
@@ -186,13 +193,15 @@ def test_stage_names(study):
     names = {path: study.stage_name(bench / f"{path}.tsv") for path in (
         "simulate/bend/low-seed11", "simulate/bend/medium-seed11", "simulate/bend/high-seed5",
         "deform_field/bend/A", "deform_field/bend/A-plus", "deform_pca/bend/B", "deform_pca/bend/B-flow",
-        "deform_pca/bend/B-plus", "simulate/bend@strength=2/low-seed11", "deform_pca/bend/B@groups=8")}
+        "deform_pca/bend/B-plus", "simulate/bend@strength=2/low-seed11", "deform_pca/bend/B@groups=8",
+        "deform_transfer/bend/C", "deform_transfer/bend/C-plus")}
     assert names == {
         "simulate/bend/low-seed11": "sim_low_bend", "simulate/bend/medium-seed11": "sim_medium_bend",
         "simulate/bend/high-seed5": "sim_high_bend", "deform_field/bend/A": "field_bend",
         "deform_field/bend/A-plus": "field_A-plus_bend", "deform_pca/bend/B": "pca_B_bend",
         "deform_pca/bend/B-flow": "pca_B-flow_bend", "deform_pca/bend/B-plus": "pca_B-plus_bend",
         "simulate/bend@strength=2/low-seed11": None, "deform_pca/bend/B@groups=8": None,  # variants keep their path
+        "deform_transfer/bend/C": "transfer_C_bend", "deform_transfer/bend/C-plus": "transfer_C-plus_bend",
     }
     for name in names.values():
         if name:
@@ -247,9 +256,59 @@ def test_sweep_comparisons_of_sweep_points(study):
     assert study.sweep_comparisons({FAMILY_COLUMN: "wiggle", "strength": 1.0})[0] == ("wiggle@strength=1", "A")
 
 
+def test_medium_reference_adds_the_medium_re_simulation_at_every_sweep_point(config):
+    medium = Study(validate_config({**config, "sweeps": {**config["sweeps"], "medium_reference": True}}), "results")
+    assert medium.sweep_comparisons({"strength": 0.5, "groups": 6})[-2:] == [
+        ("bend@strength=0.5", "low"), ("bend@strength=0.5", "medium")]
+    assert medium.candidate_run("bend@strength=0.5", "medium").as_posix().endswith(
+        f"sim/bend@strength=0.5/medium-seed{medium.target_seed}.h5")
+    assert label_of("bend@strength=0.5", "medium") == "bend@strength~0.5/medium-res"
+
+
+def test_every_pair_of_ground_truth_seeds_is_a_noise_floor(config):
+    seeds = {**config["simulation"]["seeds"], "ground_truth": [4, 5, 6]}
+    five = Study(validate_config({**config, "simulation": {**config["simulation"], "seeds": seeds}}), "results")
+    assert five.floor_stems == ["floor", "floor-4-6", "floor-5-6"]
+    assert (five.truth_seed, five.floor_seed) == (4, 5)
+    runs = {stem: (five.candidate_run("bend", stem).name, five.comparison_truth("bend", stem).name)
+            for stem in five.floor_stems}
+    assert runs == {"floor": ("high-seed5.h5", "high-seed4.h5"), "floor-4-6": ("high-seed6.h5", "high-seed4.h5"),
+                    "floor-5-6": ("high-seed6.h5", "high-seed5.h5")}
+    assert five.comparison_truth("bend", "B").name == "high-seed4.h5"  # every label is compared with the first
+    assert [label_of("bend", stem) for stem in five.floor_stems] == [
+        "bend/noise floor", "bend/noise floor 4-6", "bend/noise floor 5-6"]
+    assert relative(five, five.sweep_point_inputs({"strength": 0.5})["floor"]) == [
+        f"metrics/bend@strength=0.5/{stem}.csv" for stem in five.floor_stems]
+    assert len(floor_stems([1, 2, 3, 4, 5])) == 10  # all pairs
+
+
+def test_replicates_rerun_every_label_from_inputs_of_their_seed(config):
+    seeds = {**config["simulation"]["seeds"], "replicates": [21]}
+    replicated = Study(validate_config({**config, "simulation": {**config["simulation"], "seeds": seeds}}), "results")
+    assert replicated.replicate_comparisons == [(d, f"{stem}-r21" if not stem.endswith("-plus") else
+                                                 stem.replace("-plus", "-r21-plus"))
+                                                for d in replicated.deformations for stem in replicated.compared]
+    assert split_replicate("B-r21-plus") == ("B-plus", 21) and split_replicate("B-flow") == ("B-flow", None)
+    assert replicate_stem("B-plus", 21) == "B-r21-plus" and method_of("B-flow-r21") == "B-flow"
+    # the same label as the label it replicates (the summary pools them), its own inputs
+    assert label_of("bend", "B-r21-plus") == label_of("bend", "B-plus") == "bend/B+"
+    assert replicated.reference_run("A-r21").name == "high-seed21.h5"
+    assert replicated.reference_run("A").name == f"high-seed{replicated.reference_seed}.h5"
+    assert replicated.target_of("B-r21-plus") == "low-r21"
+    assert replicated.target_run("bend", replicated.target_of("B-r21")).name == "low-seed21.h5"
+    assert replicated.candidate_run("bend", "low-r21").name == "low-seed21.h5"
+    assert replicated.candidate_run("bend", "medium-r21").name == "medium-seed21.h5"
+    assert replicated.candidate_run("bend", "B-r21").as_posix().endswith("deform/bend/B-r21.h5")
+    assert replicated.comparison_truth("bend", "B-r21") == replicated.truth_run("bend")  # one ground truth
+    assert replicated.method_diagnostics("bend", "A-r21")[0].name == "A-r21.json"
+    clash = {**seeds, "replicates": [replicated.reference_seed]}
+    with pytest.raises(ValueError, match="replicates"):
+        Study(validate_config({**config, "simulation": {**config["simulation"], "seeds": clash}}), "results")
+
+
 def test_sweep_point_inputs_and_arguments(study):
     inputs = study.sweep_point_inputs({"strength": 0.5, "groups": 6})
-    assert relative(study, [inputs["floor"]]) == ["metrics/bend@strength=0.5/floor.csv"]
+    assert relative(study, inputs["floor"]) == ["metrics/bend@strength=0.5/floor.csv"]
     assert relative(study, inputs["comparisons"])[-1] == "metrics/bend@strength=0.5/low.csv"
     assert Study.sweep_point_arguments({"deformation": "bend", "strength": 0.5, "groups": 6}) == \
         "--sweep-point deformation=bend strength=0.5 groups=6"

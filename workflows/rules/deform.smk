@@ -7,7 +7,7 @@
 
 rule deform_field:
     input:
-        reference=study.reference_run(),
+        reference=lambda wc: study.reference_run(wc.stem),
         base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
     output:
@@ -17,7 +17,7 @@ rule deform_field:
         field_vti=RESULTS / "deform" / "{deformation}" / "{stem}-field.vti",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
-        stem=rf"A{VARIANT}(-plus)?",
+        stem=rf"A{REPLICATE_PATTERN}{VARIANT}(-plus)?",
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("deform-field"),
@@ -42,7 +42,7 @@ rule deform_field:
 
 rule deform_pca:
     input:
-        reference=study.reference_run(),
+        reference=lambda wc: study.reference_run(wc.stem),
         target=lambda wc: study.target_run(wc.deformation, study.target_of(wc.stem)),
         base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
@@ -51,12 +51,12 @@ rule deform_pca:
         groups=RESULTS / "deform" / "{deformation}" / "{stem}-groups.csv",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
-        stem=rf"(B|B-flow){VARIANT}(-plus)?",
+        stem=rf"(B|B-flow){REPLICATE_PATTERN}{VARIANT}(-plus)?",
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("deform-pca"),
         fingerprint=lambda wc: study.method_fingerprint(wc.stem, "method_b"),
-        variant=lambda wc: {"B": "standard", "B-flow": "flow"}[split_variant(core_stem(wc.stem))[0]],
+        variant=lambda wc: {"B": "standard", "B-flow": "flow"}[method_of(wc.stem)],
         overrides=lambda wc: set_arguments(core_stem(wc.stem)),
         correct=lambda wc: correct_option(wc.stem),
     log:
@@ -74,3 +74,36 @@ rule deform_pca:
         "--base-terrain {input.base} --deformed-terrain {input.deformed} --variant {params.variant} "
         "--out {output.run} --groups {output.groups} --diagnostics {output.diagnostics} {params.correct} > {log} 2>&1"
 
+
+# Method C (beyond the paper): the reference carried onto the low-res target, mass for mass
+# (riverstudy.deform.transfer); its cost, like B's, is the target run's plus this stage's.
+rule deform_transfer:
+    input:
+        reference=lambda wc: study.reference_run(wc.stem),
+        target=lambda wc: study.target_run(wc.deformation, study.target_of(wc.stem)),
+        deformed=RESULTS / "terrain" / "{deformation}.h5",
+    output:
+        run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
+        diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
+    wildcard_constraints:
+        stem=rf"C{REPLICATE_PATTERN}{VARIANT}(-plus)?",
+    params:
+        config=STUDY_CONFIG,
+        code=stage_code_digest("deform-transfer"),
+        # method C reads method_a's Laplace solver keys besides its own section
+        fingerprint=lambda wc: study.method_fingerprint(wc.stem, "method_c") + study.config_hash("method_a"),
+        overrides=lambda wc: set_arguments(core_stem(wc.stem)),
+        correct=lambda wc: correct_option(wc.stem),
+    log:
+        study.log_path("deform_transfer", "{deformation}/{stem}"),
+    benchmark:
+        study.benchmark_path("deform_transfer", "{deformation}/{stem}")
+    threads: THREADS
+    resources:
+        mem_mb=4000,
+    conda:
+        ENV
+    shell:
+        "riverstudy deform-transfer --config {params.config} {params.overrides} --threads {threads} "
+        "--reference {input.reference} --target {input.target} --deformed-terrain {input.deformed} "
+        "--out {output.run} --diagnostics {output.diagnostics} {params.correct} > {log} 2>&1"

@@ -20,9 +20,9 @@ properties:
       metrics_threads: {type: integer, minimum: 1, maximum: 1024, default: 1, description: "threads per metrics job (not timed): on small frames one thread is faster, and single-thread jobs run side by side"}
       methods:
         type: array
-        items: {enum: ["A", "B", "A+", "B+", "B-flow"]}
+        items: {enum: ["A", "B", "A+", "B+", "B-flow", "C", "C+"]}
         uniqueItems: true
-        default: ["A", "B", "A+", "B+", "B-flow"]
+        default: ["A", "B", "A+", "B+", "B-flow", "C", "C+"]
         description: "deformation methods and variants to run"
       baselines:
         type: array
@@ -234,8 +234,9 @@ properties:
         default: {}
         properties:
           reference: {type: integer, minimum: 0, maximum: 4294967295, default: 1}
-          ground_truth: {type: array, items: {type: integer, minimum: 0, maximum: 4294967295}, minItems: 2, maxItems: 2, uniqueItems: true, default: [1, 2], description: "two seeds: the second gives the noise floor"}
+          ground_truth: {type: array, items: {type: integer, minimum: 0, maximum: 4294967295}, minItems: 2, maxItems: 16, uniqueItems: true, default: [1, 2], description: "ground-truth emitter seeds: the first is the ground truth every label is compared with; every pair of them is a noise-floor comparison (the summary's floor is their median, its interval their spread, metrics.interval_percentiles); each seed costs one high-res run per terrain, also at every sweep point"}
           target: {type: integer, minimum: 0, maximum: 4294967295, default: 1}
+          replicates: {type: array, items: {type: integer, minimum: 0, maximum: 4294967295}, maxItems: 16, uniqueItems: true, default: [], description: "further seeds of every label's own random inputs, other than reference and target: per seed k each method runs again from the reference run and the target run of emitter seed k, and the low- and medium-res baselines are re-simulated with seed k; the summary gives each label's median over all its seeds and widens its intervals by their spread (each seed costs one high-res run on the base terrain and a low- and a medium-res run per deformed terrain; sweep points have none)"}
 
   method_a:
     type: object
@@ -274,6 +275,24 @@ properties:
       range_tolerance: {type: number, minimum: 0, default: 0.1, description: "reference and target grouping ranges differing by more than this fraction of the reference range are reported as a mismatch"}
       range_trim: {type: number, minimum: 0, exclusiveMaximum: 0.5, default: 0.001, description: "fraction of each set's particles left out at each end of its grouping-coordinate range when placing the group borders (they join the end groups), so a few stray particles do not move every equal-width border; 0 = borders over the full min..max range"}
 
+  method_c:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: "method C (beyond the paper): the stored high-res water carried onto the low-res target mass for mass (optimal transport between binned volumes), smoothed by method A's Laplace lattice (its solver keys method_a.solver and cg_*), velocities = the target's large scales + the reference's small scales"
+    properties:
+      cell: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 1.0, description: "node spacing of the transport's bins (each particle's volume splatted trilinearly onto the nodes), in target (low-res) particle spacings"}
+      map_cells: {type: integer, minimum: 1, maximum: 100, default: 2, description: "node spacing of the map's Laplace lattice, in cells: the bin displacements are averaged onto its nodes, so the map is smooth at this scale and keeps the reference's own detail below it"}
+      lattice_padding: {type: number, minimum: 0, maximum: 1000, default: 2.0, description: "the lattice extends this far beyond the particles of both sets, in cells"}
+      solver: {enum: ["exact", "entropic"], default: "exact", description: "transport plan: exact (network simplex, no blur) or entropic (semi-relaxed Sinkhorn, debiased; see benchmarks/transfer_solvers.py)"}
+      blur: {type: number, exclusiveMinimum: 0, maximum: 100, default: 0.5, description: "entropic only: regularisation length in cells (the Sinkhorn epsilon is its square)"}
+      mass_relaxation: {type: ["number", "null"], exclusiveMinimum: 0, maximum: 1000000, default: 3.0, description: "entropic only: the target's marginal is penalised by KL with weight (this length in cells)^2, so water far from where the target has room stays near its own place; null = balanced"}
+      max_iterations: {type: integer, minimum: 1, maximum: 1000000, default: 3000, description: "entropic only: Sinkhorn iterations at most per plan"}
+      tolerance: {type: number, exclusiveMinimum: 0, maximum: 1, default: 1.0e-7, description: "entropic only: Sinkhorn stops once the change of its scaling vectors is below this"}
+      time_window: {type: integer, minimum: 1, maximum: 100000, default: 3, description: "each frame's map is the mean of the maps of this many frames centred on it (truncated at the ends): coherence in time"}
+      plan_stride: {type: integer, minimum: 1, maximum: 100000, default: 3, description: "a transport plan every this many frames (and the last), the maps of the frames between interpolated linearly in time: the plan is most of method C's cost (measured in benchmarks/README.md)"}
+      velocity_split: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 2.0, description: "scale separating the target's large-scale velocity from the reference's small-scale part, in target particle spacings"}
+
   correction:
     type: object
     additionalProperties: false
@@ -308,9 +327,27 @@ properties:
       hausdorff_percentile: {type: number, minimum: 50, maximum: 100, default: 95}
       interior_min_neighbours: {type: integer, minimum: 1, maximum: 100000, default: 25, description: "particles with fewer fluid+boundary neighbours count as free surface"}
       breakdown_multiple: {type: number, exclusiveMinimum: 1, default: 4.0, description: "a method breaks down where its error exceeds this multiple of the noise floor"}
+      interval_percentiles:
+        type: array
+        items: {type: number, minimum: 0, maximum: 100}
+        minItems: 2
+        maxItems: 2
+        default: [0, 100]
+        description: "the spread of the noise floor over its seed pairs reported as the summary's interval (columns *_lo, *_hi): these percentiles of the pairs' values ([0, 100]: smallest to largest); a breakdown is called only when the lower end of the worst multiple's interval exceeds breakdown_multiple"
+      breakdown_errors:
+        type: array
+        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "velocity_error_x_floor", "kinetic_energy_error_x_floor", "flow_velocity_ratio_mad_x_floor", "volume_profile_error_x_floor", "volume_deficit_max_x_floor", "sliced_wasserstein_x_floor", "sliced_wasserstein_phase_x_floor", "flicker_occupancy_error_x_floor", "flicker_acceleration_error_x_floor"]}
+        minItems: 1
+        uniqueItems: true
+        default: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor"]
+        description: "the breakdown criterion: a label breaks down (summary breaks_down, sweep reason) where the largest of these noise-floor multiples (summary worst_x_floor) exceeds breakdown_multiple"
       occupancy_support_voxels: {type: number, minimum: 1, default: 2.0, description: "support radius of the kernel that deposits particle volume onto the voxel grid, in voxels; the particles' own support radius 4r is used where larger"}
       width_min_particles: {type: integer, minimum: 1, maximum: 1000000000, default: 20, description: "an s-bin with fewer particles of either set has no width/depth (NaN)"}
       density_excess: {type: number, exclusiveMinimum: 0, default: 0.01, description: "relative density error above which an interior particle counts as compressed (or expanded) in the fraction statistics"}
+      wasserstein_projections: {type: integer, minimum: 1, maximum: 100000, default: 32, description: "random unit directions of the sliced Wasserstein distance (drawn once from study.seed, the same for every frame and label); the estimate's relative spread over direction sets is about 0.45 / sqrt(projections)"}
+      wasserstein_max_particles: {type: integer, minimum: 100, maximum: 1000000000, default: 100000, description: "each set is subsampled (fixed seed, study.seed) to at most this many particles before the sliced Wasserstein distance (cost ~ projections x particles x log particles, 0.2 s for 2 x 20 000 particles and 32 directions); below the set's size the subsample adds sampling noise of order extent / sqrt(m) that dominates small distances such as the noise floor's (4-20x at 4 000-20 000 of 32 000 particles, benchmarks/sliced_wasserstein.py), so keep it above the sets' sizes and bound the cost with wasserstein_frame_stride"}
+      wasserstein_velocity_time: {type: number, exclusiveMinimum: 0, default: 0.05, description: "seconds: velocities enter the phase-space Wasserstein distance times this (a velocity error of 1 m/s weighs like a position error of this many metres)"}
+      wasserstein_frame_stride: {type: integer, minimum: 1, maximum: 100000, default: 10, description: "the sliced Wasserstein distances are computed on every this-many-th frame (frames 0, k, 2k, ...) to bound the metrics' cost"}
 
   render:
     type: object
@@ -327,13 +364,13 @@ properties:
       view_margin: {type: number, minimum: 0, default: 1.0, description: "scene figures frame the channel plus this many channel half-widths on each side"}
       accuracy_errors:
         type: array
-        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "worst_x_floor"]}
+        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "velocity_error_x_floor", "kinetic_energy_error_x_floor", "flow_velocity_ratio_mad_x_floor", "volume_profile_error_x_floor", "volume_deficit_max_x_floor", "sliced_wasserstein_x_floor", "sliced_wasserstein_phase_x_floor", "flicker_occupancy_error_x_floor", "flicker_acceleration_error_x_floor", "worst_x_floor"]}
         minItems: 1
         default: ["chamfer_x_floor", "width_ratio_mad_x_floor", "iou_time_averaged_error_x_floor"]
         description: "summary columns (noise-floor multiples) plotted against wall time, one panel each, and against the sweep parameters"
       stability_errors:
         type: array
-        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "worst_x_floor"]}
+        items: {enum: ["chamfer_x_floor", "hausdorff_x_floor", "iou_error_x_floor", "iou_time_averaged_error_x_floor", "width_ratio_mad_x_floor", "depth_ratio_mad_x_floor", "velocity_error_x_floor", "kinetic_energy_error_x_floor", "flow_velocity_ratio_mad_x_floor", "volume_profile_error_x_floor", "volume_deficit_max_x_floor", "sliced_wasserstein_x_floor", "sliced_wasserstein_phase_x_floor", "flicker_occupancy_error_x_floor", "flicker_acceleration_error_x_floor", "worst_x_floor"]}
         minItems: 1
         uniqueItems: true
         default: ["chamfer_x_floor", "width_ratio_mad_x_floor", "iou_time_averaged_error_x_floor", "worst_x_floor"]
@@ -350,7 +387,8 @@ properties:
       deformation: {type: ["string", "null"], default: null, description: "the deformation the sweep rows vary unless they name one (null = the first by name)"}
       methods:
         type: array
-        items: {enum: ["A", "B", "A+", "B+", "B-flow"]}
+        items: {enum: ["A", "B", "A+", "B+", "B-flow", "C", "C+"]}
         uniqueItems: true
-        default: ["A", "B", "B-flow", "A+", "B+"]
+        default: ["A", "B", "B-flow", "A+", "B+", "C", "C+"]
         description: "methods evaluated at every sweep point (the low-res baseline always is)"
+      medium_reference: {type: boolean, default: false, description: "also re-simulate at medium resolution (simulation.resolutions.medium, seed simulation.seeds.target) at every sweep point: the medium-res re-simulation's error is the stability map's second reference line beside the seed floor, the honest cheap alternative (costs one medium-res run per swept terrain)"}
