@@ -11,7 +11,9 @@ the config schema's (``FieldSettings.defaults(...)``, ``PcaSettings.defaults(...
 - ``deform_pca(reference_frames, target_frames, ...)``: method B, per-group PCA transforms
   that fit a high-res reference to a low-res target simulated on the new terrain (grouped by
   the distance from an origin, or by arc length along a channel centerline: B-flow);
-- ``correct(frames, terrain, particle_radius)``: the incompressibility correction (A+, B+).
+- ``deform_transfer(reference_frames, target_frames, ...)``: method C, optimal transport of the
+  reference's water onto each target frame, smoothed by method A's Laplace lattice;
+- ``correct(frames, terrain, particle_radius)``: the incompressibility correction (A+, B+, C+).
 
 A frame is a ``Frame`` (``time``, ``positions`` (N, 3), ``velocities`` (N, 3), ``density``
 (N,), ``ids`` (N,)); the calls also take a mapping with those keys (all but ``positions``
@@ -50,14 +52,16 @@ from riverstudy.deform.correction.method import CorrectionSettings
 from riverstudy.deform.field.method import FieldSettings, read_correspondence_csv
 from riverstudy.deform.field.lattice import Lattice
 from riverstudy.deform.pca.method import PcaSettings
+from riverstudy.deform.transfer.method import TransferSettings
 from riverstudy.io.formats import read_frames, write_frames
 from riverstudy.io.particles import Frame, FrameCollector, InMemorySequence
 from riverstudy.io.vtk import frame_polydata, read_polydata
 from riverstudy.terrain.centerline import Centerline
 
 __all__ = [
-    "Frame", "FieldSettings", "PcaSettings", "CorrectionSettings", "Centerline",
-    "as_frames", "deform_field", "deform_pca", "correct", "FieldResult", "PcaResult", "CorrectionResult",
+    "Frame", "FieldSettings", "PcaSettings", "TransferSettings", "CorrectionSettings", "Centerline",
+    "as_frames", "deform_field", "deform_pca", "deform_transfer", "correct", "FieldResult", "PcaResult",
+    "TransferResult", "CorrectionResult",
     "read_frames", "write_frames", "frame_polydata", "read_polydata",
 ]
 
@@ -217,6 +221,32 @@ def deform_pca(reference_frames, target_frames, *, reference_radius: float, targ
     collector = FrameCollector(reference.particle_radius)
     apply_sequence(reference, collector, ref_grouping, fitted)
     return PcaResult(collector.frames, fitted, groups_table(fitted), degenerate_reports(fitted))
+
+
+# ------------------------------------------------------------------------------ method C
+@dataclass
+class TransferResult:
+    """Method C's output: the carried reference frames and how each frame's transport went."""
+
+    frames: list[Frame]
+    lattice: Lattice
+    per_frame: list[dict]  # bins, plan cost, Laplace statistics, uncovered mass
+    timings: dict
+
+
+def deform_transfer(reference_frames, target_frames, *, reference_radius: float, target_radius: float,
+                    settings: TransferSettings | None = None, memory_budget_mb: float | None = None) -> TransferResult:
+    """Method C: carry each high-res reference frame onto its low-res target frame (paired frame by
+    frame: equal counts). ``settings`` defaults to ``TransferSettings.defaults()`` (the config's
+    ``method_c``, with ``method_a``'s Laplace solver)."""
+    from riverstudy.deform.transfer.sequence import transfer_sequence
+
+    settings = TransferSettings.defaults() if settings is None else settings
+    reference = _sequence(reference_frames, reference_radius, "reference frames")
+    target = _sequence(target_frames, target_radius, "target frames")
+    collector = FrameCollector(reference.particle_radius)
+    run = transfer_sequence(reference, target, collector, settings, memory_budget_mb)
+    return TransferResult(collector.frames, run.lattice, run.frames, run.timings)
 
 
 # ------------------------------------------------------------------------------ correction

@@ -160,3 +160,33 @@ def test_correct_equals_the_correction_on_the_same_terrain(tiny_config):
     assert report["before_compression_mean"] > 5 * report["after_compression_mean"]
     loose = methods.correct([squeezed], terrain, radius, methods.CorrectionSettings.defaults(max_iterations=1))
     assert loose.reports[0]["iterations"] == 1
+
+
+# ------------------------------------------------------------------------------ method C
+def test_transfer_settings_defaults_are_the_configs():
+    from riverstudy.deform.transfer.method import TransferSettings
+
+    assert methods.TransferSettings.defaults() == TransferSettings.from_config(MINIMAL["method_c"], MINIMAL["method_a"])
+    assert methods.TransferSettings.defaults(plan_stride=1).plan_stride == 1
+    with pytest.raises(ConfigError, match="method_c"):
+        methods.TransferSettings.defaults(plan_stride=0)
+
+
+def test_deform_transfer_on_arrays():
+    from riverstudy.sph.scenes import block_lattice
+
+    rng = np.random.default_rng(9)
+    water = block_lattice(np.zeros(3), np.array([0.6, 0.2, 0.06]), 0.01) + rng.uniform(-0.002, 0.002, (1, 3))
+    frames = [{"positions": water, "velocities": np.tile([0.3, 0.0, 0.0], (len(water), 1)), "time": 0.05 * k}
+              for k in range(3)]
+    settings = methods.TransferSettings.defaults(time_window=1, plan_stride=1)
+    same = methods.deform_transfer(frames, frames, reference_radius=0.01, target_radius=0.01, settings=settings)
+    assert len(same.frames) == 3 and len(same.per_frame) == 3
+    for before, after in zip(frames, same.frames):  # an identical target: the reference, bit for bit
+        np.testing.assert_array_equal(after.positions, before["positions"])
+    shift = np.array([0.04, 0.0, 0.0])
+    moved = [dict(frame, positions=frame["positions"] + shift) for frame in frames]
+    carried = methods.deform_transfer(frames, moved, reference_radius=0.01, target_radius=0.01, settings=settings)
+    np.testing.assert_allclose(np.median(carried.frames[1].positions - water, axis=0), shift, atol=0.01)
+    with pytest.raises(Exception, match="frames"):
+        methods.deform_transfer(frames, moved[:2], reference_radius=0.01, target_radius=0.01, settings=settings)

@@ -95,6 +95,15 @@ class TransferSettings:
             direct_max_unknowns=int(method_a["direct_max_unknowns"]),
         )
 
+    @classmethod
+    def defaults(cls, method_a: dict | None = None, **keys) -> "TransferSettings":
+        """The config's ``method_c`` (schema defaults) with ``keys`` overridden and validated; the
+        Laplace knobs from the config's ``method_a`` (``method_a``: its keys to override)."""
+        from riverstudy.config import default_config
+
+        config = default_config({"method_c": keys, "method_a": method_a or {}})
+        return cls.from_config(config["method_c"], config["method_a"])
+
     def lengths(self, target_radius: float) -> "TransferLengths":
         """The settings' lengths in metres for a target of particle radius ``target_radius``."""
         spacing = spacing_of(target_radius)
