@@ -130,17 +130,24 @@ def our_scene(radius: float):
                  frame_rate=SAMPLES / DURATION, frames=SAMPLES + 1)
 
 
-def worker_ours(radius: float, threads: int) -> dict:
+def our_settings():
+    """Our solver settings equal to the SPlisHSPlasH scene's (see the module docstring)."""
     from riverstudy.config import validate_config
-    from riverstudy.sph.solver import Simulation, SolverSettings
-    from riverstudy.stage import set_threads
+    from riverstudy.sph.solver import SolverSettings
 
-    set_threads(threads)
     config = validate_config({"study": {"name": "bench"}, "terrain": {}, "simulation": {
         "cfl": 0.4, "dt_min": 0.0001, "dt_max": 0.005, "density_tolerance": 0.0005, "divergence_tolerance": 0.001,
         "min_iterations": 2, "max_iterations": 100, "divergence_min_iterations": 1, "divergence_max_iterations": 100,
         "warm_start": 0.5, "viscosity": 0.01}})
-    settings = SolverSettings.from_config(config["simulation"])
+    return SolverSettings.from_config(config["simulation"])
+
+
+def worker_ours(radius: float, threads: int) -> dict:
+    from riverstudy.sph.solver import Simulation
+    from riverstudy.stage import set_threads
+
+    set_threads(threads)
+    settings = our_settings()
     # Load (or compile) every kernel outside the timed run.
     warm = our_scene(0.05)
     warm.frames = 2

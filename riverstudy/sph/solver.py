@@ -19,6 +19,8 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections import defaultdict
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,6 +36,9 @@ from riverstudy.sph.neighbors import NeighbourSearch, SortedPoints, make_grid, s
 log = logging.getLogger(__name__)
 
 FRAME_TIME_TOLERANCE = 1e-9
+# What ``Simulation.timings`` splits a run's wall time into (seconds per phase, summed over the run).
+PHASES = ("emitter_outlet", "reorder", "fluid_neighbours", "boundary_neighbours", "density_factor",
+          "divergence_solve", "pressure_solve", "integration", "io")
 
 
 class SimulationUnstable(RuntimeError):
@@ -153,6 +158,17 @@ class Simulation:
         self.dt = settings.dt_max
         self.unconverged = 0
         self._interval: list[dict] = []
+        # Wall seconds per phase (PHASES), for benchmarks/solver_profile.py; a few clock reads a step.
+        self.timings: dict[str, float] = defaultdict(float)
+        self.particle_steps = 0  # fluid particles summed over the steps (throughput = this / wall time)
+
+    @contextmanager
+    def _timed(self, phase: str):
+        started = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[phase] += time.perf_counter() - started
 
     def pressure(self) -> np.ndarray:
         """Pressure [Pa] the last step applied: both solves' stiffness, p = rho_0 (rho/rho_0)^2 kappa."""
@@ -199,25 +215,30 @@ class Simulation:
 
     # ---------------------------------------------------------------- neighbours
     def _prepare(self) -> None:
-        cell_start, order = sort_into_cells(self.positions, self.grid)
-        if self.step_index % self.settings.reorder_every == 0:
-            self._keep(order)  # cell order: neighbours become near in memory
+        with self._timed("fluid_neighbours"):
             cell_start, order = sort_into_cells(self.positions, self.grid)
-        self.fluid_offsets, self.fluid_indices = self._fluid_search(
-            self.positions, self.positions, self.grid, cell_start, order, self.support, True)
-        self.boundary_offsets, self.boundary_indices = self.boundary.neighbours(self.positions, self.support,
-                                                                               self._boundary_search)
-        self.neighbour_counts = np.diff(self.fluid_offsets) + np.diff(self.boundary_offsets)
-        self.density = relative_density(self.positions, self.fluid_offsets, self.fluid_indices,
-                                        self.boundary_positions, self.boundary_offsets, self.boundary_indices,
-                                        self.boundary_volumes, self.volume, self.support)
-        n = len(self.positions)
-        self.pair_gradients = np.empty((len(self.fluid_indices), 3))
-        self.boundary_gradient = np.empty((n, 3))
-        self.alpha = np.empty(n)
-        factor_and_gradients(self.positions, self.fluid_offsets, self.fluid_indices, self.boundary_positions,
-                             self.boundary_offsets, self.boundary_indices, self.boundary_volumes, self.volume,
-                             self.support, self.pair_gradients, self.boundary_gradient, self.alpha)
+        if self.step_index % self.settings.reorder_every == 0:
+            with self._timed("reorder"):
+                self._keep(order)  # cell order: neighbours become near in memory
+                cell_start, order = sort_into_cells(self.positions, self.grid)
+        with self._timed("fluid_neighbours"):
+            self.fluid_offsets, self.fluid_indices = self._fluid_search(
+                self.positions, self.positions, self.grid, cell_start, order, self.support, True)
+        with self._timed("boundary_neighbours"):
+            self.boundary_offsets, self.boundary_indices = self.boundary.neighbours(self.positions, self.support,
+                                                                                   self._boundary_search)
+            self.neighbour_counts = np.diff(self.fluid_offsets) + np.diff(self.boundary_offsets)
+        with self._timed("density_factor"):
+            self.density = relative_density(self.positions, self.fluid_offsets, self.fluid_indices,
+                                            self.boundary_positions, self.boundary_offsets, self.boundary_indices,
+                                            self.boundary_volumes, self.volume, self.support)
+            n = len(self.positions)
+            self.pair_gradients = np.empty((len(self.fluid_indices), 3))
+            self.boundary_gradient = np.empty((n, 3))
+            self.alpha = np.empty(n)
+            factor_and_gradients(self.positions, self.fluid_offsets, self.fluid_indices, self.boundary_positions,
+                                 self.boundary_offsets, self.boundary_indices, self.boundary_volumes, self.volume,
+                                 self.support, self.pair_gradients, self.boundary_gradient, self.alpha)
 
     # ---------------------------------------------------------------------- step
     def _solve(self, mode: int, dt: float):
@@ -253,16 +274,22 @@ class Simulation:
         n = len(self.positions)
         divergence = None
         if s.divergence_solve and n:
-            divergence = self._solve(DIVERGENCE, self.dt)
-        dt = self._step_size(until)
+            with self._timed("divergence_solve"):
+                divergence = self._solve(DIVERGENCE, self.dt)
+        with self._timed("integration"):
+            dt = self._step_size(until)
         if n:
-            self.velocities = non_pressure_velocities(self.positions, self.velocities, self.density,
-                                                      self.fluid_offsets, self.fluid_indices, self.volume,
-                                                      self.support, s.viscosity, s.gravity, dt)
-            pressure = self._solve(DENSITY, dt)
-            fastest = advect(self.positions, self.velocities, dt)
+            with self._timed("integration"):
+                self.velocities = non_pressure_velocities(self.positions, self.velocities, self.density,
+                                                          self.fluid_offsets, self.fluid_indices, self.volume,
+                                                          self.support, s.viscosity, s.gravity, dt)
+            with self._timed("pressure_solve"):
+                pressure = self._solve(DENSITY, dt)
+            with self._timed("integration"):
+                fastest = advect(self.positions, self.velocities, dt)
         self.time += dt
         self.step_index += 1
+        self.particle_steps += n
         self.dt = dt
         if not n:
             self._interval.append({"dt": dt, "pressure_iterations": 0, "divergence_iterations": 0,
@@ -325,14 +352,16 @@ class Simulation:
         try:
             frame = 0
             while frame < scene.frames:
-                self._remove()
-                self._emit()
+                with self._timed("emitter_outlet"):
+                    self._remove()
+                    self._emit()
                 self._prepare()
                 if self.time >= frame_times[frame] - FRAME_TIME_TOLERANCE:
-                    row = self._frame_row(frame, wall_start)
-                    rows.append(row)
-                    on_frame(FrameInfo(frame, self.time, self.positions, self.velocities,
-                                       self.settings.rest_density * self.density, self.ids, row))
+                    with self._timed("io"):
+                        row = self._frame_row(frame, wall_start)
+                        rows.append(row)
+                        on_frame(FrameInfo(frame, self.time, self.positions, self.velocities,
+                                           self.settings.rest_density * self.density, self.ids, row))
                     log.info("frame %d/%d t=%.4f s: %d particles, %d steps, %.1f pressure + %.1f divergence "
                              "iterations, density error %.3g%%, wall %.1f s", frame + 1, scene.frames, row["time"],
                              row["particles"], row["steps"], row["pressure_iterations"],
