@@ -1,25 +1,42 @@
-"""Dam break, side by side: riverstudy's Numba DFSPH against pySPlisHSPlasH (DFSPH).
+"""Dam break, side by side: riverstudy's Numba DFSPH against pySPlisHSPlasH (DFSPH), interleaved.
 
 The scene is SPlisHSPlasH's ``DamBreakModel``: a 1 x 1 x 1 m block of water in a
-4 x 3 x 1.5 m box (3 m high), simulated for 1 s. Both solvers fill the same block with a
-2 r lattice, Akinci boundary particles (about 1.5 r apart in
-both), DFSPH with the same tolerances (density 0.05 %, divergence 0.1 %, 2..100
-iterations, warm start), CFL dt = 0.4 * 2r / v_max within [1e-4, 5e-3] s (SPlisHSPlasH
-cflMethod 1 with cflFactor 1), XSPH 0.01, the same thread count and passive OpenMP waiting
-(OMP_WAIT_POLICY=PASSIVE unless set: the machine is shared). Each solver runs in
-its own process; wall time covers the time loop only (not set-up, not Numba compilation,
-not the density sampling). "density error" is the mean over 20 samples in time of the
-average compression max(rho / rho_0 - 1, 0) over all particles, from each solver's own
-densities.
+4 x 3 x 1.5 m box (3 m high), simulated for ``--duration`` s (1 s by default). Both solvers
+fill the same block with a 2 r lattice and run DFSPH with the same tolerances (density
+0.05 %, divergence 0.1 %, 2..100 iterations, warm start), CFL dt = 0.4 * 2r / v_max within
+[1e-4, 5e-3] s (SPlisHSPlasH cflMethod 1 with cflFactor 1), XSPH 0.01, the same thread
+count and passive OpenMP waiting (OMP_WAIT_POLICY=PASSIVE unless set: the machine is shared).
 
-pySPlisHSPlasH is NOT a riverstudy dependency. Install it into the venv for this script only:
+Configurations (``--configs``):
 
-    /tmp/venv/bin/pip install pysplishsplash
+- ``splishsplash-akinci``: SPlisHSPlasH with Akinci boundary particles (its regular sampling
+  of the box mesh, about 1.5 r apart), the same discrete problem as ours;
+- ``splishsplash-volume``: SPlisHSPlasH's default boundary handling, volume maps (Bender
+  2019), what a user of SPlisHSPlasH would run;
+- ``ours``: riverstudy on ``PYTHONPATH`` (Akinci boundary particles ``box_walls``, 1.5 r);
+- ``baseline``: riverstudy from ``--baseline`` (another checkout, e.g. the main branch), with
+  the threading layer ``--baseline-layer`` (default ``omp``, what it ran on before ``tbb``
+  became a dependency): the speed-up of this code over that one.
+
+Each configuration runs ``--repeats`` times, interleaved (round r runs every configuration
+once, in the given order), each run in its own process; wall time covers the time loop only
+(not set-up, not Numba compilation, not the density sampling; SPlisHSPlasH's from the end of
+its first step, in which it builds its volume maps: one step of several hundred uncounted). The table gives medians with
+the spread (min - max) over the repeats, and the ratios ours / other of the medians and of
+the runs of the same round. On a shared machine absolute times are inflated by the other
+jobs; interleaving exposes every configuration to the same load, so the ratios stay
+meaningful. "density error" is the mean over samples every 0.05 s of the average compression
+max(rho / rho_0 - 1, 0) over all particles, from each solver's own densities.
+
+pySPlisHSPlasH is NOT a riverstudy dependency. Install it into a separate venv that sees the
+project's packages (``benchmarks/README.md``) and run the script with that venv's Python:
+
+    /tmp/venv-sph/bin/pip install pysplishsplash
 
 Its wheel segfaults on import here unless the system libGLdispatch is preloaded; the script
 does that for its SPlisHSPlasH worker (found with ``ldconfig -p | grep GLdispatch``).
 
-    PYTHONPATH=. /tmp/venv/bin/python benchmarks/dambreak_vs_splishsplash.py --threads 1 2
+    PYTHONPATH=. /tmp/venv-sph/bin/python benchmarks/dambreak_vs_splishsplash.py --threads 2 --repeats 3
 """
 
 from __future__ import annotations
@@ -37,7 +54,9 @@ import numpy as np
 
 RADIUS = 0.01316
 DURATION = 1.0
-SAMPLES = 20
+SAMPLE_INTERVAL = 0.05  # s between density samples (and our frames)
+CONFIGS = ("splishsplash-akinci", "splishsplash-volume", "ours", "baseline")
+BOUNDARY_METHODS = {"splishsplash-akinci": 0, "splishsplash-volume": 2}  # Akinci 2012, Bender 2019
 # SPlisHSPlasH coordinates (y up): box [-2, 2] x [0, 3] x [-0.75, 0.75].
 BOX_SCALE = [4.0, 3.0, 1.5]
 BLOCK_START = [-1.95, 0.05, -0.5]
@@ -52,7 +71,7 @@ def gl_dispatch() -> str:
     raise SystemExit("libGLdispatch.so.0 not found (apt-get install libglvnd0)")
 
 
-def splishsplash_scene(radius: float, workdir: Path) -> Path:
+def splishsplash_scene(radius: float, workdir: Path, boundary_method: int) -> Path:
     import pysplishsplash  # noqa: F401  (only to locate the wheel's data folder)
 
     unit_box = Path(sys.executable).parent / "data" / "models" / "UnitBox.obj"
@@ -60,7 +79,7 @@ def splishsplash_scene(radius: float, workdir: Path) -> Path:
         "Configuration": {
             "particleRadius": radius, "simulationMethod": 4, "gravitation": [0, -9.81, 0], "timeStepSize": 0.001,
             "cflMethod": 1, "cflFactor": 1, "cflMinTimeStepSize": 0.0001, "cflMaxTimeStepSize": 0.005,
-            "boundaryHandlingMethod": 0,  # Akinci 2012 boundary particles
+            "boundaryHandlingMethod": boundary_method,  # 0: Akinci 2012 particles, 2: Bender 2019 volume maps
             "DFSPH": {"minIterations": 2, "maxIterations": 100, "maxError": 0.05, "maxIterationsV": 100,
                       "maxErrorV": 0.1, "enableDivergenceSolver": True},
         },
@@ -75,18 +94,21 @@ def splishsplash_scene(radius: float, workdir: Path) -> Path:
     return path
 
 
-def worker_splishsplash(radius: float, workdir: Path) -> dict:
+def worker_splishsplash(radius: float, workdir: Path, duration: float, boundary_method: int) -> dict:
     import pysplishsplash as sph
 
     base = sph.Exec.SimulatorBase()
-    base.init(sceneFile=str(splishsplash_scene(radius, workdir)), useCache=False, outputDir=str(workdir / "out"),
-              initialPause=False, useGui=False, stopAt=DURATION)
+    base.init(sceneFile=str(splishsplash_scene(radius, workdir, boundary_method)), useCache=False,
+              outputDir=str(workdir / "out"), initialPause=False, useGui=False, stopAt=duration)
     iterations, iterations_v, errors = [], [], []
     sampling = [0.0]
     next_sample = [0.0]
     state = {}
 
     def on_step():
+        if "first_step_end" not in state:
+            # SPlisHSPlasH builds its volume maps inside the first step: the clock starts after it.
+            state["first_step_end"] = time.perf_counter()
         sim = sph.Simulation.getCurrent()
         step = sim.getTimeStep()
         iterations.append(step.getValueInt(sph.TimeStepDFSPH.SOLVER_ITERATIONS))
@@ -99,19 +121,18 @@ def worker_splishsplash(radius: float, workdir: Path) -> dict:
             density = np.asarray(model.getFieldBuffer("density"))[:n].astype(np.float64)
             errors.append(float(np.maximum(density / model.getDensity0() - 1.0, 0.0).mean()))
             state["n"] = n
-            next_sample[0] += DURATION / SAMPLES
+            next_sample[0] += SAMPLE_INTERVAL
             sampling[0] += time.perf_counter() - started
 
     base.setTimeStepCB(on_step)
-    started = time.perf_counter()
     base.run()
-    wall = time.perf_counter() - started - sampling[0]
+    wall = time.perf_counter() - state["first_step_end"] - sampling[0]
     return {"wall": wall, "steps": len(iterations), "pressure_iterations": float(np.mean(iterations)),
             "divergence_iterations": float(np.mean(iterations_v)), "density_error": float(np.mean(errors)),
             "particles": state.get("n", 0)}
 
 
-def our_scene(radius: float):
+def our_scene(radius: float, duration: float = DURATION):
     from riverstudy.sph.boundary import akinci_volumes, box_walls
     from riverstudy.sph.kernels import support_radius_of
     from riverstudy.sph.scenes import block_lattice
@@ -127,7 +148,7 @@ def our_scene(radius: float):
     return Scene(name="dambreak-benchmark", particle_radius=radius, boundary_positions=walls,
                  boundary_volumes=akinci_volumes(walls, radius), lower=np.full(3, -margin), upper=box + margin,
                  fluid_positions=fluid, fluid_velocities=np.zeros_like(fluid), start_time=0.0,
-                 frame_rate=SAMPLES / DURATION, frames=SAMPLES + 1)
+                 frame_rate=1.0 / SAMPLE_INTERVAL, frames=int(round(duration / SAMPLE_INTERVAL)) + 1)
 
 
 def our_settings():
@@ -142,7 +163,7 @@ def our_settings():
     return SolverSettings.from_config(config["simulation"])
 
 
-def worker_ours(radius: float, threads: int) -> dict:
+def worker_ours(radius: float, threads: int, duration: float) -> dict:
     from riverstudy.sph.solver import Simulation
     from riverstudy.stage import set_threads
 
@@ -152,7 +173,7 @@ def worker_ours(radius: float, threads: int) -> dict:
     warm = our_scene(0.05)
     warm.frames = 2
     Simulation(warm, settings).run(lambda info: None, disable_progress=True)
-    scene = our_scene(radius)
+    scene = our_scene(radius, duration)
     simulation = Simulation(scene, settings)
     errors = []
     sampling = [0.0]
@@ -173,44 +194,91 @@ def worker_ours(radius: float, threads: int) -> dict:
             "particles": len(scene.fluid_positions)}
 
 
-def run_worker(kind: str, threads: int, radius: float) -> dict:
+def run_worker(kind: str, threads: int, radius: float, duration: float, baseline: str | None,
+               baseline_layer: str) -> dict:
     # Both use OpenMP; on a shared machine spinning idle threads slow either down several
     # times, so both wait passively (riverstudy.sph sets this default for itself too).
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), NUMBA_NUM_THREADS=str(max(threads, 1)),
                OMP_WAIT_POLICY=os.environ.get("OMP_WAIT_POLICY", "PASSIVE"))
-    if kind == "splishsplash":
+    worker = "ours"
+    if kind.startswith("splishsplash"):
         env["LD_PRELOAD"] = gl_dispatch()
+        worker = kind
+    elif kind == "baseline":
+        env["PYTHONPATH"] = str(Path(baseline).resolve())
+        env["NUMBA_THREADING_LAYER"] = baseline_layer
     with tempfile.TemporaryDirectory() as workdir:
-        result = subprocess.run([sys.executable, __file__, "--worker", kind, "--threads", str(threads),
-                                 "--radius", str(radius), "--workdir", workdir],
+        result = subprocess.run([sys.executable, __file__, "--worker", worker, "--threads", str(threads),
+                                 "--radius", str(radius), "--duration", str(duration), "--workdir", workdir],
                                 env=env, capture_output=True, text=True)
     if result.returncode != 0:
         raise SystemExit(f"{kind} worker failed ({result.returncode}):\n{result.stderr[-3000:]}")
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
+def _spread(values) -> str:
+    return f"{np.median(values):8.1f} ({np.min(values):.1f}-{np.max(values):.1f})"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--threads", type=int, nargs="+", default=[2, 1])
     parser.add_argument("--radius", type=float, default=RADIUS)
-    parser.add_argument("--worker", choices=["splishsplash", "ours"], help=argparse.SUPPRESS)
+    parser.add_argument("--duration", type=float, default=DURATION, help="simulated seconds")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--configs", nargs="+", choices=CONFIGS, default=list(CONFIGS[:3]))
+    parser.add_argument("--baseline", help="checkout whose riverstudy the 'baseline' configuration runs")
+    parser.add_argument("--baseline-layer", default="omp", help="Numba threading layer of the baseline")
+    parser.add_argument("--worker", choices=["splishsplash-akinci", "splishsplash-volume", "ours"],
+                        help=argparse.SUPPRESS)
     parser.add_argument("--workdir", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.worker == "splishsplash":
-        print(json.dumps(worker_splishsplash(args.radius, Path(args.workdir))))
+    if args.worker in BOUNDARY_METHODS:
+        print(json.dumps(worker_splishsplash(args.radius, Path(args.workdir), args.duration,
+                                             BOUNDARY_METHODS[args.worker])))
         return
     if args.worker == "ours":
-        print(json.dumps(worker_ours(args.radius, args.threads[0])))
+        print(json.dumps(worker_ours(args.radius, args.threads[0], args.duration)))
         return
-    print(f"dam break 1x1x1 m in 4x3x1.5 m, r = {args.radius} m, {DURATION} s simulated")
-    header = f"{'threads':>7} {'solver':<14} {'particles':>9} {'wall s':>8} {'steps':>6} {'p-iter':>7} {'v-iter':>7} {'dens.err %':>10}"
-    print(header)
+    if "baseline" in args.configs and not args.baseline:
+        parser.error("the baseline configuration needs --baseline PATH")
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from machine import load_average, machine_line
+
+    print(machine_line())
+    print(f"dam break 1x1x1 m in 4x3x1.5 m, r = {args.radius} m, {args.duration} s simulated, "
+          f"{args.repeats} interleaved repeats; configurations {' '.join(args.configs)}")
+    if args.baseline:
+        commit = subprocess.run(["git", "-C", args.baseline, "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True).stdout.strip()
+        print(f"baseline: {args.baseline} at {commit}, threading layer {args.baseline_layer}")
+    print(f"load average at start {load_average()}")
     for threads in args.threads:
-        results = {kind: run_worker(kind, threads, args.radius) for kind in ("splishsplash", "ours")}
-        for kind, r in results.items():
-            print(f"{threads:>7} {kind:<14} {r['particles']:>9} {r['wall']:>8.1f} {r['steps']:>6} "
-                  f"{r['pressure_iterations']:>7.2f} {r['divergence_iterations']:>7.2f} {100 * r['density_error']:>10.4f}")
-        print(f"{threads:>7} {'ours/SPlisHSPlasH wall-time ratio':<40} {results['ours']['wall'] / results['splishsplash']['wall']:.2f}")
+        runs = {kind: [] for kind in args.configs}
+        for repeat in range(args.repeats):
+            for kind in args.configs:
+                r = run_worker(kind, threads, args.radius, args.duration, args.baseline, args.baseline_layer)
+                runs[kind].append(r)
+                print(f"  threads {threads} round {repeat + 1} {kind:<20} {r['wall']:8.1f} s  "
+                      f"load average {load_average()}", flush=True)
+        print(f"{'threads':>7} {'configuration':<20} {'particles':>9} {'wall s median (min-max)':>26} {'steps':>6} "
+              f"{'p-iter':>7} {'v-iter':>7} {'dens.err %':>10}")
+        for kind, results in runs.items():
+            walls = [r["wall"] for r in results]
+            median = lambda key: float(np.median([r[key] for r in results]))
+            print(f"{threads:>7} {kind:<20} {results[0]['particles']:>9} {_spread(walls):>26} {median('steps'):>6.0f} "
+                  f"{median('pressure_iterations'):>7.2f} {median('divergence_iterations'):>7.2f} "
+                  f"{100 * median('density_error'):>10.4f}")
+        if "ours" in runs:
+            ours = [r["wall"] for r in runs["ours"]]
+            for kind in args.configs:
+                if kind == "ours":
+                    continue
+                other = [r["wall"] for r in runs[kind]]
+                rounds = [a / b for a, b in zip(ours, other)]
+                print(f"{threads:>7} ours / {kind:<20} ratio of medians {np.median(ours) / np.median(other):.2f}; "
+                      f"per round {', '.join(f'{x:.2f}' for x in rounds)} (median {np.median(rounds):.2f})")
+        print(f"load average {load_average()}")
         sys.stdout.flush()
 
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_gradient
+from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_derivative
 
 DENSITY = 0
 DIVERGENCE = 1
@@ -35,25 +35,41 @@ FACTOR_EPSILON = 1e-5  # denominators below this (isolated particles) get alpha 
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def factor_and_gradients(positions, fluid_offsets, fluid_indices, boundary_positions, boundary_offsets,
-                         boundary_indices, boundary_volumes, fluid_volume, support_radius,
-                         pair_gradients, boundary_gradient, alpha):
-    """Fill V grad W_ij per pair (pair_gradients (P, 3)), sum_b Psi_b grad W_ib (N, 3) and alpha (N,)."""
+def density_factor_and_gradients(positions, fluid_offsets, fluid_indices, boundary_positions, boundary_offsets,
+                                 boundary_indices, boundary_volumes, fluid_volume, support_radius,
+                                 density, pair_gradients, boundary_gradient, alpha):
+    """One pass over each particle's neighbours: rho_i / rho_0 (density (N,), the sum of
+    ``riverstudy.sph.density.relative_density`` in its order), V grad W_ij per pair
+    (pair_gradients (P, 3)), sum_b Psi_b grad W_ib (N, 3) and alpha (N,).
+
+    Fused because both need each pair's distance: one square root and one load of the
+    neighbour's position per pair instead of two.
+    """
+    self_term = fluid_volume * cubic_kernel(0.0, support_radius)
+    tiny = 1e-12 * support_radius  # below this the gradient is zero, as in cubic_kernel_gradient
     for i in prange(positions.shape[0]):
         xi = positions[i, 0]
         yi = positions[i, 1]
         zi = positions[i, 2]
+        total = 0.0
         gx = 0.0
         gy = 0.0
         gz = 0.0
         squares = 0.0
         for k in range(fluid_offsets[i], fluid_offsets[i + 1]):
             j = fluid_indices[k]
-            wx, wy, wz = cubic_kernel_gradient(xi - positions[j, 0], yi - positions[j, 1], zi - positions[j, 2],
-                                               support_radius)
-            wx *= fluid_volume
-            wy *= fluid_volume
-            wz *= fluid_volume
+            rx = xi - positions[j, 0]
+            ry = yi - positions[j, 1]
+            rz = zi - positions[j, 2]
+            distance = np.sqrt(rx * rx + ry * ry + rz * rz)
+            total += cubic_kernel(distance, support_radius)
+            if distance > tiny and distance < support_radius:
+                scale = fluid_volume * cubic_kernel_derivative(distance, support_radius) / distance
+            else:
+                scale = 0.0
+            wx = scale * rx
+            wy = scale * ry
+            wz = scale * rz
             pair_gradients[k, 0] = wx
             pair_gradients[k, 1] = wy
             pair_gradients[k, 2] = wz
@@ -61,17 +77,24 @@ def factor_and_gradients(positions, fluid_offsets, fluid_indices, boundary_posit
             gy += wy
             gz += wz
             squares += wx * wx + wy * wy + wz * wz
+        boundary = 0.0
         bx = 0.0
         by = 0.0
         bz = 0.0
         for k in range(boundary_offsets[i], boundary_offsets[i + 1]):
             b = boundary_indices[k]
-            wx, wy, wz = cubic_kernel_gradient(xi - boundary_positions[b, 0], yi - boundary_positions[b, 1],
-                                               zi - boundary_positions[b, 2], support_radius)
+            rx = xi - boundary_positions[b, 0]
+            ry = yi - boundary_positions[b, 1]
+            rz = zi - boundary_positions[b, 2]
+            distance = np.sqrt(rx * rx + ry * ry + rz * rz)
             volume = boundary_volumes[b]
-            bx += volume * wx
-            by += volume * wy
-            bz += volume * wz
+            boundary += volume * cubic_kernel(distance, support_radius)
+            if distance > tiny and distance < support_radius:
+                scale = volume * cubic_kernel_derivative(distance, support_radius) / distance
+                bx += scale * rx
+                by += scale * ry
+                bz += scale * rz
+        density[i] = self_term + fluid_volume * total + boundary
         boundary_gradient[i, 0] = bx
         boundary_gradient[i, 1] = by
         boundary_gradient[i, 2] = bz

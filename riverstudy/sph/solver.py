@@ -26,8 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from riverstudy.sph.density import relative_density
-from riverstudy.sph.dfsph import DENSITY, DIVERGENCE, advect, factor_and_gradients, jacobi_solve, \
+from riverstudy.sph.dfsph import DENSITY, DIVERGENCE, advect, density_factor_and_gradients, jacobi_solve, \
     non_pressure_velocities
 from riverstudy.sph.emitter import ESCAPED, KEEP, OUTLET, LayerEmitter, removal_codes
 from riverstudy.sph.kernels import fluid_volume_of, spacing_of, support_radius_of
@@ -229,16 +228,15 @@ class Simulation:
                                                                                    self._boundary_search)
             self.neighbour_counts = np.diff(self.fluid_offsets) + np.diff(self.boundary_offsets)
         with self._timed("density_factor"):
-            self.density = relative_density(self.positions, self.fluid_offsets, self.fluid_indices,
-                                            self.boundary_positions, self.boundary_offsets, self.boundary_indices,
-                                            self.boundary_volumes, self.volume, self.support)
             n = len(self.positions)
+            self.density = np.empty(n)
             self.pair_gradients = np.empty((len(self.fluid_indices), 3))
             self.boundary_gradient = np.empty((n, 3))
             self.alpha = np.empty(n)
-            factor_and_gradients(self.positions, self.fluid_offsets, self.fluid_indices, self.boundary_positions,
-                                 self.boundary_offsets, self.boundary_indices, self.boundary_volumes, self.volume,
-                                 self.support, self.pair_gradients, self.boundary_gradient, self.alpha)
+            density_factor_and_gradients(self.positions, self.fluid_offsets, self.fluid_indices,
+                                         self.boundary_positions, self.boundary_offsets, self.boundary_indices,
+                                         self.boundary_volumes, self.volume, self.support, self.density,
+                                         self.pair_gradients, self.boundary_gradient, self.alpha)
 
     # ---------------------------------------------------------------------- step
     def _solve(self, mode: int, dt: float):
