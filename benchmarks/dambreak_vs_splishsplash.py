@@ -14,9 +14,9 @@ Configurations (``--configs``):
 - ``splishsplash-volume``: SPlisHSPlasH's default boundary handling, volume maps (Bender
   2019), what a user of SPlisHSPlasH would run;
 - ``ours``: riverstudy on ``PYTHONPATH`` (Akinci boundary particles ``box_walls``, 1.5 r);
-- ``baseline``: riverstudy from ``--baseline`` (another checkout, e.g. the main branch), with
-  the threading layer ``--baseline-layer`` (default ``omp``, what it ran on before ``tbb``
-  became a dependency): the speed-up of this code over that one.
+- ``baseline``: riverstudy from ``--baseline`` (another checkout, e.g. the main branch) as it
+  runs there (Numba's default threading layer, TBB where libtbb is installed, unless
+  ``--baseline-layer`` names one): the speed-up of this code over that one.
 
 Each configuration runs ``--repeats`` times, interleaved (round r runs every configuration
 once, in the given order), each run in its own process; wall time covers the time loop only
@@ -189,7 +189,10 @@ def worker_ours(radius: float, threads: int, duration: float) -> dict:
     wall = time.perf_counter() - started - sampling[0]
     steps = [row["steps"] for row in rows[1:]]
     weighted = lambda key: float(np.sum([row[key] * row["steps"] for row in rows[1:]]) / np.sum(steps))
-    return {"wall": wall, "steps": int(simulation.step_index), "pressure_iterations": weighted("pressure_iterations"),
+    import numba
+
+    return {"wall": wall, "steps": int(simulation.step_index), "layer": numba.threading_layer(),
+            "pressure_iterations": weighted("pressure_iterations"),
             "divergence_iterations": weighted("divergence_iterations"), "density_error": float(np.mean(errors)),
             "particles": len(scene.fluid_positions)}
 
@@ -206,7 +209,8 @@ def run_worker(kind: str, threads: int, radius: float, duration: float, baseline
         worker = kind
     elif kind == "baseline":
         env["PYTHONPATH"] = str(Path(baseline).resolve())
-        env["NUMBA_THREADING_LAYER"] = baseline_layer
+        if baseline_layer:
+            env["NUMBA_THREADING_LAYER"] = baseline_layer
     with tempfile.TemporaryDirectory() as workdir:
         result = subprocess.run([sys.executable, __file__, "--worker", worker, "--threads", str(threads),
                                  "--radius", str(radius), "--duration", str(duration), "--workdir", workdir],
@@ -228,7 +232,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--configs", nargs="+", choices=CONFIGS, default=list(CONFIGS[:3]))
     parser.add_argument("--baseline", help="checkout whose riverstudy the 'baseline' configuration runs")
-    parser.add_argument("--baseline-layer", default="omp", help="Numba threading layer of the baseline")
+    parser.add_argument("--baseline-layer", default="",
+                        help="Numba threading layer of the baseline (default: Numba's own choice, as it runs there)")
     parser.add_argument("--worker", choices=["splishsplash-akinci", "splishsplash-volume", "ours"],
                         help=argparse.SUPPRESS)
     parser.add_argument("--workdir", help=argparse.SUPPRESS)
@@ -251,7 +256,8 @@ def main() -> None:
     if args.baseline:
         commit = subprocess.run(["git", "-C", args.baseline, "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True).stdout.strip()
-        print(f"baseline: {args.baseline} at {commit}, threading layer {args.baseline_layer}")
+        print(f"baseline: {args.baseline} at {commit or 'an exported tree'}, threading layer "
+              f"{args.baseline_layer or 'Numba default'}")
     print(f"load average at start {load_average()}")
     for threads in args.threads:
         runs = {kind: [] for kind in args.configs}
@@ -260,7 +266,7 @@ def main() -> None:
                 r = run_worker(kind, threads, args.radius, args.duration, args.baseline, args.baseline_layer)
                 runs[kind].append(r)
                 print(f"  threads {threads} round {repeat + 1} {kind:<20} {r['wall']:8.1f} s  "
-                      f"load average {load_average()}", flush=True)
+                      f"{r.get('layer', 'OpenMP (SPlisHSPlasH)'):<22} load average {load_average()}", flush=True)
         print(f"{'threads':>7} {'configuration':<20} {'particles':>9} {'wall s median (min-max)':>26} {'steps':>6} "
               f"{'p-iter':>7} {'v-iter':>7} {'dens.err %':>10}")
         for kind, results in runs.items():

@@ -8,13 +8,13 @@ import os
 # A caller's explicit setting wins; it must be set before the first parallel kernel runs.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-# Prefer TBB's work-stealing scheduler (the ``tbb`` dependency): with OpenMP's static
-# schedule every parallel loop waits at its barrier for a thread the OS has descheduled,
-# which on the shared 2-core machine made 2 threads 2-5x slower than 1 (river, 4,700
-# particles: 168 s with OpenMP, 31 s with TBB, 2 threads, load average 11). No kernel here
-# depends on which thread runs which iterations (no reductions across them), so the numbers
-# are the same with any layer. Numba's own default order, stated so it stays; it must be set
-# before the first parallel kernel runs.
+# OpenMP before TBB (Numba's own order is TBB first, and this image ships libtbb): on the
+# shared 2-core machine OpenMP ran the 50k-particle dam break 1.4-1.6x faster than TBB
+# (benchmarks/README.md, "threading layers"). Where OpenMP loses (small particle counts,
+# whose loops are too short to pay for waking a descheduled thread at every barrier) the
+# solver runs single-threaded (``simulation.min_particles_per_thread``). No kernel depends
+# on which thread runs which iterations, so the numbers are the same with any layer. It
+# must be set before the first parallel kernel runs.
 import numba  # noqa: E402
 
-numba.config.THREADING_LAYER_PRIORITY = ["tbb", "omp", "workqueue"]
+numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]

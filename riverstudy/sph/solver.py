@@ -23,6 +23,7 @@ from collections import defaultdict
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from tqdm import tqdm
 
@@ -66,6 +67,7 @@ class SolverSettings:
     max_step_displacement: float
     max_escape_fraction: float
     reorder_every: int
+    min_particles_per_thread: int
 
     @classmethod
     def from_config(cls, simulation: dict) -> "SolverSettings":
@@ -84,6 +86,7 @@ class SolverSettings:
             viscosity=float(s["viscosity"]), max_speed=float(s["max_speed"]),
             max_unconverged_steps=int(s["max_unconverged_steps"]), reorder_every=int(s["reorder_every"]),
             max_step_displacement=float(s["max_step_displacement"]), max_escape_fraction=float(s["max_escape_fraction"]),
+            min_particles_per_thread=int(s["min_particles_per_thread"]),
         )
 
 
@@ -125,6 +128,12 @@ class FrameInfo:
     density: np.ndarray  # kg/m^3
     ids: np.ndarray
     row: dict  # the diagnostics row
+
+
+def threads_for(particles: int, available: int, min_particles_per_thread: int) -> int:
+    """Threads a step of ``particles`` fluid particles uses: at most ``available``, and only as
+    many as give each thread at least ``min_particles_per_thread`` particles (at least one)."""
+    return max(1, min(int(available), int(particles) // int(min_particles_per_thread)))
 
 
 class Simulation:
@@ -342,6 +351,7 @@ class Simulation:
         report every frame either way.
         """
         scene = self.scene
+        available = numba.get_num_threads()  # the caller's setting (riverstudy.stage.set_threads)
         frame_times = scene.start_time + np.arange(scene.frames) / scene.frame_rate
         rows = []
         wall_start = time.perf_counter()
@@ -353,6 +363,8 @@ class Simulation:
                 with self._timed("emitter_outlet"):
                     self._remove()
                     self._emit()
+                numba.set_num_threads(threads_for(len(self.positions), available,
+                                                  self.settings.min_particles_per_thread))
                 self._prepare()
                 if self.time >= frame_times[frame] - FRAME_TIME_TOLERANCE:
                     with self._timed("io"):
@@ -371,5 +383,6 @@ class Simulation:
                 self._advance(frame_times[frame])
                 bar.update(self.time - before)
         finally:
+            numba.set_num_threads(available)
             bar.close()
         return rows
