@@ -5,13 +5,18 @@ The loop is Python; every per-particle loop is a Numba kernel. A step:
 1. remove particles beyond the outlet or outside the domain (counted), emit a layer if due,
    re-sort particles by cell every ``reorder_every`` steps (memory locality);
 2. counting-sort the fluid into the cell grid, build fluid-fluid and fluid-boundary CSR
-   neighbour lists, density, DFSPH factors and the per-pair kernel gradients;
+   neighbour lists (once per step: every solver iteration reuses them), then density, DFSPH
+   factors and the per-pair kernel gradients in one fused pass; the step runs on as many
+   threads as give each ``min_particles_per_thread`` particles;
 3. write a frame if one is due (so stored densities belong to the stored positions);
 4. divergence-free solve with the previous step size;
 5. new step size by the CFL condition, clipped to [dt_min, dt_max] and to land on frames;
 6. gravity and XSPH viscosity, constant-density solve, x += dt v;
 7. stability checks: non-finite or too fast velocities, or a pressure solve that does not
    converge for ``max_unconverged_steps`` steps in a row, raise ``SimulationUnstable``.
+
+``Simulation.timings`` sums the wall time of each phase (``PHASES``) over the run
+(``benchmarks/solver_profile.py`` prints it).
 """
 
 from __future__ import annotations
