@@ -9,7 +9,8 @@ rounds interleaved, and prints the median loop wall time with its spread per con
 Both layers give the same numbers (no kernel depends on which thread runs which iterations:
 ``tests/physics/test_sph_solver.py`` checks 1 against 2 threads).
 
-    PYTHONPATH=. python benchmarks/threading_layers.py --resolution high --frames 20
+    PYTHONPATH=. python benchmarks/threading_layers.py --resolution high --frames 20 \
+        --set simulation.min_particles_per_thread=1
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 CONFIGS = (("omp", 2), ("tbb", 2), ("omp", 1), ("tbb", 1))
 
 
-def worker(config_path: str, resolution: str, frames: int, threads: int) -> dict:
+def worker(config_path: str, resolution: str, frames: int, threads: int, overrides: list[str]) -> dict:
     import numba
 
     from riverstudy.config import load_config
@@ -37,7 +38,7 @@ def worker(config_path: str, resolution: str, frames: int, threads: int) -> dict
     from solver_profile import river_simulation
 
     set_threads(threads)
-    config = load_config(config_path)
+    config = load_config(config_path, overrides)
     river_simulation(config, "low", frames=2).run(lambda info: None, disable_progress=True)  # warm-up
     simulation = river_simulation(config, resolution, frames=frames)
     started = time.perf_counter()
@@ -53,22 +54,25 @@ def main() -> None:
     parser.add_argument("--resolution", default="high", choices=["low", "medium", "high"])
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="config overrides, e.g. simulation.min_particles_per_thread=1 to run every step on "
+                             "all threads (by default small steps run single-threaded whatever --threads says)")
     parser.add_argument("--worker", nargs=2, metavar=("LAYER", "THREADS"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        print(json.dumps(worker(args.config, args.resolution, args.frames, int(args.worker[1]))))
+        print(json.dumps(worker(args.config, args.resolution, args.frames, int(args.worker[1]), args.set)))
         return
     from machine import load_average, machine_line
 
     print(machine_line())
     print(f"river {args.config} base terrain, {args.resolution} resolution, {args.frames} frames; "
-          f"{args.repeats} interleaved repeats; load average at start {load_average()}")
+          f"{args.repeats} interleaved repeats; overrides {args.set}; load average at start {load_average()}")
     runs = {config: [] for config in CONFIGS}
     for repeat in range(args.repeats):
         for layer, threads in CONFIGS:
             env = dict(os.environ, NUMBA_THREADING_LAYER=layer, NUMBA_NUM_THREADS=str(threads))
             out = subprocess.run([sys.executable, __file__, "--config", args.config, "--resolution", args.resolution,
-                                  "--frames", str(args.frames), "--worker", layer, str(threads)],
+                                  "--frames", str(args.frames), "--worker", layer, str(threads), "--set", *args.set],
                                  env=env, capture_output=True, text=True)
             if out.returncode != 0:
                 raise SystemExit(f"{layer}/{threads} worker failed:\n{out.stderr[-3000:]}")
