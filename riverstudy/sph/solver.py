@@ -5,13 +5,18 @@ The loop is Python; every per-particle loop is a Numba kernel. A step:
 1. remove particles beyond the outlet or outside the domain (counted), emit a layer if due,
    re-sort particles by cell every ``reorder_every`` steps (memory locality);
 2. counting-sort the fluid into the cell grid, build fluid-fluid and fluid-boundary CSR
-   neighbour lists, density, DFSPH factors and the per-pair kernel gradients;
+   neighbour lists (once per step: every solver iteration reuses them), then density, DFSPH
+   factors and the per-pair kernel gradients in one fused pass; the step runs on as many
+   threads as give each ``min_particles_per_thread`` particles;
 3. write a frame if one is due (so stored densities belong to the stored positions);
 4. divergence-free solve with the previous step size;
 5. new step size by the CFL condition, clipped to [dt_min, dt_max] and to land on frames;
 6. gravity and XSPH viscosity, constant-density solve, x += dt v;
 7. stability checks: non-finite or too fast velocities, or a pressure solve that does not
    converge for ``max_unconverged_steps`` steps in a row, raise ``SimulationUnstable``.
+
+``Simulation.timings`` sums the wall time of each phase (``PHASES``) over the run
+(``benchmarks/solver_profile.py`` prints it).
 """
 
 from __future__ import annotations
@@ -19,13 +24,15 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections import defaultdict
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from tqdm import tqdm
 
-from riverstudy.sph.density import relative_density
-from riverstudy.sph.dfsph import DENSITY, DIVERGENCE, advect, factor_and_gradients, jacobi_solve, \
+from riverstudy.sph.dfsph import DENSITY, DIVERGENCE, advect, density_factor_and_gradients, jacobi_solve, \
     non_pressure_velocities
 from riverstudy.sph.emitter import ESCAPED, KEEP, OUTLET, LayerEmitter, removal_codes
 from riverstudy.sph.kernels import fluid_volume_of, spacing_of, support_radius_of
@@ -34,6 +41,9 @@ from riverstudy.sph.neighbors import NeighbourSearch, SortedPoints, make_grid, s
 log = logging.getLogger(__name__)
 
 FRAME_TIME_TOLERANCE = 1e-9
+# What ``Simulation.timings`` splits a run's wall time into (seconds per phase, summed over the run).
+PHASES = ("emitter_outlet", "reorder", "fluid_neighbours", "boundary_neighbours", "density_factor",
+          "divergence_solve", "pressure_solve", "integration", "io")
 
 
 class SimulationUnstable(RuntimeError):
@@ -62,6 +72,7 @@ class SolverSettings:
     max_step_displacement: float
     max_escape_fraction: float
     reorder_every: int
+    min_particles_per_thread: int
 
     @classmethod
     def from_config(cls, simulation: dict) -> "SolverSettings":
@@ -80,6 +91,7 @@ class SolverSettings:
             viscosity=float(s["viscosity"]), max_speed=float(s["max_speed"]),
             max_unconverged_steps=int(s["max_unconverged_steps"]), reorder_every=int(s["reorder_every"]),
             max_step_displacement=float(s["max_step_displacement"]), max_escape_fraction=float(s["max_escape_fraction"]),
+            min_particles_per_thread=int(s["min_particles_per_thread"]),
         )
 
 
@@ -123,6 +135,12 @@ class FrameInfo:
     row: dict  # the diagnostics row
 
 
+def threads_for(particles: int, available: int, min_particles_per_thread: int) -> int:
+    """Threads a step of ``particles`` fluid particles uses: at most ``available``, and only as
+    many as give each thread at least ``min_particles_per_thread`` particles (at least one)."""
+    return max(1, min(int(available), int(particles) // int(min_particles_per_thread)))
+
+
 class Simulation:
     def __init__(self, scene: Scene, settings: SolverSettings):
         self.scene = scene
@@ -153,6 +171,17 @@ class Simulation:
         self.dt = settings.dt_max
         self.unconverged = 0
         self._interval: list[dict] = []
+        # Wall seconds per phase (PHASES), for benchmarks/solver_profile.py; a few clock reads a step.
+        self.timings: dict[str, float] = defaultdict(float)
+        self.particle_steps = 0  # fluid particles summed over the steps (throughput = this / wall time)
+
+    @contextmanager
+    def _timed(self, phase: str):
+        started = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[phase] += time.perf_counter() - started
 
     def pressure(self) -> np.ndarray:
         """Pressure [Pa] the last step applied: both solves' stiffness, p = rho_0 (rho/rho_0)^2 kappa."""
@@ -199,25 +228,29 @@ class Simulation:
 
     # ---------------------------------------------------------------- neighbours
     def _prepare(self) -> None:
-        cell_start, order = sort_into_cells(self.positions, self.grid)
-        if self.step_index % self.settings.reorder_every == 0:
-            self._keep(order)  # cell order: neighbours become near in memory
+        with self._timed("fluid_neighbours"):
             cell_start, order = sort_into_cells(self.positions, self.grid)
-        self.fluid_offsets, self.fluid_indices = self._fluid_search(
-            self.positions, self.positions, self.grid, cell_start, order, self.support, True)
-        self.boundary_offsets, self.boundary_indices = self.boundary.neighbours(self.positions, self.support,
-                                                                               self._boundary_search)
-        self.neighbour_counts = np.diff(self.fluid_offsets) + np.diff(self.boundary_offsets)
-        self.density = relative_density(self.positions, self.fluid_offsets, self.fluid_indices,
-                                        self.boundary_positions, self.boundary_offsets, self.boundary_indices,
-                                        self.boundary_volumes, self.volume, self.support)
-        n = len(self.positions)
-        self.pair_gradients = np.empty((len(self.fluid_indices), 3))
-        self.boundary_gradient = np.empty((n, 3))
-        self.alpha = np.empty(n)
-        factor_and_gradients(self.positions, self.fluid_offsets, self.fluid_indices, self.boundary_positions,
-                             self.boundary_offsets, self.boundary_indices, self.boundary_volumes, self.volume,
-                             self.support, self.pair_gradients, self.boundary_gradient, self.alpha)
+        if self.step_index % self.settings.reorder_every == 0:
+            with self._timed("reorder"):
+                self._keep(order)  # cell order: neighbours become near in memory
+                cell_start, order = sort_into_cells(self.positions, self.grid)
+        with self._timed("fluid_neighbours"):
+            self.fluid_offsets, self.fluid_indices = self._fluid_search(
+                self.positions, self.positions, self.grid, cell_start, order, self.support, True)
+        with self._timed("boundary_neighbours"):
+            self.boundary_offsets, self.boundary_indices = self.boundary.neighbours(self.positions, self.support,
+                                                                                   self._boundary_search)
+            self.neighbour_counts = np.diff(self.fluid_offsets) + np.diff(self.boundary_offsets)
+        with self._timed("density_factor"):
+            n = len(self.positions)
+            self.density = np.empty(n)
+            self.pair_gradients = np.empty((len(self.fluid_indices), 3))
+            self.boundary_gradient = np.empty((n, 3))
+            self.alpha = np.empty(n)
+            density_factor_and_gradients(self.positions, self.fluid_offsets, self.fluid_indices,
+                                         self.boundary_positions, self.boundary_offsets, self.boundary_indices,
+                                         self.boundary_volumes, self.volume, self.support, self.density,
+                                         self.pair_gradients, self.boundary_gradient, self.alpha)
 
     # ---------------------------------------------------------------------- step
     def _solve(self, mode: int, dt: float):
@@ -253,16 +286,22 @@ class Simulation:
         n = len(self.positions)
         divergence = None
         if s.divergence_solve and n:
-            divergence = self._solve(DIVERGENCE, self.dt)
-        dt = self._step_size(until)
+            with self._timed("divergence_solve"):
+                divergence = self._solve(DIVERGENCE, self.dt)
+        with self._timed("integration"):
+            dt = self._step_size(until)
         if n:
-            self.velocities = non_pressure_velocities(self.positions, self.velocities, self.density,
-                                                      self.fluid_offsets, self.fluid_indices, self.volume,
-                                                      self.support, s.viscosity, s.gravity, dt)
-            pressure = self._solve(DENSITY, dt)
-            fastest = advect(self.positions, self.velocities, dt)
+            with self._timed("integration"):
+                self.velocities = non_pressure_velocities(self.positions, self.velocities, self.density,
+                                                          self.fluid_offsets, self.fluid_indices, self.volume,
+                                                          self.support, s.viscosity, s.gravity, dt)
+            with self._timed("pressure_solve"):
+                pressure = self._solve(DENSITY, dt)
+            with self._timed("integration"):
+                fastest = advect(self.positions, self.velocities, dt)
         self.time += dt
         self.step_index += 1
+        self.particle_steps += n
         self.dt = dt
         if not n:
             self._interval.append({"dt": dt, "pressure_iterations": 0, "divergence_iterations": 0,
@@ -317,6 +356,7 @@ class Simulation:
         report every frame either way.
         """
         scene = self.scene
+        available = numba.get_num_threads()  # the caller's setting (riverstudy.stage.set_threads)
         frame_times = scene.start_time + np.arange(scene.frames) / scene.frame_rate
         rows = []
         wall_start = time.perf_counter()
@@ -325,14 +365,18 @@ class Simulation:
         try:
             frame = 0
             while frame < scene.frames:
-                self._remove()
-                self._emit()
+                with self._timed("emitter_outlet"):
+                    self._remove()
+                    self._emit()
+                numba.set_num_threads(threads_for(len(self.positions), available,
+                                                  self.settings.min_particles_per_thread))
                 self._prepare()
                 if self.time >= frame_times[frame] - FRAME_TIME_TOLERANCE:
-                    row = self._frame_row(frame, wall_start)
-                    rows.append(row)
-                    on_frame(FrameInfo(frame, self.time, self.positions, self.velocities,
-                                       self.settings.rest_density * self.density, self.ids, row))
+                    with self._timed("io"):
+                        row = self._frame_row(frame, wall_start)
+                        rows.append(row)
+                        on_frame(FrameInfo(frame, self.time, self.positions, self.velocities,
+                                           self.settings.rest_density * self.density, self.ids, row))
                     log.info("frame %d/%d t=%.4f s: %d particles, %d steps, %.1f pressure + %.1f divergence "
                              "iterations, density error %.3g%%, wall %.1f s", frame + 1, scene.frames, row["time"],
                              row["particles"], row["steps"], row["pressure_iterations"],
@@ -344,5 +388,6 @@ class Simulation:
                 self._advance(frame_times[frame])
                 bar.update(self.time - before)
         finally:
+            numba.set_num_threads(available)
             bar.close()
         return rows
