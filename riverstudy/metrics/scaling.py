@@ -1,0 +1,180 @@
+"""How cost grows with the particle count: fixed cost + a·N^b, fitted, projected and inverted.
+
+A stage's wall time (or peak memory) at particle count N is modelled as ``c + a·N^b``: ``c``
+is what the stage pays whatever its input (interpreter, imports, Numba cache, files), ``a·N^b``
+its work. Timings scatter multiplicatively (a shared machine's load scales a run), so the fit
+minimises *relative* residuals (weights 1/y), by non-linear least squares
+(``scipy.optimize.curve_fit``); the parameters' covariance gives the uncertainty of ``b`` and,
+by sampling parameter sets from it (a parametric bootstrap with a fixed seed), the intervals of
+projections and of the particle count at which a method's speed-up reaches a target.
+
+Three parameters need at least three distinct particle counts and one more point than
+parameters; a fit with less, or one whose covariance cannot be estimated, is refused with the
+reason (``IllPosedFit``), never returned as numbers. Every projection and crossover beyond the
+largest measured N is flagged ``extrapolated``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+PARAMETERS = 3  # c, a, b
+MIN_DISTINCT_COUNTS = 3
+EXPONENT_BOUNDS = (0.0, 4.0)  # a stage's work grows at least not at all and at most as N^4
+INTERVAL = (15.865, 84.135)  # percentiles of the ±1σ interval of a normal distribution
+
+
+class IllPosedFit(ValueError):
+    """The data cannot determine fixed cost + a·N^b (too few points, too few distinct N, bad values)."""
+
+
+@dataclass(frozen=True)
+class PowerLawFit:
+    """``y = fixed + scale · N^exponent`` fitted to ``points`` measurements at ``n_min`` ... ``n_max``."""
+
+    fixed: float
+    scale: float
+    exponent: float
+    covariance: np.ndarray  # of (fixed, log(scale at n_ref), exponent)
+    n_ref: float  # the particle count the fit is centred on (geometric mean of the data)
+    n_min: float
+    n_max: float
+    points: int
+    distinct_counts: int
+    relative_rms: float  # root mean square of (fit - y) / y
+
+    @property
+    def fixed_error(self) -> float:
+        return float(math.sqrt(max(self.covariance[0, 0], 0.0)))
+
+    @property
+    def exponent_error(self) -> float:
+        return float(math.sqrt(max(self.covariance[2, 2], 0.0)))
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """(fixed, log of the work at n_ref, exponent): the fitted, centred parameters."""
+        return np.array([self.fixed, math.log(self.scale * self.n_ref ** self.exponent), self.exponent])
+
+    def predict(self, n) -> np.ndarray:
+        return _model(np.asarray(n, dtype=np.float64) / self.n_ref, *self.parameters)
+
+    def samples(self, draws: int, seed: int) -> np.ndarray:
+        """``draws`` parameter sets (rows of centred parameters) from the fit's covariance, bounds kept."""
+        rng = np.random.default_rng(seed)
+        sampled = rng.multivariate_normal(self.parameters, self.covariance, size=draws, check_valid="ignore")
+        sampled[:, 0] = np.maximum(sampled[:, 0], 0.0)
+        sampled[:, 2] = np.clip(sampled[:, 2], *EXPONENT_BOUNDS)
+        return sampled
+
+    def predict_samples(self, n, draws: int, seed: int) -> np.ndarray:
+        """Predictions at ``n`` for each sampled parameter set: shape (draws, len(n))."""
+        scaled = np.atleast_1d(np.asarray(n, dtype=np.float64)) / self.n_ref
+        p = self.samples(draws, seed)
+        return p[:, :1] + np.exp(p[:, 1:2]) * scaled[None, :] ** p[:, 2:3]
+
+    def is_extrapolated(self, n: float) -> bool:
+        return bool(n > self.n_max * (1 + 1e-9) or n < self.n_min * (1 - 1e-9))
+
+
+def _model(scaled_n, fixed, log_work, exponent):
+    return fixed + np.exp(log_work) * scaled_n ** exponent
+
+
+def fit_power_law(n, y, what: str = "cost") -> PowerLawFit:
+    """Fit ``y ≈ c + a·N^b`` (c ≥ 0, a > 0, 0 ≤ b ≤ 4) to measurements ``y`` at particle counts ``n``.
+
+    Raises ``IllPosedFit`` naming ``what`` and the reason when the data cannot determine it.
+    """
+    from scipy.optimize import curve_fit
+
+    n = np.asarray(n, dtype=np.float64).ravel()
+    y = np.asarray(y, dtype=np.float64).ravel()
+    if n.shape != y.shape:
+        raise IllPosedFit(f"{what}: {len(n)} particle counts but {len(y)} measurements")
+    bad = ~np.isfinite(n) | ~np.isfinite(y) | (n <= 0) | (y <= 0)
+    if bad.any():
+        raise IllPosedFit(f"{what}: particle counts and measurements must be finite and > 0; "
+                          f"bad at {np.flatnonzero(bad).tolist()} (N={n[bad].tolist()}, y={y[bad].tolist()})")
+    distinct = len(np.unique(n))
+    if len(n) <= PARAMETERS or distinct < MIN_DISTINCT_COUNTS:
+        raise IllPosedFit(f"{what}: fixed cost + a·N^b needs at least {PARAMETERS + 1} measurements at "
+                          f"{MIN_DISTINCT_COUNTS} or more distinct particle counts; got {len(n)} at {distinct}")
+    n_ref = float(np.exp(np.log(n).mean()))
+    scaled = n / n_ref
+    # start: no fixed cost, the log-log slope between the smallest and the largest N
+    lo, hi = np.argmin(n), np.argmax(n)
+    slope = float(np.clip(np.log(y[hi] / y[lo]) / np.log(n[hi] / n[lo]), 0.1, EXPONENT_BOUNDS[1] - 0.1))
+    start = [0.1 * float(y.min()), float(np.log(np.median(y))), slope]
+    bounds = ([0.0, -np.inf, EXPONENT_BOUNDS[0]], [np.inf, np.inf, EXPONENT_BOUNDS[1]])
+    try:
+        popt, pcov = curve_fit(_model, scaled, y, p0=start, sigma=y, absolute_sigma=False, bounds=bounds,
+                               max_nfev=20000)
+    except (RuntimeError, ValueError) as err:
+        raise IllPosedFit(f"{what}: the fit of fixed cost + a·N^b did not converge: {err}") from err
+    if not np.all(np.isfinite(pcov)):
+        raise IllPosedFit(f"{what}: fixed cost + a·N^b is not determined by these measurements "
+                          f"(the parameters' covariance is infinite; N = {sorted(set(n.tolist()))})")
+    fixed, log_work, exponent = (float(v) for v in popt)
+    residual = (_model(scaled, *popt) - y) / y
+    return PowerLawFit(fixed=fixed, scale=math.exp(log_work) / n_ref ** exponent, exponent=exponent,
+                       covariance=np.asarray(pcov, dtype=np.float64), n_ref=n_ref, n_min=float(n.min()),
+                       n_max=float(n.max()), points=len(n), distinct_counts=distinct,
+                       relative_rms=float(np.sqrt(np.mean(residual ** 2))))
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A projected value with its ±1σ interval from the parametric bootstrap; ``extrapolated``:
+    beyond the measured particle counts. ``reached``: the share of bootstrap draws that give a value
+    (for a crossover, those in which the target is reached below ``N_SEARCH_MAX``)."""
+
+    value: float
+    low: float
+    high: float
+    extrapolated: bool
+    reached: float = 1.0
+
+
+def project(fit: PowerLawFit, n: float, draws: int, seed: int) -> Estimate:
+    """``fit`` at particle count ``n`` with its interval."""
+    sampled = fit.predict_samples([n], draws, seed)[:, 0]
+    low, high = np.percentile(sampled, INTERVAL)
+    return Estimate(float(fit.predict(n)), float(low), float(high), fit.is_extrapolated(n))
+
+
+N_SEARCH_MAX = 1e12  # a crossover is looked for up to this many particles
+_GRID = np.logspace(0, 12, 1201)  # particle counts the crossover search brackets on
+
+
+def _first_crossing(ratio: np.ndarray, target: float) -> float:
+    """The first N of ``_GRID`` (interpolated in log N) where ``ratio`` reaches ``target``; NaN if never."""
+    above = ratio >= target
+    if not above.any():
+        return float("nan")
+    i = int(np.argmax(above))
+    if i == 0:
+        return float(_GRID[0])
+    r0, r1 = np.log(ratio[i - 1]), np.log(ratio[i])
+    t = (np.log(target) - r0) / (r1 - r0) if r1 != r0 else 1.0
+    return float(np.exp(np.log(_GRID[i - 1]) + t * (np.log(_GRID[i]) - np.log(_GRID[i - 1]))))
+
+
+def crossover(numerator: PowerLawFit, denominator: PowerLawFit, target: float, draws: int, seed: int) -> Estimate:
+    """The particle count at which ``numerator(N) / denominator(N)`` (a speed-up: the re-simulation's
+    cost over a method's) first reaches ``target``, with its ±1σ interval over the draws that reach it
+    (``reached``: their share; the interval is NaN when fewer than half do)."""
+    if not target > 0:
+        raise ValueError(f"crossover target must be > 0, got {target}")
+    value = _first_crossing(numerator.predict(_GRID) / denominator.predict(_GRID), target)
+    top = numerator.predict_samples(_GRID, draws, seed)
+    bottom = denominator.predict_samples(_GRID, draws, seed + 1)
+    crossings = np.array([_first_crossing(t / b, target) for t, b in zip(top, bottom)])
+    found = crossings[np.isfinite(crossings)]
+    reached = len(found) / draws
+    low, high = np.percentile(found, INTERVAL) if reached >= 0.5 else (float("nan"), float("nan"))
+    extrapolated = not math.isfinite(value) or numerator.is_extrapolated(value) or denominator.is_extrapolated(value)
+    return Estimate(value, float(low), float(high), extrapolated, reached)

@@ -1,0 +1,108 @@
+"""The cost model: fixed cost + a·N^b recovered from synthetic timings, projections, crossovers, refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from riverstudy.metrics.scaling import IllPosedFit, crossover, fit_power_law, project
+
+COUNTS = np.repeat(np.logspace(3, 5, 6), 3)  # 6 levels, 3 repeats each (like reference + 2 seeds)
+
+
+def timings(fixed, scale, exponent, noise, seed=0, counts=COUNTS):
+    rng = np.random.default_rng(seed)
+    return (fixed + scale * counts ** exponent) * np.exp(rng.normal(0.0, noise, len(counts)))
+
+
+def test_the_fit_recovers_a_known_exponent_and_fixed_cost_from_noisy_timings():
+    fixed, scale, exponent = 1.5, 2e-5, 1.33
+    fit = fit_power_law(COUNTS, timings(fixed, scale, exponent, noise=0.03))
+    assert abs(fit.exponent - exponent) < 3 * fit.exponent_error + 1e-3
+    assert abs(fit.exponent - exponent) < 0.1
+    assert abs(fit.fixed - fixed) < 0.25 * fixed
+    assert 0 < fit.exponent_error < 0.1
+    assert fit.points == len(COUNTS) and fit.distinct_counts == 6
+    assert fit.relative_rms == pytest.approx(0.03, rel=0.6)
+
+
+def test_noise_free_timings_give_the_exact_law_and_a_vanishing_uncertainty():
+    fit = fit_power_law(COUNTS, timings(0.8, 3e-4, 1.0, noise=0.0))
+    assert fit.exponent == pytest.approx(1.0, abs=1e-6)
+    assert fit.fixed == pytest.approx(0.8, rel=1e-5)
+    assert fit.scale == pytest.approx(3e-4, rel=1e-5)
+    assert fit.exponent_error < 1e-6
+    assert fit.predict(1e6) == pytest.approx(0.8 + 3e-4 * 1e6, rel=1e-5)
+
+
+def test_the_exponent_error_covers_the_truth_in_most_noisy_repeats():
+    """The ±1σ of b holds the true exponent in about 68 % of noise draws (checked loosely, 40-95 %)."""
+    inside = 0
+    for seed in range(40):
+        fit = fit_power_law(COUNTS, timings(1.0, 1e-4, 1.2, noise=0.05, seed=seed))
+        inside += abs(fit.exponent - 1.2) <= fit.exponent_error
+    assert 0.4 <= inside / 40 <= 0.95
+
+
+def test_projection_is_flagged_as_extrapolated_beyond_the_data_and_brackets_the_truth():
+    fit = fit_power_law(COUNTS, timings(1.5, 2e-5, 1.33, noise=0.03))
+    inside, beyond = project(fit, 5e4, 400, seed=1), project(fit, 1e7, 400, seed=1)
+    assert not inside.extrapolated and beyond.extrapolated
+    truth = 1.5 + 2e-5 * 1e7 ** 1.33
+    assert beyond.low < beyond.value < beyond.high
+    assert beyond.low / 2 < truth < beyond.high * 2  # loose: the interval is 1 σ, the data end 100× lower
+    assert (inside.high - inside.low) / inside.value < (beyond.high - beyond.low) / beyond.value
+
+
+def test_crossover_matches_a_brute_force_root_of_the_true_speed_up():
+    resim = dict(fixed=2.0, scale=1e-4, exponent=1.33)
+    method = dict(fixed=1.0, scale=2e-4, exponent=1.0)
+    fit_resim = fit_power_law(COUNTS, timings(**resim, noise=0.0))
+    fit_method = fit_power_law(COUNTS, timings(**method, noise=0.0))
+
+    def speedup(n):
+        return (resim["fixed"] + resim["scale"] * n ** resim["exponent"]) / (
+            method["fixed"] + method["scale"] * n ** method["exponent"])
+
+    for target in (3.0, 40.0):
+        expected = brentq(lambda log_n: speedup(np.exp(log_n)) - target, np.log(10.0), np.log(1e12))
+        found = crossover(fit_resim, fit_method, target, 200, seed=3)
+        assert found.value == pytest.approx(np.exp(expected), rel=0.01)
+        assert found.reached == 1.0
+    assert not crossover(fit_resim, fit_method, 3.0, 200, seed=3).extrapolated  # within N = 1e3 ... 1e5
+    assert crossover(fit_resim, fit_method, 40.0, 200, seed=3).extrapolated  # beyond N = 1e5
+    assert crossover(fit_resim, fit_method, 2.0, 200, seed=3).extrapolated  # below N = 1e3
+
+
+def test_a_speed_up_that_never_reaches_the_target_gives_no_crossover():
+    same = fit_power_law(COUNTS, timings(1.0, 1e-4, 1.0, noise=0.0))
+    found = crossover(same, same, 2.0, 100, seed=0)
+    assert np.isnan(found.value) and found.extrapolated and found.reached == 0.0
+    assert np.isnan(found.low) and np.isnan(found.high)
+
+
+@pytest.mark.parametrize("counts, values, reason", [
+    ([1e3, 1e3, 1e4, 1e4, 1e4], [1, 1.1, 5, 5.2, 5.1], "at 2"),  # two distinct N cannot fix three parameters
+    ([1e3, 1e4, 1e5], [1, 2, 3], "got 3 at 3"),  # no more points than parameters
+    ([1e3, 1e4, 1e5, 1e6], [1, 2, -3, 4], "finite and > 0"),
+    ([1e3, 1e4, 0, 1e6], [1, 2, 3, 4], "finite and > 0"),
+    ([1e3, 1e4, 1e5, 1e6], [1, 2, float("nan"), 4], "finite and > 0"),
+    ([1e3, 1e4, 1e5], [1, 2, 3, 4], "3 particle counts but 4"),
+])
+def test_ill_posed_input_is_refused_with_the_reason(counts, values, reason):
+    with pytest.raises(IllPosedFit, match="wall time") as err:
+        fit_power_law(counts, values, what="wall time")
+    assert reason in str(err.value)
+
+
+def test_a_noisy_crossover_has_an_interval_around_the_true_one():
+    resim, method = (2.0, 1e-4, 1.33), (1.0, 2e-4, 1.0)
+    fit_resim = fit_power_law(COUNTS, timings(*resim, noise=0.04, seed=5))
+    fit_method = fit_power_law(COUNTS, timings(*method, noise=0.04, seed=6))
+    found = crossover(fit_resim, fit_method, 10.0, 300, seed=2)
+    true = np.exp(brentq(lambda x: (resim[0] + resim[1] * np.exp(x) ** resim[2])
+                         / (method[0] + method[1] * np.exp(x) ** method[2]) - 10.0, np.log(10.0), np.log(1e12)))
+    assert found.low < found.value < found.high
+    assert found.low / 1.5 < true < found.high * 1.5
+    assert found.reached > 0.9
