@@ -31,6 +31,7 @@ include: "workflows/rules/simulate.smk"
 include: "workflows/rules/deform.smk"
 include: "workflows/rules/metrics.smk"
 include: "workflows/rules/sweep.smk"
+include: "workflows/rules/scaling.smk"
 include: "workflows/rules/figures.smk"
 include: "workflows/rules/docs.smk"
 
@@ -49,6 +50,7 @@ rule all:
         expand(RESULTS / "figures" / "{kind}_{deformation}.png", kind=study.figure_kinds,
                deformation=study.deformations),
         [RESULTS / "figures" / "sweep.png", RESULTS / "figures" / "stability.png"] if SWEEP else [],
+        list(study.scaling_figures().values()) if study.has_scaling else [],
 
 
 # The solver's validation scenes (hydrostatic tank, dam break): `snakemake validation`.

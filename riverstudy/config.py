@@ -217,6 +217,22 @@ def _check_cross_fields(config: dict, source: str) -> None:
             f"tolerance {tolerance} ('correction.tolerance', or 'simulation.density_tolerance' when that is "
             "null); allowed: 0 <= dead_band <= tolerance, or null for the tolerance itself"
         )
+    scaling = config["scaling"]
+    levels = scaling["levels"]
+    if levels and (len(levels) < 2 or not any(math.isclose(r, radii["high"], rel_tol=1e-9) for r in levels)):
+        raise ConfigError(
+            f"{source}: key 'scaling.levels': value {levels} must hold at least two radii, one of them "
+            f"'simulation.resolutions.high' ({radii['high']}: the study's own level); or [] for no scaling study"
+        )
+    coarse = [r for r in levels + scaling["cluster_levels"] if r >= radii["low"]]
+    if coarse:
+        raise ConfigError(
+            f"{source}: key 'scaling.levels': radii {coarse} are not finer than the low-res target "
+            f"'simulation.resolutions.low' ({radii['low']}); allowed: < {radii['low']}"
+        )
+    if scaling["cluster_levels"] and not levels:
+        raise ConfigError(f"{source}: key 'scaling.cluster_levels': value {scaling['cluster_levels']} needs "
+                          "'scaling.levels' (the levels run here) too")
     correspondence_file = config["method_a"].get("correspondence_file")
     missing = missing_reason(correspondence_file) if correspondence_file else None
     if missing:

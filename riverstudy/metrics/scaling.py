@@ -178,3 +178,30 @@ def crossover(numerator: PowerLawFit, denominator: PowerLawFit, target: float, d
     low, high = np.percentile(found, INTERVAL) if reached >= 0.5 else (float("nan"), float("nan"))
     extrapolated = not math.isfinite(value) or numerator.is_extrapolated(value) or denominator.is_extrapolated(value)
     return Estimate(value, float(low), float(high), extrapolated, reached)
+
+
+@dataclass(frozen=True)
+class Order:
+    """The observed order p of a difference d(r) ≈ C·r^p (the log-log slope) and its standard error
+    (NaN from two points, which fix the slope exactly)."""
+
+    order: float
+    error: float
+    points: int
+
+
+def observed_order(radius, difference, what: str = "difference") -> Order:
+    """The slope of log ``difference`` against log ``radius``; refuses fewer than two usable points."""
+    r = np.asarray(radius, dtype=np.float64).ravel()
+    d = np.asarray(difference, dtype=np.float64).ravel()
+    usable = np.isfinite(r) & np.isfinite(d) & (r > 0) & (d > 0)
+    if len(np.unique(r[usable])) < 2:
+        raise IllPosedFit(f"{what}: an observed order needs positive differences at two or more radii; "
+                          f"got {int(usable.sum())} usable of {len(r)}")
+    x, y = np.log(r[usable]), np.log(d[usable])
+    if usable.sum() == 2:
+        return Order(float((y[1] - y[0]) / (x[1] - x[0])), float("nan"), 2)
+    coefficients, covariance = np.polyfit(x, y, 1, cov="unscaled")
+    residual = y - np.polyval(coefficients, x)  # the unscaled covariance times the residual variance
+    covariance = covariance * float(residual @ residual) / (len(x) - 2)
+    return Order(float(coefficients[0]), float(np.sqrt(max(covariance[0, 0], 0.0))), int(usable.sum()))

@@ -11,6 +11,8 @@ from riverstudy.study.names import (METHOD_STEMS, core_stem, display, is_correct
                                     method_stem, split_variant, variant)
 from riverstudy.study.sweeps import point_deformation, variant_values
 
+HIGH_RADIUS = "high_radius"  # the swept key of the scaling study's levels
+
 # Benchmarks of the stages a label's cost is made of: rule name -> prefix of its readable name
 SIMULATE, FIELD, PCA = "simulate", "deform_field", "deform_pca"
 STAGE_PREFIXES = {SIMULATE: "sim", FIELD: "field", PCA: "pca"}
@@ -55,6 +57,12 @@ class Study:
         self.compared = [METHOD_STEMS[m] for m in self.methods] + list(self.baselines)  # stems of every label
         self.comparisons = [(d, stem) for d in self.deformations for stem in self.compared]
         self.has_sweep = bool(config["sweeps"]["table"])
+        scaling = config["scaling"]
+        # the scaling study's levels run here, coarsest first (the last is the finest: its ground truth
+        # is what every level's is compared with); the cluster levels join them when asked to
+        self.levels = sorted(scaling["levels"] + (scaling["cluster_levels"] if scaling["run_cluster_levels"] else []),
+                             reverse=True)
+        self.has_scaling = bool(self.levels)
         # per-deformation figures; Figure 5 needs both B variants, Figures 6-7 A and B
         self.figure_kinds = ["width"] + (["fig6", "fig7"] if {"A", "B"} <= set(self.methods) else []) + (
             ["fig5"] if {"B", "B-flow"} <= set(self.methods) else [])
@@ -113,11 +121,18 @@ class Study:
     def sim_path(self, terrain: str, resolution: str, seed: int, ext: str = "h5") -> Path:
         return self.results / "sim" / terrain / f"{resolution}-seed{seed}.{ext}"
 
-    def reference_run(self) -> Path:
-        return self.sim_path("base", "high", self.reference_seed)
+    @staticmethod
+    def high_run(stem: str = "") -> str:
+        """The high-res run a label depends on: 'high', or at a scaling level 'high@high_radius=r'."""
+        return variant("high", split_variant(core_stem(stem))[1], "high")
 
-    def truth_run(self, deformation: str, seed: int | None = None) -> Path:
-        return self.sim_path(deformation, "high", self.truth_seed if seed is None else seed)
+    def reference_run(self, stem: str = "") -> Path:
+        """The stored reference a method (``stem``, which may carry a scaling level) deforms."""
+        return self.sim_path("base", self.high_run(stem), self.reference_seed)
+
+    def truth_run(self, deformation: str, seed: int | None = None, stem: str = "") -> Path:
+        """The ground truth a label (``stem``; its level, if any) is compared with."""
+        return self.sim_path(deformation, self.high_run(stem), self.truth_seed if seed is None else seed)
 
     def target_run(self, deformation: str, resolution: str = "low") -> Path:
         return self.sim_path(deformation, resolution, self.target_seed)
@@ -134,12 +149,11 @@ class Study:
         """The particle sequence a label compares with the ground truth."""
         if is_method(stem):
             return self.deform_path(deformation, stem)
-        base = method_of(stem)
-        if base == "low":
-            return self.target_run(deformation, stem)
-        if base == "medium":
-            return self.sim_path(deformation, "medium", self.target_seed)
-        return self.truth_run(deformation, self.floor_seed)
+        base, values = split_variant(core_stem(stem))
+        if base in ("low", "medium"):  # keeps only the keys its run depends on (not a level's radius)
+            return self.target_run(deformation, variant(base, values, base))
+        # the noise floor: the second ground-truth seed; 'truth': the first (compared with the finest level's)
+        return self.truth_run(deformation, self.truth_seed if base == "truth" else self.floor_seed, stem)
 
     def method_diagnostics(self, deformation: str, stem: str) -> list[Path]:
         return [self.deform_path(deformation, stem, ".json")] if is_method(stem) else []
@@ -164,13 +178,12 @@ class Study:
         if base in PCA_METHODS:
             return [self.benchmark_path(SIMULATE, f"{d}/{self.target_of(core)}-seed{self.target_seed}"),
                     self.benchmark_path(PCA, f"{d}/{stem}")]
-        if base == "medium":
-            return [self.benchmark_path(SIMULATE, f"{d}/medium-seed{self.target_seed}")]
-        # the low-res baseline: the target run as it is
-        return [self.benchmark_path(SIMULATE, f"{d}/{stem}-seed{self.target_seed}")]
+        # the baselines: their own run as it is
+        return [self.benchmark_path(SIMULATE, f"{d}/{self.candidate_run(d, stem).stem}")]
 
-    def truth_cost(self, deformation: str) -> str:
-        return self.benchmark_path(SIMULATE, f"{deformation}/high-seed{self.truth_seed}")
+    def truth_cost(self, deformation: str, stem: str = "") -> str:
+        """The high-res re-simulation's benchmark (at the level ``stem`` carries, if any)."""
+        return self.benchmark_path(SIMULATE, f"{deformation}/{self.truth_run(deformation, stem=stem).stem}")
 
     def stage_name(self, path) -> str | None:
         """Readable name of a stage benchmark ('sim_low_bend', 'pca_B_bend'), for the timing tables.
@@ -189,7 +202,7 @@ class Study:
     def summarize_arguments(self, comparisons) -> str:
         """--benchmarks, --cost and --truth-cost options for (deformation, stem) comparisons."""
         paths = sorted({str(p) for d, stem in comparisons for p in self.stage_costs(d, stem)}
-                       | {str(self.truth_cost(d)) for d, _ in comparisons})
+                       | {str(self.truth_cost(d, stem)) for d, stem in comparisons})
         names = {path: self.stage_name(path) for path in paths}
 
         def named(path):
@@ -197,7 +210,7 @@ class Study:
 
         costs = [f"'{label_of(d, stem)}={'+'.join(named(p) for p in self.stage_costs(d, stem))}'"
                  for d, stem in comparisons]
-        truths = sorted({f"{display(d)}={named(self.truth_cost(d))}" for d, _ in comparisons})
+        truths = sorted({f"{display(d)}={named(self.truth_cost(d, stem))}" for d, stem in comparisons})
         benchmarks = [f"{name}={path}" for path, name in names.items() if name]
         return " ".join(["--benchmarks", *benchmarks, "--cost", *costs, "--truth-cost", *truths])
 
@@ -205,7 +218,7 @@ class Study:
         return {
             "comparisons": [self.metrics_table(d, stem) for d, stem in comparisons],
             "benchmarks": sorted({path for d, stem in comparisons for path in self.stage_costs(d, stem)}
-                                 | {self.truth_cost(d) for d, _ in comparisons}),
+                                 | {self.truth_cost(d, stem) for d, stem in comparisons}),
         }
 
     # ------------------------------------------------------------------ sweeps
@@ -229,6 +242,107 @@ class Study:
     def sweep_summary(self, pattern: str) -> Path:
         return self.results / "sweep" / pattern / "summary.csv"
 
+    # ------------------------------------------------------------------ scaling levels
+    @staticmethod
+    def level_name(radius: float) -> str:
+        """A level in paths and wildcards: its radius as '%g' (the variant values' format)."""
+        return format(float(radius), "g")
+
+    def level_values(self, radius: float) -> dict[str, str]:
+        """The variant values of a level: {} at the study's own radius, else {'high_radius': '<r>'}."""
+        return variant_values({HIGH_RADIUS: radius}, self.config)
+
+    @staticmethod
+    def _carrying(base: str, values: dict[str, str]) -> str:
+        """A label stem carrying every value (a baseline's metrics at a level depend on the level's
+        ground truth, though its run does not: 'low@high_radius=0.005' compares sim/…/low-seed…)."""
+        return base + "".join(f"@{key}={value}" for key, value in values.items())
+
+    @property
+    def finest_level(self) -> float:
+        return self.levels[-1]
+
+    def level_comparisons(self, radius: float) -> list[tuple[str, str]]:
+        """(deformation, stem) of every method and baseline at a level, against that level's ground truth."""
+        values = self.level_values(radius)
+        stems = [method_stem(m, values) for m in self.methods] + [self._carrying(b, values) for b in self.baselines]
+        return [(d, stem) for d in self.deformations for stem in stems]
+
+    def level_floor(self, radius: float) -> str:
+        """The noise-floor stem of a level (its two ground-truth seeds against each other)."""
+        return self._carrying("floor", self.level_values(radius))
+
+    def level_inputs(self, radius: float) -> dict[str, list]:
+        floor = self.level_floor(radius)
+        return self.summarize_inputs(self.level_comparisons(radius)) | {
+            "floors": [self.metrics_table(d, floor) for d in self.deformations]}
+
+    def level_summary(self, radius: float) -> Path:
+        return self.results / "scaling" / f"level-{self.level_name(radius)}" / "summary.csv"
+
+    def finest_comparisons(self, radius: float) -> list[tuple[str, str]]:
+        """(deformation, stem) compared with the *finest* level's ground truth: every label of the level
+        and, below the finest, the level's own ground truth ('truth')."""
+        truths = [] if radius == self.finest_level else [
+            (d, self._carrying("truth", self.level_values(radius))) for d in self.deformations]
+        return self.level_comparisons(radius) + truths
+
+    def finest_truth(self, deformation: str) -> Path:
+        return self.truth_run(deformation, stem=self._carrying("truth", self.level_values(self.finest_level)))
+
+    def finest_metrics_table(self, deformation: str, stem: str, radius: float) -> Path:
+        """A label against the finest ground truth: at the finest level its ordinary comparison."""
+        if radius == self.finest_level:
+            return self.metrics_table(deformation, stem)
+        return self.results / "metrics-finest" / deformation / f"{stem}.csv"
+
+    def level_reference(self, radius: float) -> Path:
+        return self.reference_run(self._carrying("A", self.level_values(radius)))
+
+    def level_stages(self, radius: float) -> list[tuple[str, str, Path]]:
+        """(stage kind, benchmark, the run whose particle count the stage's cost is fitted against) of the
+        stages a level re-runs: the high-res simulations (reference and both ground-truth seeds), every
+        method's own stage (method B's without its target run, which the level does not change) and the
+        metrics of method A's comparison (every comparison costs about the same)."""
+        values = self.level_values(radius)
+        reference = self.level_reference(radius)
+        stages = [("simulate-high", self.benchmark_path(SIMULATE, f"base/{reference.stem}"), reference)]
+        for d in self.deformations:
+            for seed in (self.truth_seed, self.floor_seed):
+                run = self.truth_run(d, seed, self._carrying("truth", values))
+                stages.append(("simulate-high", self.benchmark_path(SIMULATE, f"{d}/{run.stem}"), run))
+            for method in self.methods:
+                stem = method_stem(method, values)
+                rule = FIELD if method_of(stem) == "A" else PCA
+                stages.append((f"{STAGE_PREFIXES[rule]}-{method}", self.benchmark_path(rule, f"{d}/{stem}"), reference))
+            if "A" in self.methods:
+                stem = method_stem("A", values)
+                stages.append(("metrics", self.benchmark_path("metrics", f"{d}/{stem}"), self.truth_run(d, stem=stem)))
+        return stages
+
+    def scaling_arguments(self) -> str:
+        """The options of ``riverstudy scaling-table``: every level's summary, its stored reference's
+        diagnostics (its particle count), its comparisons with the finest ground truth and its stages'
+        benchmarks with the run each is fitted against ('KIND|LEVEL|BENCHMARK|DIAGNOSTICS')."""
+        summaries = [str(self.level_summary(r)) for r in self.levels]
+        particles = [f"{self.level_name(r)}={self.level_reference(r).with_suffix('.csv')}" for r in self.levels]
+        finest = [str(self.finest_metrics_table(d, stem, r)) for r in self.levels for d, stem in self.finest_comparisons(r)]
+        stages = [f"'{kind}|{self.level_name(r)}|{bench}|{run.with_suffix('.csv')}'"
+                  for r in self.levels for kind, bench, run in self.level_stages(r)]
+        return " ".join(["--levels", *summaries, "--level-particles", *particles, "--versus-finest", *finest,
+                         "--stage", *stages])
+
+    def scaling_inputs(self) -> dict[str, list[str]]:
+        stages = [(bench, run) for r in self.levels for _, bench, run in self.level_stages(r)]
+        return {
+            "summaries": [str(self.level_summary(r)) for r in self.levels],
+            "versus_finest": [str(self.finest_metrics_table(d, stem, r)) for r in self.levels
+                              for d, stem in self.finest_comparisons(r)],
+            "benchmarks": sorted({str(bench) for bench, _ in stages}),
+            "diagnostics": sorted({str(run.with_suffix(".csv")) for _, run in stages}
+                                  | {str(self.level_reference(r).with_suffix(".csv")) for r in self.levels}),
+        }
+
     # ------------------------------------------------------------------ tables, figures, report
     def report_tables(self) -> dict[str, Path]:
         tables = {"summary": self.results / "tables" / "summary.csv",
@@ -236,7 +350,18 @@ class Study:
         if self.has_sweep:
             tables |= {name: self.results / "tables" / f"{name}.csv" for name in ("sweep", "stability",
                                                                                    "stability_onsets")}
+        if self.has_scaling:
+            tables |= self.scaling_tables()
         return tables
+
+    SCALING_TABLES = ("scaling", "convergence", "convergence_order", "cost_fit", "crossover", "projected_levels")
+    SCALING_FIGURES = ("convergence", "speedup_scaling")
+
+    def scaling_tables(self) -> dict[str, Path]:
+        return {name: self.results / "tables" / f"{name}.csv" for name in self.SCALING_TABLES}
+
+    def scaling_figures(self) -> dict[str, Path]:
+        return {name: self.results / "figures" / f"{name}.png" for name in self.SCALING_FIGURES}
 
     def report_figures(self) -> dict[str, Path]:
         figures = {"terrain_base": self.results / "figures" / "terrain_base.png",
@@ -245,5 +370,7 @@ class Study:
             figures |= {f"{kind}_{d}": self.results / "figures" / f"{kind}_{d}.png" for d in self.deformations}
         if self.has_sweep:
             figures |= {name: self.results / "figures" / f"{name}.png" for name in ("sweep", "stability")}
+        if self.has_scaling:
+            figures |= self.scaling_figures()
         return figures
 

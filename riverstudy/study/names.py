@@ -4,7 +4,7 @@ Variants: a name followed by ``@key=value`` parts is the same product made with 
 keys changed (``B@groups=8``, ``bend@strength=2``). Each key is carried only by the products
 that depend on it (``PRODUCT_KEYS``), so sweep points share every product they can: the
 terrain carries the strength, the target run its radius, method A its lattice, method B its
-target radius and groups. A corrected method (A+, B+) is its method's stem with ``-plus``.
+target radius and groups, the high-res runs and every method the high-res radius (a scaling level). A corrected method (A+, B+) is its method's stem with ``-plus``.
 """
 
 from __future__ import annotations
@@ -12,12 +12,13 @@ from __future__ import annotations
 from riverstudy.study.sweeps import SWEEP_KEYS, SWEPT_KEYS
 
 VARIANT = r"(@[a-z_]+=[-+0-9.eE]+)*"  # wildcard pattern of the '@key=value' parts
-PRODUCTS = ("terrain", "low", "A", "B", "B-flow")  # the products a sweep varies
+PRODUCTS = ("terrain", "low", "medium", "high", "A", "B", "B-flow")  # the products a sweep varies
 PRODUCT_KEYS = {product: tuple(key.name for key in SWEPT_KEYS if product in key.products) for product in PRODUCTS}
 
 # method label -> file stem (labels appear in tables; stems are safe in paths)
 METHOD_STEMS = {"A": "A", "B": "B", "B-flow": "B-flow", "A+": "A-plus", "B+": "B-plus"}
-BASELINE_LABELS = {"low": "low-res", "medium": "medium-res", "floor": "noise floor"}
+BASELINE_LABELS = {"low": "low-res", "medium": "medium-res", "floor": "noise floor",
+                   "truth": "ground truth"}  # 'truth': a level's ground truth against the finest level's
 PLUS = "-plus"  # stem suffix of a corrected method
 
 

@@ -30,6 +30,8 @@ SWEPT_KEYS = (
     SweptKey("groups", "method_b.groups", "method B groups", ("B", "B-flow")),
     SweptKey("lattice_spacing", "method_a.lattice_spacing", "method A lattice spacing [m]", ("A",)),
     SweptKey("correspondences", "method_a.correspondences", "method A correspondences", ("A",)),
+    # the scaling study's levels: the high-res runs and everything deformed from the reference
+    SweptKey("high_radius", "simulation.resolutions.high", "high-res particle radius [m]", ("high", "A", "B", "B-flow")),
 )
 SWEEP_KEYS = {key.name: key.config_key for key in SWEPT_KEYS}  # swept key -> the config key it sets
 PARAMETER_NAMES = {key.name: key.axis_name for key in SWEPT_KEYS}  # swept key -> axis name of figures

@@ -106,3 +106,19 @@ def test_a_noisy_crossover_has_an_interval_around_the_true_one():
     assert found.low < found.value < found.high
     assert found.low / 1.5 < true < found.high * 1.5
     assert found.reached > 0.9
+
+
+def test_observed_order_recovers_a_known_convergence_rate():
+    from riverstudy.metrics.scaling import observed_order
+
+    radius = np.array([0.0075, 0.005, 0.00375, 0.0025])
+    exact = observed_order(radius, 3.0 * radius ** 1.5)
+    assert exact.order == pytest.approx(1.5) and exact.error < 1e-9 and exact.points == 4
+    noisy = observed_order(radius, 3.0 * radius ** 1.5 * np.exp(np.random.default_rng(1).normal(0, 0.05, 4)))
+    assert abs(noisy.order - 1.5) < 3 * noisy.error + 0.05 and 0 < noisy.error < 0.5
+    three = observed_order(radius[:3], 2.0 * radius[:3] ** 2 * np.array([1.0, 1.1, 0.95]))
+    assert np.isfinite(three.error) and three.error > 0
+    two = observed_order(radius[:2], 2.0 * radius[:2] ** 2)
+    assert two.order == pytest.approx(2.0) and np.isnan(two.error)
+    with pytest.raises(IllPosedFit, match="two or more radii"):
+        observed_order([0.005, 0.0025], [0.1, 0.0], what="1 - IoU")  # a zero difference has no logarithm

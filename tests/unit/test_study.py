@@ -15,7 +15,7 @@ import pytest
 from riverstudy.config import load_config, validate_config
 from riverstudy.io.tables import check_name
 from riverstudy.study.model import Study
-from riverstudy.study.names import (BASELINE_LABELS, METHOD_STEMS, PRODUCT_KEYS, VARIANT, core_stem, is_method,
+from riverstudy.study.names import (BASELINE_LABELS, METHOD_STEMS, PRODUCT_KEYS, VARIANT, core_stem, display, is_method,
                                     label_of, method_stem, set_arguments, split_variant, variant)
 from riverstudy.study.sweeps import (FAMILY_COLUMN, PARAMETER_NAMES, SWEEP_KEYS, SWEPT_KEYS, check_sweep_columns,
                                      varied_values)
@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "workflows" / "config" / "tiny.yaml"
 SEEDS = {"reference": 3, "ground_truth": [5, 7], "target": 11}  # all different: a mixed-up seed shows
 ALL_VALUES = {"strength": "2", "target_radius": "0.03", "groups": "8", "lattice_spacing": "0.05",
-              "correspondences": "300"}
+              "correspondences": "300", "high_radius": "0.006"}
 
 
 @pytest.fixture(scope="module")
@@ -67,9 +67,11 @@ def test_each_product_depends_on_the_keys_its_stage_reads():
     assert PRODUCT_KEYS == {
         "terrain": ("strength",),
         "low": ("target_radius",),
-        "A": ("lattice_spacing", "correspondences"),
-        "B": ("target_radius", "groups"),
-        "B-flow": ("target_radius", "groups"),
+        "medium": (),  # the medium-res baseline keeps its radius at every level
+        "high": ("high_radius",),  # the reference and the ground truth: a scaling level
+        "A": ("lattice_spacing", "correspondences", "high_radius"),
+        "B": ("target_radius", "groups", "high_radius"),
+        "B-flow": ("target_radius", "groups", "high_radius"),
     }
     # every swept key changes at least one product, else sweeping it would change nothing
     assert {key for keys in PRODUCT_KEYS.values() for key in keys} == set(SWEEP_KEYS)
@@ -84,6 +86,7 @@ def test_set_arguments_set_the_config_key_of_every_swept_key():
     assert config["method_b"]["groups"] == 8
     assert config["method_a"]["lattice_spacing"] == 0.05
     assert config["method_a"]["correspondences"] == 300
+    assert config["simulation"]["resolutions"]["high"] == 0.006
     assert set_arguments("B") == ""
 
 
@@ -101,7 +104,7 @@ def test_labels_of_every_method_baseline_and_variant(study):
     assert [label_of("bend", METHOD_STEMS[method]) for method in METHOD_STEMS] == [
         f"bend/{method}" for method in METHOD_STEMS]
     assert [label_of("bend", base) for base in BASELINE_LABELS] == ["bend/low-res", "bend/medium-res",
-                                                                    "bend/noise floor"]
+                                                                    "bend/noise floor", "bend/ground truth"]
     assert label_of("bend", "B@groups=8-plus") == "bend/B+@groups~8"
     assert label_of("bend", "A@lattice_spacing=0.05-plus") == "bend/A+@lattice_spacing~0.05"
     assert label_of("bend@strength=2", "B-flow@target_radius=0.03@groups=8") == \
@@ -286,3 +289,96 @@ def test_report_lists_and_figures(study, config):
     plain = Study(no_sweep, study.results)
     assert plain.figure_kinds == ["width"] and set(plain.report_tables()) == {"summary", "table1"}
     assert set(plain.report_figures()) == {"terrain_base", "speed_accuracy", "width_bend", "width_wiggle"}
+
+
+# ------------------------------------------------------------------------- scaling levels
+@pytest.fixture(scope="module")
+def scaling_study(config, tmp_path_factory) -> Study:
+    """The study above with three levels: its own radius (0.008), 0.006 and 0.005 (the finest)."""
+    levels = copy.deepcopy(config)
+    levels["scaling"] = {"levels": [0.006, 0.008, 0.005], "cluster_levels": [0.004]}
+    return Study(validate_config(levels), tmp_path_factory.mktemp("results") / "tiny")
+
+
+def test_levels_run_coarsest_first_and_the_cluster_levels_only_when_asked(scaling_study, config):
+    assert scaling_study.levels == [0.008, 0.006, 0.005] and scaling_study.finest_level == 0.005
+    with_cluster = copy.deepcopy(scaling_study.config)
+    with_cluster["scaling"]["run_cluster_levels"] = True
+    assert Study(with_cluster, "r").levels == [0.008, 0.006, 0.005, 0.004]
+    assert not Study(config, "r").has_scaling
+
+
+def test_a_level_deforms_its_own_reference_and_compares_with_its_own_truth(scaling_study):
+    s, d = scaling_study, "bend"
+    level = dict(s.level_comparisons(0.006))
+    stems = [stem for dd, stem in s.level_comparisons(0.006) if dd == d]
+    assert stems == ["A@high_radius=0.006", "B@high_radius=0.006", "B-flow@high_radius=0.006",
+                     "A@high_radius=0.006-plus", "B@high_radius=0.006-plus", "low@high_radius=0.006",
+                     "medium@high_radius=0.006"]
+    assert level  # every deformation has its labels
+    assert relative(s, [s.reference_run("B@high_radius=0.006-plus"), s.truth_run(d, stem="A@high_radius=0.006")]) == [
+        "sim/base/high@high_radius=0.006-seed3.h5", "sim/bend/high@high_radius=0.006-seed5.h5"]
+    # the baselines and method B's target keep their radii: the same runs at every level
+    assert relative(s, [s.candidate_run(d, "low@high_radius=0.006"), s.candidate_run(d, "medium@high_radius=0.006"),
+                        s.target_run(d, s.target_of("B@high_radius=0.006"))]) == [
+        "sim/bend/low-seed11.h5", "sim/bend/medium-seed11.h5", "sim/bend/low-seed11.h5"]
+    assert relative(s, [s.candidate_run(d, "floor@high_radius=0.006"), s.candidate_run(d, "truth@high_radius=0.006")]) == [
+        "sim/bend/high@high_radius=0.006-seed7.h5", "sim/bend/high@high_radius=0.006-seed5.h5"]
+    # the study's own level is the study itself: no variant names
+    assert [stem for dd, stem in s.level_comparisons(0.008) if dd == d] == list(s.compared)
+    assert s.level_floor(0.008) == "floor"
+
+
+def test_a_levels_costs_are_its_own_stages_and_its_own_re_simulation(scaling_study):
+    s, d = scaling_study, "bend"
+    bench = lambda rule, name: str(s.results / "benchmarks" / rule / d / f"{name}.tsv")  # noqa: E731
+    assert s.stage_costs(d, "low@high_radius=0.006") == [bench("simulate", "low-seed11")]
+    assert s.stage_costs(d, "B@high_radius=0.006") == [bench("simulate", "low-seed11"),
+                                                       bench("deform_pca", "B@high_radius=0.006")]
+    assert s.truth_cost(d, "A@high_radius=0.006") == bench("simulate", "high@high_radius=0.006-seed5")
+    arguments = s.summarize_arguments(s.level_comparisons(0.006))
+    assert f"{display(d)}={bench('simulate', 'high@high_radius=0.006-seed5')}" in arguments
+    assert "high-seed5" not in arguments.replace("high@high_radius=0.006-seed5", "")
+
+
+def test_every_label_and_each_coarser_truth_is_compared_with_the_finest_truth(scaling_study):
+    s, d = scaling_study, "bend"
+    assert relative(s, [s.finest_truth(d)]) == ["sim/bend/high@high_radius=0.005-seed5.h5"]
+    coarse = s.finest_comparisons(0.006)
+    assert (d, "truth@high_radius=0.006") in coarse and len(coarse) == len(s.level_comparisons(0.006)) + 2
+    assert relative(s, [s.finest_metrics_table(d, "A@high_radius=0.006", 0.006)]) == [
+        "metrics-finest/bend/A@high_radius=0.006.csv"]
+    # at the finest level the ordinary comparison is already against the finest truth
+    assert s.finest_comparisons(0.005) == s.level_comparisons(0.005)
+    assert relative(s, [s.finest_metrics_table(d, "A@high_radius=0.005", 0.005)]) == [
+        "metrics/bend/A@high_radius=0.005.csv"]
+    inputs = s.scaling_inputs()
+    assert len(inputs["summaries"]) == 3 and all("metrics" in p for p in inputs["versus_finest"])
+    kinds = {kind for r in s.levels for kind, _, _ in s.level_stages(r)}
+    assert kinds == {"simulate-high", "field-A", "field-A+", "pca-B", "pca-B-flow", "pca-B+", "metrics"}
+
+
+@pytest.mark.parametrize("scaling, message", [
+    ({"levels": [0.008]}, "at least two radii"),
+    ({"levels": [0.006, 0.005]}, "one of them 'simulation.resolutions.high'"),
+    ({"levels": [0.008, 0.02]}, "not finer than the low-res target"),
+    ({"cluster_levels": [0.004]}, "needs 'scaling.levels'"),
+])
+def test_bad_scaling_levels_are_rejected_naming_the_key(tiny_config, scaling, message):
+    from riverstudy.config import ConfigError
+
+    bad = copy.deepcopy(tiny_config)
+    bad["scaling"] = scaling
+    with pytest.raises(ConfigError, match="scaling") as err:
+        validate_config(bad)
+    assert message in str(err.value)
+
+
+def test_the_scaling_config_is_quicks_study_at_more_levels():
+    """scaling.yaml's 7.5 mm level is the quick study: the river, the deformations and the simulation
+    must stay the same as quick.yaml's for the scaling study to say whether quick's verdict holds."""
+    configs = ROOT / "workflows" / "config"
+    quick, scaling = load_config(configs / "quick.yaml"), load_config(configs / "scaling.yaml")
+    for section in ("terrain", "deformations", "simulation", "method_a", "method_b", "correction", "metrics"):
+        assert scaling[section] == quick[section], section
+    assert quick["simulation"]["resolutions"]["high"] in scaling["scaling"]["levels"]

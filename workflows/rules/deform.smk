@@ -7,7 +7,7 @@
 
 rule deform_field:
     input:
-        reference=study.reference_run(),
+        reference=lambda wc: study.reference_run(wc.stem),  # at the stem's scaling level, if any
         base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
     output:
@@ -39,7 +39,7 @@ rule deform_field:
 
 rule deform_pca:
     input:
-        reference=study.reference_run(),
+        reference=lambda wc: study.reference_run(wc.stem),  # at the stem's scaling level, if any
         target=lambda wc: study.target_run(wc.deformation, study.target_of(wc.stem)),
         base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",

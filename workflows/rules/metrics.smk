@@ -5,7 +5,7 @@
 rule metrics:
     input:
         candidate=lambda wc: study.candidate_run(wc.deformation, wc.label),
-        truth=lambda wc: study.truth_run(wc.deformation),
+        truth=lambda wc: study.truth_run(wc.deformation, stem=wc.label),  # the label's level's
         terrain=RESULTS / "terrain" / "{deformation}.h5",
         diagnostics=lambda wc: study.method_diagnostics(wc.deformation, wc.label),
     output:

@@ -325,3 +325,36 @@ properties:
         uniqueItems: true
         default: ["A", "B", "B-flow", "A+", "B+"]
         description: "methods evaluated at every sweep point (the low-res baseline always is)"
+
+  scaling:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: "the scaling study: the whole comparison repeated with the high-resolution radius at several levels (variants '@high_radius=r' of the reference, the ground-truth seeds and every method; the low-res target of method B and both baselines keep their radii: they are the cheap alternatives whose cost does not grow with the stored resolution)"
+    properties:
+      levels:
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        uniqueItems: true
+        default: []
+        description: "high-resolution particle radii [m] run by `all`, at least two, one of them simulation.resolutions.high (the study's own level); [] = no scaling study"
+      cluster_levels:
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        uniqueItems: true
+        default: []
+        description: "finer radii [m] listed for a cluster (the SLURM profile): run only when scaling.run_cluster_levels is true; the report projects their cost from the fit either way"
+      run_cluster_levels: {type: boolean, default: false, description: "also run scaling.cluster_levels (e.g. --config scaling='{run_cluster_levels: true}' with the SLURM profile)"}
+      speedup_targets:
+        type: object
+        propertyNames: {enum: ["A", "B", "A+", "B+", "B-flow", "low", "medium"]}
+        additionalProperties: {type: number, exclusiveMinimum: 1, maximum: 1000000000}
+        default: {A: 100, B: 10}
+        description: "method or baseline -> a speed-up over the high-res re-simulation; the scaling tables give the particle count at which its fitted cost reaches it"
+      projection_counts:
+        type: array
+        items: {type: number, minimum: 1, maximum: 1000000000000}
+        minItems: 1
+        default: [1000000, 10000000]
+        description: "particle counts at which every stage's fitted cost is projected"
+      bootstrap_draws: {type: integer, minimum: 10, maximum: 1000000, default: 400, description: "parameter sets drawn from each fit's covariance for the ±1σ intervals of projections and crossovers"}

@@ -1,0 +1,44 @@
+# The scaling study: quick.yaml's river and deformations with the high-resolution radius at four
+# levels (7.5 mm is quick's own), every method and baseline at each, every level's ground truth
+# against the finest's, and the cost model fitted to it all (tables/scaling.csv, convergence.csv,
+# cost_fit.csv, crossover.csv; the report's "Scaling" section):
+#   snakemake --cores all --configfile workflows/config/scaling.yaml
+# The finer cluster levels run unchanged through the SLURM profile when asked for:
+#   snakemake --workflow-profile workflows/profiles/slurm --configfile workflows/config/scaling.yaml \
+#             --config scaling='{run_cluster_levels: true}'
+# Keep the river, deformations and simulation in step with quick.yaml: the 7.5 mm level is quick's
+# study, so the two must agree for the scaling study to say whether quick's verdict holds.
+study:
+  name: scaling
+  seed: 1
+  threads: 2
+terrain:
+  length: 3.0
+  width: 2.4
+  channel_width: 0.36
+  channel_depth: 0.16
+  meander_amplitude: 0.2
+  meander_wavelength: 2.4
+  meander_phase: 1.5708
+  slope: 0.03
+  emitter: {s: 0.15, width_fraction: 0.8, height: 0.1}
+deformations:
+  bend:
+    strength: 1.0
+    change: {meander_amplitude: 0.12}
+    add_bends: [{center: 1.6, spread: 0.25, amplitude: 0.15}]
+  bendback:      # the finest level's high-res runs dominate the cost; dropping this family halves them
+    strength: 1.0
+    change: {meander_amplitude: 0.7, slope: 0.05}
+simulation:
+  resolutions: {low: 0.015, medium: 0.011, high: 0.0075}
+  frames: 63
+  frame_rate: 30
+  spinup: 1.0
+sweeps:
+  table: null    # the one-at-a-time sweeps are quick's; here the levels are the sweep
+scaling:
+  levels: [0.0075, 0.005, 0.00375, 0.0025]
+  cluster_levels: [0.0018]
+  speedup_targets: {A: 100, B: 10}
+  projection_counts: [1000000, 10000000]

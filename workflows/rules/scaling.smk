@@ -1,0 +1,118 @@
+# The scaling study (config section `scaling`): the whole comparison at several high-resolution
+# radii (variants '@high_radius=r' of the high-res runs and of every method), each level's summary,
+# every label and each level's ground truth against the finest level's, and the cost model fitted
+# to it all (riverstudy.metrics.scaling).
+
+
+rule scaling_level:
+    input:
+        unpack(lambda wc: study.level_inputs(float(wc.radius))),
+    output:
+        summary=RESULTS / "scaling" / "level-{radius}" / "summary.csv",
+    wildcard_constraints:
+        radius=r"[0-9.eE+-]+",
+    params:
+        config=STUDY_CONFIG,
+        code=stage_code_digest("summarize"),
+        fingerprint=study.config_hash("study", "metrics", "scaling"),
+        costs=lambda wc: study.summarize_arguments(study.level_comparisons(float(wc.radius))),
+    log:
+        study.log_path("scaling_level", "level-{radius}"),
+    benchmark:
+        study.benchmark_path("scaling_level", "level-{radius}")
+    threads: 1
+    resources:
+        mem_mb=1000,
+    conda:
+        ENV
+    shell:
+        "riverstudy summarize --config {params.config} --comparisons {input.comparisons} "
+        "--noise-floor {input.floors} {params.costs} --sweep-point high_radius={wildcards.radius} "
+        "--out {output.summary} > {log} 2>&1"
+
+
+rule metrics_finest:
+    input:
+        candidate=lambda wc: study.candidate_run(wc.deformation, wc.label),
+        truth=lambda wc: study.finest_truth(wc.deformation),
+        terrain=RESULTS / "terrain" / "{deformation}.h5",
+        diagnostics=lambda wc: study.method_diagnostics(wc.deformation, wc.label),
+    output:
+        table=RESULTS / "metrics-finest" / "{deformation}" / "{label}.csv",
+        profile=RESULTS / "metrics-finest" / "{deformation}" / "{label}_profile.csv",
+    params:
+        config=STUDY_CONFIG,
+        code=stage_code_digest("metrics"),
+        fingerprint=study.config_hash("study", "simulation", "metrics", "scaling"),
+        label=lambda wc: label_of(wc.deformation, wc.label),
+        terrain=lambda wc: display(wc.deformation),
+        diagnostics=lambda wc, input: f"--method-diagnostics {input.diagnostics}" if input.diagnostics else "",
+    log:
+        study.log_path("metrics_finest", "{deformation}/{label}"),
+    benchmark:
+        study.benchmark_path("metrics_finest", "{deformation}/{label}")
+    threads: METRICS_THREADS
+    resources:
+        mem_mb=4000,
+    conda:
+        ENV
+    shell:
+        "riverstudy metrics --config {params.config} --threads {threads} "
+        "--candidate {input.candidate} --truth {input.truth} --terrain {input.terrain} "
+        "--label '{params.label}' --terrain-name '{params.terrain}' {params.diagnostics} "
+        "--out {output.table} --profile {output.profile} > {log} 2>&1"
+
+
+rule scaling_table:
+    input:
+        **study.scaling_inputs(),
+    output:
+        **{name: report(path, caption="../report/scaling.rst", category="Scaling") if name == "cost_fit" else path
+           for name, path in study.scaling_tables().items()},
+    params:
+        config=STUDY_CONFIG,
+        code=stage_code_digest("scaling-table"),
+        fingerprint=study.config_hash("study", "simulation", "metrics", "scaling"),
+        arguments=study.scaling_arguments(),
+    log:
+        study.log_path("scaling_table", "study"),
+    benchmark:
+        study.benchmark_path("scaling_table", "study")
+    threads: 1
+    resources:
+        mem_mb=1000,
+    conda:
+        ENV
+    shell:
+        "riverstudy scaling-table --config {params.config} {params.arguments} "
+        "--out-scaling {output.scaling} --out-convergence {output.convergence} "
+        "--out-order {output.convergence_order} --out-cost {output.cost_fit} "
+        "--out-crossover {output.crossover} --out-projected {output.projected_levels} > {log} 2>&1"
+
+
+rule figure_scaling:
+    input:
+        scaling=RESULTS / "tables" / "scaling.csv",
+        convergence=RESULTS / "tables" / "convergence.csv",
+        order=RESULTS / "tables" / "convergence_order.csv",
+        cost=RESULTS / "tables" / "cost_fit.csv",
+    output:
+        convergence=report(RESULTS / "figures" / "convergence.png", caption="../report/convergence.rst", category="Scaling"),
+        speedup=report(RESULTS / "figures" / "speedup_scaling.png", caption="../report/speedup_scaling.rst", category="Scaling"),
+    params:
+        config=STUDY_CONFIG,
+        code=stage_code_digest("figure-scaling"),
+        fingerprint=study.config_hash("render", "scaling"),
+    log:
+        study.log_path("figure_scaling", "study"),
+    benchmark:
+        study.benchmark_path("figure_scaling", "study")
+    threads: 1
+    resources:
+        mem_mb=1000,
+    conda:
+        ENV
+    shell:
+        "riverstudy figure-scaling --config {params.config} --scaling {input.scaling} "
+        "--convergence {input.convergence} --order {input.order} --cost {input.cost} "
+        "--out-convergence {output.convergence} --out-speedup {output.speedup} > {log} 2>&1"
