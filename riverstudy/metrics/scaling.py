@@ -8,9 +8,11 @@ minimises *relative* residuals (weights 1/y), by non-linear least squares
 by sampling parameter sets from it (a parametric bootstrap with a fixed seed), the intervals of
 projections and of the particle count at which a method's speed-up reaches a target.
 
-Three parameters need at least three distinct particle counts and one more point than
-parameters; a fit with less, or one whose covariance cannot be estimated, is refused with the
-reason (``IllPosedFit``), never returned as numbers. Every projection and crossover beyond the
+Three parameters need at least three distinct particle counts (counts within 10 % of each other
+count as one: the runs of one level) and one more point than parameters; a fit with less, one whose
+covariance cannot be estimated, or one whose exponent ends on its bound (the data ask for a
+steeper or a falling law: not this model) is refused with the reason (``IllPosedFit``), never
+returned as numbers. Every projection and crossover beyond the
 largest measured N is flagged ``extrapolated``.
 """
 
@@ -23,6 +25,7 @@ import numpy as np
 
 PARAMETERS = 3  # c, a, b
 MIN_DISTINCT_COUNTS = 3
+DISTINCT_RATIO = 1.1  # particle counts within 10 % of each other are one level (a reference and its truths)
 EXPONENT_BOUNDS = (0.0, 4.0)  # a stage's work grows at least not at all and at most as N^4
 INTERVAL = (15.865, 84.135)  # percentiles of the ±1σ interval of a normal distribution
 
@@ -84,6 +87,13 @@ def _model(scaled_n, fixed, log_work, exponent):
     return fixed + np.exp(log_work) * scaled_n ** exponent
 
 
+def distinct_counts(n) -> int:
+    """How many distinct particle counts ``n`` holds, counts within ``DISTINCT_RATIO`` of their
+    neighbour being one."""
+    ordered = np.sort(np.log(np.asarray(n, dtype=np.float64).ravel()))
+    return int(1 + np.count_nonzero(np.diff(ordered) > np.log(DISTINCT_RATIO))) if len(ordered) else 0
+
+
 def fit_power_law(n, y, what: str = "cost") -> PowerLawFit:
     """Fit ``y ≈ c + a·N^b`` (c ≥ 0, a > 0, 0 ≤ b ≤ 4) to measurements ``y`` at particle counts ``n``.
 
@@ -99,10 +109,11 @@ def fit_power_law(n, y, what: str = "cost") -> PowerLawFit:
     if bad.any():
         raise IllPosedFit(f"{what}: particle counts and measurements must be finite and > 0; "
                           f"bad at {np.flatnonzero(bad).tolist()} (N={n[bad].tolist()}, y={y[bad].tolist()})")
-    distinct = len(np.unique(n))
+    distinct = distinct_counts(n)
     if len(n) <= PARAMETERS or distinct < MIN_DISTINCT_COUNTS:
         raise IllPosedFit(f"{what}: fixed cost + a·N^b needs at least {PARAMETERS + 1} measurements at "
-                          f"{MIN_DISTINCT_COUNTS} or more distinct particle counts; got {len(n)} at {distinct}")
+                          f"{MIN_DISTINCT_COUNTS} or more distinct particle counts (more than "
+                          f"{DISTINCT_RATIO:g}× apart); got {len(n)} at {distinct}")
     n_ref = float(np.exp(np.log(n).mean()))
     scaled = n / n_ref
     # start: no fixed cost, the log-log slope between the smallest and the largest N
@@ -119,6 +130,10 @@ def fit_power_law(n, y, what: str = "cost") -> PowerLawFit:
         raise IllPosedFit(f"{what}: fixed cost + a·N^b is not determined by these measurements "
                           f"(the parameters' covariance is infinite; N = {sorted(set(n.tolist()))})")
     fixed, log_work, exponent = (float(v) for v in popt)
+    if not EXPONENT_BOUNDS[0] + 1e-6 < exponent < EXPONENT_BOUNDS[1] - 1e-6:
+        raise IllPosedFit(f"{what}: the fitted exponent b = {exponent:.4g} ends on its bound "
+                          f"{EXPONENT_BOUNDS}: these measurements do not follow fixed cost + a·N^b (a cost that "
+                          "does not grow with N, or grows faster than the bound allows)")
     residual = (_model(scaled, *popt) - y) / y
     return PowerLawFit(fixed=fixed, scale=math.exp(log_work) / n_ref ** exponent, exponent=exponent,
                        covariance=np.asarray(pcov, dtype=np.float64), n_ref=n_ref, n_min=float(n.min()),

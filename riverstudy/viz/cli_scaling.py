@@ -35,6 +35,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--convergence", required=True, type=INPUT, help="tables/convergence.csv")
     parser.add_argument("--order", required=True, type=INPUT, help="tables/convergence_order.csv")
     parser.add_argument("--cost", required=True, type=INPUT, help="tables/cost_fit.csv")
+    parser.add_argument("--crossover", required=True, type=INPUT, help="tables/crossover.csv")
     parser.add_argument("--out-convergence", required=True, type=OUTPUT, help="convergence figure (PNG)")
     parser.add_argument("--out-speedup", required=True, type=OUTPUT, help="speed-up against particle count (PNG)")
 
@@ -53,6 +54,8 @@ def _order_text(orders: pd.DataFrame, terrain: str, quantity: str, error: str) -
 
 
 def convergence_figure(path, convergence: pd.DataFrame, orders: pd.DataFrame, metadata: dict | None = None):
+    from matplotlib.ticker import NullLocator
+
     from riverstudy.viz.plots import family_lines, figure, plain_log_ticks, save_figure
 
     terrains = sorted(convergence["terrain"].unique())
@@ -72,7 +75,10 @@ def convergence_figure(path, convergence: pd.DataFrame, orders: pd.DataFrame, me
         ax.set_yscale("log")
         ax.set_xlabel("high-res particle radius [mm]")
         ax.set_title(name)
-        plain_log_ticks(ax, "x")
+        levels = sorted(1000.0 * convergence["high_radius"].unique())
+        ax.set_xticks(levels, [f"{r:g}" for r in levels])  # the levels themselves: a narrow log axis has no decade
+        ax.xaxis.set_minor_locator(NullLocator())
+        plain_log_ticks(ax, "y")
         ax.legend(fontsize=6, frameon=False, loc="best")
     save_figure(fig, path, metadata=metadata)
 
@@ -81,7 +87,8 @@ def _fitted(row: pd.Series, n: np.ndarray) -> np.ndarray:
     return float(row["fixed"]) + float(row["scale"]) * n ** float(row["exponent"])
 
 
-def speedup_figure(path, scaling: pd.DataFrame, cost: pd.DataFrame, projections, metadata: dict | None = None):
+def speedup_figure(path, scaling: pd.DataFrame, cost: pd.DataFrame, crossovers: pd.DataFrame, projections,
+                   metadata: dict | None = None):
     from matplotlib.lines import Line2D
 
     from riverstudy.viz.plots import family_lines, figure, legend_below, method_style, save_figure
@@ -109,6 +116,17 @@ def speedup_figure(path, scaling: pd.DataFrame, cost: pd.DataFrame, projections,
         ax.axhline(value, color=color, ls="-.", lw=0.9)
         ax.annotate(f"paper: {method} {value:.3g}×", (n[0], value), textcoords="offset points", xytext=(2, 2),
                     color=color, fontsize=7)
+    for row in crossovers.itertuples():  # each target speed-up, and where the fits reach it (±1σ)
+        color = styles.get(row.method, ("#000000", "o"))[0]
+        ax.axhline(row.target_speedup, color=color, ls=":", lw=0.8)
+        if getattr(row, "particles", float("nan")) == getattr(row, "particles", float("nan")):
+            low, high = getattr(row, "particles_low", np.nan), getattr(row, "particles_high", np.nan)
+            xerr = [[row.particles - low], [high - row.particles]] if np.isfinite(low) and np.isfinite(high) else None
+            ax.errorbar([row.particles], [row.target_speedup], xerr=xerr, color=color, marker="|", ms=10, capsize=3)
+    if len(crossovers):
+        extra.append((Line2D([], [], color="black", ls=":", lw=0.8, marker="|", ms=8),
+                      "target speed-ups; bar: where the fits reach them (±1σ)"))
+    ax.set_xlim(0.7 * float(scaling["particles"].min()), 1.4 * top)
     ax.axvline(float(scaling["particles"].max()), color="grey", ls=":", lw=0.9)
     extra.append((Line2D([], [], color="grey", ls=":"), "largest measured level (fits extrapolate beyond)"))
     extra.append((Line2D([], [], color="black", ls="-.", lw=0.9), "the paper's speed-ups (Table 1)"))
@@ -135,5 +153,6 @@ def run(args: argparse.Namespace) -> None:
     metadata = figure_metadata(config, "figure-scaling", config_file=args.config, scaling=args.scaling,
                                convergence=args.convergence, cost=args.cost)
     convergence_figure(args.out_convergence, convergence, orders, metadata)
-    speedup_figure(args.out_speedup, scaling, cost, config["scaling"]["projection_counts"], metadata)
+    crossovers = read_table(args.crossover, ["terrain", "method", "target_speedup", "status"])
+    speedup_figure(args.out_speedup, scaling, cost, crossovers, config["scaling"]["projection_counts"], metadata)
     log.info("scaling figures -> %s, %s", args.out_convergence, args.out_speedup)

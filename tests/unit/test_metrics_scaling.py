@@ -89,6 +89,10 @@ def test_a_speed_up_that_never_reaches_the_target_gives_no_crossover():
     ([1e3, 1e4, 0, 1e6], [1, 2, 3, 4], "finite and > 0"),
     ([1e3, 1e4, 1e5, 1e6], [1, 2, float("nan"), 4], "finite and > 0"),
     ([1e3, 1e4, 1e5], [1, 2, 3, 4], "3 particle counts but 4"),
+    # two levels of three runs each, the runs of a level a few particles apart: still two counts
+    ([1156, 1160, 1171, 2093, 2095, 2110], [6.8, 7.0, 6.9, 16.4, 16.0, 17.1], "got 6 at 2"),
+    # falling with N: no fixed cost + a·N^b with b >= 0 describes it
+    ([1e3, 1e4, 1e5, 1e6, 1e7], [50, 20, 9, 3.5, 1.2], "ends on its bound"),
 ])
 def test_ill_posed_input_is_refused_with_the_reason(counts, values, reason):
     with pytest.raises(IllPosedFit, match="wall time") as err:

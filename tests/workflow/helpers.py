@@ -33,9 +33,10 @@ def run_snakemake_cli(*args: str, cwd: Path | None = None, check: bool = True,
     return result
 
 
-def run_workflow_api(workdir: Path, configfile: Path, targets: list[str] | None = None, cores: int = 2,
+def run_workflow_api(workdir: Path, configfile: Path | list[Path], targets: list[str] | None = None, cores: int = 2,
                      config_overrides: dict | None = None) -> None:
-    """Run the workflow end to end through Snakemake's Python API."""
+    """Run the workflow end to end through Snakemake's Python API (``configfile``: one, or several merged
+    in order)."""
     from snakemake.api import SnakemakeApi
     from snakemake.settings.types import (
         ConfigSettings,
@@ -52,7 +53,8 @@ def run_workflow_api(workdir: Path, configfile: Path, targets: list[str] | None 
             workflow = api.workflow(
                 snakefile=SNAKEFILE,
                 workdir=workdir,
-                config_settings=ConfigSettings(configfiles=[configfile], config=config_overrides or {}),
+                config_settings=ConfigSettings(configfiles=list(configfile) if isinstance(configfile, (list, tuple))
+                                               else [configfile], config=config_overrides or {}),
                 resource_settings=ResourceSettings(cores=cores),
                 storage_settings=StorageSettings(),
             )

@@ -96,6 +96,7 @@ rule figure_scaling:
         convergence=RESULTS / "tables" / "convergence.csv",
         order=RESULTS / "tables" / "convergence_order.csv",
         cost=RESULTS / "tables" / "cost_fit.csv",
+        crossover=RESULTS / "tables" / "crossover.csv",
     output:
         convergence=report(RESULTS / "figures" / "convergence.png", caption="../report/convergence.rst", category="Scaling"),
         speedup=report(RESULTS / "figures" / "speedup_scaling.png", caption="../report/speedup_scaling.rst", category="Scaling"),
@@ -114,5 +115,5 @@ rule figure_scaling:
         ENV
     shell:
         "riverstudy figure-scaling --config {params.config} --scaling {input.scaling} "
-        "--convergence {input.convergence} --order {input.order} --cost {input.cost} "
+        "--convergence {input.convergence} --order {input.order} --cost {input.cost} --crossover {input.crossover} "
         "--out-convergence {output.convergence} --out-speedup {output.speedup} > {log} 2>&1"
