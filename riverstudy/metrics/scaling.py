@@ -25,6 +25,8 @@ import numpy as np
 
 PARAMETERS = 3  # c, a, b
 MIN_DISTINCT_COUNTS = 3
+BOUND_MARGIN = 0.01  # an exponent this close to its bound ends on it (b ≈ 0: the "work" is a second fixed cost)
+MIN_WORK_SHARE = 0.01  # below this share of the cost at the largest N, the N-dependent part is not measured
 DISTINCT_RATIO = 1.1  # particle counts within 10 % of each other are one level (a reference and its truths)
 EXPONENT_BOUNDS = (0.0, 4.0)  # a stage's work grows at least not at all and at most as N^4
 INTERVAL = (15.865, 84.135)  # percentiles of the ±1σ interval of a normal distribution
@@ -77,7 +79,8 @@ class PowerLawFit:
         """Predictions at ``n`` for each sampled parameter set: shape (draws, len(n))."""
         scaled = np.atleast_1d(np.asarray(n, dtype=np.float64)) / self.n_ref
         p = self.samples(draws, seed)
-        return p[:, :1] + np.exp(p[:, 1:2]) * scaled[None, :] ** p[:, 2:3]
+        with np.errstate(over="ignore", invalid="ignore"):  # a draw far out in a wide covariance: inf, not a warning
+            return p[:, :1] + np.exp(p[:, 1:2]) * scaled[None, :] ** p[:, 2:3]
 
     def is_extrapolated(self, n: float) -> bool:
         return bool(n > self.n_max * (1 + 1e-9) or n < self.n_min * (1 - 1e-9))
@@ -130,7 +133,12 @@ def fit_power_law(n, y, what: str = "cost") -> PowerLawFit:
         raise IllPosedFit(f"{what}: fixed cost + a·N^b is not determined by these measurements "
                           f"(the parameters' covariance is infinite; N = {sorted(set(n.tolist()))})")
     fixed, log_work, exponent = (float(v) for v in popt)
-    if not EXPONENT_BOUNDS[0] + 1e-6 < exponent < EXPONENT_BOUNDS[1] - 1e-6:
+    work_share = float(np.exp(log_work) * (n.max() / n_ref) ** exponent / y[np.argmax(n)])
+    if work_share < MIN_WORK_SHARE:
+        raise IllPosedFit(f"{what}: the cost does not grow measurably with N (the N-dependent part is "
+                          f"{100 * work_share:.2g} % of it at the largest N, below {100 * MIN_WORK_SHARE:g} %): a fixed "
+                          "cost, b undetermined")
+    if not EXPONENT_BOUNDS[0] + BOUND_MARGIN < exponent < EXPONENT_BOUNDS[1] - BOUND_MARGIN:
         raise IllPosedFit(f"{what}: the fitted exponent b = {exponent:.4g} ends on its bound "
                           f"{EXPONENT_BOUNDS}: these measurements do not follow fixed cost + a·N^b (a cost that "
                           "does not grow with N, or grows faster than the bound allows)")

@@ -93,6 +93,10 @@ def test_a_speed_up_that_never_reaches_the_target_gives_no_crossover():
     ([1156, 1160, 1171, 2093, 2095, 2110], [6.8, 7.0, 6.9, 16.4, 16.0, 17.1], "got 6 at 2"),
     # falling with N: no fixed cost + a·N^b with b >= 0 describes it
     ([1e3, 1e4, 1e5, 1e6, 1e7], [50, 20, 9, 3.5, 1.2], "ends on its bound"),
+    # a fixed cost with noise: b goes to 0, the N-dependent part is a second fixed cost
+    ([1e3, 1e3, 1e4, 1e4, 1e5, 1e5], [5.0, 5.1, 4.9, 5.05, 5.02, 4.95], "ends on its bound"),
+    # a fixed cost with a trace of work: 0.2 % of the cost at the largest N, far below any timing's noise
+    ([1e2, 1e3, 3e3, 1e4], [5 + 1e-6 * 1e2, 5 + 1e-6 * 1e3, 5 + 1e-6 * 3e3, 5 + 1e-6 * 1e4], "not grow measurably"),
 ])
 def test_ill_posed_input_is_refused_with_the_reason(counts, values, reason):
     with pytest.raises(IllPosedFit, match="wall time") as err:

@@ -1,0 +1,116 @@
+"""The scaling tables and figures from synthetic levels whose costs follow known laws."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.optimize import brentq
+
+from riverstudy.report.scaling import (RESIMULATION, convergence_rows, cost_rows, crossover_rows, method_name,
+                                       order_rows, projected_level_rows, level_of)
+
+LEVELS = [0.0075, 0.005, 0.00375, 0.0025]
+PARTICLES = {r: int(6600 * (0.0075 / r) ** 3) for r in LEVELS}
+RESIM = (2.0, 1e-4, 4 / 3)  # fixed, scale, exponent of the re-simulation's wall time
+COSTS = {"A": (1.0, 2e-4, 1.0), "B": (8.0, 1e-4, 1.0), "low-res": (5.0, 0.0, 1.0)}
+
+
+def law(params, n):
+    fixed, scale, exponent = params
+    return fixed + scale * n ** exponent
+
+
+def scaling_table(noise=0.0, seed=0) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for r in LEVELS:
+        n = PARTICLES[r]
+        truth = law(RESIM, n) * np.exp(rng.normal(0, noise))
+        for method, params in COSTS.items():
+            wall = law(params, n) * np.exp(rng.normal(0, noise))
+            rows.append({"high_radius": r, "particles": n, "terrain": "bend", "method": method,
+                         "label": f"bend/{method}", "wall_time_s": wall, "truth_wall_time_s": truth,
+                         "speedup": truth / wall})
+    return pd.DataFrame(rows)
+
+
+def test_labels_name_their_method_and_level():
+    assert method_name("bend/A+@high_radius~0.005") == "A+" and method_name("bend/ground truth") == "ground truth"
+    assert level_of("bend/B@high_radius~0.005", 0.0075) == 0.005 and level_of("bend/B", 0.0075) == 0.0075
+
+
+def test_result_fits_recover_the_laws_and_the_crossover_matches_brute_force():
+    scaling = scaling_table()
+    costs, fits = cost_rows(pd.DataFrame(columns=["kind", "particles", "wall_time_s", "max_rss_mb"]), scaling,
+                            [1e6, 1e7], draws=200)
+    rows = costs.set_index("series")
+    assert rows.loc[RESIMULATION, "status"] == "ok"
+    assert rows.loc[RESIMULATION, "exponent"] == pytest.approx(RESIM[2], abs=1e-3)
+    assert rows.loc["A", "fixed"] == pytest.approx(1.0, rel=1e-3)
+    assert rows.loc[RESIMULATION, "at_1e07"] == pytest.approx(law(RESIM, 1e7), rel=1e-3)
+    assert bool(rows.loc[RESIMULATION, "at_1e07_extrapolated"])  # the data end near 2e5 particles
+    assert "ends on its bound" in rows.loc["low-res", "status"]  # a fixed cost: b = 0
+    crossovers = crossover_rows(fits, {"A": 100, "B": 10, "low": 2}, scaling, draws=200).set_index("method")
+    for method, target in (("A", 100), ("B", 10)):
+        expected = np.exp(brentq(lambda x: law(RESIM, np.exp(x)) / law(COSTS[method], np.exp(x)) - target,
+                                 np.log(10), np.log(1e12)))
+        assert crossovers.loc[method, "particles"] == pytest.approx(expected, rel=0.01)
+        assert crossovers.loc[method, "extrapolated"] == (expected > max(PARTICLES.values()))
+        # the radius it means: N ∝ r^-3 here exactly
+        assert crossovers.loc[method, "high_radius_m"] == pytest.approx(0.0075 * (6600 / expected) ** (1 / 3), rel=0.01)
+    assert crossovers.loc["low-res", "status"].startswith("no cost fit")
+    projected = projected_level_rows(fits, [0.0018], scaling, draws=200).set_index("series")
+    count = 6600 * (0.0075 / 0.0018) ** 3
+    assert projected.loc[RESIMULATION, "particles"] == pytest.approx(count, rel=0.02)
+    assert projected.loc[RESIMULATION, "wall_time_s"] == pytest.approx(law(RESIM, count), rel=0.03)
+    assert projected.loc["low-res", "status"].startswith("no cost fit")
+
+
+def test_convergence_orders_of_a_truth_converging_at_second_order():
+    rows = []
+    for r in LEVELS:
+        rows.append({"terrain": "bend", "high_radius": r, "particles": PARTICLES[r], "is_finest": r == LEVELS[-1],
+                     "truth_chamfer_mm": np.nan if r == LEVELS[-1] else 40 * (r ** 2 - LEVELS[-1] ** 2) / 0.0075 ** 2,
+                     "floor_chamfer_mm": 3.0 * r / 0.0075, "truth_iou_error": np.nan if r == LEVELS[-1] else 0.2 * r / 0.0075,
+                     "floor_iou_error": 0.01, "truth_width": np.nan, "floor_width": 0.02 * (r / 0.0075) ** 0.5})
+    orders = order_rows(pd.DataFrame(rows)).set_index(["quantity", "error"])
+    assert orders.loc[("seed floor", "chamfer"), "order"] == pytest.approx(1.0)
+    assert orders.loc[("seed floor", "width"), "order"] == pytest.approx(0.5)
+    assert orders.loc[("truth vs finest", "iou_error"), "order"] == pytest.approx(1.0)
+    assert orders.loc[("truth vs finest", "iou_error"), "points"] == 3
+    # differences to the finest level, not to the limit: steeper than r^2 close to the finest
+    assert orders.loc[("truth vs finest", "chamfer"), "order"] > 2
+    assert "two or more radii" in orders.loc[("truth vs finest", "width"), "status"]
+
+
+def test_convergence_rows_put_each_truth_beside_its_levels_floor():
+    summaries = pd.DataFrame([
+        {"terrain": "bend", "label": "bend/noise floor", "is_noise_floor": True, "high_radius": 0.0075,
+         "chamfer_m": 0.004, "iou_time_averaged": 0.9, "width_ratio_mad": 0.02},
+        {"terrain": "bend", "label": "bend/noise floor@high_radius~0.005", "is_noise_floor": True,
+         "high_radius": 0.005, "chamfer_m": 0.003, "iou_time_averaged": 0.95, "width_ratio_mad": 0.01}])
+    versus = pd.DataFrame([{"terrain": "bend", "method": "ground truth", "high_radius": 0.0075, "chamfer_m": 0.006,
+                            "iou_time_averaged": 0.8, "width_ratio_mad": 0.03}])
+    rows = convergence_rows(summaries, versus, {0.0075: 6600, 0.005: 22000}, 0.005).set_index("high_radius")
+    assert rows.loc[0.0075, "truth_chamfer_mm"] == pytest.approx(6.0)
+    assert rows.loc[0.0075, "truth_iou_error_x_floor"] == pytest.approx(0.2 / 0.1)
+    assert rows.loc[0.0075, "truth_width_x_floor"] == pytest.approx(1.5)
+    assert rows.loc[0.005, "is_finest"] and np.isnan(rows.loc[0.005, "truth_chamfer_mm"])
+    assert rows.loc[0.005, "floor_chamfer_mm"] == pytest.approx(3.0)
+
+
+def test_the_figures_draw_from_the_tables(tmp_path):
+    from riverstudy.viz.cli_scaling import convergence_figure, paper_speedups, speedup_figure
+
+    scaling = scaling_table(noise=0.03)
+    costs, fits = cost_rows(pd.DataFrame(columns=["kind", "particles", "wall_time_s", "max_rss_mb"]), scaling,
+                            [1e6, 1e7], draws=100)
+    crossovers = crossover_rows(fits, {"A": 100, "B": 10}, scaling, draws=100)
+    speedup_figure(tmp_path / "speedup.png", scaling, costs, crossovers, [1e6, 1e7])
+    convergence = pd.DataFrame([{"terrain": "bend", "high_radius": r, "is_finest": r == LEVELS[-1],
+                                 "truth_chamfer_mm": 5 * r / 0.0075, "floor_chamfer_mm": 1.0, "truth_iou_error": 0.1,
+                                 "floor_iou_error": 0.01, "truth_width": 0.02, "floor_width": 0.01} for r in LEVELS])
+    convergence_figure(tmp_path / "convergence.png", convergence, order_rows(convergence))
+    assert (tmp_path / "speedup.png").stat().st_size > 10_000 and (tmp_path / "convergence.png").stat().st_size > 10_000
+    assert paper_speedups() == pytest.approx({"A": 124 / 3, "B": 124 / 34})
