@@ -25,8 +25,8 @@ def test_dry_run_of_the_scaling_study_plans_every_level(tmp_path):
     assert jobs["metrics_finest"] == (levels - 1) * deformations * (labels + 1)  # and the level's own truth
     assert jobs["scaling_level"] == levels and jobs["scaling_table"] == jobs["figure_scaling"] == 1
     # the cluster level joins when asked for, unchanged otherwise
-    result = run_snakemake_cli("--configfile", str(CONFIGS / "scaling.yaml"), "-n", "--directory", str(tmp_path),
-                               "--config", "scaling={run_cluster_levels: true}")
+    result = run_snakemake_cli("--configfile", str(CONFIGS / "scaling.yaml"), str(CONFIGS / "scaling-cluster.yaml"),
+                               "-n", "--directory", str(tmp_path))
     assert planned_jobs(result.stdout + result.stderr)["scaling_level"] == levels + 1
 
 

@@ -3,9 +3,9 @@
 # against the finest's, and the cost model fitted to it all (tables/scaling.csv, convergence.csv,
 # cost_fit.csv, crossover.csv; the report's "Scaling" section):
 #   snakemake --cores all --configfile workflows/config/scaling.yaml
-# The finer cluster levels run unchanged through the SLURM profile when asked for:
-#   snakemake --workflow-profile workflows/profiles/slurm --configfile workflows/config/scaling.yaml \
-#             --config scaling='{run_cluster_levels: true}'
+# The finer cluster levels run through the SLURM profile with the overlay scaling-cluster.yaml:
+#   snakemake --workflow-profile workflows/profiles/slurm \
+#             --configfile workflows/config/scaling.yaml workflows/config/scaling-cluster.yaml
 # Keep the river, deformations and simulation in step with quick.yaml: the 7.5 mm level is quick's
 # study, so the two must agree for the scaling study to say whether quick's verdict holds.
 study:

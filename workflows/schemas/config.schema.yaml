@@ -344,7 +344,7 @@ properties:
         uniqueItems: true
         default: []
         description: "finer radii [m] listed for a cluster (the SLURM profile): run only when scaling.run_cluster_levels is true; the report projects their cost from the fit either way"
-      run_cluster_levels: {type: boolean, default: false, description: "also run scaling.cluster_levels (e.g. --config scaling='{run_cluster_levels: true}' with the SLURM profile)"}
+      run_cluster_levels: {type: boolean, default: false, description: "also run scaling.cluster_levels (the overlay workflows/config/scaling-cluster.yaml, with the SLURM profile)"}
       speedup_targets:
         type: object
         propertyNames: {enum: ["A", "B", "A+", "B+", "B-flow", "low", "medium"]}

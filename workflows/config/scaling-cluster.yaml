@@ -1,0 +1,6 @@
+# The scaling study with its cluster levels (scaling.cluster_levels, 1.8 mm), laid over scaling.yaml:
+#   snakemake --workflow-profile workflows/profiles/slurm \
+#             --configfile workflows/config/scaling.yaml workflows/config/scaling-cluster.yaml
+# (Snakemake merges the files, this one last; every level already run is reused.)
+scaling:
+  run_cluster_levels: true
