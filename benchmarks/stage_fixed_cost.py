@@ -85,7 +85,9 @@ def snakemake(args: list[str], cwd: Path, env: dict) -> str:
 def stage_command(rule: str, target: str, configs: list[str], cwd: Path, env: dict) -> list[str]:
     """The shell command Snakemake runs for ``target`` (a dry run with the rule forced), log redirect dropped."""
     out = snakemake(["-n", "-p", "--forcerun", rule, "--configfile", *configs, "--", target], cwd, env)
-    lines = [line.strip() for line in out.splitlines() if line.strip().startswith("riverstudy ")]
+    lines = [line.split("riverstudy ", 1)[1] for line in out.splitlines() if line.strip().startswith(
+        ("riverstudy ", "Shell command: riverstudy "))]
+    lines = [f"riverstudy {line}" for line in lines]
     if not lines:
         raise RuntimeError(f"no riverstudy command for {target} in the dry run:\n{out[-2000:]}")
     return shlex.split(lines[-1].split(" > ", 1)[0])

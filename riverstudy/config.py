@@ -86,12 +86,23 @@ def _finite_type(validator, types, instance, schema):
 FiniteValidator = jsonschema.validators.extend(jsonschema.Draft202012Validator, {"type": _finite_type})
 
 
+# PyYAML's C parser (libyaml) where it is built in: every stage reads the schema and the config
+# before anything else, and the pure-Python parser takes most of a second on the schema alone
+# (benchmarks/stage_fixed_cost.py); the objects built are the same (one SafeConstructor).
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def load_yaml(text_or_stream):
+    """``yaml.safe_load`` with the C parser where available."""
+    return yaml.load(text_or_stream, Loader=SAFE_LOADER)
+
+
 @lru_cache(maxsize=1)
 def load_schema() -> dict:
     # The project is installed in editable mode (README), so the schema beside the
     # workflow is the single source for both the Snakefile and the CLI.
     with open(SCHEMA_PATH) as handle:
-        return yaml.safe_load(handle)
+        return load_yaml(handle)
 
 
 def _key_path(error: jsonschema.ValidationError) -> str:
@@ -278,7 +289,7 @@ def load_config(path: str | os.PathLike, overrides: list[str] | None = None) -> 
     except OSError as err:
         raise ConfigError(f"config file {str(path)!r} is unreadable: {err}") from err
     try:
-        config = yaml.safe_load(text)
+        config = load_yaml(text)
     except yaml.YAMLError as err:
         raise ConfigError(f"config file {str(path)!r} is not valid YAML: {err}") from err
     if config is None:

@@ -18,16 +18,14 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-from scipy.spatial import cKDTree
 
 from riverstudy.io.atomic import atomic_output
 from riverstudy.io.hdf5 import hdf5_output
 from riverstudy.io.paths import missing_reason
 from riverstudy.io.provenance import provenance_attrs
-from riverstudy.terrain.projection import project_to_centerline
+from riverstudy.terrain.projection import nearest_sorted_sample, project_to_centerline
 
 ROUGHNESS_MODES = 8  # random plane waves summed for the seeded bed roughness
-PARALLEL_QUERY_POINTS = 20000
 BAND_SEARCH_FACTOR = 1.5
 PROJECTION_MAX_REFINEMENTS = 60
 PROJECTION_TOLERANCE = 1e-12  # metres
@@ -113,18 +111,18 @@ class RiverTerrain:
         self.cl_normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])  # left of the flow
         self._seg_dir = segments / seg_length[:, None]
         self._seg_length = seg_length
-        self._tree = cKDTree(points)
+        if not np.all(np.diff(x) > 0):  # what the nearest-sample search relies on
+            raise ValueError("the centerline samples must be sorted by x")
 
     def halfwidth(self, s: np.ndarray) -> np.ndarray:
         p = self.params
         fraction = np.clip(np.asarray(s, dtype=np.float64) / self.length, 0.0, 1.0)
         return 0.5 * p["channel_width"] * (1.0 + p["width_change"] * fraction)
 
-    def _query(self, xy: np.ndarray, **options) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest centerline sample (distance, index) of points xy (N, 2)."""
-        # Threads pay off only for large queries: starting them costs about 0.5 ms, as much as
-        # a thousand single-thread lookups (the correction asks for a few hundred per call).
-        return self._tree.query(xy, workers=-1 if len(xy) > PARALLEL_QUERY_POINTS else 1, **options)
+    def _query(self, xy: np.ndarray, distance_upper_bound: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest centerline sample (distance, index) of points xy (N, 2); beyond ``distance_upper_bound``
+        distance inf and index len(cl_points) (``projection.nearest_sorted_sample``)."""
+        return nearest_sorted_sample(xy, self.cl_points, distance_upper_bound)
 
     def nearest_sample(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Index of the centerline sample nearest to each point (x, y), flattened."""

@@ -81,3 +81,69 @@ def project_to_centerline(xy, nearest, cl_s, cl_points, cl_tangent, seg_dir, seg
         s_out[k] = s
         n_out[k] = (x - px) * (-ty) + (y - py) * tx
     return s_out, n_out
+
+
+@njit(cache=True, inline="always")
+def _nearest_one(qx, qy, points, best2):
+    """(squared distance, index) of the sample nearest to (qx, qy) among those nearer than sqrt(best2);
+    index len(points) if none. From the sample nearest in x the scan goes both ways while a sample
+    could still be nearer (its |x_i - qx| below the best distance so far): exact for samples sorted
+    by x. Of equally near samples the first is taken."""
+    samples = points.shape[0]
+    best = samples
+    start = min(np.searchsorted(points[:, 0], qx), samples - 1)
+    i = start
+    while i >= 0:
+        dx = qx - points[i, 0]
+        if dx > 0 and dx * dx >= best2:
+            break
+        dy = qy - points[i, 1]
+        d2 = dx * dx + dy * dy
+        if d2 < best2 or (d2 == best2 and i < best):
+            best2, best = d2, i
+        i -= 1
+    i = start + 1
+    while i < samples:
+        dx = points[i, 0] - qx
+        if dx > 0 and dx * dx >= best2:
+            break
+        dy = qy - points[i, 1]
+        d2 = dx * dx + dy * dy
+        if d2 < best2:
+            best2, best = d2, i
+        i += 1
+    return best2, best
+
+
+@njit(cache=True)
+def _nearest_serial(xy, points, bound2, distance, index):
+    for k in range(xy.shape[0]):
+        d2, best = _nearest_one(xy[k, 0], xy[k, 1], points, bound2)
+        if best < points.shape[0]:
+            distance[k], index[k] = np.sqrt(d2), best
+
+
+@njit(cache=True, parallel=True)
+def _nearest_parallel(xy, points, bound2, distance, index):
+    for k in prange(xy.shape[0]):
+        d2, best = _nearest_one(xy[k, 0], xy[k, 1], points, bound2)
+        if best < points.shape[0]:
+            distance[k], index[k] = np.sqrt(d2), best
+
+
+PARALLEL_QUERY_POINTS = 20000  # threads pay off only for large queries (the correction asks a few hundred)
+
+
+def nearest_sorted_sample(xy: np.ndarray, points: np.ndarray, upper_bound: float = np.inf):
+    """(distance, index) of the sample of ``points`` (sorted by x, strictly increasing) nearest to each
+    of ``xy``; index ``len(points)`` and distance inf where none is nearer than ``upper_bound``
+    (``scipy.spatial.cKDTree.query``'s convention). The centerline's samples are sorted by x by
+    construction, so this replaces a k-d tree - and importing scipy.spatial, a fixed cost of every
+    stage that loads a terrain (``benchmarks/stage_fixed_cost.py``)."""
+    xy = np.ascontiguousarray(xy, dtype=np.float64)
+    distance = np.full(len(xy), np.inf)
+    index = np.full(len(xy), len(points), dtype=np.int64)
+    if len(xy) and len(points):
+        kernel = _nearest_parallel if len(xy) > PARALLEL_QUERY_POINTS else _nearest_serial
+        kernel(xy, np.ascontiguousarray(points, dtype=np.float64), float(upper_bound) ** 2, distance, index)
+    return distance, index

@@ -197,3 +197,23 @@ def test_terrain_from_config_builds_the_named_terrain(default_config):
     np.testing.assert_array_equal(bend.height(x, y), expected.height(x, y))
     with pytest.raises(ConfigError, match="neither 'base' nor a key of 'deformations'"):
         terrain_from_config(default_config, "nosuch")
+
+
+def test_nearest_centerline_sample_matches_a_kd_tree():
+    """The sorted-x scan finds what scipy's k-d tree finds, with and without a distance bound."""
+    from scipy.spatial import cKDTree
+
+    from riverstudy.terrain.projection import nearest_sorted_sample
+
+    rng = np.random.default_rng(4)
+    x = np.linspace(-1.0, 2.0, 3001)
+    points = np.column_stack([x, 0.4 * np.sin(3 * x) + 0.1 * np.sin(11 * x)])
+    queries = np.column_stack([rng.uniform(-1.5, 2.5, 30000), rng.uniform(-1.5, 1.5, 30000)])  # parallel path too
+    tree = cKDTree(points)
+    for bound in (np.inf, 0.05):
+        for xy in (queries, queries[:500]):  # the serial and the parallel kernel
+            want_distance, want_index = tree.query(xy, distance_upper_bound=bound)
+            distance, index = nearest_sorted_sample(xy, points, bound)
+            assert np.array_equal(index, want_index)
+            np.testing.assert_allclose(distance, want_distance, rtol=1e-12)
+    assert np.isinf(nearest_sorted_sample(queries[:3], points, 0.0)[0]).all()
