@@ -127,6 +127,8 @@ def main(argv=None) -> int:
     parser.add_argument("--config", nargs="+", default=[str(ROOT / "workflows" / "config" / "tiny.yaml")],
                         help="the small study's config file(s), merged in order as Snakemake merges them")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--warmup", type=int, default=1,
+                        help="unmeasured runs of every command per tree first (a fresh tree compiles its Numba cache)")
     parser.add_argument("--workdir", help="where the small study is (made if missing); default: a scratch folder")
     parser.add_argument("--stages", nargs="*", help="only these stages")
     parser.add_argument("--code", nargs="*", default=[f"this={ROOT}"], metavar="NAME=PACKAGE_ROOT",
@@ -169,6 +171,10 @@ def main(argv=None) -> int:
     commands = {stage: stage_command(rule, target, args.config, scratch, env)
                 for (stage, rule, _), target in zip(stages, targets)}
 
+    for _ in range(args.warmup):
+        for stage, _, _ in stages:
+            for code, run_env in envs.items():
+                wall([sys.executable, "-m", "riverstudy.cli", *commands[stage][1:]], run_env, scratch)
     interpreter = []
     keys = [(code, stage) for stage, _, _ in stages for code in envs]
     helps = {key: [] for key in keys}

@@ -1,14 +1,6 @@
 # Stage 4: every candidate against the high-res ground truth on the same terrain, the
 # noise floor (the two ground-truth seeds against each other), and the study summary.
 
-# one comparison, as every rule that compares a candidate with a ground truth runs it
-METRICS_COMMAND = (
-    "riverstudy metrics --config {params.config} --threads {threads} "
-    "--candidate {input.candidate} --truth {input.truth} --terrain {input.terrain} "
-    "--label '{params.label}' --terrain-name '{params.terrain}' {params.diagnostics} "
-    "--out {output.table} --profile {output.profile} > {log} 2>&1"
-)
-
 
 rule metrics:
     input:
@@ -36,7 +28,10 @@ rule metrics:
     conda:
         ENV
     shell:
-        METRICS_COMMAND
+        "riverstudy metrics --config {params.config} --threads {threads} "
+        "--candidate {input.candidate} --truth {input.truth} --terrain {input.terrain} "
+        "--label '{params.label}' --terrain-name '{params.terrain}' {params.diagnostics} "
+        "--out {output.table} --profile {output.profile} > {log} 2>&1"
 
 
 rule summarize:

@@ -57,7 +57,10 @@ rule metrics_finest:
     conda:
         ENV
     shell:
-        METRICS_COMMAND  # workflows/rules/metrics.smk
+        "riverstudy metrics --config {params.config} --threads {threads} "
+        "--candidate {input.candidate} --truth {input.truth} --terrain {input.terrain} "
+        "--label '{params.label}' --terrain-name '{params.terrain}' {params.diagnostics} "
+        "--out {output.table} --profile {output.profile} > {log} 2>&1"
 
 
 rule scaling_table:
