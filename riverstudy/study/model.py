@@ -9,9 +9,8 @@ from pathlib import Path
 from riverstudy.io.provenance import short_digest
 from riverstudy.study.names import (METHOD_STEMS, core_stem, display, is_corrected, is_method, label_of, method_of,
                                     method_stem, split_variant, variant)
+from riverstudy.study.sweeps import LEVEL_KEY as HIGH_RADIUS
 from riverstudy.study.sweeps import point_deformation, variant_values
-
-HIGH_RADIUS = "high_radius"  # the swept key of the scaling study's levels
 
 # Benchmarks of the stages a label's cost is made of: rule name -> prefix of its readable name
 SIMULATE, FIELD, PCA = "simulate", "deform_field", "deform_pca"

@@ -37,6 +37,15 @@ SWEEP_KEYS = {key.name: key.config_key for key in SWEPT_KEYS}  # swept key -> th
 PARAMETER_NAMES = {key.name: key.axis_name for key in SWEPT_KEYS}  # swept key -> axis name of figures
 
 FAMILY_COLUMN = "deformation"  # optional sweep-table column: the deformation a row varies
+LEVEL_KEY = "high_radius"  # swept by the scaling study's levels (scaling.levels), not by a sweep table
+
+
+def check_sweep_table(columns, source: str) -> None:
+    """A sweep table may not vary the high-res radius: a level needs its own ground truth and noise
+    floor, which the scaling study (``scaling.levels``) gives it and a sweep point does not."""
+    if LEVEL_KEY in set(columns):
+        raise ValueError(f"{source}: column {LEVEL_KEY!r} is not allowed in a sweep table; list the radii "
+                         "under scaling.levels (each level is compared with its own ground truth and noise floor)")
 
 
 def sweep_deformation(config: dict) -> str:

@@ -382,3 +382,12 @@ def test_the_scaling_config_is_quicks_study_at_more_levels():
     for section in ("terrain", "deformations", "simulation", "method_a", "method_b", "correction", "metrics"):
         assert scaling[section] == quick[section], section
     assert quick["simulation"]["resolutions"]["high"] in scaling["scaling"]["levels"]
+
+
+def test_a_sweep_table_may_not_vary_the_high_res_radius():
+    from riverstudy.study.sweeps import check_sweep_table
+
+    check_sweep_table(["strength", "groups"], "t.tsv")
+    with pytest.raises(ValueError, match="column 'high_radius' is not allowed in a sweep table; list the radii "
+                                         "under scaling.levels"):
+        check_sweep_table(["strength", "high_radius"], "t.tsv")

@@ -12,7 +12,7 @@ from riverstudy.config import validate_config
 from riverstudy.io.provenance import stage_code_digest
 from riverstudy.study.model import Study
 from riverstudy.study.names import VARIANT, core_stem, correct_option, display, label_of, set_arguments, split_variant
-from riverstudy.study.sweeps import FAMILY_COLUMN, check_sweep_columns
+from riverstudy.study.sweeps import FAMILY_COLUMN, check_sweep_columns, check_sweep_table
 
 # Our validator first: its errors name the key, the value and what is allowed.
 _validated = validate_config(dict(config), source="snakemake config")
@@ -49,6 +49,7 @@ SWEEP = Paramspace(pd.read_csv(SWEEP_TABLE, sep="\t")) if SWEEP_TABLE else None
 if SWEEP is not None:
     check_sweep_columns(SWEEP.dataframe.columns, SWEEP.dataframe.get(FAMILY_COLUMN, []), config,
                         f"sweep table {SWEEP_TABLE}")
+    check_sweep_table(SWEEP.dataframe.columns, f"sweep table {SWEEP_TABLE}")
 
 
 def sweep_point(wildcards):
