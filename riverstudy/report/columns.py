@@ -64,6 +64,8 @@ HEADERS = {
     "extrapolated": "extrapolated",
     "high_radius_m": "at radius [m]",
     "measured_best_speedup": "best measured speed-up [×]",
+    "wall_time_s_low": "wall time −1σ [s]",
+    "wall_time_s_high": "wall time +1σ [s]",
 }
 
 # the stability onsets name an error per column; its cells are deformation strengths
