@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from riverstudy.io.tables import read_table
+from riverstudy.report.scaling import RESIMULATION
 from riverstudy.report.table1 import PAPER_RESIMULATION, PAPER_ROWS
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.viz.metadata import figure_metadata
@@ -26,7 +27,6 @@ log = logging.getLogger(__name__)
 CONVERGENCE_PANELS = [("chamfer_mm", "chamfer", "Chamfer distance [mm]"),
                       ("iou_error", "iou_error", "1 - IoU of the mean flow"),
                       ("width", "width", "width-ratio deviation")]
-RESIMULATION = "re-simulation"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
