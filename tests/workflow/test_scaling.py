@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 
 import numpy as np
@@ -108,9 +109,9 @@ def test_tiny_scaling_figures_and_report_section(tiny_scaling, tiny_study):
         assert (results / "figures" / f"{name}.png").stat().st_size > 10_000, name
     page = (results / "report" / "study.md").read_text()
     assert "## 7. Scaling: cost and accuracy against resolution" in page and "## 8. Reproduce" in page
-    section = page.split("## 7.")[1].split("## 8.")[0]
+    section = re.sub(r"data:image/png;base64,[A-Za-z0-9+/=]+", "", page.split("## 7.")[1].split("## 8.")[0])
     assert "Does the ground truth converge?" in section and "How cost grows" in section
-    assert "Finer levels listed for a cluster and not run here:\n5 mm" in section  # tiny-scaling's 5 mm
+    assert "Finer levels listed for a cluster and not run here:\n5.00 mm" in section  # tiny-scaling's 5 mm
     assert "{{" not in page and "nan" not in section.lower()
     # a study without levels has no such section
     assert "Scaling" not in (tiny_study / "results" / "tiny" / "report" / "study.md").read_text()
