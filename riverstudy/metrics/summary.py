@@ -9,6 +9,7 @@ ground-truth runs that differ only by emitter seed): 1 means "as good as re-simu
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -36,6 +37,18 @@ FRAME_COLUMNS = [
     ("expansion_max", "expansion_max", "1", "max"),
     ("expansion_fraction", "expansion_fraction", "1", "mean"),
     ("interior_fraction", "interior_fraction", "1", "mean"),
+    ("velocity_error", "velocity_error", "1", "mean"),
+    ("velocity_cells_mismatch", "velocity_cells_mismatch", "1", "mean"),
+    ("kinetic_energy_ratio", "kinetic_energy_ratio", "1", "mean"),
+    ("kinetic_energy_error", "kinetic_energy_error", "1", "mean"),
+    ("flow_velocity_ratio_mad_per_frame", "flow_velocity_ratio_mad", "1", "mean"),
+    ("volume_total_ratio", "volume_total_ratio", "1", "mean"),
+    ("volume_profile_error_per_frame", "volume_profile_error", "1", "mean"),
+    ("volume_deficit_max_per_frame", "volume_deficit_max", "1", "mean"),
+    ("sliced_wasserstein_m", "sliced_wasserstein", "m", "mean"),
+    ("sliced_wasserstein_spacing", "sliced_wasserstein", "spacing", "mean"),
+    ("sliced_wasserstein_phase_m", "sliced_wasserstein_phase", "m", "mean"),
+    ("sliced_wasserstein_phase_spacing", "sliced_wasserstein_phase", "spacing", "mean"),
 ]
 # (summary column, metric, unit) of frame = -1 rows
 SEQUENCE_COLUMNS = [
@@ -44,6 +57,14 @@ SEQUENCE_COLUMNS = [
     ("width_ratio_mad", "width_ratio_mad", "1"),
     ("depth_ratio_mad", "depth_ratio_mad", "1"),
     ("empty_frames", "empty_frames", "count"),
+    ("flow_velocity_ratio_mad", "flow_velocity_ratio_mad", "1"),
+    ("volume_profile_error", "volume_profile_error", "1"),
+    ("volume_deficit_max", "volume_deficit_max", "1"),
+    ("volume_deficit_s", "volume_deficit_s", "m"),
+    ("flicker_occupancy_ratio", "flicker_occupancy_ratio", "1"),
+    ("flicker_occupancy_error", "flicker_occupancy_error", "1"),
+    ("flicker_acceleration_ratio", "flicker_acceleration_ratio", "1"),
+    ("flicker_acceleration_error", "flicker_acceleration_error", "1"),
 ]
 # (multiple column, summary column, kind): "distance" errors divide directly; for an IoU the
 # error is 1 - IoU.
@@ -54,7 +75,17 @@ FLOOR_COLUMNS = [
     ("iou_time_averaged_error_x_floor", "iou_time_averaged", "one_minus"),
     ("width_ratio_mad_x_floor", "width_ratio_mad", "distance"),
     ("depth_ratio_mad_x_floor", "depth_ratio_mad", "distance"),
+    ("velocity_error_x_floor", "velocity_error", "distance"),
+    ("kinetic_energy_error_x_floor", "kinetic_energy_error", "distance"),
+    ("flow_velocity_ratio_mad_x_floor", "flow_velocity_ratio_mad", "distance"),
+    ("volume_profile_error_x_floor", "volume_profile_error", "distance"),
+    ("volume_deficit_max_x_floor", "volume_deficit_max", "distance"),
+    ("sliced_wasserstein_x_floor", "sliced_wasserstein_m", "distance"),
+    ("sliced_wasserstein_phase_x_floor", "sliced_wasserstein_phase_m", "distance"),
+    ("flicker_occupancy_error_x_floor", "flicker_occupancy_error", "distance"),
+    ("flicker_acceleration_error_x_floor", "flicker_acceleration_error", "distance"),
 ]
+WORST_COLUMN = "worst_x_floor"  # the largest of the metrics.breakdown_errors multiples
 VOLUME_CHANGE_PREFIX = "volume_change_"
 SUMMARY_COLUMNS = ["terrain", "label", "is_noise_floor", "wall_time_s", "truth_wall_time_s"]  # read_summary requires
 
@@ -102,25 +133,106 @@ def floor_multiple(error: float, floor: float, kind: str) -> float:
     return float(error / floor)
 
 
+def breakdown_columns(errors) -> list[str]:
+    """The floor multiples of ``metrics.breakdown_errors`` (the criterion), checked against ``FLOOR_COLUMNS``."""
+    known = [column for column, _, _ in FLOOR_COLUMNS]
+    unknown = [e for e in errors if e not in known]
+    if unknown or not errors:
+        raise ValueError(f"metrics.breakdown_errors: {list(errors)!r}: unknown or none; allowed: {known}")
+    return list(errors)
+
+
+def floor_error(value: float, kind: str) -> float:
+    """The error a summary value stands for: itself for a distance, 1 - value for an IoU."""
+    return 1.0 - value if kind == "one_minus" else value
+
+
+@dataclass(frozen=True)
+class Floor:
+    """A terrain's noise floor over its seed pairs: per summary column, the median error and the
+    interval (the pairs' ``percentiles``) in error space (``floor_error``)."""
+
+    terrain: str
+    pairs: int
+    median: dict[str, float]
+    low: dict[str, float]
+    high: dict[str, float]
+
+    @classmethod
+    def of(cls, rows: list[dict], percentiles=(0.0, 100.0)) -> "Floor":
+        median, low, high = {}, {}, {}
+        for _, source, kind in FLOOR_COLUMNS:
+            errors = np.array([floor_error(row[source], kind) for row in rows], dtype=np.float64)
+            errors = errors[np.isfinite(errors)]
+            if len(errors) == 0:
+                median[source] = low[source] = high[source] = float("nan")
+                continue
+            median[source] = float(np.median(errors))
+            low[source], high[source] = (float(v) for v in np.percentile(errors, list(percentiles)))
+        return cls(rows[0]["terrain"], len(rows), median, low, high)
+
+    def multiples(self, errors: np.ndarray, source: str, percentiles) -> tuple[float, float, float]:
+        """(multiple of the median floor, its interval's lower and upper end) of one error of a label,
+        given per replicate (``errors``; one value without replicates): the median error over the
+        median floor, the low percentile of the errors over the floor's high end, the high one over
+        its low end."""
+        errors = np.asarray(errors, dtype=np.float64)
+        errors = errors[np.isfinite(errors)] if np.isfinite(errors).any() else errors[:1]
+        median = float(np.median(errors))
+        low, high = (float(v) for v in np.percentile(errors, list(percentiles)))
+        return (floor_multiple(median, self.median[source], "distance"),
+                floor_multiple(low, self.high[source], "distance"),
+                floor_multiple(high, self.low[source], "distance"))
+
+
+def _replicate_row(rows: list[dict]) -> dict:
+    """One summary row of a label's replicates: each numeric value their median (NaN-aware)."""
+    merged = dict(rows[0])
+    for key, value in rows[0].items():
+        if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
+            values = np.array([row.get(key, np.nan) for row in rows], dtype=np.float64)
+            merged[key] = float(np.nanmedian(values)) if np.isfinite(values).any() else float("nan")
+    return merged
+
+
 def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame], breakdown_multiple: float,
               costs: dict[str, StageCost] | None = None,
-              truth_costs: dict[str, StageCost] | None = None) -> pd.DataFrame:
+              truth_costs: dict[str, StageCost] | None = None, breakdown_errors=None,
+              interval_percentiles=(0.0, 100.0), replicates: list[pd.DataFrame] | None = None) -> pd.DataFrame:
     """One row per label of ``comparisons`` and ``noise_floors``.
 
     ``costs`` maps labels to their cost; ``truth_costs`` maps terrain names to the cost of the
     ground-truth re-simulation there (key ``""``: every terrain without its own entry).
+
+    A terrain may have several noise floors (pairs of ground-truth seeds): its floor is their
+    median, and each floor multiple ``m`` comes with the interval [``m_lo``, ``m_hi``] that the
+    pairs' spread (their ``interval_percentiles``) gives it. A label breaks down where the lower
+    end of the largest of its ``breakdown_errors`` multiples (``worst_x_floor_lo``; None: every
+    one of ``FLOOR_COLUMNS``) exceeds ``breakdown_multiple``: only where it is significant. With a
+    single pair the interval is the value itself.
+
+    ``replicates`` are further comparison tables of labels in ``comparisons``, made with other
+    seeds of the label's own random inputs: the label's values are then medians over all its
+    tables (``replicates`` column: how many), and its intervals span the replicates' spread too.
     """
+    criterion = breakdown_columns(breakdown_errors) if breakdown_errors is not None else [
+        column for column, _, _ in FLOOR_COLUMNS]
     costs = dict(costs or {})
     truth_costs = dict(truth_costs or {})
-    floors: dict[str, dict] = {}
+    floor_rows: dict[str, list[dict]] = {}
     for table in noise_floors:
-        floor = label_metrics(table)
-        if floor["terrain"] in floors:
-            raise ValueError(f"two noise floors for terrain {floor['terrain']!r}: {floors[floor['terrain']]['label']!r} "
-                             f"and {floor['label']!r}")
-        floor["is_noise_floor"] = True
-        floors[floor["terrain"]] = floor
-    rows = [label_metrics(table) | {"is_noise_floor": False} for table in comparisons] + list(floors.values())
+        floor = label_metrics(table) | {"is_noise_floor": True}
+        floor_rows.setdefault(floor["terrain"], []).append(floor)
+    floors = {terrain: Floor.of(rows, interval_percentiles) for terrain, rows in floor_rows.items()}
+    rows = [label_metrics(table) | {"is_noise_floor": False} for table in comparisons] + [
+        row for terrain_rows in floor_rows.values() for row in terrain_rows]
+    replicate_rows: dict[str, list[dict]] = {}
+    for table in replicates or []:
+        replicate = label_metrics(table) | {"is_noise_floor": False}
+        replicate_rows.setdefault(replicate["label"], []).append(replicate)
+    unmatched = sorted(set(replicate_rows) - {row["label"] for row in rows if not row["is_noise_floor"]})
+    if unmatched:
+        raise ValueError(f"replicates of label(s) {unmatched} that no comparison holds")
     labels = [row["label"] for row in rows]
     duplicates = sorted({label for label in labels if labels.count(label) > 1})
     if duplicates:
@@ -130,23 +242,36 @@ def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame],
     if unknown:
         raise ValueError(f"costs given for label(s) {unknown} that no comparison holds (labels: {labels})")
 
-    for row in rows:
+    nan = float("nan")
+    for index, row in enumerate(rows):
+        copies = [row] + replicate_rows.get(row["label"], []) if not row["is_noise_floor"] else [row]
+        errors = {source: np.array([floor_error(copy[source], kind) for copy in copies])
+                  for _, source, kind in FLOOR_COLUMNS}
+        row = rows[index] = _replicate_row(copies) | {"replicates": len(copies)}
+        for _, source, _ in FLOOR_COLUMNS:  # each error's own interval over the label's replicate seeds
+            values = np.array([copy[source] for copy in copies], dtype=np.float64)
+            values = values[np.isfinite(values)]
+            row[f"{source}_lo"], row[f"{source}_hi"] = (
+                (float(v) for v in np.percentile(values, list(interval_percentiles))) if len(values) else (nan, nan))
         floor = floors.get(row["terrain"])
         if floor is None:
             log.warning("no noise floor for terrain %r: %s has no floor multiples", row["terrain"], row["label"])
+        row["floor_pairs"] = floor.pairs if floor else 0
         for column, source, kind in FLOOR_COLUMNS:
-            row[column] = floor_multiple(row[source], floor[source], kind) if floor else float("nan")
-        multiples = np.array([row[column] for column, _, _ in FLOOR_COLUMNS], dtype=np.float64)
-        known = multiples[~np.isnan(multiples)]
-        row["worst_x_floor"] = float(known.max()) if len(known) else float("nan")
-        row["breaks_down"] = bool(len(known) and known.max() > breakdown_multiple)
+            row[column], row[f"{column}_lo"], row[f"{column}_hi"] = (
+                floor.multiples(errors[source], source, interval_percentiles) if floor else (nan, nan, nan))
+        for suffix in ("", "_lo", "_hi"):
+            multiples = np.array([row[f"{column}{suffix}"] for column in criterion], dtype=np.float64)
+            known = multiples[~np.isnan(multiples)]
+            row[f"{WORST_COLUMN}{suffix}"] = float(known.max()) if len(known) else nan
+        row["breaks_down"] = bool(row[f"{WORST_COLUMN}_lo"] > breakdown_multiple)  # significant: NaN is not
 
         cost = costs.get(row["label"])
         truth_cost = truth_costs.get(row["terrain"], truth_costs.get(""))
-        row["wall_time_s"] = cost.wall_time if cost else float("nan")
-        row["max_rss_mb"] = cost.max_rss if cost else float("nan")
-        row["truth_wall_time_s"] = truth_cost.wall_time if truth_cost else float("nan")
-        row["speedup"] = speedup(truth_cost.wall_time, cost.wall_time) if (cost and truth_cost) else float("nan")
+        row["wall_time_s"] = cost.wall_time if cost else nan
+        row["max_rss_mb"] = cost.max_rss if cost else nan
+        row["truth_wall_time_s"] = truth_cost.wall_time if truth_cost else nan
+        row["speedup"] = speedup(truth_cost.wall_time, cost.wall_time) if (cost and truth_cost) else nan
 
     table = pd.DataFrame(rows)
     leading = ["terrain", "label", "is_noise_floor", "frames"]

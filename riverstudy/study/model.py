@@ -7,15 +7,16 @@ import json
 from pathlib import Path
 
 from riverstudy.io.provenance import short_digest
-from riverstudy.study.names import (METHOD_STEMS, core_stem, display, is_corrected, is_method, label_of, method_of,
-                                    method_stem, split_variant, variant)
+from riverstudy.study.names import (METHOD_STEMS, core_stem, display, floor_pair, floor_stems, is_corrected, is_method,
+                                    label_of, method_of, method_stem, replicate_stem, split_replicate, split_variant,
+                                    variant)
 from riverstudy.study.sweeps import LEVEL_KEY as HIGH_RADIUS
 from riverstudy.study.sweeps import point_deformation, variant_values
 
 # Benchmarks of the stages a label's cost is made of: rule name -> prefix of its readable name
-SIMULATE, FIELD, PCA = "simulate", "deform_field", "deform_pca"
-STAGE_PREFIXES = {SIMULATE: "sim", FIELD: "field", PCA: "pca"}
-PCA_METHODS = ("B", "B-flow")
+SIMULATE, FIELD, PCA, TRANSFER = "simulate", "deform_field", "deform_pca", "deform_transfer"
+STAGE_PREFIXES = {SIMULATE: "sim", FIELD: "field", PCA: "pca", TRANSFER: "transfer"}
+TARGET_METHODS = {"B": PCA, "B-flow": PCA, "C": TRANSFER}  # methods fitted to the low-res target: their stage
 CONFIG_DIGEST_LENGTH = 16  # hex digits of the effective config's SHA-256 in its file name
 
 
@@ -46,8 +47,15 @@ class Study:
         self.results = Path(results)
         seeds = config["simulation"]["seeds"]
         self.reference_seed = seeds["reference"]
-        self.truth_seed, self.floor_seed = seeds["ground_truth"]
         self.target_seed = seeds["target"]
+        self.ground_truth_seeds = list(seeds["ground_truth"])
+        self.truth_seed, self.floor_seed = self.ground_truth_seeds[:2]
+        self.floor_stems = floor_stems(self.ground_truth_seeds)  # every pair of ground-truth seeds
+        self.replicate_seeds = list(seeds["replicates"])
+        clash = sorted(set(self.replicate_seeds) & {self.reference_seed, self.target_seed})
+        if clash:
+            raise ValueError(f"simulation.seeds.replicates {self.replicate_seeds} repeats the reference or target "
+                             f"seed {clash}: a replicate must come from inputs of other seeds")
         self.methods = config["study"]["methods"]
         self.baselines = config["study"]["baselines"]
         self.deformations = sorted(config["deformations"])
@@ -55,6 +63,9 @@ class Study:
         self.first_deformation = self.deformations[0]
         self.compared = [METHOD_STEMS[m] for m in self.methods] + list(self.baselines)  # stems of every label
         self.comparisons = [(d, stem) for d in self.deformations for stem in self.compared]
+        # every label again from inputs of each replicate seed (reference and target runs)
+        self.replicate_comparisons = [(d, replicate_stem(stem, seed)) for d, stem in self.comparisons
+                                      for seed in self.replicate_seeds]
         self.has_sweep = bool(config["sweeps"]["table"])
         scaling = config["scaling"]
         # the scaling study's levels run here, coarsest first (the last is the finest: its ground truth
@@ -123,34 +134,52 @@ class Study:
     @staticmethod
     def high_run(stem: str = "") -> str:
         """The high-res run a label depends on: 'high', or at a scaling level 'high@high_radius=r'."""
-        return variant("high", split_variant(core_stem(stem))[1], "high")
+        return variant("high", split_variant(core_stem(split_replicate(stem)[0]))[1], "high")
 
     def reference_run(self, stem: str = "") -> Path:
-        """The stored reference a method (``stem``, which may carry a scaling level) deforms."""
-        return self.sim_path("base", self.high_run(stem), self.reference_seed)
+        """The stored high-res run on the base terrain a method deforms (a replicate's: its seed's; at the
+        stem's scaling level, if any)."""
+        seed = split_replicate(stem)[1] if stem else None
+        return self.sim_path("base", self.high_run(stem), self.reference_seed if seed is None else seed)
 
     def truth_run(self, deformation: str, seed: int | None = None, stem: str = "") -> Path:
         """The ground truth a label (``stem``; its level, if any) is compared with."""
         return self.sim_path(deformation, self.high_run(stem), self.truth_seed if seed is None else seed)
 
     def target_run(self, deformation: str, resolution: str = "low") -> Path:
-        return self.sim_path(deformation, resolution, self.target_seed)
+        """The low-res target run (``resolution`` a low-res variant, or a replicate 'low-r<seed>')."""
+        resolution, seed = split_replicate(resolution)
+        return self.sim_path(deformation, resolution, self.target_seed if seed is None else seed)
 
     def deform_path(self, deformation: str, stem: str, suffix: str = ".h5") -> Path:
         return self.results / "deform" / deformation / f"{stem}{suffix}"
 
     @staticmethod
     def target_of(stem: str) -> str:
-        """The low-res target run a method-B variant (or the low baseline) was fitted to."""
-        return variant("low", split_variant(core_stem(stem))[1], "low")
+        """The low-res target run a method-B or -C variant (or the low baseline) was fitted to (with its
+        replicate part: 'B-r11' was fitted to 'low-r11')."""
+        unreplicated, seed = split_replicate(stem)
+        target = variant("low", split_variant(core_stem(unreplicated))[1], "low")
+        return target if seed is None else f"{target}-r{seed}"
+
+    def comparison_truth(self, deformation: str, stem: str) -> Path:
+        """The ground truth a label is compared with: the first ground-truth seed's run, or for a
+        further noise-floor pair 'floor-<a>-<b>' seed a's."""
+        pair = floor_pair(stem)
+        return self.truth_run(deformation, pair[0] if pair else None, stem)
 
     def candidate_run(self, deformation: str, stem: str) -> Path:
         """The particle sequence a label compares with the ground truth."""
+        pair = floor_pair(stem)
+        if pair:
+            return self.truth_run(deformation, pair[1], stem)
         if is_method(stem):
             return self.deform_path(deformation, stem)
-        base, values = split_variant(core_stem(stem))
+        unreplicated, seed = split_replicate(stem)
+        base, values = split_variant(core_stem(unreplicated))
         if base in ("low", "medium"):  # keeps only the keys its run depends on (not a level's radius)
-            return self.target_run(deformation, variant(base, values, base))
+            run = variant(base, values, base)
+            return self.target_run(deformation, run if seed is None else replicate_stem(run, seed))
         # the noise floor: the second ground-truth seed; 'truth': the first (compared with the finest level's)
         return self.truth_run(deformation, self.truth_seed if base == "truth" else self.floor_seed, stem)
 
@@ -165,7 +194,8 @@ class Study:
 
     def extra_results(self, deformation: str) -> dict[str, Path]:
         """Figure 7's extra panels: the variants beyond the paper's A and B."""
-        return {m: self.deform_path(deformation, METHOD_STEMS[m]) for m in ("B-flow", "A+", "B+") if m in self.methods}
+        return {m: self.deform_path(deformation, METHOD_STEMS[m]) for m in ("B-flow", "A+", "B+", "C", "C+")
+                if m in self.methods}
 
     # ------------------------------------------------------------------ costs
     def stage_costs(self, deformation: str, stem: str) -> list[str]:
@@ -174,9 +204,9 @@ class Study:
         base = method_of(stem)
         if base == "A":  # a corrected variant corrects in the method's own stage
             return [self.benchmark_path(FIELD, f"{d}/{stem}")]
-        if base in PCA_METHODS:
+        if base in TARGET_METHODS:
             return [self.benchmark_path(SIMULATE, f"{d}/{self.target_of(core)}-seed{self.target_seed}"),
-                    self.benchmark_path(PCA, f"{d}/{stem}")]
+                    self.benchmark_path(TARGET_METHODS[base], f"{d}/{stem}")]
         # the baselines: their own run as it is
         return [self.benchmark_path(SIMULATE, f"{d}/{self.candidate_run(d, stem).stem}")]
 
@@ -227,11 +257,17 @@ class Study:
         terrain = variant(point_deformation(point, self.config), values, "terrain")
         stems = [method_stem(method, values) for method in self.config["sweeps"]["methods"]]
         stems.append(variant("low", values, "low"))
+        if self.config["sweeps"]["medium_reference"]:  # the stability map's second reference line
+            stems.append("medium")
         return [(terrain, stem) for stem in stems]
 
     def sweep_point_inputs(self, point: dict) -> dict[str, list | Path]:
         comparisons = self.sweep_comparisons(point)
-        return self.summarize_inputs(comparisons) | {"floor": self.metrics_table(comparisons[0][0], "floor")}
+        return self.summarize_inputs(comparisons) | {"floor": self.floor_tables(comparisons[0][0])}
+
+    def floor_tables(self, deformation: str) -> list[Path]:
+        """The noise-floor comparisons of a terrain: one per pair of ground-truth seeds."""
+        return [self.metrics_table(deformation, stem) for stem in self.floor_stems]
 
     @staticmethod
     def sweep_point_arguments(point: dict) -> str:
@@ -312,7 +348,7 @@ class Study:
                 stages.append(("simulate-high", self.benchmark_path(SIMULATE, f"{d}/{run.stem}"), run))
             for method in self.methods:
                 stem = method_stem(method, values)
-                rule = FIELD if method_of(stem) == "A" else PCA
+                rule = FIELD if method_of(stem) == "A" else TARGET_METHODS[method_of(stem)]
                 stages.append((f"{STAGE_PREFIXES[rule]}-{method}", self.benchmark_path(rule, f"{d}/{stem}"), reference))
             if "A" in self.methods:
                 stem = method_stem("A", values)

@@ -56,6 +56,20 @@ def test_each_terrain_gets_its_own_pareto_front():
     plt.close(fig)
 
 
+def test_speed_accuracy_draws_the_intervals_of_the_multiples():
+    summary = synthetic_summary()
+    summary["chamfer_x_floor_lo"], summary["chamfer_x_floor_hi"] = summary["chamfer_x_floor"] / 2, summary["chamfer_x_floor"] * 3
+    rows = accuracy.candidates(summary)
+    fig = speed_accuracy_figure(rows["label"], rows["wall_time_s"], {"chamfer_x_floor": rows["chamfer_x_floor"]},
+                                intervals=accuracy.intervals(rows, ["chamfer_x_floor"]))
+    bars = [c for c in fig.axes[0].collections if c.get_gid() == "interval:chamfer_x_floor"]
+    segments = sorted((tuple(s[0]), tuple(s[1])) for s in bars[0].get_segments())
+    expected = sorted(((t, c / 2), (t, c * 3)) for t, c in zip(rows["wall_time_s"], rows["chamfer_x_floor"]))
+    np.testing.assert_allclose(segments, expected)
+    assert accuracy.intervals(rows, ["width_ratio_mad_x_floor"]) == {}  # no interval columns: no bars
+    plt.close(fig)
+
+
 def test_accuracy_terrain_choice_and_unshowable_points(tmp_path):
     summary = synthetic_summary()
     assert accuracy.truth_costs(accuracy.candidates(summary, ["narrow"])) == {"narrow": 150.0}
@@ -195,7 +209,7 @@ def test_sweep_and_stability_cli(tmp_path):
     _png(tmp_path / "sweep.png")
     assert main(["figure-stability", "--config", str(TINY), "--sweep", str(tmp_path / "sweep.csv"),
                  "--out", str(tmp_path / "stability.png"), "--points", str(tmp_path / "points.csv"),
-                 "--onsets", str(tmp_path / "onsets.csv")]) == 0
+                 "--onsets", str(tmp_path / "onsets.csv"), "--brackets", str(tmp_path / "brackets.csv")]) == 0
     _png(tmp_path / "stability.png")
     points = pd.read_csv(tmp_path / "points.csv", comment="#")
     # one panel per render.stability_errors, each error deciding alone: A crosses 4 x floor by its
@@ -206,10 +220,19 @@ def test_sweep_and_stability_cli(tmp_path):
                       "width_ratio_mad_x_floor": ["bend@strength=3/A", "bend@strength=3/B"],
                       "iou_time_averaged_error_x_floor": ["bend@strength=3/A", "bend@strength=3/B"]}
     onsets = pd.read_csv(tmp_path / "onsets.csv", comment="#", dtype=str).set_index("method")
-    assert onsets.loc["A", "worst_x_floor"] == "2" and onsets.loc["A", "chamfer_x_floor"] == "3"
-    assert onsets.loc["B", "worst_x_floor"] == "3"  # no result there
+    assert onsets.loc["A", "worst_x_floor"] == "2 (holds at 1)" and onsets.loc["A", "chamfer_x_floor"] == "3 (holds at 2)"
+    assert onsets.loc["B", "worst_x_floor"] == "3 (holds at 2.5)"  # no result there
     held = sweep_plot.breakdown_onsets(points[points["strength"] <= 1.0])
     assert held.set_index("method").loc["A", "chamfer_x_floor"] == "holds to 1"
+    # strengths 0, 0.5, 1 hold and 2, 3 break: A's worst error is bracketed by two points on each side;
+    # its Chamfer error breaks at 3 only, one broken point: not bracketed
+    brackets = pd.read_csv(tmp_path / "brackets.csv", comment="#").set_index(["method", "error_name"])
+    assert brackets.loc[("A", "worst_x_floor"), ["holding_below", "broken_from_onset"]].tolist() == [3, 2]
+    assert bool(brackets.loc[("A", "worst_x_floor"), "bracketed"])
+    assert not bool(brackets.loc[("A", "chamfer_x_floor"), "bracketed"])
+    first = sweep_plot.onset_bracket(points[(points.method == "A") & (points.error_name == "worst_x_floor")
+                                            & (points.strength >= 2.0)])
+    assert first["verdict"] == "broken from the first point (2)" and not first["bracketed"]
     write_csv(tmp_path / "flat.csv", synthetic_sweep().drop(columns=["strength", "groups"]))
     assert main(["figure-sweep", "--config", str(TINY), "--sweep", str(tmp_path / "flat.csv"),
                  "--out", str(tmp_path / "flat.png")]) == 2
@@ -318,8 +341,13 @@ def test_log_ticks_are_labelled_sparsely_enough_not_to_collide():
 
     assert log_labels(8.0, 10.5) == (1, 2, 3, 4, 5, 6, 7, 8, 9)  # a short axis: every tick
     assert log_labels(1.0, 8.0) == (1, 2, 3, 5)
-    assert log_labels(1.0, 8.0, "x") == (1, 2, 5)  # labels wider than tall: fewer on x
+    assert log_labels(1.0, 8.0, "x") == (1, 3)  # labels wider than tall: fewer on x
     assert log_labels(0.1, 1000.0) == (1,)
+    # with the axis length: the densest labels that keep apart ("2 3 4 5" on a short range, fewer
+    # on a long range or a short axis; thousands as "10k")
+    assert log_labels(1.7, 5.3, "x", length=1.8) == (1, 2, 3, 4, 5, 6, 7, 8, 9)
+    assert log_labels(300.0, 30000.0, "x", length=0.8) == (1,)
+    assert len(log_labels(300.0, 30000.0, "x", length=3.0)) > 1
 
 
 def test_coinciding_width_profiles_are_named_and_drawn_apart(tmp_path):
@@ -327,7 +355,7 @@ def test_coinciding_width_profiles_are_named_and_drawn_apart(tmp_path):
     a = synthetic_profile("bend/A", "bend", 0.8 + 0.0 * s, 1.0 + 0.1 * s)
     plus = synthetic_profile("bend/A+", "bend", 0.8 + 0.001 * s, 1.0 + 0.1 * s)  # as good as A's
     b = synthetic_profile("bend/B", "bend", 1.1 + 0.0 * s, 0.9 + 0.0 * s)
-    ratios = {label: np.array(values) for label, values in (("A", [0.8, 0.9]), ("A+", [0.805, 0.9]),
+    ratios = {label: np.array(values) for label, values in (("A", [0.8, 0.9]), ("A+", [0.802, 0.9]),
                                                              ("B", [1.1, 0.9]))}
     assert width_plot.coinciding(ratios) == {"A+": "A"}
     captured = {}
@@ -346,7 +374,7 @@ def test_coinciding_width_profiles_are_named_and_drawn_apart(tmp_path):
         width_plot.width_figure(tmp_path / "w.png", pd.concat([plus, b, a]))
     finally:
         module.save_figure = original
-    assert [name.split(":")[0] for name in captured["legend"][:3]] == ["A", "A+ (= A)", "B"]  # method order
+    assert [name.split(":")[0] for name in captured["legend"][:3]] == ["A", "A+ (\u2248 A)", "B"]  # method order
     drawn = [(x, style) for x, style in captured["lines"] if len(x) == 6]
     assert not np.allclose(drawn[0][0], drawn[1][0]) and drawn[1][1] != "-"  # offset along s, dashed
     _png(tmp_path / "w.png")
@@ -389,3 +417,20 @@ def test_group_numbers_do_not_crowd_and_flags_are_listed_once():
     rows = _groups_table(flags={1: "too_few", 3: "too_few", 4: "empty"})
     assert groups_plot.flag_summary(rows) == "flagged: too_few (1, 3); empty (4)"
     assert groups_plot.flag_summary(_groups_table()) == ""
+
+
+def test_stability_calls_a_breakdown_only_where_the_interval_is_above_the_threshold():
+    table = sweep_plot.prepare(synthetic_sweep())
+    # A's worst error is 4.5x at strength 2 and 6.75x at 3: above 4x, but with intervals reaching down
+    # to a third of that (a wide floor spread) neither is significant; at 3, a tight interval is
+    wide = table.assign(worst_x_floor_lo=table["worst_x_floor"] / 3, worst_x_floor_hi=table["worst_x_floor"] * 2)
+    points = sweep_plot.breakdown_points(sweep_plot.sweep_rows(wide, "strength"), "worst_x_floor", 4.0,
+                                         own_error_only=True)
+    a = points[points.method == "A"].set_index("strength")
+    assert not a["broken"].any()
+    assert a.loc[2.0, "error_lo"] == pytest.approx(1.5) and a.loc[2.0, "error_hi"] == pytest.approx(9.0)
+    tight = table.assign(worst_x_floor_lo=table["worst_x_floor"] * np.where(table["strength"] >= 3.0, 0.9, 0.5))
+    points = sweep_plot.breakdown_points(sweep_plot.sweep_rows(tight, "strength"), "worst_x_floor", 4.0,
+                                         own_error_only=True)
+    broken = points[(points.method == "A") & points.broken]["strength"].tolist()
+    assert broken == [3.0]

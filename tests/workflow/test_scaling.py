@@ -18,10 +18,11 @@ TINY_SCALING = [CONFIGS / "tiny.yaml", CONFIGS / "tiny-scaling.yaml"]
 def test_dry_run_of_the_scaling_study_plans_every_level(tmp_path):
     result = run_snakemake_cli("--configfile", str(CONFIGS / "scaling.yaml"), "-n", "--directory", str(tmp_path))
     jobs = planned_jobs(result.stdout + result.stderr)
-    levels, deformations, labels = 4, 2, 7  # 5 methods and 2 baselines
+    levels, deformations, labels = 4, 2, 9  # 7 methods and 2 baselines
     # per level the reference and two ground-truth seeds per deformation; low and medium once per deformation
     assert jobs["simulate"] == levels * (1 + 2 * deformations) + 2 * deformations
     assert jobs["deform_field"] == levels * deformations * 2 and jobs["deform_pca"] == levels * deformations * 3
+    assert jobs["deform_transfer"] == levels * deformations * 2
     assert jobs["metrics"] == levels * deformations * (labels + 1)  # and the noise floor
     assert jobs["metrics_finest"] == (levels - 1) * deformations * (labels + 1)  # and the level's own truth
     assert jobs["scaling_level"] == levels and jobs["scaling_table"] == jobs["figure_scaling"] == 1
@@ -48,8 +49,8 @@ def tiny_scaling(tiny_study, tmp_path_factory):
 def test_the_second_level_reuses_the_tiny_study_and_runs_only_what_it_adds(tiny_scaling):
     _, jobs = tiny_scaling
     assert jobs["simulate"] == 3  # the finer level's reference and two ground-truth seeds; low, medium, 8 mm reused
-    assert jobs["deform_field"] == 2 and jobs["deform_pca"] == 3 and jobs["metrics"] == 8
-    assert jobs["metrics_finest"] == 8 and jobs["scaling_level"] == 2
+    assert jobs["deform_field"] == 2 and jobs["deform_pca"] == 3 and jobs["deform_transfer"] == 2
+    assert jobs["metrics"] == 10 and jobs["metrics_finest"] == 10 and jobs["scaling_level"] == 2
     assert "terrain" not in jobs
 
 
@@ -59,8 +60,8 @@ def test_tiny_scaling_tables_hold_every_level_and_label(tiny_scaling):
     tables = workdir / "results" / "tiny" / "tables"
     scaling = pd.read_csv(tables / "scaling.csv", comment="#")
     assert sorted(scaling["high_radius"].unique()) == [0.0065, 0.008]
-    assert set(scaling["method"]) == {"A", "B", "B-flow", "A+", "B+", "low-res", "medium-res"}
-    assert len(scaling) == 2 * 7
+    assert set(scaling["method"]) == {"A", "B", "B-flow", "A+", "B+", "C", "C+", "low-res", "medium-res"}
+    assert len(scaling) == 2 * 9
     # the finer level holds more particles, and its re-simulation costs more
     by_level = scaling.groupby("high_radius").first()
     assert by_level.loc[0.0065, "particles"] > 1.3 * by_level.loc[0.008, "particles"]

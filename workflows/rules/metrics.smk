@@ -1,11 +1,11 @@
 # Stage 4: every candidate against the high-res ground truth on the same terrain, the
-# noise floor (the two ground-truth seeds against each other), and the study summary.
+# noise floor (every pair of ground-truth seeds against each other), and the study summary.
 
 
 rule metrics:
     input:
         candidate=lambda wc: study.candidate_run(wc.deformation, wc.label),
-        truth=lambda wc: study.truth_run(wc.deformation, stem=wc.label),  # the label's level's
+        truth=lambda wc: study.comparison_truth(wc.deformation, wc.label),
         terrain=RESULTS / "terrain" / "{deformation}.h5",
         diagnostics=lambda wc: study.method_diagnostics(wc.deformation, wc.label),
     output:
@@ -37,7 +37,8 @@ rule metrics:
 rule summarize:
     input:
         **study.summarize_inputs(study.comparisons),
-        floors=[study.metrics_table(d, "floor") for d in study.deformations],
+        floors=[table for d in study.deformations for table in study.floor_tables(d)],
+        replicates=[study.metrics_table(d, stem) for d, stem in study.replicate_comparisons],
     output:
         summary=report(RESULTS / "tables" / "summary.csv", caption="../report/summary.rst", category="Accuracy"),
         markdown=RESULTS / "tables" / "summary.md",
@@ -58,5 +59,5 @@ rule summarize:
         ENV
     shell:
         "riverstudy summarize --config {params.config} --comparisons {input.comparisons} "
-        "--noise-floor {input.floors} {params.costs} "
+        "--noise-floor {input.floors} --replicates {input.replicates} {params.costs} "
         "--out {output.summary} --markdown {output.markdown} --timings {output.timings} > {log} 2>&1"
