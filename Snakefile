@@ -34,6 +34,7 @@ include: "workflows/rules/sweep.smk"
 include: "workflows/rules/scaling.smk"
 include: "workflows/rules/figures.smk"
 include: "workflows/rules/docs.smk"
+include: "workflows/rules/export.smk"
 
 
 rule all:

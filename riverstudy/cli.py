@@ -18,6 +18,7 @@ from riverstudy.stage import StageError, check_stage_paths
 # (subcommand, module, one-line help) in data-flow order
 STAGES = [
     ("terrain", "riverstudy.terrain.cli", "generate a base or deformed river terrain (+ mesh)"),
+    ("terrain-import", "riverstudy.terrain.cli_import", "a user's terrain from a height map and a centerline CSV"),
     ("render-terrain", "riverstudy.viz.cli_terrain", "render a terrain off-screen to PNG"),
     ("simulate", "riverstudy.sph.cli", "DFSPH river simulation on a terrain (reference, ground truth, target)"),
     ("scene", "riverstudy.sph.cli_scene", "DFSPH validation scene: hydrostatic tank or dam break"),
@@ -38,6 +39,8 @@ STAGES = [
     ("figure-sweep", "riverstudy.viz.cli_sweep", "error and wall time of each method against each swept parameter"),
     ("figure-stability", "riverstudy.viz.cli_stability", "error against deformation strength, breakdowns marked"),
     ("figure-scaling", "riverstudy.viz.cli_scaling", "the ground truth's convergence and speed-ups against particle count"),
+    ("convert", "riverstudy.io.cli_convert", "convert a particle sequence between H5Part and per-frame .vtp/.ply files"),
+    ("export", "riverstudy.io.cli_export", "export a particle sequence for Blender/Houdini: PLY points, USD cache, surface meshes"),
     ("report", "riverstudy.report.cli", "build the study write-up (paper/) from results into self-contained HTML"),
     ("report-pdf", "riverstudy.report.pdf", "print the study write-up's HTML to PDF (WeasyPrint, optional extra 'pdf')"),
     ("docs", "riverstudy.report.docs", "write docs/results.md, its figures and the README's summary from results"),

@@ -1,7 +1,10 @@
 """Study configuration: load YAML, validate against the JSON schema, fill defaults.
 
 The same schema (``workflows/schemas/config.schema.yaml``) serves the Snakefile and the
-``riverstudy`` CLI, so a stage run by hand accepts exactly what the workflow accepts.
+``riverstudy`` CLI, so a stage run by hand accepts exactly what the workflow accepts. The
+package ships it as ``riverstudy/schemas/config.schema.yaml`` (in the source tree a symlink
+to the workflow's file, in a wheel a copy), so an installed package, editable or not, loads
+configs.
 Every error names the key, the offending value (a short prefix of it) and what is allowed,
 and is raised before any compute. Every number must be finite (YAML's ``.inf`` and ``.nan`` are
 numbers to JSON schema) unless its schema says ``allowNonFinite: true``; a config that expands to
@@ -15,6 +18,7 @@ import copy
 import math
 import os
 from functools import lru_cache
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +27,7 @@ import yaml
 
 from riverstudy.io.paths import missing_reason
 
-SCHEMA_PATH = Path(__file__).resolve().parent.parent / "workflows" / "schemas" / "config.schema.yaml"
+SCHEMA_RESOURCE = ("riverstudy.schemas", "config.schema.yaml")
 
 
 class ConfigError(ValueError):
@@ -99,10 +103,9 @@ def load_yaml(text_or_stream):
 
 @lru_cache(maxsize=1)
 def load_schema() -> dict:
-    # The project is installed in editable mode (README), so the schema beside the
-    # workflow is the single source for both the Snakefile and the CLI.
-    with open(SCHEMA_PATH) as handle:
-        return load_yaml(handle)
+    # Package data, not a path beside the package: a wheel install has no workflows/ folder.
+    package, name = SCHEMA_RESOURCE
+    return load_yaml(resources.files(package).joinpath(name).read_text(encoding="utf-8"))
 
 
 def _key_path(error: jsonschema.ValidationError) -> str:
@@ -197,6 +200,25 @@ def validate_config(config: dict, source: str = "config") -> dict:
         raise ConfigError(f"{source}: defaults violate the schema: {_describe(errors[0])}")
     _check_cross_fields(filled, source)
     return filled
+
+
+LIBRARY_STUDY = {"name": "library", "seed": 0}  # the study a library call outside a workflow belongs to
+
+
+def default_config(overrides: dict | None = None, source: str = "library settings") -> dict:
+    """The validated config of a library call: the schema's defaults with ``overrides`` applied.
+
+    ``overrides`` maps sections to keys, e.g. ``{"method_a": {"splat": "trilinear"}}``; the
+    study section defaults to ``LIBRARY_STUDY``. Errors name the key, the value and what is
+    allowed, as for a config file. This is where the settings objects' defaults come from
+    (``FieldSettings.defaults`` and the like), so they cannot disagree with the config's.
+    """
+    config = copy.deepcopy(overrides or {})
+    if not isinstance(config, dict):
+        raise ConfigError(f"{source}: overrides must map config sections to keys, got {type(config).__name__}")
+    config["study"] = dict(LIBRARY_STUDY, **config.get("study", {}))
+    config.setdefault("terrain", {})
+    return validate_config(config, source)
 
 
 def _check_cross_fields(config: dict, source: str) -> None:

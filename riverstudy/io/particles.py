@@ -5,7 +5,9 @@ frame rate, ...); groups ``Step#0``, ``Step#1``, ... each hold the 1-D datasets
 ``x, y, z, vx, vy, vz, density`` (float64) and ``id`` (int64) of equal length, with the
 attributes ``TimeValue`` and ``crc32`` (the CRC-32 of each dataset's bytes in that order,
 checked on every read when present). Frames are streamed: the writer appends one step at a time and
-the reader loads one step at a time, so no sequence is ever held whole in memory.
+the reader loads one step at a time, so no sequence is ever held whole in memory. Beside each
+file the writer leaves ``<name>.xdmf``, an index that ParaView and pyvista open directly
+(``riverstudy.io.vtk``).
 """
 
 from __future__ import annotations
@@ -22,9 +24,10 @@ import h5py
 import numpy as np
 
 from riverstudy.interrupts import deferred
-from riverstudy.io.atomic import atomic_output
+from riverstudy.io.atomic import add_companion, atomic_output, final_of
 from riverstudy.io.hdf5 import HDF5Output
 from riverstudy.io.paths import missing_reason
+from riverstudy.io.vtk import index_path, particle_index_xdmf
 
 FLOAT_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "density")
 FIELDS = FLOAT_FIELDS + ("id",)
@@ -112,6 +115,7 @@ class ParticleSequenceWriter:
             raise
         self.particle_radius = float(particle_radius)
         self.n_frames = 0
+        self._steps: list[tuple[float, int]] = []  # (time, particles) per step, for the XDMF index
 
     def write_frame(self, time: float, positions, velocities, density, ids) -> None:
         positions, velocities, density, ids = _check_frame_arrays(positions, velocities, density, ids)
@@ -132,6 +136,7 @@ class ParticleSequenceWriter:
             del group
         self._h5.check()
         self.n_frames += 1
+        self._steps.append((float(time), len(ids)))
 
     def write(self, frame: Frame) -> None:
         self.write_frame(frame.time, frame.positions, frame.velocities, frame.density, frame.ids)
@@ -153,6 +158,9 @@ class ParticleSequenceWriter:
             self._output.__exit__(type(err), err, err.__traceback__)
             raise
         self._output.close()  # renames the file to its final name
+        # the viewers' index beside it (riverstudy.io.vtk), appearing with the file
+        final = final_of(self.path) or self.path
+        add_companion(self.path, index_path(final), particle_index_xdmf(final.name, self._steps, STEP_PREFIX))
 
     def abort(self) -> None:
         """Discard the file (nothing appears under the final name)."""
@@ -367,6 +375,64 @@ class ParticleSequenceReader:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class InMemorySequence:
+    """Frames held in memory, read like a ``ParticleSequenceReader``.
+
+    The methods' sequence functions stream frames from a reader; the library API
+    (``riverstudy.methods``) hands them its callers' arrays through this, so a call from
+    Python and a stage run on files go through the same code.
+    """
+
+    def __init__(self, frames: list[Frame], particle_radius: float, frame_rate: float = 1.0,
+                 label: str = "frames", attrs: dict | None = None):
+        self.frames = list(frames)
+        if not self.frames:
+            raise ParticleFileError(f"{label}: no frames")
+        self.path = label
+        self.particle_radius = float(particle_radius)
+        if not (math.isfinite(self.particle_radius) and RADIUS_RANGE[0] <= self.particle_radius <= RADIUS_RANGE[1]):
+            raise ParticleFileError(f"{label}: particle radius {particle_radius!r} m is not allowed; allowed: a "
+                                    f"finite number in [{RADIUS_RANGE[0]:g}, {RADIUS_RANGE[1]:g}] m")
+        self.frame_rate = float(frame_rate)
+        self.attrs = dict(attrs or {})
+        self.n_frames = len(self.frames)
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def frame_size(self, index: int) -> int:
+        return len(self.frames[index])
+
+    def time(self, index: int) -> float:
+        return self.frames[index].time
+
+    def frame(self, index: int) -> Frame:
+        return self.frames[index]
+
+    def __iter__(self) -> Iterator[Frame]:
+        return iter(self.frames)
+
+
+class FrameCollector:
+    """A writer that keeps the frames in memory (the library API's counterpart of
+    ``ParticleSequenceWriter``): ``frames`` in write order, ``attrs`` as set."""
+
+    def __init__(self, particle_radius: float, frame_rate: float = 1.0):
+        self.particle_radius = float(particle_radius)
+        self.frame_rate = float(frame_rate)
+        self.frames: list[Frame] = []
+        self.attrs: dict = {}
+
+    def write(self, frame: Frame) -> None:
+        self.frames.append(frame)
+
+    def write_frame(self, time: float, positions, velocities, density, ids) -> None:
+        self.write(Frame(float(time), *_check_frame_arrays(positions, velocities, density, ids)))
+
+    def set_attrs(self, **attrs) -> None:
+        self.attrs.update(attrs)
 
 
 def read_sequence(path: str | os.PathLike) -> list[Frame]:

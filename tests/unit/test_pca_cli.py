@@ -117,14 +117,14 @@ def test_streamed_superimposed_fit_equals_in_memory_fit(study):
     reference, target = read_sequence(root / "ref.h5"), read_sequence(root / "target.h5")
     base = terrain_from_config(config, "base")
     deformed = terrain_from_config(config, "bend")
-    ref_corr, tgt_corr = Correspondence("standard", base), Correspondence("standard", deformed)
+    ref_corr, tgt_corr = Correspondence.for_terrain("standard", base), Correspondence.for_terrain("standard", deformed)
     method_b = config["method_b"]
     radii = config["simulation"]["resolutions"]
 
     def stats(frames, corr, radius):
         points = np.vstack([frame.positions for frame in frames])
         return set_statistics(points, corr.coordinate(points), method_b["groups"], method_b["binning"],
-                              origin=corr.origin, quantum=method_b["bin_quantum"] * radius)
+                              origin=corr.origin, quantum=method_b["bin_quantum"] * radius, trim=method_b["range_trim"])
 
     fit = fit_transforms(stats(reference, ref_corr, radii["high"]), stats(target, tgt_corr, radii["low"]),
                          FitOptions.from_config(method_b, radii["high"]))
