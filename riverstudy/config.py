@@ -90,11 +90,22 @@ def _finite_type(validator, types, instance, schema):
 FiniteValidator = jsonschema.validators.extend(jsonschema.Draft202012Validator, {"type": _finite_type})
 
 
+# PyYAML's C parser (libyaml) where it is built in: every stage reads the schema and the config
+# before anything else, and the pure-Python parser takes most of a second on the schema alone
+# (benchmarks/stage_fixed_cost.py); the objects built are the same (one SafeConstructor).
+SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def load_yaml(text_or_stream):
+    """``yaml.safe_load`` with the C parser where available."""
+    return yaml.load(text_or_stream, Loader=SAFE_LOADER)
+
+
 @lru_cache(maxsize=1)
 def load_schema() -> dict:
     # Package data, not a path beside the package: a wheel install has no workflows/ folder.
     package, name = SCHEMA_RESOURCE
-    return yaml.safe_load(resources.files(package).joinpath(name).read_text(encoding="utf-8"))
+    return load_yaml(resources.files(package).joinpath(name).read_text(encoding="utf-8"))
 
 
 def _key_path(error: jsonschema.ValidationError) -> str:
@@ -239,6 +250,22 @@ def _check_cross_fields(config: dict, source: str) -> None:
             f"tolerance {tolerance} ('correction.tolerance', or 'simulation.density_tolerance' when that is "
             "null); allowed: 0 <= dead_band <= tolerance, or null for the tolerance itself"
         )
+    scaling = config["scaling"]
+    levels = scaling["levels"]
+    if levels and (len(levels) < 2 or not any(math.isclose(r, radii["high"], rel_tol=1e-9) for r in levels)):
+        raise ConfigError(
+            f"{source}: key 'scaling.levels': value {levels} must hold at least two radii, one of them "
+            f"'simulation.resolutions.high' ({radii['high']}: the study's own level); or [] for no scaling study"
+        )
+    coarse = [r for r in levels + scaling["cluster_levels"] if r >= radii["low"]]
+    if coarse:
+        raise ConfigError(
+            f"{source}: key 'scaling.levels': radii {coarse} are not finer than the low-res target "
+            f"'simulation.resolutions.low' ({radii['low']}); allowed: < {radii['low']}"
+        )
+    if scaling["cluster_levels"] and not levels:
+        raise ConfigError(f"{source}: key 'scaling.cluster_levels': value {scaling['cluster_levels']} needs "
+                          "'scaling.levels' (the levels run here) too")
     correspondence_file = config["method_a"].get("correspondence_file")
     missing = missing_reason(correspondence_file) if correspondence_file else None
     if missing:
@@ -284,7 +311,7 @@ def load_config(path: str | os.PathLike, overrides: list[str] | None = None) -> 
     except OSError as err:
         raise ConfigError(f"config file {str(path)!r} is unreadable: {err}") from err
     try:
-        config = yaml.safe_load(text)
+        config = load_yaml(text)
     except yaml.YAMLError as err:
         raise ConfigError(f"config file {str(path)!r} is not valid YAML: {err}") from err
     if config is None:

@@ -10,11 +10,7 @@ centreline correspondence need.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
-
-from riverstudy.terrain.projection import project_to_centerline
-
-PARALLEL_QUERY_POINTS = 20000
+from riverstudy.terrain.projection import PARALLEL_QUERY_POINTS, nearest_sorted_sample, project_to_centerline
 PROJECTION_MAX_REFINEMENTS = 60
 PROJECTION_TOLERANCE = 1e-12  # metres
 
@@ -42,13 +38,25 @@ class Centerline:
         self.normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])  # left of the flow
         self.seg_dir = segments / seg_length[:, None]
         self.seg_length = seg_length
-        self._tree = cKDTree(points)
+        # A procedural river's samples are sorted by x: an exact scan finds the nearest one without a
+        # k-d tree (and without importing scipy.spatial, a fixed cost of every stage that loads a
+        # terrain); a user's centerline may turn back in x: a k-d tree, built on first use.
+        self._sorted_by_x = bool(np.all(np.diff(points[:, 0]) > 0.0))
+        self._tree = None
 
-    def query(self, xy: np.ndarray, **options) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest centerline sample (distance, index) of points xy (N, 2)."""
+    def query(self, xy: np.ndarray, distance_upper_bound: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest centerline sample (distance, index) of points xy (N, 2); beyond ``distance_upper_bound``
+        distance inf and index len(points), as ``scipy.spatial.cKDTree.query`` gives them."""
+        if self._sorted_by_x:
+            return nearest_sorted_sample(xy, self.points, distance_upper_bound)
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree(self.points)
         # Threads pay off only for large queries: starting them costs about 0.5 ms, as much as
         # a thousand single-thread lookups (the correction asks for a few hundred per call).
-        return self._tree.query(xy, workers=-1 if len(xy) > PARALLEL_QUERY_POINTS else 1, **options)
+        return self._tree.query(xy, workers=-1 if len(xy) > PARALLEL_QUERY_POINTS else 1,
+                                distance_upper_bound=distance_upper_bound)
 
     def nearest_sample(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Index of the centerline sample nearest to each point (x, y), flattened."""

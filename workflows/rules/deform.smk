@@ -7,7 +7,7 @@
 
 rule deform_field:
     input:
-        reference=lambda wc: study.reference_run(wc.stem),
+        reference=lambda wc: study.reference_run(wc.stem),  # at the stem's scaling level, if any
         base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
     output:
@@ -42,7 +42,7 @@ rule deform_field:
 
 rule deform_pca:
     input:
-        reference=lambda wc: study.reference_run(wc.stem),
+        reference=lambda wc: study.reference_run(wc.stem),  # at the stem's scaling level, if any
         target=lambda wc: study.target_run(wc.deformation, study.target_of(wc.stem)),
         base=study.terrain_file("base"),
         deformed=RESULTS / "terrain" / "{deformation}.h5",
