@@ -15,7 +15,7 @@ from pathlib import Path
 from riverstudy.io.atomic import atomic_folder
 from riverstudy.io.formats import FRAME_WRITERS, format_of, open_sequence, sequence_writer
 from riverstudy.io.provenance import provenance_attrs
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT_FOLDER, add_config_argument, load_stage_config
 
 log = logging.getLogger(__name__)
 
@@ -25,11 +25,13 @@ FORMATS = ("h5part",) + tuple(FRAME_WRITERS)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--input", required=True, help="H5Part file, or folder/pattern of per-frame .vtp/.ply files")
-    parser.add_argument("--out", required=True, help="H5Part file (.h5) or folder of per-frame files")
+    parser.add_argument("--input", required=True, type=INPUT,
+                        help="H5Part file, or folder/pattern of per-frame .vtp/.ply files")
+    # a folder role: the output is an H5Part file or a folder of frames (replaced when all are written)
+    parser.add_argument("--out", required=True, type=OUTPUT_FOLDER, help="H5Part file (.h5) or folder of per-frame files")
     target = parser.add_mutually_exclusive_group()
     target.add_argument("--format", choices=FORMATS, help="output format (default: from --out: .h5 is h5part)")
-    target.add_argument("--like", help="write in the format of this sequence (e.g. the cache a result came from)")
+    target.add_argument("--like", type=INPUT, help="write in the format of this sequence (e.g. the cache a result came from)")
     parser.add_argument("--particle-radius", type=float, help="particle radius (m) of frames that do not record it")
     parser.add_argument("--frame-rate", type=float, help="frames per second of frames without times "
                                                           "(default: simulation.frame_rate)")

@@ -17,7 +17,7 @@ from riverstudy.io.atomic import atomic_folder
 from riverstudy.io.export import KINDS, export_points_ply, export_points_usd, export_surfaces
 from riverstudy.io.formats import open_sequence
 from riverstudy.io.provenance import provenance_attrs
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT_FOLDER, add_config_argument, load_stage_config
 from riverstudy.viz.surface import surface_settings
 
 log = logging.getLogger(__name__)
@@ -28,10 +28,11 @@ USD_SUFFIXES = (".usd", ".usda", ".usdc")
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--input", required=True, help="particle sequence: H5Part file, or folder/pattern of .vtp/.ply")
+    parser.add_argument("--input", required=True, type=INPUT,
+                        help="particle sequence: H5Part file, or folder/pattern of .vtp/.ply")
     parser.add_argument("--kind", required=True, choices=KINDS, help="what to export")
-    # no OUTPUT role: a per-frame export's output is a folder (replaced when the export succeeds)
-    parser.add_argument("--out", required=True, help="folder (per-frame kinds) or .usd file")
+    # a folder role: a per-frame export's output is a folder (replaced when the export succeeds)
+    parser.add_argument("--out", required=True, type=OUTPUT_FOLDER, help="folder (per-frame kinds) or .usd file")
     parser.add_argument("--particle-radius", type=float, help="particle radius (m) of .vtp/.ply frames that lack it")
     parser.add_argument("--frame-rate", type=float, default=None, help="frames per second of .vtp/.ply frames")
 

@@ -301,6 +301,8 @@ def test_the_effective_config_file_is_named_by_its_content_and_never_rewritten(t
 def _value_for(action) -> str:
     if action.choices:
         return sorted(action.choices)[0]
+    if action.type in (int, float):
+        return "1"
     return "x"
 
 
@@ -468,6 +470,16 @@ def _full_config() -> dict:
     change = load_schema()["properties"]["deformations"]["additionalProperties"]["properties"]["change"]
     config["deformations"]["bend"]["change"] = {key: [0.0, 0.0, 0.0] if key == "offset" else 0.0
                                                 for key in change["properties"]}
+    # a user's terrain pair (the section has no defaults): every key given, the files never read here
+    config["terrain"]["height_map"] = {"heights": "base.npy", "centerline": "base.csv", "spacing": 0.01,
+                                       "halfwidth": 0.1, "origin": [0.0, 0.0], "scale": 1.0, "offset": 0.0,
+                                       "emitter_s": 0.0, "emitter_height": 0.05, "outlet_margin": 0.0}
+    config["deformations"]["bend"]["height_map"] = {"heights": "bend.npy", "centerline": "bend.csv", "halfwidth": 0.1,
+                                                    "scale": 1.0, "offset": 0.0, "emitter_s": 0.0}
+    # lists empty by default get one item, so that their numbers are reached too
+    high = config["simulation"]["resolutions"]["high"]
+    config["scaling"]["levels"], config["scaling"]["cluster_levels"] = [high, 0.75 * high], [0.5 * high]
+    config["simulation"]["seeds"]["replicates"] = [97]
     return config
 
 
