@@ -89,9 +89,11 @@ STAGES = {
 @pytest.mark.parametrize("stage", sorted(STAGES))
 def test_peak_memory_does_not_grow_with_the_number_of_frames(inputs, sequences, tmp_path, stage):
     paths, count = sequences
-    # a coarse lattice and few correction iterations: the per-frame work, not the setup, sets the peak
+    # a coarse lattice and few correction iterations: the per-frame work, not the setup, sets the peak;
+    # the sliced Wasserstein distance on every frame, so both runs do the same per-frame work (with a
+    # stride, the longer run alone reaches a frame of the stride whose transient is the higher peak)
     config = write_config(tmp_path / "config.yaml", correction={"max_iterations": 5},
-                          method_a={"lattice_spacing": 0.1, "correspondences": 200})
+                          method_a={"lattice_spacing": 0.1, "correspondences": 200}, metrics={"wasserstein_frame_stride": 1})
     argv = {frames: STAGES[stage](inputs, tmp_path / f"out-{frames}", config, paths[frames])[0]
             for frames in (SHORT, LONG)}
     assert main(argv[SHORT]) == 0  # warm-up: Numba compilation and import caches are not the stage's data
