@@ -15,7 +15,8 @@ from riverstudy.study.sweeps import point_deformation, variant_values
 
 # Benchmarks of the stages a label's cost is made of: rule name -> prefix of its readable name
 SIMULATE, FIELD, PCA, TRANSFER = "simulate", "deform_field", "deform_pca", "deform_transfer"
-STAGE_PREFIXES = {SIMULATE: "sim", FIELD: "field", PCA: "pca", TRANSFER: "transfer"}
+CORRECT_TRANSFER = "correct_transfer"  # C+: C's stored output corrected in a job of its own
+STAGE_PREFIXES = {SIMULATE: "sim", FIELD: "field", PCA: "pca", TRANSFER: "transfer", CORRECT_TRANSFER: "corr"}
 TARGET_METHODS = {"B": PCA, "B-flow": PCA, "C": TRANSFER}  # methods fitted to the low-res target: their stage
 CONFIG_DIGEST_LENGTH = 16  # hex digits of the effective config's SHA-256 in its file name
 
@@ -204,6 +205,9 @@ class Study:
         base = method_of(stem)
         if base == "A":  # a corrected variant corrects in the method's own stage
             return [self.benchmark_path(FIELD, f"{d}/{stem}")]
+        if base == "C" and is_corrected(stem):  # C's own job, then the correction of its output
+            return [self.benchmark_path(SIMULATE, f"{d}/{self.target_of(core)}-seed{self.target_seed}"),
+                    self.benchmark_path(TRANSFER, f"{d}/{core}"), self.benchmark_path(CORRECT_TRANSFER, f"{d}/{stem}")]
         if base in TARGET_METHODS:
             return [self.benchmark_path(SIMULATE, f"{d}/{self.target_of(core)}-seed{self.target_seed}"),
                     self.benchmark_path(TARGET_METHODS[base], f"{d}/{stem}")]
@@ -349,6 +353,8 @@ class Study:
             for method in self.methods:
                 stem = method_stem(method, values)
                 rule = FIELD if method_of(stem) == "A" else TARGET_METHODS[method_of(stem)]
+                if method_of(stem) == "C" and is_corrected(stem):
+                    rule = CORRECT_TRANSFER  # C's transport is counted once, under C
                 stages.append((f"{STAGE_PREFIXES[rule]}-{method}", self.benchmark_path(rule, f"{d}/{stem}"), reference))
             if "A" in self.methods:
                 stem = method_stem("A", values)

@@ -167,9 +167,11 @@ def benchmark_of(study: Study, run: Path) -> str:
     ("B-plus", ["simulate/bend/low-seed11", "deform_pca/bend/B-plus"]),
     ("B-flow", ["simulate/bend/low-seed11", "deform_pca/bend/B-flow"]),
     ("C", ["simulate/bend/low-seed11", "deform_transfer/bend/C"]),
-    ("C-plus", ["simulate/bend/low-seed11", "deform_transfer/bend/C-plus"]),
+    # C+ is C's stored output corrected in a job of its own: C's transport, then the correction
+    ("C-plus", ["simulate/bend/low-seed11", "deform_transfer/bend/C", "correct_transfer/bend/C-plus"]),
     ("C@target_radius=0.03-plus", ["simulate/bend/low@target_radius=0.03-seed11",
-                                   "deform_transfer/bend/C@target_radius=0.03-plus"]),
+                                   "deform_transfer/bend/C@target_radius=0.03",
+                                   "correct_transfer/bend/C@target_radius=0.03-plus"]),
     ("B@target_radius=0.03@groups=8", ["simulate/bend/low@target_radius=0.03-seed11",
                                        "deform_pca/bend/B@target_radius=0.03@groups=8"]),
     ("medium", ["simulate/bend/medium-seed11"]),
@@ -197,14 +199,14 @@ def test_stage_names(study):
         "simulate/bend/low-seed11", "simulate/bend/medium-seed11", "simulate/bend/high-seed5",
         "deform_field/bend/A", "deform_field/bend/A-plus", "deform_pca/bend/B", "deform_pca/bend/B-flow",
         "deform_pca/bend/B-plus", "simulate/bend@strength=2/low-seed11", "deform_pca/bend/B@groups=8",
-        "deform_transfer/bend/C", "deform_transfer/bend/C-plus")}
+        "deform_transfer/bend/C", "correct_transfer/bend/C-plus")}
     assert names == {
         "simulate/bend/low-seed11": "sim_low_bend", "simulate/bend/medium-seed11": "sim_medium_bend",
         "simulate/bend/high-seed5": "sim_high_bend", "deform_field/bend/A": "field_bend",
         "deform_field/bend/A-plus": "field_A-plus_bend", "deform_pca/bend/B": "pca_B_bend",
         "deform_pca/bend/B-flow": "pca_B-flow_bend", "deform_pca/bend/B-plus": "pca_B-plus_bend",
         "simulate/bend@strength=2/low-seed11": None, "deform_pca/bend/B@groups=8": None,  # variants keep their path
-        "deform_transfer/bend/C": "transfer_C_bend", "deform_transfer/bend/C-plus": "transfer_C-plus_bend",
+        "deform_transfer/bend/C": "transfer_C_bend", "correct_transfer/bend/C-plus": "corr_C-plus_bend",
     }
     for name in names.values():
         if name:
@@ -415,7 +417,7 @@ def test_every_label_and_each_coarser_truth_is_compared_with_the_finest_truth(sc
     assert len(inputs["summaries"]) == 3 and all("metrics" in p for p in inputs["versus_finest"])
     kinds = {kind for r in s.levels for kind, _, _ in s.level_stages(r)}
     assert kinds == {"simulate-high", "field-A", "field-A+", "pca-B", "pca-B-flow", "pca-B+", "transfer-C",
-                     "transfer-C+", "metrics"}
+                     "corr-C+", "metrics"}
 
 
 @pytest.mark.parametrize("scaling, message", [

@@ -101,6 +101,39 @@ def test_correct_gives_c_plus_with_the_correction_diagnostics(study):
         assert reader.attrs["method"] == "C+" and len(reader) == FRAMES
 
 
+def test_c_plus_of_the_workflow_is_the_in_process_c_plus(study):
+    """The workflow makes C+ by correcting C's stored output with the ``correct`` stage (C's transport is
+    paid once for C and C+): the same frames as ``--correct`` in C's own process, and the same
+    diagnostics layout (C's under 'method_diagnostics')."""
+    root, _ = study
+    assert run_stage(root, "C-fused", "target.h5", "--correct") == 0
+    assert run_stage(root, "C-plain") == 0
+    assert main(["correct", "--config", str(root / "config.yaml"), "--threads", "1", "--input", str(root / "C-plain.h5"),
+                 "--method-diagnostics", str(root / "C-plain.json"), "--terrain", str(root / "T1.h5"),
+                 "--out", str(root / "C-separate.h5"), "--diagnostics", str(root / "C-separate.json")]) == 0
+    for one, other in zip(read_sequence(root / "C-fused.h5"), read_sequence(root / "C-separate.h5"), strict=True):
+        np.testing.assert_array_equal(one.ids, other.ids)
+        np.testing.assert_allclose(one.positions, other.positions, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(one.velocities, other.velocities, rtol=0, atol=1e-12)
+    separate = json.loads((root / "C-separate.json").read_text())
+    plain = json.loads((root / "C-plain.json").read_text())
+    assert separate["method"] == "C+" and separate["input_method"] == "C"
+    assert separate["method_diagnostics"]["volume_change"] == plain["volume_change"]
+    with ParticleSequenceReader(root / "C-separate.h5") as reader:
+        assert reader.attrs["method"] == "C+"
+
+
+def test_correct_refuses_method_diagnostics_that_are_not_an_object(study, capsys):
+    root, _ = study
+    (root / "list.json").write_text("[1, 2]")
+    assert run_stage(root, "C-for-list") == 0
+    assert main(["correct", "--config", str(root / "config.yaml"), "--threads", "1", "--input", str(root / "C-for-list.h5"),
+                 "--method-diagnostics", str(root / "list.json"), "--terrain", str(root / "T1.h5"),
+                 "--out", str(root / "C-list.h5"), "--diagnostics", str(root / "C-list.json")]) != 0
+    assert "must hold a JSON object" in capsys.readouterr().err
+    assert not (root / "C-list.h5").exists() and not (root / "C-list.json").exists()
+
+
 def test_sequences_of_different_lengths_are_refused_and_nothing_is_written(study, capsys):
     root, _ = study
     assert run_stage(root, "bad", "short.h5") != 0

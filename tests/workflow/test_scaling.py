@@ -18,18 +18,18 @@ TINY_SCALING = [CONFIGS / "tiny.yaml", CONFIGS / "tiny-scaling.yaml"]
 def test_dry_run_of_the_scaling_study_plans_every_level(tmp_path):
     result = run_snakemake_cli("--configfile", str(CONFIGS / "scaling.yaml"), "-n", "--directory", str(tmp_path))
     jobs = planned_jobs(result.stdout + result.stderr)
-    levels, deformations, labels = 4, 2, 9  # 7 methods and 2 baselines
+    levels, deformations, labels = 3, 2, 9  # 7 methods and 2 baselines
     # per level the reference and two ground-truth seeds per deformation; low and medium once per deformation
     assert jobs["simulate"] == levels * (1 + 2 * deformations) + 2 * deformations
     assert jobs["deform_field"] == levels * deformations * 2 and jobs["deform_pca"] == levels * deformations * 3
-    assert jobs["deform_transfer"] == levels * deformations * 2
+    assert jobs["deform_transfer"] == jobs["correct_transfer"] == levels * deformations  # C, and C+ from C's output
     assert jobs["metrics"] == levels * deformations * (labels + 1)  # and the noise floor
     assert jobs["metrics_finest"] == (levels - 1) * deformations * (labels + 1)  # and the level's own truth
     assert jobs["scaling_level"] == levels and jobs["scaling_table"] == jobs["figure_scaling"] == 1
     # the cluster level joins when asked for, unchanged otherwise
     result = run_snakemake_cli("--configfile", str(CONFIGS / "scaling.yaml"), str(CONFIGS / "scaling-cluster.yaml"),
                                "-n", "--directory", str(tmp_path))
-    assert planned_jobs(result.stdout + result.stderr)["scaling_level"] == levels + 1
+    assert planned_jobs(result.stdout + result.stderr)["scaling_level"] == levels + 2
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +49,8 @@ def tiny_scaling(tiny_study, tmp_path_factory):
 def test_the_second_level_reuses_the_tiny_study_and_runs_only_what_it_adds(tiny_scaling):
     _, jobs = tiny_scaling
     assert jobs["simulate"] == 3  # the finer level's reference and two ground-truth seeds; low, medium, 8 mm reused
-    assert jobs["deform_field"] == 2 and jobs["deform_pca"] == 3 and jobs["deform_transfer"] == 2
+    assert jobs["deform_field"] == 2 and jobs["deform_pca"] == 3
+    assert jobs["deform_transfer"] == jobs["correct_transfer"] == 1
     assert jobs["metrics"] == 10 and jobs["metrics_finest"] == 10 and jobs["scaling_level"] == 2
     assert "terrain" not in jobs
 

@@ -27,5 +27,7 @@ simulation:
   frames: 63
   frame_rate: 30
   spinup: 1.0
+method_c:
+  plan_stride: 6   # a transport plan every 6th frame: on 63 frames as accurate as every 3rd, for half the plans (benchmarks/README.md)
 sweeps:
   table: workflows/config/sweeps/quick.tsv

@@ -1,9 +1,10 @@
-# The scaling study: quick.yaml's river and deformations with the high-resolution radius at four
-# levels (7.5 mm is quick's own), every method and baseline at each, every level's ground truth
+# The scaling study: quick.yaml's river and deformations with the high-resolution radius at three
+# levels (7.5 mm is quick's own; 3.75 mm is the finest that fits the study's 90 minutes on 2 cores,
+# since a run's cost grows about as r^-4), every method and baseline at each, every level's ground truth
 # against the finest's, and the cost model fitted to it all (tables/scaling.csv, convergence.csv,
 # cost_fit.csv, crossover.csv; the report's "Scaling" section):
 #   snakemake --cores all --configfile workflows/config/scaling.yaml
-# The finer cluster levels run through the SLURM profile with the overlay scaling-cluster.yaml:
+# The finer cluster levels (2.5 mm, about 8 particle layers deep, and 1.8 mm) run through the SLURM profile with the overlay scaling-cluster.yaml:
 #   snakemake --workflow-profile workflows/profiles/slurm \
 #             --configfile workflows/config/scaling.yaml workflows/config/scaling-cluster.yaml
 # Keep the river, deformations and simulation in step with quick.yaml: the 7.5 mm level is quick's
@@ -35,10 +36,12 @@ simulation:
   frames: 63
   frame_rate: 30
   spinup: 1.0
+method_c:
+  plan_stride: 6   # a transport plan every 6th frame: on 63 frames as accurate as every 3rd, for half the plans (benchmarks/README.md)
 sweeps:
   table: null    # the one-at-a-time sweeps are quick's; here the levels are the sweep
 scaling:
-  levels: [0.0075, 0.005, 0.00375, 0.0025]
-  cluster_levels: [0.0018]
+  levels: [0.0075, 0.005, 0.00375]
+  cluster_levels: [0.0025, 0.0018]   # tables/projected_levels.csv: their cost by the fitted model
   speedup_targets: {A: 100, B: 10}
   projection_counts: [1000000, 10000000]

@@ -86,14 +86,13 @@ rule deform_transfer:
         run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
-        stem=rf"C{REPLICATE_PATTERN}{VARIANT}(-plus)?",
+        stem=rf"C{REPLICATE_PATTERN}{VARIANT}",
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("deform-transfer"),
         # method C reads method_a's Laplace solver keys besides its own section
         fingerprint=lambda wc: study.method_fingerprint(wc.stem, "method_c") + study.config_hash("method_a"),
         overrides=lambda wc: set_arguments(core_stem(wc.stem)),
-        correct=lambda wc: correct_option(wc.stem),
     log:
         study.log_path("deform_transfer", "{deformation}/{stem}"),
     benchmark:
@@ -106,4 +105,36 @@ rule deform_transfer:
     shell:
         "riverstudy deform-transfer --config {params.config} {params.overrides} --threads {threads} "
         "--reference {input.reference} --target {input.target} --deformed-terrain {input.deformed} "
-        "--out {output.run} --diagnostics {output.diagnostics} {params.correct} > {log} 2>&1"
+        "--out {output.run} --diagnostics {output.diagnostics} > {log} 2>&1"
+
+
+# C+ corrects C's stored output in its own job (`riverstudy correct`), so the study pays C's
+# transport once for C and C+ (it is most of C's cost); C+'s cost is C's plus this job's, as a user
+# correcting a C result would pay it. A+ and B+ correct in their method's process (cheap methods).
+rule correct_transfer:
+    input:
+        run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
+        method=RESULTS / "deform" / "{deformation}" / "{stem}.json",
+        deformed=RESULTS / "terrain" / "{deformation}.h5",
+    output:
+        run=RESULTS / "deform" / "{deformation}" / "{stem}-plus.h5",
+        diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}-plus.json",
+    wildcard_constraints:
+        stem=rf"C{REPLICATE_PATTERN}{VARIANT}",
+    params:
+        config=STUDY_CONFIG,
+        code=stage_code_digest("correct"),
+        fingerprint=study.config_hash("study", "simulation", "correction", "metrics"),
+    log:
+        study.log_path("correct_transfer", "{deformation}/{stem}-plus"),
+    benchmark:
+        study.benchmark_path("correct_transfer", "{deformation}/{stem}-plus")
+    threads: THREADS
+    resources:
+        mem_mb=4000,
+    conda:
+        ENV
+    shell:
+        "riverstudy correct --config {params.config} --threads {threads} --input {input.run} "
+        "--method-diagnostics {input.method} --terrain {input.deformed} "
+        "--out {output.run} --diagnostics {output.diagnostics} > {log} 2>&1"

@@ -10,7 +10,9 @@ The diagnostics JSON holds timings (``correct_s``: the correction's own work, se
 ``stage_s``: the whole stage after start-up), per-frame and overall compression before/after,
 how far particles moved, iterations and the particles pushed out of the terrain. The method
 stages correct in their own process with ``--correct`` (A+ and B+ of the study) and write the
-same diagnostics.
+same diagnostics; the workflow corrects method C's stored output with this stage (C+), passing C's
+diagnostics with ``--method-diagnostics`` so that C+'s diagnostics hold them as the in-process
+variants' do.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import argparse
 import json
 import logging
 import time
+from pathlib import Path
 
 from riverstudy.deform.correction.sequence import FrameCorrector, correct_sequence, write_correction_diagnostics
 from riverstudy.deform.stage import derived_writer
@@ -40,6 +43,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--diagnostics", required=True, type=OUTPUT, help="timings, compression before/after, shape change (JSON)")
     parser.add_argument("--method", help="method name of the input if its file has no 'method' attribute "
                                          "(e.g. a simulation); the output is <method>+")
+    parser.add_argument("--method-diagnostics", type=INPUT,
+                        help="the input method's diagnostics JSON, kept under 'method_diagnostics' in this "
+                             "stage's diagnostics (as the method stages' --correct keeps them)")
 
 
 def input_method(attrs: dict, path: str, override: str | None) -> str:
@@ -52,9 +58,22 @@ def input_method(attrs: dict, path: str, override: str | None) -> str:
     return method
 
 
+def method_diagnostics(path) -> dict | None:
+    if path is None:
+        return None
+    try:
+        diagnostics = json.loads(Path(path).read_text())
+    except json.JSONDecodeError as err:
+        raise StageError(f"--method-diagnostics {path} is not valid JSON: {err}") from err
+    if not isinstance(diagnostics, dict):
+        raise StageError(f"--method-diagnostics {path} must hold a JSON object, got {type(diagnostics).__name__}")
+    return diagnostics
+
+
 def run(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     config = load_stage_config(args)
+    input_diagnostics = method_diagnostics(args.method_diagnostics)
     with ParticleSequenceReader(args.input) as reader, \
             atomic_outputs(args.out, args.diagnostics) as (out_tmp, diagnostics_tmp):
         method = input_method(reader.attrs, args.input, args.method)
@@ -68,4 +87,4 @@ def run(args: argparse.Namespace) -> None:
             timings = dict(front.timings, stage_s=time.perf_counter() - start)
             writer.set_attrs(timings=json.dumps(timings))
         write_correction_diagnostics(diagnostics_tmp, front, config, corrected_method, method, provenance, STAGE,
-                                     None, args.out, timings)
+                                     input_diagnostics, args.out, timings)
