@@ -31,3 +31,4 @@ method_c:
   plan_stride: 6   # a transport plan every 6th frame: on 63 frames as accurate as every 3rd, for half the plans (benchmarks/README.md)
 sweeps:
   table: workflows/config/sweeps/quick.tsv
+  methods: [A, B, B-flow, C]   # the corrected variants at the base points only: quick's 20 minutes

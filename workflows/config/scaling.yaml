@@ -1,4 +1,4 @@
-# The scaling study: quick.yaml's river and deformations with the high-resolution radius at three
+# The scaling study: quick.yaml's river and its deformation 'bend' with the high-resolution radius at three
 # levels (7.5 mm is quick's own; 3.75 mm is the finest that fits the study's 90 minutes on 2 cores,
 # since a run's cost grows about as r^-4), every method and baseline at each, every level's ground truth
 # against the finest's, and the cost model fitted to it all (tables/scaling.csv, convergence.csv,
@@ -23,14 +23,11 @@ terrain:
   meander_phase: 1.5708
   slope: 0.03
   emitter: {s: 0.15, width_fraction: 0.8, height: 0.1}
-deformations:
-  bend:
+deformations:    # the paper's case only: the finest level's high-res runs dominate the cost, and
+  bend:           # each deformation family adds two of them per level (quick's bendback is not re-run)
     strength: 1.0
     change: {meander_amplitude: 0.12}
     add_bends: [{center: 1.6, spread: 0.25, amplitude: 0.15}]
-  bendback:      # the finest level's high-res runs dominate the cost; dropping this family halves them
-    strength: 1.0
-    change: {meander_amplitude: 0.7, slope: 0.05}
 simulation:
   resolutions: {low: 0.015, medium: 0.011, high: 0.0075}
   frames: 63
