@@ -1,7 +1,10 @@
-"""Import a user's terrain: a height map (.npy or 16-bit grayscale PNG) and its channel
-centerline (CSV x,y) as a terrain file the stages read like a generated one (HDF5 plus .vtp).
+"""Import a user's terrain: a height map (.npy, 16-bit grayscale PNG, GeoTIFF) or a height-field
+mesh (OBJ, PLY) and its channel centerline (CSV x,y) as a terrain file the stages read like a
+generated one (HDF5 plus .vtp).
 
-Heights are ``offset + scale * value`` in metres at ``origin + spacing * (column, row)``; the
+Heights are ``offset + scale * value`` in metres at ``origin + spacing * (column, row)`` (a
+GeoTIFF's georeferencing and a mesh's lower bounds give them unless set; a mesh is resampled
+on that grid, ``riverstudy.terrain.height_sources``); the
 channel is ``halfwidth`` wide on each side of the centerline, the inflow (the emitter that
 method B measures distances from) at arc length ``--emitter-s``.
 """
@@ -15,18 +18,22 @@ from pathlib import Path
 from riverstudy.io.atomic import atomic_outputs, save_mesh
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.terrain.generate import save_terrain, terrain_mesh
-from riverstudy.terrain.heightmap import HeightMapTerrain, read_centerline, read_height_map
+from riverstudy.terrain.heightmap import FILL_RULES, HeightMapTerrain
 
 log = logging.getLogger(__name__)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--heights", required=True, type=INPUT, help="height map: .npy, or 16-bit grayscale .png")
-    parser.add_argument("--spacing", required=True, type=float, nargs="+", metavar="M",
-                        help="grid spacing in metres (one value, or x then y)")
-    parser.add_argument("--origin", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"),
-                        help="position (m) of the first sample (row 0, column 0)")
+    parser.add_argument("--heights", required=True, type=INPUT,
+                        help="height map (.npy, 16-bit grayscale .png, GeoTIFF .tif) or height-field mesh (.obj, .ply)")
+    parser.add_argument("--spacing", type=float, nargs="+", metavar="M",
+                        help="grid spacing in metres (one value, or x then y); required but for a georeferenced GeoTIFF")
+    parser.add_argument("--origin", type=float, nargs=2, metavar=("X", "Y"),
+                        help="position (m) of the first sample (row 0, column 0); default (0, 0), a mesh's lower "
+                             "bounds, a GeoTIFF's south-west pixel centre")
+    parser.add_argument("--fill", choices=FILL_RULES, default=FILL_RULES[0],
+                        help="grid nodes without a height (mesh holes, nodata): refuse the file, or the nearest height")
     parser.add_argument("--scale", type=float, default=1.0, help="metres per height-map unit")
     parser.add_argument("--offset", type=float, default=0.0, help="height (m) of the value 0")
     parser.add_argument("--centerline", required=True, type=INPUT, help="channel centerline CSV, columns x,y")
@@ -39,10 +46,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
-    if len(args.spacing) not in (1, 2):
+    if args.spacing is not None and len(args.spacing) not in (1, 2):
         raise ValueError(f"--spacing takes one or two values (x, y), got {len(args.spacing)}")
-    terrain = HeightMapTerrain(read_height_map(args.heights, args.scale, args.offset), args.spacing, args.origin,
-                               read_centerline(args.centerline), args.halfwidth, args.emitter_s)
+    terrain = HeightMapTerrain.from_files(args.heights, args.spacing, args.origin, args.centerline, args.halfwidth,
+                                          args.scale, args.offset, args.emitter_s, fill=args.fill)
     with atomic_outputs(args.out, args.mesh) as (out, mesh):
         save_terrain(terrain, out, config=config, seed=config["study"]["seed"], name=args.name or Path(args.out).stem)
         if mesh:

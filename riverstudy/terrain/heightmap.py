@@ -9,11 +9,14 @@ and box; with a centerline the channel coordinates (s, n), the band the water ca
 
 Files: ``read_height_map`` reads NumPy ``.npy`` (any float or integer array, rows along y) or
 a 16-bit grayscale PNG (Pillow); integer maps are scaled as ``offset + scale * value``.
+``read_height_grid`` reads those and triangle meshes (OBJ, PLY) and GeoTIFF rasters with their
+grid (``riverstudy.terrain.height_sources``), filling nodes without a height by the ``fill`` rule.
 ``read_centerline`` reads a CSV with columns x, y (one point per row, in the flow direction).
 """
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -23,15 +26,14 @@ from riverstudy.io.paths import missing_reason
 from riverstudy.terrain.centerline import Centerline
 from riverstudy.terrain.generate import HEIGHT_MAP_KIND as KIND  # the kind load_terrain dispatches on
 
-HEIGHT_MAP_SUFFIXES = (".npy", ".png")
+log = logging.getLogger(__name__)
+
+ARRAY_SUFFIXES = (".npy", ".png")  # plain arrays: spacing and origin come from the caller
+FILL_RULES = ("error", "nearest")  # nodes without a height: refuse the file, or take the nearest node's height
 
 
-def read_height_map(path: str | os.PathLike, scale: float = 1.0, offset: float = 0.0) -> np.ndarray:
-    """Heights (ny, nx) in metres from ``.npy`` or a 16-bit grayscale PNG: ``offset + scale * value``."""
-    path = Path(path)
-    missing = missing_reason(path)
-    if missing:
-        raise FileNotFoundError(f"{path}: height map {missing}")
+def _array_values(path: Path) -> np.ndarray:
+    """The samples of an existing ``.npy`` or grayscale PNG file as float64 (NaN kept)."""
     suffix = path.suffix.lower()
     if suffix == ".npy":
         values = np.load(path, allow_pickle=False)
@@ -44,13 +46,108 @@ def read_height_map(path: str | os.PathLike, scale: float = 1.0, offset: float =
                                  "(I;16) or 8-bit (L) grayscale")
             values = np.asarray(image)
     else:
-        raise ValueError(f"{path}: height map format {suffix!r} is not allowed; allowed: {', '.join(HEIGHT_MAP_SUFFIXES)}")
+        raise ValueError(f"{path}: height map format {suffix!r} is not allowed; allowed: {', '.join(ARRAY_SUFFIXES)} "
+                         f"(read_height_grid reads {', '.join(height_map_suffixes())})")
     values = np.asarray(values, dtype=np.float64)
     if values.ndim != 2 or min(values.shape) < 2:
         raise ValueError(f"{path}: a height map is a 2D array of at least 2 x 2 samples, got shape {values.shape}")
+    return values
+
+
+def _existing(path) -> Path:
+    path = Path(path)
+    missing = missing_reason(path)
+    if missing:
+        raise FileNotFoundError(f"{path}: height map {missing}")
+    return path
+
+
+def read_height_map(path: str | os.PathLike, scale: float = 1.0, offset: float = 0.0) -> np.ndarray:
+    """Heights (ny, nx) in metres from ``.npy`` or a 16-bit grayscale PNG: ``offset + scale * value``."""
+    path = _existing(path)
+    values = _array_values(path)
     if not np.isfinite(values).all():
         raise ValueError(f"{path}: the height map holds NaN or inf")
     return offset + scale * values
+
+
+def height_map_suffixes() -> tuple[str, ...]:
+    from riverstudy.terrain.height_sources import GEOTIFF_SUFFIXES, MESH_SUFFIXES
+
+    return ARRAY_SUFFIXES + MESH_SUFFIXES + GEOTIFF_SUFFIXES
+
+
+def fill_missing(heights: np.ndarray, spacing, fill: str, path, what: str) -> np.ndarray:
+    """``heights`` with its NaN nodes (``what`` they are, for the message) filled by the rule
+    ``fill``: ``error`` refuses the file, naming where; ``nearest`` gives each the height of the
+    nearest node that has one (Euclidean distance in metres, scipy's distance transform)."""
+    missing = np.isnan(heights)
+    if not missing.any():
+        return heights
+    if missing.all():
+        raise ValueError(f"{path}: no grid node has a height ({what})")
+    if fill == "error":
+        j, i = np.argwhere(missing)[0]
+        raise ValueError(f"{path}: {int(missing.sum())} of {missing.size} grid nodes have no height ({what}), e.g. "
+                         f"row {j}, column {i}; allowed: a file that covers the whole grid, or the fill rule "
+                         f"'nearest' (terrain.height_map.fill, terrain-import --fill)")
+    if fill != "nearest":
+        raise ValueError(f"height map fill rule {fill!r} is not allowed; allowed: {', '.join(FILL_RULES)}")
+    from scipy.ndimage import distance_transform_edt
+
+    spacing = np.broadcast_to(np.asarray(spacing, dtype=np.float64), (2,))
+    rows, columns = distance_transform_edt(missing, sampling=(spacing[1], spacing[0]), return_distances=False,
+                                           return_indices=True)
+    return heights[rows, columns]
+
+
+def read_height_grid(path: str | os.PathLike, spacing=None, origin=None, scale: float = 1.0, offset: float = 0.0,
+                     fill: str = "error") -> tuple[np.ndarray, tuple[float, float], tuple[float, float]]:
+    """``(heights (ny, nx), spacing, origin)`` of any height file: ``.npy`` / 16-bit ``.png``
+    (``spacing`` required, ``origin`` default (0, 0)), an OBJ/PLY height-field mesh resampled on
+    the grid of ``spacing`` (required) from ``origin`` (default: the mesh's lower x, y bounds),
+    or a GeoTIFF (spacing and origin from its georeferencing unless given). Heights are
+    ``offset + scale * value``; nodes without one (mesh holes, nodata, NaN) follow ``fill``."""
+    from riverstudy.terrain import height_sources
+
+    path = _existing(path)
+    suffix = path.suffix.lower()
+    if suffix not in height_map_suffixes():
+        raise ValueError(f"{path}: height map format {suffix!r} is not allowed; allowed: {', '.join(height_map_suffixes())}")
+    if suffix in height_sources.MESH_SUFFIXES:
+        if spacing is None:
+            raise ValueError(f"{path}: a mesh terrain needs the grid spacing it is resampled on (terrain.height_map."
+                             "spacing, terrain-import --spacing)")
+        values, spacing, origin = height_sources.mesh_height_grid(path, spacing, origin)
+        what = "the mesh does not cover them"
+    elif suffix in height_sources.GEOTIFF_SUFFIXES:
+        values, own_spacing, own_origin = height_sources.geotiff_height_grid(path)
+        if spacing is None and own_spacing is None:
+            raise ValueError(f"{path}: the GeoTIFF has no georeferencing: give the grid spacing (terrain.height_map."
+                             "spacing, terrain-import --spacing)")
+        if spacing is not None and own_spacing is not None and not np.allclose(spacing, own_spacing):
+            log.warning("%s: the config's spacing %s replaces the raster's pixel size %s", path, spacing, own_spacing)
+        spacing = own_spacing if spacing is None else spacing
+        origin = origin if origin is not None else own_origin or (0.0, 0.0)
+        what = "the raster's nodata"
+    else:
+        if spacing is None:
+            raise ValueError(f"{path}: a height map needs its grid spacing (terrain.height_map.spacing, "
+                             "terrain-import --spacing)")
+        values = _array_values(path)
+        if np.isinf(values).any():
+            raise ValueError(f"{path}: the height map holds inf")
+        origin = (0.0, 0.0) if origin is None else origin
+        what = "NaN in the array"
+    values = offset + scale * np.asarray(values, dtype=np.float64)
+    if values.ndim != 2 or min(values.shape) < 2:
+        raise ValueError(f"{path}: a height map is a 2D array of at least 2 x 2 samples, got shape {values.shape}")
+    return fill_missing(values, spacing, fill, path, what), _pair(spacing), _pair(origin)
+
+
+def _pair(value) -> tuple[float, float]:
+    pair = np.broadcast_to(np.asarray(value, dtype=np.float64), (2,))
+    return float(pair[0]), float(pair[1])
 
 
 def read_centerline(path: str | os.PathLike) -> Centerline:
@@ -119,12 +216,14 @@ class HeightMapTerrain:
                    params["emitter"]["s"], params["emitter"]["height"], params["outlet_margin"])
 
     @classmethod
-    def from_files(cls, heights_path, spacing, origin=(0.0, 0.0), centerline_path=None,
+    def from_files(cls, heights_path, spacing=None, origin=None, centerline_path=None,
                    channel_halfwidth: float | None = None, scale: float = 1.0, offset: float = 0.0,
-                   emitter_s: float = 0.0, emitter_height: float = 0.0, outlet_margin: float = 0.0):
+                   emitter_s: float = 0.0, emitter_height: float = 0.0, outlet_margin: float = 0.0,
+                   fill: str = "error"):
+        """A terrain from any height file ``read_height_grid`` reads (.npy, .png, .obj, .ply, .tif)."""
         centerline = read_centerline(centerline_path) if centerline_path is not None else None
-        return cls(read_height_map(heights_path, scale, offset), spacing, origin, centerline, channel_halfwidth,
-                   emitter_s, emitter_height, outlet_margin)
+        heights, spacing, origin = read_height_grid(heights_path, spacing, origin, scale, offset, fill)
+        return cls(heights, spacing, origin, centerline, channel_halfwidth, emitter_s, emitter_height, outlet_margin)
 
     # ----------------------------------------------------------------------- heights
     def _cells(self, x, y):

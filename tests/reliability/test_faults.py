@@ -475,7 +475,8 @@ def _full_config() -> dict:
                                        "halfwidth": 0.1, "origin": [0.0, 0.0], "scale": 1.0, "offset": 0.0,
                                        "emitter_s": 0.0, "emitter_height": 0.05, "outlet_margin": 0.0}
     config["deformations"]["bend"]["height_map"] = {"heights": "bend.npy", "centerline": "bend.csv", "halfwidth": 0.1,
-                                                    "scale": 1.0, "offset": 0.0, "emitter_s": 0.0}
+                                                    "scale": 1.0, "offset": 0.0, "emitter_s": 0.0, "spacing": 0.01,
+                                                    "origin": [0.0, 0.0]}
     # lists empty by default get one item, so that their numbers are reached too
     high = config["simulation"]["resolutions"]["high"]
     config["scaling"]["levels"], config["scaling"]["cluster_levels"] = [high, 0.75 * high], [0.5 * high]

@@ -53,14 +53,15 @@ properties:
       height_map:
         type: object
         additionalProperties: false
-        dependentRequired: {heights: [centerline, spacing, halfwidth]}
-        description: "a user's terrain instead of the procedural one (when 'heights' is given): a height map (.npy or 16-bit grayscale .png) and its channel centerline (CSV x,y); every other key of this section is then unused. Each deformation gives its own heights and centerline (deformations.<name>.height_map); relative paths are read from the folder Snakemake runs in"
+        dependentRequired: {heights: [centerline, halfwidth]}
+        description: "a user's terrain instead of the procedural one (when 'heights' is given): a height map (.npy, 16-bit grayscale .png, GeoTIFF .tif through rasterio) or a height-field triangle mesh (.obj, .ply) and its channel centerline (CSV x,y); every other key of this section is then unused. Each deformation gives its own heights and centerline (deformations.<name>.height_map); relative paths are read from the folder Snakemake runs in"
         properties:
-          heights: {type: string, minLength: 1, description: "height map file: heights[row j, column i] at origin + spacing * (i, j)"}
+          heights: {type: string, minLength: 1, description: "height file: an array (heights[row j, column i] at origin + spacing * (i, j)), a GeoTIFF (rows flipped to run south to north), or a mesh with one height per (x, y), resampled on that grid linearly in its triangles"}
           centerline: {type: string, minLength: 1, description: "channel centerline CSV with columns x, y, in the flow direction"}
-          spacing: {type: number, exclusiveMinimum: 0, description: "grid spacing in metres (x and y)"}
-          origin: {type: array, items: {type: number}, minItems: 2, maxItems: 2, default: [0.0, 0.0], description: "position of the first sample (m)"}
-          scale: {type: number, exclusiveMinimum: 0, default: 1.0, description: "metres per height-map unit"}
+          spacing: {type: number, exclusiveMinimum: 0, description: "grid spacing in metres (x and y); required for .npy, .png and meshes, a GeoTIFF's pixel size otherwise"}
+          origin: {type: array, items: {type: number}, minItems: 2, maxItems: 2, description: "position of the first sample (m); unset: [0, 0] for .npy and .png, the lower x and y bounds of a mesh, the centre of a GeoTIFF's south-west pixel"}
+          fill: {enum: [error, nearest], default: error, description: "grid nodes without a height (cells a mesh does not cover, a GeoTIFF's nodata, NaN in a .npy): 'error' refuses the file, 'nearest' takes the height of the nearest node that has one"}
+          scale: {type: number, exclusiveMinimum: 0, default: 1.0, description: "metres per height-map unit (for meshes: of z only)"}
           offset: {type: number, default: 0.0, description: "height (m) of the value 0"}
           halfwidth: {type: number, exclusiveMinimum: 0, description: "channel half width (m) on each side of the centerline"}
           emitter_s: {type: number, minimum: 0, default: 0.0, description: "arc length (m) of the inflow cross-section"}
@@ -124,6 +125,9 @@ properties:
           properties:
             heights: {type: string, minLength: 1}
             centerline: {type: string, minLength: 1}
+            spacing: {type: number, exclusiveMinimum: 0}
+            origin: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+            fill: {enum: [error, nearest]}
             scale: {type: number, exclusiveMinimum: 0}
             offset: {type: number}
             halfwidth: {type: number, exclusiveMinimum: 0}
