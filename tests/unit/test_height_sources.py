@@ -175,6 +175,19 @@ def test_overhangs_and_holes_are_refused_naming_the_file(tmp_path, suffix):
     assert all(np.isclose(height, c).any() for height, c in zip(heights[filled], candidates))
 
 
+def test_nan_in_an_array_follows_the_same_fill_rule(tmp_path):
+    heights = np.arange(12.0).reshape(3, 4)
+    heights[0, 3] = np.nan
+    np.save(tmp_path / "gap.npy", heights)
+    with pytest.raises(ValueError, match=r"gap.npy: 1 of 12 grid nodes have no height \(NaN in the array\)"):
+        read_height_grid(tmp_path / "gap.npy", 0.1)
+    filled, spacing, origin = read_height_grid(tmp_path / "gap.npy", (0.1, 0.5), fill="nearest")
+    assert filled[0, 3] == 2.0 and spacing == (0.1, 0.5) and origin == (0.0, 0.0)  # x neighbour: 0.1 m, y: 0.5 m
+    np.save(tmp_path / "inf.npy", np.where(np.isnan(heights), np.inf, heights))
+    with pytest.raises(ValueError, match="inf.npy: the height map holds inf"):
+        read_height_grid(tmp_path / "inf.npy", 0.1, fill="nearest")
+
+
 def test_mesh_files_that_are_no_surface_are_named(tmp_path):
     (tmp_path / "heights.xyz").write_text("0 0 0\n")
     with pytest.raises(ValueError, match=r"heights.xyz: height map format '.xyz' is not allowed; allowed: .npy, .png, "

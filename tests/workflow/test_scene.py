@@ -56,3 +56,40 @@ def test_study_runs_on_height_map_terrains(tmp_path):
     assert np.isfinite(method_a["chamfer_spacing"]) and 0.0 < method_a["iou"] <= 1.0
     assert (results / "figures" / "fig6_moved.png").stat().st_size > 10_000
     assert "moved" in (results / "report" / "study.html").read_text()
+
+
+def test_terrain_rule_reads_height_field_meshes(tmp_path):
+    """The terrain rule on an OBJ base and a PLY deformed terrain with a hole (filled by the
+    config's rule): the study's terrain files are the meshes resampled on the configured grid."""
+    from tests.unit.test_height_sources import grid_triangles, write_obj, write_ply
+
+    xs, ys = np.arange(0.0, 1.2 + 1e-9, 0.05), np.arange(-0.4, 0.4 + 1e-9, 0.05)
+    x, y = np.meshgrid(xs, ys)
+    triangles = grid_triangles(len(xs), len(ys))
+    for name, shift, write in (("base", 0.0, write_obj), ("moved", SHIFT, write_ply)):
+        z = 0.4 - 0.03 * x + 0.2 * (y - shift)  # planes: the resampling is exact
+        kept = triangles if name == "base" else triangles[np.abs(x.ravel()[triangles].mean(axis=1) - 0.6) > 0.05]
+        write(tmp_path / f"{name}{'.obj' if name == 'base' else '.ply'}",
+              np.column_stack([x.ravel(), y.ravel(), z.ravel()]), kept)
+        pd.DataFrame({"x": [0.0, 1.2], "y": [shift, shift]}).to_csv(tmp_path / f"{name}.csv", index=False)
+    config = yaml.safe_load((ROOT / "workflows" / "config" / "tiny.yaml").read_text())
+    config["study"]["name"] = "scene"
+    config["terrain"] = {"height_map": {"heights": "base.obj", "centerline": "base.csv", "spacing": 0.02,
+                                        "halfwidth": 0.12, "emitter_s": 0.1}}
+    config["deformations"] = {"moved": {"height_map": {"heights": "moved.ply", "centerline": "moved.csv",
+                                                       "fill": "nearest"}}}
+    config.pop("sweeps", None)
+    (tmp_path / "scene.yaml").write_text(yaml.safe_dump(config))
+    run_workflow_api(tmp_path, tmp_path / "scene.yaml", ["results/scene/terrain/base.h5",
+                                                         "results/scene/terrain/moved.h5"])
+    for name, shift in (("base", 0.0), ("moved", SHIFT)):
+        terrain = load_terrain(tmp_path / "results" / "scene" / "terrain" / f"{name}.h5")
+        assert isinstance(terrain, HeightMapTerrain) and terrain.spacing == (0.02, 0.02)
+        assert tuple(terrain.origin) == (0.0, -0.4) and terrain.heights.shape == (41, 61)
+        gx, gy = np.meshgrid(terrain.xs, terrain.ys)
+        error = np.abs(terrain.heights - (0.4 - 0.03 * gx + 0.2 * (gy - shift)))
+        hole = np.abs(gx - 0.6) < 0.05 - 1e-9
+        assert error[~hole].max() < 1e-9
+        if name == "moved":  # a filled node holds the nearest covered node's height (at most 5 cm, the
+            # hole's half width, plus one 2 cm step away along x): off by the plane's x slope times that
+            assert 0 < error[hole].max() <= 0.03 * (0.05 + 0.02) + 1e-9
