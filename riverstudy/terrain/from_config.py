@@ -36,7 +36,17 @@ def height_map_settings(config: dict, name: str) -> dict | None:
     if own is None:
         raise ConfigError(f"key 'deformations.{name}.height_map' is missing: with terrain.height_map every "
                           "deformed terrain gives its own height map and centerline (heights, centerline)")
+    if _is_geotiff(own["heights"]) and not _is_geotiff(base["heights"]):
+        # a GeoTIFF's georeferencing is its grid: the base's spacing and origin (an array's or a
+        # mesh's) would stretch and move it, so it keeps its own unless its section sets them
+        base = {key: value for key, value in base.items() if key not in ("spacing", "origin")}
     return dict(base, **own)
+
+
+def _is_geotiff(path: str) -> bool:
+    from riverstudy.terrain.height_sources import GEOTIFF_SUFFIXES
+
+    return str(path).lower().endswith(GEOTIFF_SUFFIXES)
 
 
 def terrain_from_config(config: dict, name: str) -> RiverTerrain:

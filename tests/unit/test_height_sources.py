@@ -255,22 +255,30 @@ def test_the_config_section_takes_meshes_and_geotiffs(tmp_path):
     section = load_schema()["properties"]["terrain"]["properties"]["height_map"]["properties"]["fill"]
     assert tuple(section["enum"]) == FILL_RULES and section["default"] == FILL_RULES[0]  # the CLI's choices
     pd.DataFrame({"x": [0.0, 1.0], "y": [0.0, 0.0]}).to_csv(tmp_path / "line.csv", index=False)
+    points, triangles, _ = surface_mesh(plane, (0.0, 1.0), (-0.5, 0.5), 0.05)
+    write_obj(tmp_path / "base.obj", points, triangles)
+    write_ply(tmp_path / "carved.ply", points + [0.0, 0.0, 0.01], triangles)
     xs, ys = np.arange(0.0, 1.0 + 1e-9, 0.1), np.arange(0.5, -0.5 - 1e-9, -0.1)  # pixel centres, north first
-    write_geotiff(tmp_path / "base.tif", plane(*np.meshgrid(xs, ys)), -0.05, 0.55, 0.1)
-    points, triangles, _ = surface_mesh(lambda x, y: plane(x, y) + 0.01, (0.0, 1.0), (-0.5, 0.5), 0.05)
-    write_obj(tmp_path / "moved.obj", points, triangles)
+    write_geotiff(tmp_path / "surveyed.tif", plane(*np.meshgrid(xs, ys)), -0.05, 0.55, 0.1)
+    line = str(tmp_path / "line.csv")
     config = validate_config({"study": {"name": "scene"},
-                              "terrain": {"height_map": {"heights": str(tmp_path / "base.tif"),
-                                                         "centerline": str(tmp_path / "line.csv"), "halfwidth": 0.1}},
-                              "deformations": {"moved": {"height_map": {"heights": str(tmp_path / "moved.obj"),
-                                                                         "centerline": str(tmp_path / "line.csv"),
-                                                                         "spacing": 0.04}}}})
-    base = terrain_from_config(config, "base")  # spacing and origin from the georeferencing
-    assert base.spacing == pytest.approx((0.1, 0.1)) and tuple(base.origin) == pytest.approx((0.0, -0.5))
-    np.testing.assert_allclose(base.height(0.33, 0.21), plane(0.33, 0.21), atol=1e-9)  # bilinear on a plane
-    moved = terrain_from_config(config, "moved")  # resampled at its own spacing from its lower bounds
-    assert moved.spacing == (0.04, 0.04) and tuple(moved.origin) == (0.0, -0.5) and moved.heights.shape == (26, 26)
-    np.testing.assert_allclose(moved.heights - 0.01, plane(*np.meshgrid(moved.xs, moved.ys)), atol=1e-9)
+                              "terrain": {"height_map": {"heights": str(tmp_path / "base.obj"), "spacing": 0.04,
+                                                         "origin": [0.0, -0.5], "centerline": line, "halfwidth": 0.1}},
+                              "deformations": {"carved": {"height_map": {"heights": str(tmp_path / "carved.ply"),
+                                                                         "centerline": line}},
+                                               "surveyed": {"height_map": {"heights": str(tmp_path / "surveyed.tif"),
+                                                                           "centerline": line}}}})
+    base, carved = terrain_from_config(config, "base"), terrain_from_config(config, "carved")
+    for terrain, lift in ((base, 0.0), (carved, 0.01)):  # the mesh deformation takes the base's grid
+        assert terrain.spacing == (0.04, 0.04) and tuple(terrain.origin) == (0.0, -0.5)
+        assert terrain.heights.shape == (26, 26)
+        np.testing.assert_allclose(terrain.heights - lift, plane(*np.meshgrid(terrain.xs, terrain.ys)), atol=1e-9)
+    surveyed = terrain_from_config(config, "surveyed")  # spacing and origin from its georeferencing
+    assert surveyed.spacing == pytest.approx((0.1, 0.1)) and tuple(surveyed.origin) == pytest.approx((0.0, -0.5))
+    np.testing.assert_allclose(surveyed.height(0.33, 0.21), plane(0.33, 0.21), atol=1e-9)  # bilinear on a plane
+    # its own section's spacing wins over the georeferencing
+    config["deformations"]["surveyed"]["height_map"]["spacing"] = 0.05
+    assert terrain_from_config(config, "surveyed").spacing == (0.05, 0.05)
     with pytest.raises(ConfigError, match="fill"):
         validate_config({"study": {"name": "s"}, "terrain": {"height_map": dict(
             config["terrain"]["height_map"], fill="zero")}})
