@@ -77,10 +77,11 @@ def height_map_suffixes() -> tuple[str, ...]:
     return ARRAY_SUFFIXES + MESH_SUFFIXES + GEOTIFF_SUFFIXES
 
 
-def fill_missing(heights: np.ndarray, spacing, fill: str, path, what: str) -> np.ndarray:
-    """``heights`` with its NaN nodes (``what`` they are, for the message) filled by the rule
-    ``fill``: ``error`` refuses the file, naming where; ``nearest`` gives each the height of the
-    nearest node that has one (Euclidean distance in metres, scipy's distance transform)."""
+def fill_missing(heights: np.ndarray, spacing, origin, fill: str, path, what: str) -> np.ndarray:
+    """``heights`` (at ``origin + spacing * (i, j)``) with its NaN nodes (``what`` they are, for
+    the message) filled by the rule ``fill``: ``error`` refuses the file, naming where;
+    ``nearest`` gives each the height of the nearest node that has one (Euclidean distance in
+    metres, scipy's distance transform)."""
     missing = np.isnan(heights)
     if not missing.any():
         return heights
@@ -88,8 +89,9 @@ def fill_missing(heights: np.ndarray, spacing, fill: str, path, what: str) -> np
         raise ValueError(f"{path}: no grid node has a height ({what})")
     if fill == "error":
         j, i = np.argwhere(missing)[0]
+        x, y = np.asarray(origin, dtype=np.float64) + np.asarray(spacing, dtype=np.float64) * (i, j)
         raise ValueError(f"{path}: {int(missing.sum())} of {missing.size} grid nodes have no height ({what}), e.g. "
-                         f"row {j}, column {i}; allowed: a file that covers the whole grid, or the fill rule "
+                         f"row {j}, column {i} at (x, y) ({x:.6g}, {y:.6g}); allowed: a file that covers the whole grid, or the fill rule "
                          f"'nearest' (terrain.height_map.fill, terrain-import --fill)")
     if fill != "nearest":
         raise ValueError(f"height map fill rule {fill!r} is not allowed; allowed: {', '.join(FILL_RULES)}")
@@ -102,7 +104,7 @@ def fill_missing(heights: np.ndarray, spacing, fill: str, path, what: str) -> np
 
 
 def read_height_grid(path: str | os.PathLike, spacing=None, origin=None, scale: float = 1.0, offset: float = 0.0,
-                     fill: str = "error") -> tuple[np.ndarray, tuple[float, float], tuple[float, float]]:
+                     fill: str = FILL_RULES[0]) -> tuple[np.ndarray, tuple[float, float], tuple[float, float]]:
     """``(heights (ny, nx), spacing, origin)`` of any height file: ``.npy`` / 16-bit ``.png``
     (``spacing`` required, ``origin`` default (0, 0)), an OBJ/PLY height-field mesh resampled on
     the grid of ``spacing`` (required) from ``origin`` (default: the mesh's lower x, y bounds),
@@ -142,7 +144,8 @@ def read_height_grid(path: str | os.PathLike, spacing=None, origin=None, scale: 
     values = offset + scale * np.asarray(values, dtype=np.float64)
     if values.ndim != 2 or min(values.shape) < 2:
         raise ValueError(f"{path}: a height map is a 2D array of at least 2 x 2 samples, got shape {values.shape}")
-    return fill_missing(values, spacing, fill, path, what), _pair(spacing), _pair(origin)
+    spacing, origin = _pair(spacing), _pair(origin)
+    return fill_missing(values, spacing, origin, fill, path, what), spacing, origin
 
 
 def _pair(value) -> tuple[float, float]:
@@ -219,7 +222,7 @@ class HeightMapTerrain:
     def from_files(cls, heights_path, spacing=None, origin=None, centerline_path=None,
                    channel_halfwidth: float | None = None, scale: float = 1.0, offset: float = 0.0,
                    emitter_s: float = 0.0, emitter_height: float = 0.0, outlet_margin: float = 0.0,
-                   fill: str = "error"):
+                   fill: str = FILL_RULES[0]):
         """A terrain from any height file ``read_height_grid`` reads (.npy, .png, .obj, .ply, .tif)."""
         centerline = read_centerline(centerline_path) if centerline_path is not None else None
         heights, spacing, origin = read_height_grid(heights_path, spacing, origin, scale, offset, fill)

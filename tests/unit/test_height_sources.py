@@ -158,7 +158,7 @@ def test_overhangs_and_holes_are_refused_naming_the_file(tmp_path, suffix):
     inside = (np.abs(centres[:, 0] - 0.45) < 0.15) & (np.abs(centres[:, 1] - 0.25) < 0.05)
     holed = write_mesh(tmp_path / f"holed{suffix}", points, triangles[~inside])
     with pytest.raises(ValueError, match=rf"holed{suffix}: 33 of 861 grid nodes have no height \(the mesh does not "
-                                         r"cover them\).*'nearest'"):
+                                         r"cover them\), e.g. row 9, column 13 at \(x, y\) \(0.325, 0.225\).*'nearest'"):
         read_height_grid(holed, 0.025)
     # the fill rule: each uncovered node takes the height of the nearest covered one (brute force)
     heights, spacing, origin = read_height_grid(holed, 0.025, fill="nearest")
