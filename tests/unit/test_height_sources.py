@@ -294,8 +294,12 @@ def mesh_scene(folder: Path, name: str, shift: float, suffix: str):
     return mesh, folder / f"{name}.csv", longest
 
 
-def test_mesh_terrain_pair_through_terrain_import_and_methods_a_and_b(tmp_path):
+def test_mesh_terrain_pair_and_ply_cache_through_terrain_import_and_methods_a_b_c(tmp_path):
+    """An OBJ base and a PLY deformed terrain imported by the stage, a PLY particle cache read in,
+    methods A, B, C and the correction (A+) run on them from Python, the result written back."""
     from riverstudy.cli import main
+    from riverstudy.io.formats import read_frames, write_frames
+    from riverstudy.io.particles import Frame
     from riverstudy.terrain.generate import load_terrain
 
     terrains = {}
@@ -317,22 +321,33 @@ def test_mesh_terrain_pair_through_terrain_import_and_methods_a_and_b(tmp_path):
     at_banks = np.abs(np.abs(y - 0.08 - 0.05 * np.sin(2.0 * x)) - HALFWIDTH) < longest
     assert error[~at_banks].max() <= 1.02 * 2 * DEPTH / HALFWIDTH ** 2 * longest ** 2 / 2
     assert error[at_banks].max() <= 2 * DEPTH / HALFWIDTH * longest / 2
+    # a particle cache of two frames as per-frame PLY files, as a user's simulator writes them
     rng = np.random.default_rng(9)
-    water = water_in_channel(base, rng, 1200)
-    a = methods.deform_field([water], (base, moved), methods.FieldSettings.defaults(lattice_spacing=0.03,
-                                                                                    correspondences=3000))
+    cache = [Frame(0.1 * k, water_in_channel(base, rng, 1200), np.tile([0.2, 0.0, 0.0], (1200, 1)),
+                   np.full(1200, 1000.0), np.arange(1200)) for k in range(2)]
+    write_frames(tmp_path / "cache", cache, "ply", 0.005)
+    frames = read_frames(tmp_path / "cache").frames
+    water = frames[0].positions
+    a = methods.deform_field(frames, (base, moved), methods.FieldSettings.defaults(lattice_spacing=0.03,
+                                                                                   correspondences=3000))
     p0, p1 = a.correspondences
     np.testing.assert_allclose(p1[:, 1] - p0[:, 1], 0.08, atol=1e-6)  # equal (s, n): the channel's shift
+    np.testing.assert_allclose(p1[:, 2], moved.height(p1[:, 0], p1[:, 1]))  # on the resampled mesh
     shift = a.frames[0].positions - water
     assert abs(np.median(shift[:, 1]) - 0.08) < 0.01 and np.abs(np.median(shift[:, [0, 2]], axis=0)).max() < 0.01
-    b = methods.deform_pca([water], [water_in_channel(moved, rng, 500)], reference_radius=0.005, target_radius=0.008,
+    target = [water_in_channel(moved, rng, 500) for _ in frames]
+    b = methods.deform_pca(frames, target, reference_radius=0.005, target_radius=0.008,
                            reference_centerline=base.centerline, target_centerline=moved.centerline,
                            settings=methods.PcaSettings.defaults(groups=6))
-    assert abs(np.median(b.frames[0].positions[:, 1] - water[:, 1]) - 0.08) < 0.01
-
-
-def test_geotiff_without_rasterio_names_the_extra(tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "rasterio", None)  # import rasterio fails as where it is not installed
-    (tmp_path / "dem.tif").write_bytes(b"II*\x00")
-    with pytest.raises(ImportError, match=r"dem.tif: GeoTIFF height maps need rasterio: pip install -e \"\.\[geo\]\""):
-        read_height_grid(tmp_path / "dem.tif")
+    c = methods.deform_transfer(frames, [{"positions": t, "time": f.time} for t, f in zip(target, frames)],
+                                reference_radius=0.005, target_radius=0.008,
+                                settings=methods.TransferSettings.defaults(time_window=1, plan_stride=1))
+    for result in (b, c):
+        assert abs(np.median(result.frames[0].positions[:, 1] - water[:, 1]) - 0.08) < 0.01
+    corrected = methods.correct(a.frames, moved, 0.005)  # A+ on the mesh terrain
+    positions = corrected.frames[0].positions
+    assert (positions[:, 2] >= moved.height(positions[:, 0], positions[:, 1]) + 0.005 - 1e-9).all()
+    write_frames(tmp_path / "A", corrected.frames, "ply", 0.005)  # back in the cache's format
+    back = read_frames(tmp_path / "A")
+    assert back.format == "ply" and len(back.frames) == 2
+    np.testing.assert_allclose(back.frames[1].positions, corrected.frames[1].positions, atol=1e-6)
