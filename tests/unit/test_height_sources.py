@@ -225,6 +225,17 @@ def test_geotiff_heights_and_georeferencing(tmp_path):
     terrain = HeightMapTerrain.from_files(path)
     np.testing.assert_array_equal(terrain.heights, heights)
     assert terrain.spacing == (pixel, pixel) and tuple(terrain.origin) == read_height_grid(path)[2]
+    # and through the stage, without --spacing: the georeferencing is the grid
+    from riverstudy.cli import main
+    from riverstudy.terrain.generate import load_terrain
+
+    pd.DataFrame({"x": [west + 0.1, west + 0.9], "y": [north - 0.3, north - 0.3]}).to_csv(tmp_path / "c.csv",
+                                                                                         index=False)
+    assert main(["terrain-import", "--config", str(TINY), "--heights", str(path), "--centerline",
+                 str(tmp_path / "c.csv"), "--halfwidth", "0.1", "--out", str(tmp_path / "dem.h5")]) == 0
+    stored = load_terrain(tmp_path / "dem.h5")
+    np.testing.assert_array_equal(stored.heights, heights)
+    assert stored.spacing == (pixel, pixel) and tuple(stored.origin) == tuple(terrain.origin)
 
 
 def test_geotiff_nodata_rotation_and_degrees_are_refused(tmp_path):
