@@ -362,3 +362,10 @@ def test_mesh_terrain_pair_and_ply_cache_through_terrain_import_and_methods_a_b_
     back = read_frames(tmp_path / "A")
     assert back.format == "ply" and len(back.frames) == 2
     np.testing.assert_allclose(back.frames[1].positions, corrected.frames[1].positions, atol=1e-6)
+
+
+def test_geotiff_without_rasterio_names_the_extra(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "rasterio", None)  # import rasterio fails as where it is not installed
+    (tmp_path / "dem.tif").write_bytes(b"II*\x00")
+    with pytest.raises(ImportError, match=r"dem.tif: GeoTIFF height maps need rasterio: pip install -e \"\.\[geo\]\""):
+        read_height_grid(tmp_path / "dem.tif")
