@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> None:
     if args.spacing is not None and len(args.spacing) not in (1, 2):
         raise ValueError(f"--spacing takes one or two values (x, y), got {len(args.spacing)}")
     terrain = HeightMapTerrain.from_files(args.heights, args.spacing, args.origin, args.centerline, args.halfwidth,
-                                          args.scale, args.offset, args.emitter_s, fill=args.fill)
+                                          args.scale, args.offset, args.emitter_s, fill=args.fill, memory_budget=config)
     with atomic_outputs(args.out, args.mesh) as (out, mesh):
         save_terrain(terrain, out, config=config, seed=config["study"]["seed"], name=args.name or Path(args.out).stem)
         if mesh:

@@ -59,7 +59,7 @@ def terrain_from_config(config: dict, name: str) -> RiverTerrain:
         # spacing and origin may come from the file (a GeoTIFF's georeferencing, a mesh's bounds)
         return HeightMapTerrain.from_files(own["heights"], own.get("spacing"), own.get("origin"), own["centerline"],
                                            own["halfwidth"], own["scale"], own["offset"], own["emitter_s"],
-                                           own["emitter_height"], own["outlet_margin"], own["fill"])
+                                           own["emitter_height"], own["outlet_margin"], own["fill"], config)
     params = terrain_params(config, name)
     cells = (params["length"] / params["grid_spacing"] + 1) * (params["width"] / params["grid_spacing"] + 1)
     check_memory(f"terrain {name!r}'s height field of {cells:,.0f} cells", cells * TERRAIN_CELL_BYTES, config,

@@ -68,11 +68,15 @@ def _node_list(xs, ys, nodes: np.ndarray) -> str:
     return ", ".join(f"({xs[i]:.6g}, {ys[j]:.6g})" for j, i in nodes[:EXAMPLES])
 
 
-def mesh_height_grid(path: str | os.PathLike, spacing, origin=None):
+def mesh_height_grid(path: str | os.PathLike, spacing, origin=None, memory_budget=None):
     """Heights of an OBJ/PLY height-field mesh on the regular grid of ``spacing`` from ``origin``
     (default: the mesh's lower x and y bounds) up to the mesh's upper bounds; NaN at nodes the
     mesh does not cover. A ``ValueError`` names the file and the nodes where the mesh holds more
-    than one height."""
+    than one height. ``memory_budget`` (the study config, or MB; None: none) bounds the grid
+    before it is allocated."""
+    from riverstudy.budget import check_memory
+    from riverstudy.terrain.from_config import TERRAIN_CELL_BYTES
+
     from tqdm import tqdm
     from vtkmodules.vtkCommonCore import reference
     from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator
@@ -86,6 +90,9 @@ def mesh_height_grid(path: str | os.PathLike, spacing, origin=None):
     if (counts < 2).any():
         raise ValueError(f"{path}: the mesh spans x {x_min:.6g}..{x_max:.6g}, y {y_min:.6g}..{y_max:.6g}: fewer than "
                          f"2 x 2 grid nodes of spacing {spacing.tolist()} from origin {origin.tolist()}")
+    check_memory(f"{path}: the grid of {counts[0]:,} x {counts[1]:,} nodes it is resampled on",
+                 float(counts[0]) * float(counts[1]) * TERRAIN_CELL_BYTES, memory_budget,
+                 "the node count (raise terrain.height_map.spacing, terrain-import --spacing)")
     xs = origin[0] + spacing[0] * np.arange(counts[0])
     ys = origin[1] + spacing[1] * np.arange(counts[1])
 

@@ -104,12 +104,14 @@ def fill_missing(heights: np.ndarray, spacing, origin, fill: str, path, what: st
 
 
 def read_height_grid(path: str | os.PathLike, spacing=None, origin=None, scale: float = 1.0, offset: float = 0.0,
-                     fill: str = FILL_RULES[0]) -> tuple[np.ndarray, tuple[float, float], tuple[float, float]]:
+                     fill: str = FILL_RULES[0], memory_budget=None
+                     ) -> tuple[np.ndarray, tuple[float, float], tuple[float, float]]:
     """``(heights (ny, nx), spacing, origin)`` of any height file: ``.npy`` / 16-bit ``.png``
     (``spacing`` required, ``origin`` default (0, 0)), an OBJ/PLY height-field mesh resampled on
     the grid of ``spacing`` (required) from ``origin`` (default: the mesh's lower x, y bounds),
     or a GeoTIFF (spacing and origin from its georeferencing unless given). Heights are
-    ``offset + scale * value``; nodes without one (mesh holes, nodata, NaN) follow ``fill``."""
+    ``offset + scale * value``; nodes without one (mesh holes, nodata, NaN) follow ``fill``.
+    ``memory_budget`` (the study config, or MB) bounds a mesh's grid before it is allocated."""
     from riverstudy.terrain import height_sources
 
     path = _existing(path)
@@ -120,7 +122,7 @@ def read_height_grid(path: str | os.PathLike, spacing=None, origin=None, scale: 
         if spacing is None:
             raise ValueError(f"{path}: a mesh terrain needs the grid spacing it is resampled on (terrain.height_map."
                              "spacing, terrain-import --spacing)")
-        values, spacing, origin = height_sources.mesh_height_grid(path, spacing, origin)
+        values, spacing, origin = height_sources.mesh_height_grid(path, spacing, origin, memory_budget)
         what = "the mesh does not cover them"
     elif suffix in height_sources.GEOTIFF_SUFFIXES:
         values, own_spacing, own_origin = height_sources.geotiff_height_grid(path)
@@ -222,10 +224,10 @@ class HeightMapTerrain:
     def from_files(cls, heights_path, spacing=None, origin=None, centerline_path=None,
                    channel_halfwidth: float | None = None, scale: float = 1.0, offset: float = 0.0,
                    emitter_s: float = 0.0, emitter_height: float = 0.0, outlet_margin: float = 0.0,
-                   fill: str = FILL_RULES[0]):
+                   fill: str = FILL_RULES[0], memory_budget=None):
         """A terrain from any height file ``read_height_grid`` reads (.npy, .png, .obj, .ply, .tif)."""
         centerline = read_centerline(centerline_path) if centerline_path is not None else None
-        heights, spacing, origin = read_height_grid(heights_path, spacing, origin, scale, offset, fill)
+        heights, spacing, origin = read_height_grid(heights_path, spacing, origin, scale, offset, fill, memory_budget)
         return cls(heights, spacing, origin, centerline, channel_halfwidth, emitter_s, emitter_height, outlet_margin)
 
     # ----------------------------------------------------------------------- heights

@@ -188,6 +188,17 @@ def test_nan_in_an_array_follows_the_same_fill_rule(tmp_path):
         read_height_grid(tmp_path / "inf.npy", 0.1, fill="nearest")
 
 
+def test_a_mesh_grid_above_the_memory_budget_is_refused_before_it_is_allocated(tmp_path):
+    from riverstudy.budget import MemoryBudgetError
+
+    points, triangles, _ = surface_mesh(plane, (0.0, 1.0), (0.0, 1.0), 0.5)
+    path = write_obj(tmp_path / "plane.obj", points, triangles)
+    with pytest.raises(MemoryBudgetError, match=r"plane.obj: the grid of 100,001 x 100,001 nodes.*above the memory "
+                                                r"budget study.memory_budget_mb = 100 MB; lower the node count \(raise terrain.height_map.spacing"):
+        read_height_grid(path, 1e-5, memory_budget=100.0)
+    assert read_height_grid(path, 0.01, memory_budget=100.0)[0].shape == (101, 101)
+
+
 def test_mesh_files_that_are_no_surface_are_named(tmp_path):
     (tmp_path / "heights.xyz").write_text("0 0 0\n")
     with pytest.raises(ValueError, match=r"heights.xyz: height map format '.xyz' is not allowed; allowed: .npy, .png, "
