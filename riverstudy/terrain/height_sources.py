@@ -51,9 +51,14 @@ def read_mesh(path: str | os.PathLike):
         index_name = next((p.name for p in face.properties if p.name in ("vertex_indices", "vertex_index")), None)
         if index_name is None:
             raise ValueError(f"{path}: the PLY faces have no vertex_indices list")
-        faces = [np.asarray(f, dtype=np.int64) for f in face[index_name]]
-        cells = np.concatenate([np.concatenate([[len(f)], f]) for f in faces]) if faces else np.zeros(0, np.int64)
-        mesh = pv.PolyData(points, cells)
+        faces = face[index_name]
+        if len(faces) == 0:
+            raise ValueError(f"{path}: the mesh has no faces")
+        corners = np.concatenate(list(faces)).astype(np.int64)
+        if corners.min() < 0 or corners.max() >= len(points):  # VTK would read past the points
+            raise ValueError(f"{path}: a face names vertex {corners.min() if corners.min() < 0 else corners.max()}, "
+                             f"outside the {len(points)} vertices")
+        mesh = pv.PolyData.from_irregular_faces(points, faces)
     else:
         mesh = pv.read(str(path))
     if mesh.n_points == 0 or mesh.n_cells == 0:
@@ -74,12 +79,12 @@ def mesh_height_grid(path: str | os.PathLike, spacing, origin=None, memory_budge
     mesh does not cover. A ``ValueError`` names the file and the nodes where the mesh holds more
     than one height. ``memory_budget`` (the study config, or MB; None: none) bounds the grid
     before it is allocated."""
-    from riverstudy.budget import check_memory
-    from riverstudy.terrain.from_config import TERRAIN_CELL_BYTES
-
     from tqdm import tqdm
     from vtkmodules.vtkCommonCore import reference
     from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator
+
+    from riverstudy.budget import check_memory
+    from riverstudy.terrain.from_config import TERRAIN_CELL_BYTES
 
     path = Path(path)
     mesh = read_mesh(path)

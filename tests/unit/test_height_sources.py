@@ -64,9 +64,9 @@ def surface_mesh(field, x_range, y_range, step, rng=None):
     return points, triangles, longest
 
 
-def write_obj(path: Path, points, triangles) -> Path:
+def write_obj(path: Path, points, triangles) -> Path:  # triangles, or any faces of one size
     lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in points.tolist()]
-    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in triangles.tolist()]
+    lines += ["f " + " ".join(str(corner + 1) for corner in face) for face in triangles.tolist()]
     path.write_text("# height field written by the test\n" + "\n".join(lines) + "\n")
     return path
 
@@ -75,7 +75,7 @@ def write_ply(path: Path, points, triangles) -> Path:
     from plyfile import PlyData, PlyElement
 
     vertex = np.array([tuple(p) for p in points], dtype=[("x", "f8"), ("y", "f8"), ("z", "f8")])
-    face = np.array([(list(t),) for t in triangles.tolist()], dtype=[("vertex_indices", "i4", (3,))])
+    face = np.array([(list(t),) for t in triangles.tolist()], dtype=[("vertex_indices", "i4", (triangles.shape[1],))])
     PlyData([PlyElement.describe(vertex, "vertex"), PlyElement.describe(face, "face")]).write(str(path))
     return path
 
@@ -111,6 +111,14 @@ def test_a_planar_mesh_is_resampled_exactly(tmp_path, suffix):
     xs, ys = 0.1 + 0.05 * np.arange(heights.shape[1]), -0.3 + 0.04 * np.arange(heights.shape[0])
     assert xs[-1] <= 1.0 < xs[-1] + 0.05 and ys[-1] <= 0.4 < ys[-1] + 0.04
     np.testing.assert_allclose(heights, -0.1 + 2.0 * plane(*np.meshgrid(xs, ys)), rtol=0, atol=2e-9)
+    # quads (split into triangles on reading)
+    node = np.arange(11 * 9).reshape(9, 11)
+    quads = np.stack([node[:-1, :-1], node[:-1, 1:], node[1:, 1:], node[1:, :-1]], -1).reshape(-1, 4)
+    x, y = np.meshgrid(np.linspace(0.0, 1.0, 11), np.linspace(-0.4, 0.4, 9))
+    path = write_mesh(tmp_path / f"quads{suffix}", np.column_stack([x.ravel(), y.ravel(), plane(x, y).ravel()]), quads)
+    heights, spacing, origin = read_height_grid(path, 0.03)
+    xs, ys = origin[0] + 0.03 * np.arange(heights.shape[1]), origin[1] + 0.03 * np.arange(heights.shape[0])
+    np.testing.assert_allclose(heights, plane(*np.meshgrid(xs, ys)), rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("suffix", [".obj", ".ply"])
@@ -211,6 +219,9 @@ def test_mesh_files_that_are_no_surface_are_named(tmp_path):
     path = write_obj(tmp_path / "plane.obj", points, triangles)
     with pytest.raises(ValueError, match=r"plane.obj: a mesh terrain needs the grid spacing"):
         read_height_grid(path)
+    write_ply(tmp_path / "bad.ply", points, np.where(triangles == 8, 9, triangles))
+    with pytest.raises(ValueError, match=r"bad.ply: a face names vertex 9, outside the 9 vertices"):
+        read_height_grid(tmp_path / "bad.ply", 0.1)
 
 
 # ------------------------------------------------------------------------------- GeoTIFF
