@@ -19,8 +19,16 @@ from riverstudy.report.build import ReportContext, render_markdown
 from riverstudy.stage import (INPUT, NAMED_INPUT, OUTPUT, OUTPUT_FOLDER, StageError, add_config_argument,
                               load_stage_config, named_arguments)
 
-SUMMARY_START = "<!-- results-summary:start (written by `snakemake docs`; edits here are overwritten) -->"
-SUMMARY_END = "<!-- results-summary:end -->"
+DEFAULT_BLOCK = "results-summary"
+
+
+def block_markers(name: str = DEFAULT_BLOCK) -> tuple[str, str]:
+    """The start and end lines of the README block ``name`` (config ``docs.readme_block``)."""
+    return (f"<!-- {name}:start (written by `snakemake docs`; edits here are overwritten) -->",
+            f"<!-- {name}:end -->")
+
+
+SUMMARY_START, SUMMARY_END = block_markers()
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -32,15 +40,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=OUTPUT, help="the Markdown page to write (docs/results.md)")
     parser.add_argument("--figures-dir", required=True, type=OUTPUT_FOLDER, help="folder the figures are copied to (docs/figures)")
     parser.add_argument("--readme", type=OUTPUT, help="README whose summary block is rewritten (needs --summary-template)")
+    parser.add_argument("--block", default=DEFAULT_BLOCK, help=f"name of that README block (default {DEFAULT_BLOCK})")
 
 
-def replace_block(text: str, block: str, source: str) -> str:
-    """``text`` with what stands between the summary markers replaced by ``block``."""
-    start, end = text.find(SUMMARY_START), text.find(SUMMARY_END)
+def replace_block(text: str, block: str, source: str, name: str = DEFAULT_BLOCK) -> str:
+    """``text`` with what stands between the markers of the block ``name`` replaced by ``block``."""
+    opening, closing = block_markers(name)
+    start, end = text.find(opening), text.find(closing)
     if start < 0 or end < start:
-        raise StageError(f"{source}: no summary block; expected a line {SUMMARY_START!r} "
-                         f"followed by a line {SUMMARY_END!r}")
-    return text[: start + len(SUMMARY_START)] + "\n" + block.strip() + "\n" + text[end:]
+        raise StageError(f"{source}: no {name} block; expected a line {opening!r} followed by a line {closing!r}")
+    return text[: start + len(opening)] + "\n" + block.strip() + "\n" + text[end:]
 
 
 def copy_figures(figures: dict[str, str], folder: Path) -> dict[str, Path]:
@@ -71,4 +80,4 @@ def run(args: argparse.Namespace) -> None:
         readme = Path(args.readme)
         summary = render_markdown(args.summary_template, _page_context(tables, figures, config, readme,
                                                                         Path(args.figures_dir)))
-        write_text_atomic(readme, replace_block(readme.read_text(), summary, str(readme)))
+        write_text_atomic(readme, replace_block(readme.read_text(), summary, str(readme), args.block))

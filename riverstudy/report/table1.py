@@ -37,6 +37,7 @@ STAGE_NAMES = [
     ("field_", "vector field: build and apply"),
     ("pca_", "per-group PCA fit and apply"),
     ("transfer_", "transport onto the target and apply"),
+    ("corr_", "incompressibility correction"),
 ]
 # corrected variant -> the method it corrects; the difference of their times is the correction's cost
 CORRECTED = {"A+": "A", "B+": "B", "C+": "C"}
@@ -46,7 +47,7 @@ EXTRA_NAMES = {
     "A+": "method A + correction (in A's process)",
     "B+": "method B + correction (in B's process)",
     "C": "method C (the reference carried onto the target, mass for mass)",
-    "C+": "method C + correction (in C's process)",
+    "C+": "method C + correction (C's stored output corrected)",
     "low-res": "low-res simulation as is",
     "medium-res": "medium-res re-simulation",
 }
@@ -145,7 +146,7 @@ def _named_stages(row: dict, stage_timings, timings: dict[str, float], label: st
 
 DISPLAY_COLUMNS = {
     "result": "result", "label": "label", "time_s": "our time [s]", "speedup": "our speed-up",
-    "share_of_b_percent": "share of method B [%]",
+    "share_of_b_percent": "correction / method B [%]",
     "paper_time_s": "paper time [s]", "paper_speedup": "paper speed-up", "frames": "our frames",
     "paper_frames": "paper frames",
 }

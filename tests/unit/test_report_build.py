@@ -52,3 +52,28 @@ def test_ambiguous_value_lookup_is_an_error(tmp_path):
 def test_html_is_self_contained():
     page = markdown_to_html("| a |\n|---|\n| 1 |\n", "t")
     assert "<table>" in page and "http" not in page
+
+
+def test_named_readme_blocks_are_replaced_independently():
+    """Each study writes its own README block (docs.readme_block): the scaling study's summary must not
+    touch the default study's, and a README without the block is refused with the markers to add."""
+    from riverstudy.report.docs import block_markers, replace_block
+    from riverstudy.stage import StageError
+
+    results, scaling = block_markers("results-summary"), block_markers("scaling-summary")
+    text = f"intro\n{results[0]}\nold results\n{results[1]}\nmiddle\n{scaling[0]}\nold scaling\n{scaling[1]}\nend\n"
+    written = replace_block(text, "new scaling", "README.md", "scaling-summary")
+    assert "old results" in written and "old scaling" not in written and "new scaling" in written
+    assert written.startswith("intro\n") and written.endswith("end\n")
+    assert replace_block(written, "new results", "README.md").count("new scaling") == 1
+    with pytest.raises(StageError, match="no other-block block"):
+        replace_block(text, "x", "README.md", "other-block")
+
+
+def test_the_docs_section_of_the_config_is_validated():
+    from riverstudy.config import ConfigError, default_config, validate_config
+
+    assert default_config({})["docs"] == {"page": "docs/results.md", "figures": "docs/figures",
+                                         "readme_block": "results-summary", "summary_template": "paper/summary.md.j2"}
+    with pytest.raises(ConfigError, match="docs.readme_block"):
+        validate_config(default_config({"docs": {"readme_block": "Bad Name!"}}))

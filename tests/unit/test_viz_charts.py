@@ -223,6 +223,9 @@ def test_sweep_and_stability_cli(tmp_path):
     assert onsets.loc["A", "worst_x_floor"] == "2 (holds at 1)" and onsets.loc["A", "chamfer_x_floor"] == "3 (holds at 2)"
     assert onsets.loc["B", "worst_x_floor"] == "3 (holds at 2.5)"  # no result there
     held = sweep_plot.breakdown_onsets(points[points["strength"] <= 1.0])
+    # rows ordered as the figures' legends, whatever order the points come in
+    reversed_points = points.iloc[::-1]
+    assert list(sweep_plot.breakdown_onsets(reversed_points)["method"]) == ["A", "B"]
     assert held.set_index("method").loc["A", "chamfer_x_floor"] == "holds to 1"
     # strengths 0, 0.5, 1 hold and 2, 3 break: A's worst error is bracketed by two points on each side;
     # its Chamfer error breaks at 3 only, one broken point: not bracketed

@@ -42,3 +42,8 @@ scaling:
   cluster_levels: [0.0025, 0.0018]   # tables/projected_levels.csv: their cost by the fitted model
   speedup_targets: {A: 100, B: 10}
   projection_counts: [1000000, 10000000]
+docs:            # `snakemake --cores all --configfile workflows/config/scaling.yaml docs`: its own page and README block
+  page: docs/scaling-results.md
+  figures: docs/figures/scaling
+  readme_block: scaling-summary
+  summary_template: paper/scaling-summary.md.j2

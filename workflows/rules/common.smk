@@ -73,7 +73,6 @@ def project_file(*parts):
 
 
 REPORT_TEMPLATE = project_file("paper", "study.md.j2")
-SUMMARY_TEMPLATE = project_file("paper", "summary.md.j2")
 
 
 def report_pdf_wanted():

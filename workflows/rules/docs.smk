@@ -2,26 +2,28 @@
 # docs/figures/) and the README's summary block. Not part of `all`: it writes tracked files
 # outside results/, so it runs when asked for (`snakemake --cores all docs`).
 
-DOCS = Path("docs")
+DOCS_PAGE = Path(config["docs"]["page"])
+DOCS_FIGURES = Path(config["docs"]["figures"])
+README_BLOCK = config["docs"]["readme_block"]
 
 
 rule docs:
     input:
         template=REPORT_TEMPLATE,
-        summary_template=SUMMARY_TEMPLATE,
+        summary_template=project_file(config["docs"]["summary_template"]),
         tables=lambda wc: list(study.report_tables().values()),
         figures=lambda wc: list(study.report_figures().values()),
     output:
-        page=DOCS / "results.md",
-        figures=[DOCS / "figures" / f"{name}.png" for name in study.report_figures()],
+        page=DOCS_PAGE,
+        figures=[DOCS_FIGURES / f"{name}.png" for name in study.report_figures()],
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("docs"),
         fingerprint=study.config_hash("study", "metrics", "render"),
         tables=lambda wc: " ".join(f"{name}={path}" for name, path in study.report_tables().items()),
         figures=lambda wc: " ".join(f"{name}={path}" for name, path in study.report_figures().items()),
-        figures_dir=DOCS / "figures",
-        readme="--readme README.md" if Path("README.md").exists() else "",
+        figures_dir=DOCS_FIGURES,
+        readme=f"--readme README.md --block {README_BLOCK}" if README_BLOCK and Path("README.md").exists() else "",
     log:
         study.log_path("docs", "study"),
     benchmark:

@@ -398,6 +398,17 @@ properties:
         description: "methods evaluated at every sweep point (the low-res baseline always is)"
       medium_reference: {type: boolean, default: false, description: "also re-simulate at medium resolution (simulation.resolutions.medium, seed simulation.seeds.target) at every sweep point: the medium-res re-simulation's error is the stability map's second reference line beside the seed floor, the honest cheap alternative (costs one medium-res run per swept terrain)"}
 
+  docs:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: "where `snakemake --cores all docs` writes the study's pages in the repository (tracked files outside results/): the default study owns docs/results.md and the README's results summary; another study (scaling) writes its own page and README block so that neither overwrites the other"
+    properties:
+      page: {type: string, minLength: 1, default: "docs/results.md", description: "the study write-up as Markdown (paper/study.md.j2)"}
+      figures: {type: string, minLength: 1, default: "docs/figures", description: "folder the page's figures are copied to"}
+      readme_block: {type: ["string", "null"], pattern: "^[a-z][a-z0-9-]*$", default: "results-summary", description: "name of the README block (between '<!-- NAME:start ... -->' and '<!-- NAME:end -->') the summary is written into; null = the README is left alone"}
+      summary_template: {type: string, minLength: 1, default: "paper/summary.md.j2", description: "Jinja2 template of that README block, relative to the repository"}
+
   scaling:
     type: object
     additionalProperties: false
