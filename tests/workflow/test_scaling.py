@@ -18,7 +18,7 @@ TINY_SCALING = [CONFIGS / "tiny.yaml", CONFIGS / "tiny-scaling.yaml"]
 def test_dry_run_of_the_scaling_study_plans_every_level(tmp_path):
     result = run_snakemake_cli("--configfile", str(CONFIGS / "scaling.yaml"), "-n", "--directory", str(tmp_path))
     jobs = planned_jobs(result.stdout + result.stderr)
-    levels, deformations, labels = 3, 1, 9  # 7 methods and 2 baselines
+    levels, deformations, labels = 5, 1, 9  # 7 methods and 2 baselines
     # per level the reference and two ground-truth seeds per deformation; low and medium once per deformation
     assert jobs["simulate"] == levels * (1 + 2 * deformations) + 2 * deformations
     assert jobs["deform_field"] == levels * deformations * 2 and jobs["deform_pca"] == levels * deformations * 3

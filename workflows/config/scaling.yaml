@@ -1,4 +1,4 @@
-# The scaling study: quick.yaml's river and its deformation 'bend' with the high-resolution radius at three
+# The scaling study: quick.yaml's river and its deformation 'bend' with the high-resolution radius at five
 # levels (7.5 mm is quick's own; 3.75 mm is the finest that fits the study's 90 minutes on 2 cores,
 # since a run's cost grows about as r^-4), every method and baseline at each, every level's ground truth
 # against the finest's, and the cost model fitted to it all (tables/scaling.csv, convergence.csv,
@@ -38,7 +38,7 @@ method_c:
 sweeps:
   table: null    # the one-at-a-time sweeps are quick's; here the levels are the sweep
 scaling:
-  levels: [0.0075, 0.005, 0.00375]
+  levels: [0.01, 0.0075, 0.006, 0.005, 0.00375]   # five: the cost model fixed + a*N^b needs at least four points
   cluster_levels: [0.0025, 0.0018]   # tables/projected_levels.csv: their cost by the fitted model
   speedup_targets: {A: 100, B: 10}
   projection_counts: [1000000, 10000000]

@@ -43,7 +43,9 @@ rule metrics_finest:
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("metrics"),
-        fingerprint=study.config_hash("study", "simulation", "metrics", "scaling"),
+        # the finest level's radius, not the whole scaling section: adding a level re-runs only its own
+        fingerprint=study.config_hash("study", "simulation", "metrics"),
+        finest_level=study.finest_level,
         label=lambda wc: label_of(wc.deformation, wc.label),
         terrain=lambda wc: display(wc.deformation),
         diagnostics=lambda wc, input: f"--method-diagnostics {input.diagnostics}" if input.diagnostics else "",
