@@ -188,17 +188,23 @@ def _first_crossing(ratio: np.ndarray, target: float) -> float:
 
 def crossover(numerator: PowerLawFit, denominator: PowerLawFit, target: float, draws: int, seed: int) -> Estimate:
     """The particle count at which ``numerator(N) / denominator(N)`` (a speed-up: the re-simulation's
-    cost over a method's) first reaches ``target``, with its ±1σ interval over the draws that reach it
-    (``reached``: their share; the interval is NaN when fewer than half do)."""
+    cost over a method's) first reaches ``target``, with its ±1σ interval over the draws (one that never
+    reaches it counts as N = infinity: the upper end is then infinite when more than a sixth do not,
+    the lower NaN when more than five sixths do not; ``reached``: the share that do)."""
     if not target > 0:
         raise ValueError(f"crossover target must be > 0, got {target}")
     value = _first_crossing(numerator.predict(_GRID) / denominator.predict(_GRID), target)
     top = numerator.predict_samples(_GRID, draws, seed)
     bottom = denominator.predict_samples(_GRID, draws, seed + 1)
     crossings = np.array([_first_crossing(t / b, target) for t, b in zip(top, bottom)])
-    found = crossings[np.isfinite(crossings)]
-    reached = len(found) / draws
-    low, high = np.percentile(found, INTERVAL) if reached >= 0.5 else (float("nan"), float("nan"))
+    reached = float(np.isfinite(crossings).mean())
+    # a draw that never reaches the target crosses at N = infinity: the interval is over all draws
+    # (counting only those that reach it would shift it above the central estimate), so its upper
+    # end is infinite when more than a sixth of the draws never get there
+    low, high = np.quantile(np.where(np.isfinite(crossings), crossings, np.inf), np.asarray(INTERVAL) / 100.0,
+                            method="inverted_cdf")
+    low = float(low) if np.isfinite(low) else float("nan")
+    high = float(high) if reached > 0 else float("nan")
     extrapolated = not math.isfinite(value) or numerator.is_extrapolated(value) or denominator.is_extrapolated(value)
     return Estimate(value, float(low), float(high), extrapolated, reached)
 

@@ -121,7 +121,10 @@ def speedup_figure(path, scaling: pd.DataFrame, cost: pd.DataFrame, crossovers: 
         ax.axhline(row.target_speedup, color=color, ls=":", lw=0.8)
         if getattr(row, "particles", float("nan")) == getattr(row, "particles", float("nan")):
             low, high = getattr(row, "particles_low", np.nan), getattr(row, "particles_high", np.nan)
-            xerr = [[row.particles - low], [high - row.particles]] if np.isfinite(low) and np.isfinite(high) else None
+            # an interval unbounded above (draws that never reach the target) runs to the axis' end
+            high = 1.4 * top if high == np.inf else high
+            xerr = ([[max(row.particles - low, 0.0)], [max(high - row.particles, 0.0)]]
+                    if np.isfinite(low) and np.isfinite(high) else None)
             ax.errorbar([row.particles], [row.target_speedup], xerr=xerr, color=color, marker="|", ms=10, capsize=3)
     if len(crossovers):
         extra.append((Line2D([], [], color="black", ls=":", lw=0.8, marker="|", ms=8),

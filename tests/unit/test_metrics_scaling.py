@@ -116,6 +116,18 @@ def test_a_noisy_crossover_has_an_interval_around_the_true_one():
     assert found.reached > 0.9
 
 
+def test_draws_that_never_reach_the_target_widen_the_interval_upward_not_shift_it():
+    """A target near the largest speed-up the noisy fits allow: part of the draws never reach it. They
+    count as crossing at N = infinity, so the interval still holds the central estimate (counting
+    only the draws that reach it put both ends above it) and its upper end is infinite."""
+    resim, method = (2.0, 1e-4, 1.33), (1.0, 2e-4, 1.0)
+    fit_resim = fit_power_law(COUNTS, timings(*resim, noise=0.3, seed=5))
+    fit_method = fit_power_law(COUNTS, timings(*method, noise=0.3, seed=6))
+    found = crossover(fit_resim, fit_method, 20.0, 400, seed=2)
+    assert 0.5 < found.reached < 0.84, found
+    assert found.low <= found.value and found.high == np.inf
+
+
 def test_observed_order_recovers_a_known_convergence_rate():
     from riverstudy.metrics.scaling import observed_order
 
