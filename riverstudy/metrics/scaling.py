@@ -36,6 +36,14 @@ class IllPosedFit(ValueError):
     """The data cannot determine fixed cost + a·N^b (too few points, too few distinct N, bad values)."""
 
 
+class NoGrowth(IllPosedFit):
+    """The cost does not grow measurably with N: a fixed cost, b undetermined (``fit_cost`` then
+    models it as a constant)."""
+
+
+MAX_EXPONENT_ERROR = 1.0  # a fitted b less certain than this (1σ) says nothing about growth: a constant
+
+
 @dataclass(frozen=True)
 class PowerLawFit:
     """``y = fixed + scale · N^exponent`` fitted to ``points`` measurements at ``n_min`` ... ``n_max``."""
@@ -50,6 +58,7 @@ class PowerLawFit:
     points: int
     distinct_counts: int
     relative_rms: float  # root mean square of (fit - y) / y
+    model: str = "power law"
 
     @property
     def fixed_error(self) -> float:
@@ -135,10 +144,13 @@ def fit_power_law(n, y, what: str = "cost") -> PowerLawFit:
     fixed, log_work, exponent = (float(v) for v in popt)
     work_share = float(np.exp(log_work) * (n.max() / n_ref) ** exponent / y[np.argmax(n)])
     if work_share < MIN_WORK_SHARE:
-        raise IllPosedFit(f"{what}: the cost does not grow measurably with N (the N-dependent part is "
+        raise NoGrowth(f"{what}: the cost does not grow measurably with N (the N-dependent part is "
                           f"{100 * work_share:.2g} % of it at the largest N, below {100 * MIN_WORK_SHARE:g} %): a fixed "
                           "cost, b undetermined")
-    if not EXPONENT_BOUNDS[0] + BOUND_MARGIN < exponent < EXPONENT_BOUNDS[1] - BOUND_MARGIN:
+    if exponent <= EXPONENT_BOUNDS[0] + BOUND_MARGIN:
+        raise NoGrowth(f"{what}: the fitted exponent b = {exponent:.4g} ends on its lower bound "
+                       f"{EXPONENT_BOUNDS[0]:g}: the cost does not grow measurably with N (a fixed cost)")
+    if not exponent < EXPONENT_BOUNDS[1] - BOUND_MARGIN:
         raise IllPosedFit(f"{what}: the fitted exponent b = {exponent:.4g} ends on its bound "
                           f"{EXPONENT_BOUNDS}: these measurements do not follow fixed cost + a·N^b (a cost that "
                           "does not grow with N, or grows faster than the bound allows)")
@@ -147,6 +159,55 @@ def fit_power_law(n, y, what: str = "cost") -> PowerLawFit:
                        covariance=np.asarray(pcov, dtype=np.float64), n_ref=n_ref, n_min=float(n.min()),
                        n_max=float(n.max()), points=len(n), distinct_counts=distinct,
                        relative_rms=float(np.sqrt(np.mean(residual ** 2))))
+
+
+@dataclass(frozen=True)
+class ConstantFit:
+    """A cost that does not grow measurably over ``n_min`` ... ``n_max``: its mean, with the standard
+    error of the mean as its uncertainty. Beyond the measured counts it is a lower bound (the work
+    the fit could not resolve still grows), so every projection there is flagged extrapolated."""
+
+    fixed: float
+    fixed_error: float
+    n_min: float
+    n_max: float
+    points: int
+    distinct_counts: int
+    relative_rms: float
+    scale: float = 0.0
+    exponent: float = 0.0
+    exponent_error: float = float("nan")
+    model: str = "constant"
+
+    def predict(self, n) -> np.ndarray:
+        return np.full(np.shape(np.asarray(n, dtype=np.float64)), self.fixed)
+
+    def predict_samples(self, n, draws: int, seed: int) -> np.ndarray:
+        scaled = np.atleast_1d(np.asarray(n, dtype=np.float64))
+        means = np.maximum(np.random.default_rng(seed).normal(self.fixed, self.fixed_error, size=draws), 1e-12)
+        return np.repeat(means[:, None], len(scaled), axis=1)
+
+    def is_extrapolated(self, n: float) -> bool:
+        return bool(n > self.n_max * (1 + 1e-9) or n < self.n_min * (1 - 1e-9))
+
+
+def fit_constant(n, y) -> ConstantFit:
+    n = np.asarray(n, dtype=np.float64).ravel()
+    y = np.asarray(y, dtype=np.float64).ravel()
+    mean = float(y.mean())
+    return ConstantFit(fixed=mean, fixed_error=float(y.std(ddof=1) / math.sqrt(len(y))) if len(y) > 1 else 0.0,
+                       n_min=float(n.min()), n_max=float(n.max()), points=len(y), distinct_counts=distinct_counts(n),
+                       relative_rms=float(np.sqrt(np.mean(((y - mean) / y) ** 2))))
+
+
+def fit_cost(n, y, what: str = "cost"):
+    """``fit_power_law``, or where the cost does not grow measurably with N (``NoGrowth``, or a b known
+    no better than ``MAX_EXPONENT_ERROR``) a ``ConstantFit``; other ill-posed data are refused."""
+    try:
+        fit = fit_power_law(n, y, what)
+    except NoGrowth:
+        return fit_constant(n, y)
+    return fit_constant(n, y) if fit.exponent_error > MAX_EXPONENT_ERROR else fit
 
 
 @dataclass(frozen=True)

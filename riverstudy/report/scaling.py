@@ -32,7 +32,7 @@ import pandas as pd
 from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.tables import read_table, write_table
 from riverstudy.metrics.compare import COMPARISON_COLUMNS
-from riverstudy.metrics.scaling import IllPosedFit, crossover, fit_power_law, observed_order, project
+from riverstudy.metrics.scaling import IllPosedFit, crossover, fit_cost, observed_order, project
 from riverstudy.metrics.summary import label_metrics, read_summary
 from riverstudy.metrics.timing import read_benchmark
 from riverstudy.stage import INPUT, OUTPUT, StageError, add_config_argument, load_stage_config, named_arguments
@@ -161,10 +161,10 @@ def order_rows(convergence: pd.DataFrame) -> pd.DataFrame:
 def _fit_row(series: str, terrain: str, quantity: str, n, y, projections, draws: int) -> tuple[dict, object]:
     row = {"series": series, "terrain": terrain, "quantity": quantity}
     try:
-        fit = fit_power_law(n, y, f"{series} {quantity}" + (f" on {terrain}" if terrain else ""))
+        fit = fit_cost(n, y, f"{series} {quantity}" + (f" on {terrain}" if terrain else ""))
     except IllPosedFit as err:
         return row | {"status": str(err), "points": int(np.size(n))}, None
-    row |= {"status": "ok", "fixed": fit.fixed, "fixed_error": fit.fixed_error, "scale": fit.scale,
+    row |= {"status": "ok", "model": fit.model, "fixed": fit.fixed, "fixed_error": fit.fixed_error, "scale": fit.scale,
             "exponent": fit.exponent, "exponent_error": fit.exponent_error, "points": fit.points,
             "distinct_counts": fit.distinct_counts, "n_min": fit.n_min, "n_max": fit.n_max,
             "relative_rms": fit.relative_rms}
@@ -219,7 +219,7 @@ def crossover_rows(fits: dict, targets: dict[str, float], scaling: pd.DataFrame,
                 rows.append(row | {"status": f"no cost fit of {missing} on {terrain} (see cost_fit)"})
                 continue
             found = crossover(resim, cost, target, draws, SEED)
-            row |= {"status": "ok", "particles": found.value, "particles_low": found.low, "particles_high": found.high,
+            row |= {"status": "ok", "cost_model": cost.model, "particles": found.value, "particles_low": found.low, "particles_high": found.high,
                     "extrapolated": found.extrapolated, "draws_reaching": found.reached}
             if len(levels) >= 2 and np.isfinite(found.value):
                 slope, intercept = np.polyfit(np.log(levels["particles"]), np.log(levels[LEVEL_COLUMN]), 1)
@@ -245,9 +245,9 @@ def projected_level_rows(fits: dict, radii, scaling: pd.DataFrame, draws: int) -
                 rows.append(row | {"status": "no cost fit (see cost_fit)"})
                 continue
             estimate = project(fit, count, draws, SEED)
-            rows.append(row | {"status": "ok", "wall_time_s": estimate.value, "wall_time_s_low": estimate.low,
+            rows.append(row | {"status": "ok", "model": fit.model, "wall_time_s": estimate.value, "wall_time_s_low": estimate.low,
                                "wall_time_s_high": estimate.high, "extrapolated": estimate.extrapolated})
-    return pd.DataFrame(rows, columns=[LEVEL_COLUMN, "particles", "terrain", "series", "status", "wall_time_s",
+    return pd.DataFrame(rows, columns=[LEVEL_COLUMN, "particles", "terrain", "series", "status", "model", "wall_time_s",
                                        "wall_time_s_low", "wall_time_s_high", "extrapolated"])
 
 

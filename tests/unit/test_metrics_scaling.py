@@ -92,9 +92,9 @@ def test_a_speed_up_that_never_reaches_the_target_gives_no_crossover():
     # two levels of three runs each, the runs of a level a few particles apart: still two counts
     ([1156, 1160, 1171, 2093, 2095, 2110], [6.8, 7.0, 6.9, 16.4, 16.0, 17.1], "got 6 at 2"),
     # falling with N: no fixed cost + a·N^b with b >= 0 describes it
-    ([1e3, 1e4, 1e5, 1e6, 1e7], [50, 20, 9, 3.5, 1.2], "ends on its bound"),
+    ([1e3, 1e4, 1e5, 1e6, 1e7], [50, 20, 9, 3.5, 1.2], "ends on its lower bound"),
     # a fixed cost with noise: b goes to 0, the N-dependent part is a second fixed cost
-    ([1e3, 1e3, 1e4, 1e4, 1e5, 1e5], [5.0, 5.1, 4.9, 5.05, 5.02, 4.95], "ends on its bound"),
+    ([1e3, 1e3, 1e4, 1e4, 1e5, 1e5], [5.0, 5.1, 4.9, 5.05, 5.02, 4.95], "ends on its lower bound"),
     # a fixed cost with a trace of work: 0.2 % of the cost at the largest N, far below any timing's noise
     ([1e2, 1e3, 3e3, 1e4], [5 + 1e-6 * 1e2, 5 + 1e-6 * 1e3, 5 + 1e-6 * 3e3, 5 + 1e-6 * 1e4], "not grow measurably"),
 ])
@@ -142,3 +142,31 @@ def test_observed_order_recovers_a_known_convergence_rate():
     assert two.order == pytest.approx(2.0) and np.isnan(two.error)
     with pytest.raises(IllPosedFit, match="two or more radii"):
         observed_order([0.005, 0.0025], [0.1, 0.0], what="1 - IoU")  # a zero difference has no logarithm
+
+
+def test_a_cost_that_does_not_grow_is_a_constant_and_its_crossover_is_the_re_simulation_s():
+    """A method whose cost stays at its fixed cost over the measured counts (method A's start-up
+    dominated timings): ``fit_cost`` models it as its mean, and the crossover is where the
+    re-simulation's fit reaches target × that mean (a brute-force root), flagged extrapolated
+    beyond the data."""
+    from riverstudy.metrics.scaling import ConstantFit, NoGrowth, fit_cost
+
+    flat = [4.0, 4.1, 3.9, 4.05, 4.0, 3.95]
+    counts = [1e3, 1e3, 1e4, 1e4, 1e5, 1e5]
+    with pytest.raises(NoGrowth):
+        fit_power_law(counts, flat)
+    constant = fit_cost(counts, flat)
+    assert isinstance(constant, ConstantFit) and constant.fixed == pytest.approx(np.mean(flat))
+    assert np.allclose(constant.predict([10.0, 1e9]), np.mean(flat))
+    resim = (2.0, 1e-4, 1.33)
+    fit_resim = fit_cost(COUNTS, timings(*resim, noise=0.0))
+    assert fit_resim.model == "power law"
+    target = 400.0  # reached beyond the counts the re-simulation was measured at (1e3 ... 1e5)
+    expected = np.exp(brentq(lambda x: resim[0] + resim[1] * np.exp(x) ** resim[2] - target * np.mean(flat),
+                             np.log(10.0), np.log(1e12)))
+    found = crossover(fit_resim, constant, target, 300, seed=4)
+    assert found.value == pytest.approx(expected, rel=0.01) and found.extrapolated
+    assert found.low < found.value < found.high
+    # a b the data leave open (error above MAX_EXPONENT_ERROR) is no growth either
+    noisy = fit_cost([1e3, 2e3, 4e3, 8e3, 1.6e4], [7.0, 8.5, 6.9, 9.4, 7.8])
+    assert noisy.model == "constant"

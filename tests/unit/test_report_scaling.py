@@ -50,7 +50,8 @@ def test_result_fits_recover_the_laws_and_the_crossover_matches_brute_force():
     assert rows.loc["A", "fixed"] == pytest.approx(1.0, rel=1e-3)
     assert rows.loc[RESIMULATION, "at_1e07"] == pytest.approx(law(RESIM, 1e7), rel=1e-3)
     assert bool(rows.loc[RESIMULATION, "at_1e07_extrapolated"])  # the data end near 2e5 particles
-    assert "ends on its bound" in rows.loc["low-res", "status"]  # a fixed cost: b = 0
+    # a fixed cost (b = 0): modelled as its mean, not refused
+    assert rows.loc["low-res", "status"] == "ok" and rows.loc["low-res", "model"] == "constant"
     crossovers = crossover_rows(fits, {"A": 100, "B": 10, "low": 2}, scaling, draws=200).set_index("method")
     for method, target in (("A", 100), ("B", 10)):
         expected = np.exp(brentq(lambda x: law(RESIM, np.exp(x)) / law(COSTS[method], np.exp(x)) - target,
@@ -59,12 +60,16 @@ def test_result_fits_recover_the_laws_and_the_crossover_matches_brute_force():
         assert crossovers.loc[method, "extrapolated"] == (expected > max(PARTICLES.values()))
         # the radius it means: N ∝ r^-3 here exactly
         assert crossovers.loc[method, "high_radius_m"] == pytest.approx(0.0075 * (6600 / expected) ** (1 / 3), rel=0.01)
-    assert crossovers.loc["low-res", "status"].startswith("no cost fit")
+    # the constant low-res run (5 s): twice as fast where the re-simulation's law reaches 10 s
+    expected = np.exp(brentq(lambda x: law(RESIM, np.exp(x)) - 2 * 5.0, np.log(10), np.log(1e12)))
+    assert crossovers.loc["low-res", "cost_model"] == "constant"
+    assert crossovers.loc["low-res", "particles"] == pytest.approx(expected, rel=0.01)
     projected = projected_level_rows(fits, [0.0018], scaling, draws=200).set_index("series")
     count = 6600 * (0.0075 / 0.0018) ** 3
     assert projected.loc[RESIMULATION, "particles"] == pytest.approx(count, rel=0.02)
     assert projected.loc[RESIMULATION, "wall_time_s"] == pytest.approx(law(RESIM, count), rel=0.03)
-    assert projected.loc["low-res", "status"].startswith("no cost fit")
+    assert projected.loc["low-res", "model"] == "constant"
+    assert projected.loc["low-res", "wall_time_s"] == pytest.approx(5.0, rel=1e-6)
 
 
 def test_convergence_orders_of_a_truth_converging_at_second_order():

@@ -45,7 +45,7 @@ rule metrics_finest:
         code=stage_code_digest("metrics"),
         # the finest level's radius, not the whole scaling section: adding a level re-runs only its own
         fingerprint=study.config_hash("study", "simulation", "metrics"),
-        finest_level=study.finest_level,
+        finest_level=lambda wc: study.finest_level,
         label=lambda wc: label_of(wc.deformation, wc.label),
         terrain=lambda wc: display(wc.deformation),
         diagnostics=lambda wc, input: f"--method-diagnostics {input.diagnostics}" if input.diagnostics else "",
