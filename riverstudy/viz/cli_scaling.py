@@ -79,7 +79,8 @@ def convergence_figure(path, convergence: pd.DataFrame, orders: pd.DataFrame, me
         ax.set_xticks(levels, [f"{r:g}" for r in levels])  # the levels themselves: a narrow log axis has no decade
         ax.xaxis.set_minor_locator(NullLocator())
         plain_log_ticks(ax, "y")
-        ax.legend(fontsize=6, frameon=False, loc="best")
+        # below the panel, off the data (its orders are the point of the legend)
+        ax.legend(fontsize=6.5, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.2))
     save_figure(fig, path, metadata=metadata)
 
 
@@ -108,8 +109,12 @@ def speedup_figure(path, scaling: pd.DataFrame, cost: pd.DataFrame, crossovers: 
             color, marker = styles[method]
             ax.plot(rows["particles"], rows["speedup"], color=color, marker=marker, ls="none")
             if fitted is not None and (terrain, method) in fitted.index and (terrain, RESIMULATION) in fitted.index:
-                ratio = _fitted(fitted.loc[(terrain, RESIMULATION)], n) / _fitted(fitted.loc[(terrain, method)], n)
-                ax.plot(n, ratio, color=color, ls=lines[terrain], lw=1.1)
+                own = fitted.loc[(terrain, method)]
+                # a cost held at its mean (no growth measured) says nothing beyond the measured counts:
+                # its speed-up there would be an upper bound, so its line stops at the largest level
+                shown = n <= float(own["n_max"]) * (1 + 1e-9) if own.get("model") == "constant" else np.ones(len(n), bool)
+                ratio = _fitted(fitted.loc[(terrain, RESIMULATION)], n[shown]) / _fitted(own, n[shown])
+                ax.plot(n[shown], ratio, color=color, ls=lines[terrain], lw=1.1)
     extra = []
     for method, value in paper_speedups().items():
         color = styles.get(method, ("#000000", "o"))[0]

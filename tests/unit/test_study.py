@@ -437,12 +437,16 @@ def test_bad_scaling_levels_are_rejected_naming_the_key(tiny_config, scaling, me
 
 
 def test_the_scaling_config_is_quicks_study_at_more_levels():
-    """scaling.yaml's 7.5 mm level is the quick study: the river, the deformations and the simulation
-    must stay the same as quick.yaml's for the scaling study to say whether quick's verdict holds."""
+    """scaling.yaml's 7.5 mm level is the quick study on its deformation 'bend': the river, that
+    deformation, the simulation and the methods must stay the same as quick.yaml's for the scaling
+    study to say whether quick's verdict holds."""
     configs = ROOT / "workflows" / "config"
     quick, scaling = load_config(configs / "quick.yaml"), load_config(configs / "scaling.yaml")
-    for section in ("terrain", "deformations", "simulation", "method_a", "method_b", "correction", "metrics"):
+    for section in ("terrain", "simulation", "method_a", "method_b", "method_c", "correction", "metrics"):
         assert scaling[section] == quick[section], section
+    assert set(scaling["deformations"]) <= set(quick["deformations"])
+    for name, deformation in scaling["deformations"].items():
+        assert deformation == quick["deformations"][name], name
     assert quick["simulation"]["resolutions"]["high"] in scaling["scaling"]["levels"]
 
 

@@ -96,7 +96,8 @@ def planned_reasons(output: str) -> dict[str, set[str]]:
 # Columns that measure the run, not the study: wall times, memory, and what is derived from them
 # (Table 1's "our time [s]", speed-ups and the correction's share of method B's time; the
 # paper's own numbers go with them, harmlessly).
-MACHINE_COLUMNS = re.compile(r"wall_time|_s$|rss|memory|speedup|speed-up|time \[s\]|seconds|share", re.IGNORECASE)
+MACHINE_COLUMNS = re.compile(r"wall_time|_s$|rss|memory|speedup|speed-up|time \[s\]|seconds|share|/ method B",
+                             re.IGNORECASE)
 
 
 def comparable_table(path: Path) -> pd.DataFrame:
