@@ -9,17 +9,16 @@ unit; sequence-level rows have frame -1) and the frame-averaged width/depth prof
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 from pathlib import Path
 
-from riverstudy.stage import INPUT, OUTPUT, StageError
 from riverstudy.io.atomic import atomic_outputs
+from riverstudy.io.json_files import read_json_object
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.tables import check_name, write_table
 from riverstudy.metrics.compare import MetricSettings, compare_sequences, volume_change_stats
 from riverstudy.metrics.density import CandidateDensity
-from riverstudy.stage import add_config_argument, load_stage_config
+from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain, stored_terrain_name
 
 log = logging.getLogger(__name__)
@@ -43,15 +42,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def _volume_change(path: str | None) -> dict[str, float] | None:
     if not path:
         return None
-    try:
-        diagnostics = json.loads(Path(path).read_text())
-    except FileNotFoundError as err:
-        raise FileNotFoundError(f"method diagnostics {path} does not exist") from err
-    except json.JSONDecodeError as err:
-        raise StageError(f"method diagnostics {path} is not valid JSON: {err}") from err
-    if not isinstance(diagnostics, dict):
-        raise StageError(f"method diagnostics {path} must hold a JSON object, got {type(diagnostics).__name__}")
-    return volume_change_stats(diagnostics, source=path)
+    return volume_change_stats(read_json_object(path, "method diagnostics"), source=path)
 
 
 def default_profile_path(out: str) -> Path:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -58,7 +59,7 @@ class PowerLawFit:
     points: int
     distinct_counts: int
     relative_rms: float  # root mean square of (fit - y) / y
-    model: str = "power law"
+    model: ClassVar[str] = "power law"
 
     @property
     def fixed_error(self) -> float:
@@ -92,7 +93,12 @@ class PowerLawFit:
             return p[:, :1] + np.exp(p[:, 1:2]) * scaled[None, :] ** p[:, 2:3]
 
     def is_extrapolated(self, n: float) -> bool:
-        return bool(n > self.n_max * (1 + 1e-9) or n < self.n_min * (1 - 1e-9))
+        return outside_measured(n, self.n_min, self.n_max)
+
+
+def outside_measured(n: float, n_min: float, n_max: float) -> bool:
+    """Whether ``n`` lies beyond the measured particle counts (a projection there is extrapolated)."""
+    return bool(n > n_max * (1 + 1e-9) or n < n_min * (1 - 1e-9))
 
 
 def _model(scaled_n, fixed, log_work, exponent):
@@ -177,18 +183,18 @@ class ConstantFit:
     scale: float = 0.0
     exponent: float = 0.0
     exponent_error: float = float("nan")
-    model: str = "constant"
+    model: ClassVar[str] = "constant"
 
     def predict(self, n) -> np.ndarray:
         return np.full(np.shape(np.asarray(n, dtype=np.float64)), self.fixed)
 
     def predict_samples(self, n, draws: int, seed: int) -> np.ndarray:
-        scaled = np.atleast_1d(np.asarray(n, dtype=np.float64))
+        counts = np.atleast_1d(np.asarray(n, dtype=np.float64))
         means = np.maximum(np.random.default_rng(seed).normal(self.fixed, self.fixed_error, size=draws), 1e-12)
-        return np.repeat(means[:, None], len(scaled), axis=1)
+        return np.repeat(means[:, None], len(counts), axis=1)
 
     def is_extrapolated(self, n: float) -> bool:
-        return bool(n > self.n_max * (1 + 1e-9) or n < self.n_min * (1 - 1e-9))
+        return outside_measured(n, self.n_min, self.n_max)
 
 
 def fit_constant(n, y) -> ConstantFit:
@@ -200,7 +206,7 @@ def fit_constant(n, y) -> ConstantFit:
                        relative_rms=float(np.sqrt(np.mean(((y - mean) / y) ** 2))))
 
 
-def fit_cost(n, y, what: str = "cost"):
+def fit_cost(n, y, what: str = "cost") -> "PowerLawFit | ConstantFit":
     """``fit_power_law``, or where the cost does not grow measurably with N (``NoGrowth``, or a b known
     no better than ``MAX_EXPONENT_ERROR``) a ``ConstantFit``; other ill-posed data are refused."""
     try:
@@ -223,7 +229,7 @@ class Estimate:
     reached: float = 1.0
 
 
-def project(fit: PowerLawFit, n: float, draws: int, seed: int) -> Estimate:
+def project(fit: "PowerLawFit | ConstantFit", n: float, draws: int, seed: int) -> Estimate:
     """``fit`` at particle count ``n`` with its interval."""
     sampled = fit.predict_samples([n], draws, seed)[:, 0]
     low, high = np.percentile(sampled, INTERVAL)
@@ -247,7 +253,7 @@ def _first_crossing(ratio: np.ndarray, target: float) -> float:
     return float(np.exp(np.log(_GRID[i - 1]) + t * (np.log(_GRID[i]) - np.log(_GRID[i - 1]))))
 
 
-def crossover(numerator: PowerLawFit, denominator: PowerLawFit, target: float, draws: int, seed: int) -> Estimate:
+def crossover(numerator: "PowerLawFit | ConstantFit", denominator: "PowerLawFit | ConstantFit", target: float, draws: int, seed: int) -> Estimate:
     """The particle count at which ``numerator(N) / denominator(N)`` (a speed-up: the re-simulation's
     cost over a method's) first reaches ``target``, with its ±1σ interval over the draws (one that never
     reaches it counts as N = infinity: the upper end is then infinite when more than a sixth do not,

@@ -202,6 +202,8 @@ def crossover_rows(fits: dict, targets: dict[str, float], scaling: pd.DataFrame,
     labels = {"A+": "A+", "B+": "B+", "low": "low-res", "medium": "medium-res"}
     # radius of a particle count: N ≈ k·r^q fitted to the levels (q about -3)
     levels = scaling.drop_duplicates(LEVEL_COLUMN)
+    radius_of = (np.polyfit(np.log(levels["particles"]), np.log(levels[LEVEL_COLUMN]), 1) if len(levels) >= 2
+                 else None)
     rows = []
     for terrain in sorted(scaling["terrain"].unique()):
         measured = scaling[scaling["terrain"] == terrain]
@@ -221,8 +223,8 @@ def crossover_rows(fits: dict, targets: dict[str, float], scaling: pd.DataFrame,
             found = crossover(resim, cost, target, draws, SEED)
             row |= {"status": "ok", "cost_model": cost.model, "particles": found.value, "particles_low": found.low, "particles_high": found.high,
                     "extrapolated": found.extrapolated, "draws_reaching": found.reached}
-            if len(levels) >= 2 and np.isfinite(found.value):
-                slope, intercept = np.polyfit(np.log(levels["particles"]), np.log(levels[LEVEL_COLUMN]), 1)
+            if radius_of is not None and np.isfinite(found.value):
+                slope, intercept = radius_of
                 row["high_radius_m"] = float(np.exp(intercept + slope * np.log(found.value)))
             rows.append(row)
     return pd.DataFrame(rows)

@@ -199,20 +199,28 @@ class Study:
                 if m in self.methods}
 
     # ------------------------------------------------------------------ costs
+    @staticmethod
+    def method_rule(stem: str) -> str:
+        """The rule whose job writes a method stem's result: the method's own stage (A+ and B+ correct
+        in it), except C+, which corrects C's stored output in a job of its own."""
+        base = method_of(stem)
+        if base == "C" and is_corrected(stem):
+            return CORRECT_TRANSFER
+        return FIELD if base == "A" else TARGET_METHODS[base]
+
     def stage_costs(self, deformation: str, stem: str) -> list[str]:
         """Benchmark files whose wall times add up to the cost of one label (the reference is stored, free)."""
         d, core = deformation, core_stem(stem)
         base = method_of(stem)
-        if base == "A":  # a corrected variant corrects in the method's own stage
-            return [self.benchmark_path(FIELD, f"{d}/{stem}")]
-        if base == "C" and is_corrected(stem):  # C's own job, then the correction of its output
-            return [self.benchmark_path(SIMULATE, f"{d}/{self.target_of(core)}-seed{self.target_seed}"),
-                    self.benchmark_path(TRANSFER, f"{d}/{core}"), self.benchmark_path(CORRECT_TRANSFER, f"{d}/{stem}")]
-        if base in TARGET_METHODS:
-            return [self.benchmark_path(SIMULATE, f"{d}/{self.target_of(core)}-seed{self.target_seed}"),
-                    self.benchmark_path(TARGET_METHODS[base], f"{d}/{stem}")]
-        # the baselines: their own run as it is
-        return [self.benchmark_path(SIMULATE, f"{d}/{self.candidate_run(d, stem).stem}")]
+        if base != "A" and base not in TARGET_METHODS:  # the baselines: their own run as it is
+            return [self.benchmark_path(SIMULATE, f"{d}/{self.candidate_run(d, stem).stem}")]
+        rule = self.method_rule(stem)
+        own = self.benchmark_path(rule, f"{d}/{stem}")
+        if base == "A":
+            return [own]
+        target = self.benchmark_path(SIMULATE, f"{d}/{self.target_of(core)}-seed{self.target_seed}")
+        carried = [self.benchmark_path(TRANSFER, f"{d}/{core}")] if rule == CORRECT_TRANSFER else []
+        return [target, *carried, own]
 
     def truth_cost(self, deformation: str, stem: str = "") -> str:
         """The high-res re-simulation's benchmark (at the level ``stem`` carries, if any)."""
@@ -352,9 +360,7 @@ class Study:
                 stages.append(("simulate-high", self.benchmark_path(SIMULATE, f"{d}/{run.stem}"), run))
             for method in self.methods:
                 stem = method_stem(method, values)
-                rule = FIELD if method_of(stem) == "A" else TARGET_METHODS[method_of(stem)]
-                if method_of(stem) == "C" and is_corrected(stem):
-                    rule = CORRECT_TRANSFER  # C's transport is counted once, under C
+                rule = self.method_rule(stem)  # C+'s own job is its correction: C's transport counts under C
                 stages.append((f"{STAGE_PREFIXES[rule]}-{method}", self.benchmark_path(rule, f"{d}/{stem}"), reference))
             if "A" in self.methods:
                 stem = method_stem("A", values)

@@ -112,7 +112,7 @@ def speedup_figure(path, scaling: pd.DataFrame, cost: pd.DataFrame, crossovers: 
                 own = fitted.loc[(terrain, method)]
                 # a cost held at its mean (no growth measured) says nothing beyond the measured counts:
                 # its speed-up there would be an upper bound, so its line stops at the largest level
-                shown = n <= float(own["n_max"]) * (1 + 1e-9) if own.get("model") == "constant" else np.ones(len(n), bool)
+                shown = n <= (float(own["n_max"]) * (1 + 1e-9) if own.get("model") == "constant" else np.inf)
                 ratio = _fitted(fitted.loc[(terrain, RESIMULATION)], n[shown]) / _fitted(own, n[shown])
                 ax.plot(n[shown], ratio, color=color, ls=lines[terrain], lw=1.1)
     extra = []

@@ -275,15 +275,11 @@ def breakdown_onsets(points: pd.DataFrame, parameter: str = "strength") -> pd.Da
         for error, panel in group.groupby("error_name", sort=False):
             row[error] = onset_bracket(panel, parameter)["verdict"]
         rows.append(row)
-    table = pd.DataFrame(rows)
-    if table.empty:
-        return table
     # families in the sweep's order, methods in the figures' order (A, A+, B, ...) within each
-    families = list(dict.fromkeys(table["terrain"]))
-    rank = {method: index for index, method in enumerate(method_order(table["method"]))}
-    order = sorted(range(len(table)), key=lambda i: (families.index(table["terrain"].iloc[i]),
-                                                     rank[table["method"].iloc[i]]))
-    return table.iloc[order].reset_index(drop=True)
+    families = list(dict.fromkeys(points["terrain"]))
+    rank = {method: index for index, method in enumerate(method_order(points["method"]))}
+    rows.sort(key=lambda row: (families.index(row["terrain"]), rank[row["method"]]))
+    return pd.DataFrame(rows)
 
 
 def _stability_panel(ax, points: pd.DataFrame, error: str, breakdown_multiple: float, methods, families) -> None:

@@ -21,11 +21,11 @@ import argparse
 import json
 import logging
 import time
-from pathlib import Path
 
 from riverstudy.deform.correction.sequence import FrameCorrector, correct_sequence, write_correction_diagnostics
 from riverstudy.deform.stage import derived_writer
 from riverstudy.io.atomic import atomic_outputs
+from riverstudy.io.json_files import read_json_object
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs
 from riverstudy.stage import INPUT, OUTPUT, StageError, add_config_argument, load_stage_config
@@ -58,22 +58,11 @@ def input_method(attrs: dict, path: str, override: str | None) -> str:
     return method
 
 
-def method_diagnostics(path) -> dict | None:
-    if path is None:
-        return None
-    try:
-        diagnostics = json.loads(Path(path).read_text())
-    except json.JSONDecodeError as err:
-        raise StageError(f"--method-diagnostics {path} is not valid JSON: {err}") from err
-    if not isinstance(diagnostics, dict):
-        raise StageError(f"--method-diagnostics {path} must hold a JSON object, got {type(diagnostics).__name__}")
-    return diagnostics
-
-
 def run(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     config = load_stage_config(args)
-    input_diagnostics = method_diagnostics(args.method_diagnostics)
+    input_diagnostics = (read_json_object(args.method_diagnostics, "--method-diagnostics")
+                         if args.method_diagnostics else None)
     with ParticleSequenceReader(args.input) as reader, \
             atomic_outputs(args.out, args.diagnostics) as (out_tmp, diagnostics_tmp):
         method = input_method(reader.attrs, args.input, args.method)
