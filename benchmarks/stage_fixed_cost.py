@@ -19,7 +19,7 @@ names package trees to compare side by side in one run (e.g. a checkout of the c
 change and this one): every measurement alternates between them.
 
     python benchmarks/stage_fixed_cost.py [--config workflows/config/tiny.yaml] [--repeats 3] \
-        [--code before=/tmp/before after=.]
+        [--code before=/tmp/before after=.] [--workdir DIR --variant @high_radius=0.00375]
 """
 
 from __future__ import annotations
@@ -46,9 +46,9 @@ sys.path.insert(0, str(ROOT))
 STAGES = [
     ("terrain", "terrain", "terrain/bend.h5"),
     ("simulate", "simulate", "sim/bend/low-seed{target_seed}.h5"),
-    ("deform-field", "deform_field", "deform/bend/A.h5"),
-    ("deform-pca", "deform_pca", "deform/bend/B.h5"),
-    ("metrics", "metrics", "metrics/bend/A.csv"),
+    ("deform-field", "deform_field", "deform/bend/A{variant}.h5"),
+    ("deform-pca", "deform_pca", "deform/bend/B{variant}.h5"),
+    ("metrics", "metrics", "metrics/bend/A{variant}.csv"),
     ("summarize", "summarize", "tables/summary.csv"),
     ("table1", "table1", "tables/table1.csv"),
     ("figure-accuracy", "figure_accuracy", "figures/speed_accuracy.png"),
@@ -74,17 +74,19 @@ def wall(command: list[str], env: dict, cwd: Path) -> float:
     return elapsed
 
 
-def snakemake(args: list[str], cwd: Path, env: dict) -> str:
-    command = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), *args]
+def snakemake(args: list[str], cwd: Path, env: dict, snakefile: Path = ROOT / "Snakefile") -> str:
+    command = [sys.executable, "-m", "snakemake", "--snakefile", str(snakefile), *args]
     result = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True)
     if result.returncode != 0:
         raise RuntimeError(f"snakemake {' '.join(args)} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
     return result.stdout + result.stderr
 
 
-def stage_command(rule: str, target: str, configs: list[str], cwd: Path, env: dict) -> list[str]:
-    """The shell command Snakemake runs for ``target`` (a dry run with the rule forced), log redirect dropped."""
-    out = snakemake(["-n", "-p", "--forcerun", rule, "--configfile", *configs, "--", target], cwd, env)
+def stage_command(rule: str, target: str, configs: list[str], cwd: Path, env: dict, tree: Path = ROOT) -> list[str]:
+    """The shell command Snakemake runs for ``target`` (a dry run with the rule forced), log redirect dropped:
+    the rule of ``tree``'s Snakefile (a rule's command changes with the code), this checkout's without one."""
+    snakefile = tree / "Snakefile" if (tree / "Snakefile").exists() else ROOT / "Snakefile"
+    out = snakemake(["-n", "-p", "--forcerun", rule, "--configfile", *configs, "--", target], cwd, env, snakefile)
     lines = [line.split("riverstudy ", 1)[1] for line in out.splitlines() if line.strip().startswith(
         ("riverstudy ", "Shell command: riverstudy "))]
     lines = [f"riverstudy {line}" for line in lines]
@@ -131,6 +133,8 @@ def main(argv=None) -> int:
                         help="unmeasured runs of every command per tree first (a fresh tree compiles its Numba cache)")
     parser.add_argument("--workdir", help="where the small study is (made if missing); default: a scratch folder")
     parser.add_argument("--stages", nargs="*", help="only these stages")
+    parser.add_argument("--variant", default="", help="the methods' variant, e.g. '@high_radius=0.00375' (a level "
+                        "of the scaling study: its stored sequence, not the base level's)")
     parser.add_argument("--code", nargs="*", default=[f"this={ROOT}"], metavar="NAME=PACKAGE_ROOT",
                         help="package trees (folders holding riverstudy/) to measure side by side")
     args = parser.parse_args(argv)
@@ -158,7 +162,7 @@ def main(argv=None) -> int:
     trees = dict(item.split("=", 1) for item in args.code)
     envs = {name: env | {"PYTHONPATH": str(Path(tree).resolve())} for name, tree in trees.items()}
     workdir = Path(args.workdir or tempfile.mkdtemp(prefix="stage-fixed-cost-"))
-    stages = [(s, r, t.format(target_seed=study.target_seed)) for s, r, t in STAGES
+    stages = [(s, r, t.format(target_seed=study.target_seed, variant=args.variant)) for s, r, t in STAGES
               if not args.stages or s in args.stages]
     targets = [str(study.results / target) for _, _, target in stages]
     print(f"# {cpu_model()}; {os.cpu_count()} cores; python {platform.python_version()}; "
@@ -168,13 +172,13 @@ def main(argv=None) -> int:
         snakemake(["--cores", "2", "--configfile", *args.config, "--", *targets], workdir, env)
     scratch = Path(tempfile.mkdtemp(prefix="stage-fixed-cost-run-"))
     shutil.copytree(workdir / "results", scratch / "results")
-    commands = {stage: stage_command(rule, target, args.config, scratch, env)
-                for (stage, rule, _), target in zip(stages, targets)}
+    commands = {(code, stage): stage_command(rule, target, args.config, scratch, envs[code], Path(trees[code]))
+                for (stage, rule, _), target in zip(stages, targets) for code in envs}
 
     for _ in range(args.warmup):
         for stage, _, _ in stages:
             for code, run_env in envs.items():
-                wall([sys.executable, "-m", "riverstudy.cli", *commands[stage][1:]], run_env, scratch)
+                wall([sys.executable, "-m", "riverstudy.cli", *commands[code, stage][1:]], run_env, scratch)
     interpreter = []
     keys = [(code, stage) for stage, _, _ in stages for code in envs]
     helps = {key: [] for key in keys}
@@ -183,10 +187,9 @@ def main(argv=None) -> int:
     for repeat in range(args.repeats):
         interpreter.append(wall([sys.executable, "-c", "pass"], env, scratch))
         for stage, _, _ in stages:
-            command = commands[stage]
             order = list(envs) if repeat % 2 == 0 else list(reversed(envs))  # neither tree always goes first
             for code in order:
-                run_env = envs[code]
+                run_env, command = envs[code], commands[code, stage]
                 helps[code, stage].append(wall([sys.executable, "-m", "riverstudy.cli", stage, "--help"], run_env,
                                                scratch))
                 runs[code, stage].append(wall([sys.executable, "-m", "riverstudy.cli", *command[1:]], run_env, scratch))

@@ -1,5 +1,6 @@
 """Export a particle sequence for Blender, Houdini or Omniverse: PLY points per frame, a USD
-point cache, or the water surface of every frame as OBJ / PLY meshes (``riverstudy.io.export``).
+point cache, or the water surface of every frame as OBJ / PLY meshes (``riverstudy.io.export``);
+or method A's field (its HDF5 file) as VTK image data for ParaView (``field-vti``).
 
 The input is any particle sequence ``riverstudy.io.formats`` reads (an H5Part file, or a folder
 or pattern of per-frame .vtp / .ply files). ``--out`` is a folder for the per-frame kinds and
@@ -13,7 +14,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from riverstudy.io.atomic import atomic_folder
+from riverstudy.io.atomic import atomic_folder, atomic_output, save_mesh
 from riverstudy.io.export import KINDS, export_points_ply, export_points_usd, export_surfaces
 from riverstudy.io.formats import open_sequence
 from riverstudy.io.provenance import provenance_attrs
@@ -24,13 +25,14 @@ log = logging.getLogger(__name__)
 
 STAGE = "export"
 USD_SUFFIXES = (".usd", ".usda", ".usdc")
+FIELD_KIND = "field-vti"  # method A's field: not a particle sequence, so not one of export's KINDS
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
     parser.add_argument("--input", required=True, type=INPUT,
                         help="particle sequence: H5Part file, or folder/pattern of .vtp/.ply")
-    parser.add_argument("--kind", required=True, choices=KINDS, help="what to export")
+    parser.add_argument("--kind", required=True, choices=KINDS + (FIELD_KIND,), help="what to export")
     # a folder role: a per-frame export's output is a folder (replaced when the export succeeds)
     parser.add_argument("--out", required=True, type=OUTPUT_FOLDER, help="folder (per-frame kinds) or .usd file")
     parser.add_argument("--particle-radius", type=float, help="particle radius (m) of .vtp/.ply frames that lack it")
@@ -40,6 +42,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     out = Path(args.out)
+    if args.kind == FIELD_KIND:
+        export_field_vti(args.input, out)
+        return
     frame_rate = args.frame_rate or config["simulation"]["frame_rate"]
     with open_sequence(args.input, args.particle_radius, frame_rate,
                        config["simulation"]["rest_density"]) as reader:
@@ -57,3 +62,16 @@ def run(args: argparse.Namespace) -> None:
                     count = export_surfaces(reader, staging, args.kind.split("-")[1],
                                             surface_settings(config["render"], reader.particle_radius))
     log.info("export %s: %d frames of %s -> %s", args.kind, count, args.input, out)
+
+
+def export_field_vti(field_file, out: Path) -> None:
+    """Method A's field file as VTK image data: an export of its own (the optional rule
+    ``export_field``), so method A's stage does not pay pyvista's import and the write."""
+    from riverstudy.deform.field.sequence import field_image, read_field
+
+    if out.suffix.lower() != ".vti":
+        raise ValueError(f"--out {out}: the field as VTK image data needs a .vti file name")
+    image = field_image(*read_field(field_file))
+    with atomic_output(out) as tmp:
+        save_mesh(image, tmp)
+    log.info("export %s: method A's field on %s nodes of %s -> %s", FIELD_KIND, image.dimensions, field_file, out)

@@ -169,6 +169,9 @@ class FileSequence:
         self._sizes[index] = len(frame)
         return frame
 
+    def positions(self, index: int) -> np.ndarray:
+        return self.frame(index).positions
+
     def frame_size(self, index: int) -> int:
         if index not in self._sizes:
             self.frame(index)

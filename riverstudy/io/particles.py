@@ -324,6 +324,24 @@ class ParticleSequenceReader:
         velocities = np.column_stack([data["vx"], data["vy"], data["vz"]]).astype(np.float64, copy=False)
         return Frame(time, positions, velocities, data["density"].astype(np.float64), data["id"].astype(np.int64))
 
+    def positions(self, index: int) -> np.ndarray:
+        """(N, 3) positions of one frame, read without the other datasets: for a stage that needs
+        every frame's extent before it streams the frames (method A's lattice box), a whole
+        ``frame`` read would read each frame twice. Checked finite; the checksums are checked
+        when the frame itself is read."""
+        if not 0 <= index < self.n_frames:
+            raise IndexError(f"{self.path}: frame {index} out of range 0..{self.n_frames - 1}")
+        name = f"{STEP_PREFIX}{index}"
+        try:
+            group = self._file[name]
+            data = {axis: group[axis][()] for axis in ("x", "y", "z")}
+        except (OSError, RuntimeError, KeyError) as err:
+            raise ParticleFileError(f"{self.path}: {name} is unreadable (corrupted?): {err}") from err
+        positions = np.column_stack([data["x"], data["y"], data["z"]]).astype(np.float64, copy=False)
+        if not np.isfinite(positions).all():
+            self.frame(index)  # names the particle and the field
+        return positions
+
     def _check_checksums(self, name: str, data: dict[str, np.ndarray], stored) -> None:
         stored = np.asarray(stored).ravel()
         if len(stored) != len(FIELDS):
@@ -410,6 +428,9 @@ class InMemorySequence:
 
     def frame(self, index: int) -> Frame:
         return self.frames[index]
+
+    def positions(self, index: int) -> np.ndarray:
+        return self.frames[index].positions
 
     def __iter__(self) -> Iterator[Frame]:
         return iter(self.frames)

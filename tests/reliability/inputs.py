@@ -119,11 +119,10 @@ def simulate_argv(inputs: Inputs, out: Path, config: Path | None = None, terrain
 
 def field_argv(inputs: Inputs, out: Path, config: Path | None = None, reference: Path | None = None,
                base: Path | None = None, deformed: Path | None = None) -> tuple[list[str], list[Path]]:
-    outputs = [out / "A.h5", out / "A-field.h5", out / "A.json", out / "A-field.vti"]
+    outputs = [out / "A.h5", out / "A-field.h5", out / "A.json"]
     return ["deform-field", "--config", str(config or inputs.config), "--reference", str(reference or inputs.reference),
             "--base-terrain", str(base or inputs.base), "--deformed-terrain", str(deformed or inputs.bend),
-            "--out", str(outputs[0]), "--field", str(outputs[1]), "--diagnostics", str(outputs[2]),
-            "--field-vti", str(outputs[3])], outputs
+            "--out", str(outputs[0]), "--field", str(outputs[1]), "--diagnostics", str(outputs[2])], outputs
 
 
 def pca_argv(inputs: Inputs, out: Path, config: Path | None = None, reference: Path | None = None,

@@ -79,9 +79,20 @@ def run_stage(study, tmp_path, deformed="bend", config=None, extra=()):
     return main(argv), outputs
 
 
+def test_field_export_refuses_a_file_that_is_not_a_field(study, tmp_path, capsys):
+    argv = ["export", "--config", str(study["config"]), "--input", str(study["reference"]), "--kind", "field-vti"]
+    assert main(argv + ["--out", str(tmp_path / "field.vti")]) == 2
+    assert "not a method A field file" in capsys.readouterr().err and not (tmp_path / "field.vti").exists()
+    assert main(argv + ["--out", str(tmp_path / "field.vtk")]) == 2
+    assert "needs a .vti file name" in capsys.readouterr().err
+
+
 def test_deform_field_outputs(study, tmp_path):
-    code, out = run_stage(study, tmp_path, extra=["--field-vti", str(tmp_path / "field.vti")])
+    code, out = run_stage(study, tmp_path)
     assert code == 0
+    # the field for ParaView: an export of the field file (rule export_field)
+    assert main(["export", "--config", str(study["config"]), "--input", str(out["field"]), "--kind", "field-vti",
+                 "--out", str(tmp_path / "field.vti")]) == 0
     diagnostics = json.loads(out["diagnostics"].read_text())
     lattice, field, fixed = read_field(out["field"])
     assert diagnostics["lattice"]["shape"] == list(lattice.shape) and diagnostics["lattice"]["n_fixed"] == fixed.sum()

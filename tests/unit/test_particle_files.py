@@ -112,6 +112,39 @@ def test_nan_positions_are_rejected_on_read(tmp_path):
             reader.frame(1)
 
 
+def test_positions_alone_equal_the_frames_positions_in_every_reader(tmp_path):
+    """``positions(i)`` (read without the other datasets, for a lattice box) is the frame's own."""
+    from riverstudy.io.formats import FileSequence, FrameFilesWriter
+    from riverstudy.io.particles import InMemorySequence
+
+    path = tmp_path / "seq.h5"
+    _write(path, _frames())
+    with ParticleSequenceReader(path) as reader:
+        frames = list(reader)
+        readers = [reader, InMemorySequence(frames, reader.particle_radius)]
+        with FrameFilesWriter(tmp_path / "ply", "ply", reader.particle_radius) as files:
+            for frame in frames:
+                files.write(frame)
+        readers.append(FileSequence(tmp_path / "ply", frame_rate=30.0))
+        for other in readers:
+            for index, frame in enumerate(frames):
+                np.testing.assert_allclose(other.positions(index), frame.positions, rtol=1e-6)
+        np.testing.assert_array_equal(reader.positions(2), frames[2].positions)
+        with pytest.raises(IndexError, match="out of range"):
+            reader.positions(len(frames))
+
+
+def test_nan_positions_are_rejected_by_positions_alone(tmp_path):
+    path = tmp_path / "seq.h5"
+    frames = _frames(2)
+    frames[1][1][3, 0] = np.nan
+    _write(path, frames)
+    with ParticleSequenceReader(path) as reader:
+        reader.positions(0)
+        with pytest.raises(ParticleFileError, match="NaN or inf.*particle 3"):
+            reader.positions(1)
+
+
 def test_missing_file_is_named(tmp_path):
     with pytest.raises(ParticleFileError, match="does not exist"):
         ParticleSequenceReader(tmp_path / "nope.h5")

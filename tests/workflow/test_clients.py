@@ -62,7 +62,7 @@ def outputs(tmp_path_factory):
     for kind, out in (("points-ply", root / "ply"), ("surface-obj", root / "obj"), ("surface-ply", root / "mesh"),
                       ("points-usd", root / "points.usdc")):
         assert main(["export", "--config", str(TINY), "--input", str(sequence), "--kind", kind, "--out", str(out)]) == 0
-    # method A's field as VTK image data, as the deform-field stage writes it (--field-vti)
+    # method A's field as VTK image data, as the export stage writes it (--kind field-vti)
     p0 = rng.uniform([-0.05, -0.05, -0.05], [0.35, 0.2, 0.13], (200, 3))
     field = methods.deform_field([np.zeros((1, 3)) + 0.1], (p0, p0 + [0.0, 0.02, 0.0]),
                                  methods.FieldSettings.defaults(lattice_spacing=0.05))

@@ -29,7 +29,8 @@ def write_scene(folder: Path) -> Path:
         line = np.linspace(0.0, 1.2, 300)
         pd.DataFrame({"x": line, "y": shift + 0.04 * np.sin(2.5 * line)}).to_csv(folder / f"{name}.csv", index=False)
     config = yaml.safe_load((ROOT / "workflows" / "config" / "tiny.yaml").read_text())
-    config["study"]["name"] = "scene"
+    # the paper's two methods and C, against the low-res baseline: every stage kind runs, for half the jobs
+    config["study"].update(name="scene", methods=["A", "B", "C"], baselines=["low"])
     config["terrain"] = {"height_map": {"heights": "base.npy", "centerline": "base.csv", "spacing": SPACING,
                                         "origin": [0.0, -0.4], "halfwidth": 0.12, "emitter_s": 0.1,
                                         "emitter_height": 0.06, "outlet_margin": 0.1}}
@@ -51,7 +52,7 @@ def test_study_runs_on_height_map_terrains(tmp_path):
     np.testing.assert_array_equal(moved.heights, np.load(tmp_path / "moved.npy"))
     summary = pd.read_csv(results / "tables" / "summary.csv", comment="#")
     labels = set(summary["label"])
-    assert {"moved/A", "moved/B", "moved/noise floor"} <= labels
+    assert {"moved/A", "moved/B", "moved/C", "moved/low-res", "moved/noise floor"} <= labels
     method_a = summary.set_index("label").loc["moved/A"]
     assert np.isfinite(method_a["chamfer_spacing"]) and 0.0 < method_a["iou"] <= 1.0
     assert (results / "figures" / "fig6_moved.png").stat().st_size > 10_000

@@ -13,8 +13,6 @@ rule deform_field:
     output:
         run=RESULTS / "deform" / "{deformation}" / "{stem}.h5",
         field=RESULTS / "deform" / "{deformation}" / "{stem}-field.h5",
-        # the same field as VTK image data, for ParaView
-        field_vti=RESULTS / "deform" / "{deformation}" / "{stem}-field.vti",
         diagnostics=RESULTS / "deform" / "{deformation}" / "{stem}.json",
     wildcard_constraints:
         stem=rf"A{REPLICATE_PATTERN}{VARIANT}(-plus)?",
@@ -36,7 +34,7 @@ rule deform_field:
     shell:
         "riverstudy deform-field --config {params.config} {params.overrides} --threads {threads} "
         "--reference {input.reference} --base-terrain {input.base} --deformed-terrain {input.deformed} "
-        "--out {output.run} --field {output.field} --field-vti {output.field_vti} --diagnostics {output.diagnostics} "
+        "--out {output.run} --field {output.field} --diagnostics {output.diagnostics} "
         "{params.correct} > {log} 2>&1"
 
 

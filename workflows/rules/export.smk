@@ -52,3 +52,26 @@ rule export_usd:
         ENV
     shell:
         "riverstudy export --config {params.config} --input {input} --kind points-usd --out {output} > {log} 2>&1"
+
+
+# method A's field as VTK image data, for ParaView; asked for by name, e.g.
+#   snakemake --cores 2 results/quick/export/deform/bend/A/field.vti
+rule export_field:
+    input:
+        RESULTS / "deform" / "{deformation}" / "{stem}-field.h5",
+    output:
+        RESULTS / "export" / "deform" / "{deformation}" / "{stem}" / "field.vti",
+    params:
+        config=STUDY_CONFIG,
+        code=stage_code_digest("export"),
+    log:
+        study.log_path("export", "deform/{deformation}/{stem}/field-vti"),
+    benchmark:
+        study.benchmark_path("export", "deform/{deformation}/{stem}/field-vti")
+    threads: 1
+    resources:
+        mem_mb=2000,
+    conda:
+        ENV
+    shell:
+        "riverstudy export --config {params.config} --input {input} --kind field-vti --out {output} > {log} 2>&1"

@@ -23,11 +23,10 @@ from riverstudy.deform.field.sequence import (
     FieldSettings,
     deform_sequence,
     field_diagnostics,
-    field_image,
     load_terrains,
     write_field,
 )
-from riverstudy.io.atomic import atomic_outputs, save_mesh
+from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
@@ -44,7 +43,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--deformed-terrain", type=INPUT, help="deformed terrain HDF5 (T1)")
     parser.add_argument("--out", required=True, type=OUTPUT, help="deformed particle sequence (H5Part)")
     parser.add_argument("--field", required=True, type=OUTPUT, help="the displacement field on its lattice (HDF5)")
-    parser.add_argument("--field-vti", type=OUTPUT, help="also write the field as VTK image data (.vti) for ParaView")
     parser.add_argument("--diagnostics", required=True, type=OUTPUT,
                         help="diagnostics JSON (timings, clamping, volume change)")
     deform_stage.add_correct_argument(parser)
@@ -72,8 +70,8 @@ def run(args: argparse.Namespace) -> None:
         correspondence_source=settings.correspondence_source,
     )
     with ParticleSequenceReader(args.reference) as reference, \
-            atomic_outputs(args.out, args.field, args.field_vti, args.diagnostics) as temporaries:
-        out_tmp, field_tmp, vti_tmp, diagnostics_tmp = temporaries
+            atomic_outputs(args.out, args.field, args.diagnostics) as temporaries:
+        out_tmp, field_tmp, diagnostics_tmp = temporaries
         with deform_stage.derived_writer(out_tmp, reference, provenance, "reference") as writer:
             front = deform_stage.correcting_writer(args, config, writer, args.deformed_terrain,
                                                    terrains[-1] if args.deformed_terrain else None)
@@ -83,8 +81,6 @@ def run(args: argparse.Namespace) -> None:
             timings = dict(field_run.timings, apply_s=apply_seconds)
 
             write_field(field_tmp, field_run, provenance)
-            if vti_tmp is not None:
-                save_mesh(field_image(field_run.lattice, field_run.field, field_run.fixed_mask), vti_tmp)
             timings["total_s"] = time.perf_counter() - started
             diagnostics = field_diagnostics(field_run, timings, settings, config, provenance)
             writer.set_attrs(method_a_diagnostics=json.dumps({k: diagnostics[k] for k in ("timings", "volume_change")}))

@@ -106,7 +106,7 @@ def same_terrain(first: RiverTerrain, second: RiverTerrain) -> bool:
 
 def frame_box(reader: ParticleSequenceReader, index: int) -> np.ndarray:
     """(2, 3) min/max corners of one frame's positions ((0, 3) for an empty frame)."""
-    positions = reader.frame(index).positions
+    positions = reader.positions(index)
     if len(positions) == 0:
         return np.empty((0, 3))
     return np.vstack([positions.min(axis=0), positions.max(axis=0)])
@@ -120,7 +120,7 @@ def deform_sequence(reference: ParticleSequenceReader, writer, terrains: list[Ri
     a lattice needing more than ``memory_budget_mb`` (study.memory_budget_mb) is refused.
 
     ``reference`` is anything read like a ``ParticleSequenceReader`` (``len``, iteration,
-    ``frame(i)``, ``frame_size(i)``), e.g. an ``InMemorySequence``. ``pairs`` = (p0, p1) are
+    ``frame(i)``, ``positions(i)``, ``frame_size(i)``), e.g. an ``InMemorySequence``. ``pairs`` = (p0, p1) are
     given correspondences (the library call's); then the terrains, if any, only widen the
     lattice box.
     """
@@ -244,6 +244,10 @@ def write_field(path, run: FieldRun, provenance: dict) -> None:
 def read_field(path) -> tuple[Lattice, np.ndarray, np.ndarray]:
     """(lattice, field, fixed_mask) from a field file written by ``write_field``."""
     with h5py.File(path, "r") as handle:
+        missing = [f"attribute '{key}'" for key in ("origin", "spacing", "shape") if key not in handle.attrs]
+        missing += [f"dataset '{key}'" for key in ("field", "fixed_mask") if key not in handle]
+        if missing:
+            raise ValueError(f"{path}: not a method A field file (deform-field --field): it lacks {', '.join(missing)}")
         lattice = Lattice(handle.attrs["origin"], float(handle.attrs["spacing"]), tuple(handle.attrs["shape"]))
         return lattice, handle["field"][()], handle["fixed_mask"][()].astype(bool)
 
