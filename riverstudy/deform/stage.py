@@ -1,4 +1,5 @@
-"""What the deform stages share: the deformed sequence's writer and, for the method stages,
+"""What the deform stages share: their particle inputs and the deformed sequence's writer (H5Part,
+or per-frame .vtp / .ply files: ``riverstudy.io.formats``) and, for the method stages,
 ``--correct`` (variants A+ / B+ corrected in the method's own process) and the diagnostics file.
 
 The correction is imported only when ``--correct`` is given: a method run without it must
@@ -11,15 +12,71 @@ import argparse
 import json
 
 from riverstudy.io.atomic import write_text_atomic
+from riverstudy.io.formats import SequenceTarget, is_h5part_name, open_sequence
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
 from riverstudy.io.provenance import derived_attrs
+from riverstudy.stage import INPUT, PathRole
+
+SEQUENCE_FORMS = "H5Part file, or folder / pattern of per-frame .vtp / .ply files"
+SEQUENCE_INPUTS = ("--reference", "--target", "--input")
 
 
-def derived_writer(path, source: ParticleSequenceReader, provenance: dict, role: str) -> ParticleSequenceWriter:
-    """The output sequence made from ``source``: its particle radius and frame rate, this stage's
-    provenance, and the source's own provenance kept as ``<role>_<key>`` attributes."""
-    return ParticleSequenceWriter(path, derived_attrs(source.attrs, provenance, role), source.particle_radius,
-                                  source.frame_rate)
+class SequenceOutputRole(PathRole):
+    """``--out`` of a stage writing a particle sequence: an H5Part name is an output file that
+    ``check_stage_paths`` checks; a folder or pattern of per-frame files, which may replace a folder
+    of frames, is checked by ``output_target`` instead."""
+
+    def paths_of(self, value: str) -> list[str]:
+        return super().paths_of(value) if is_h5part_name(value) else []
+
+
+OUTPUT_SEQUENCE = SequenceOutputRole("output")
+
+
+def add_sequence_input(parser: argparse.ArgumentParser, option: str, what: str) -> None:
+    """A particle sequence input ``option`` in any format ``open_sequence`` reads, and
+    ``<option>-radius`` for per-frame files that do not record their particle radius."""
+    parser.add_argument(option, required=True, type=INPUT, help=f"{what} ({SEQUENCE_FORMS})")
+    parser.add_argument(f"{option}-radius", type=float,
+                        help=f"particle radius (m) of {option}'s per-frame files if they do not record it")
+
+
+def open_input(args: argparse.Namespace, option: str, config: dict):
+    """The reader of the sequence input ``option`` (``add_sequence_input``); per-frame files without
+    times are at the config's ``simulation.frame_rate``, without densities at its rest density."""
+    dest = _dest(option)
+    return open_sequence(getattr(args, dest), getattr(args, f"{dest}_radius"), config["simulation"]["frame_rate"],
+                         config["simulation"]["rest_density"])
+
+
+def add_sequence_output(parser: argparse.ArgumentParser, what: str, like: str) -> None:
+    """``--out``, a particle sequence in the format its name gives (``SequenceTarget.of``)."""
+    parser.add_argument("--out", required=True, type=OUTPUT_SEQUENCE,
+                        help=f"{what}: an H5Part file (.h5), a pattern of per-frame files (out/frame_*.ply, "
+                             f"out/frame_*.vtp), or a folder, written in the format of {like}")
+
+
+def output_target(args: argparse.Namespace, like: str) -> SequenceTarget:
+    """Where and how ``--out`` is written (a folder: in the format of the input ``like``, an option),
+    refused before any work if it cannot be (``SequenceTarget.check``)."""
+    target = SequenceTarget.of(args.out, like=getattr(args, _dest(like)),
+                               hint=f" ({like} is H5Part: name a pattern for per-frame output)")
+    target.check("--out", [getattr(args, _dest(option)) for option in SEQUENCE_INPUTS
+                           if getattr(args, _dest(option), None)])
+    return target
+
+
+def _dest(option: str) -> str:
+    return option.lstrip("-").replace("-", "_")
+
+
+def derived_writer(target: SequenceTarget, path, source: ParticleSequenceReader, provenance: dict,
+                   role: str) -> ParticleSequenceWriter:
+    """The output sequence made from ``source``, written as ``target`` at ``path`` (its temporary):
+    its particle radius and frame rate, this stage's provenance, and the source's own provenance
+    kept as ``<role>_<key>`` attributes (H5Part only; per-frame files have no place for them)."""
+    return target.writer(path, source.particle_radius, source.frame_rate,
+                         derived_attrs(source.attrs, provenance, role))
 
 
 def add_correct_argument(parser: argparse.ArgumentParser) -> None:

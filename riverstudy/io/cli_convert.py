@@ -12,8 +12,8 @@ import argparse
 import logging
 from pathlib import Path
 
-from riverstudy.io.atomic import atomic_folder
-from riverstudy.io.formats import FRAME_WRITERS, format_of, open_sequence, sequence_writer
+from riverstudy.io.atomic import atomic_outputs
+from riverstudy.io.formats import FRAME_WRITERS, SequenceTarget, format_of, open_sequence
 from riverstudy.io.provenance import provenance_attrs
 from riverstudy.stage import INPUT, OUTPUT_FOLDER, add_config_argument, load_stage_config
 
@@ -28,7 +28,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--input", required=True, type=INPUT,
                         help="H5Part file, or folder/pattern of per-frame .vtp/.ply files")
     # a folder role: the output is an H5Part file or a folder of frames (replaced when all are written)
-    parser.add_argument("--out", required=True, type=OUTPUT_FOLDER, help="H5Part file (.h5) or folder of per-frame files")
+    parser.add_argument("--out", required=True, type=OUTPUT_FOLDER,
+                        help="H5Part file (.h5), folder of per-frame files, or pattern (out/frame_*.ply)")
     target = parser.add_mutually_exclusive_group()
     target.add_argument("--format", choices=FORMATS, help="output format (default: from --out: .h5 is h5part)")
     target.add_argument("--like", type=INPUT, help="write in the format of this sequence (e.g. the cache a result came from)")
@@ -37,29 +38,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
                                                           "(default: simulation.frame_rate)")
 
 
-def output_format(args: argparse.Namespace) -> str:
-    if args.like:
-        return format_of(args.like)
-    if args.format:
-        return args.format
-    if Path(args.out).suffix.lower() in (".h5", ".h5part", ".hdf5"):
-        return "h5part"
-    raise ValueError(f"--out {args.out}: give --format ({', '.join(FORMATS)}) or --like for a folder of frames")
+def output_target(args: argparse.Namespace) -> SequenceTarget:
+    file_format = format_of(args.like) if args.like else args.format
+    return SequenceTarget.of(args.out, file_format=file_format,
+                             hint=f"; give --format ({', '.join(FORMATS)}) or --like for a folder of frames")
 
 
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
-    file_format = output_format(args)
+    target = output_target(args)
     frame_rate = args.frame_rate or config["simulation"]["frame_rate"]
     with open_sequence(args.input, args.particle_radius, frame_rate, config["simulation"]["rest_density"]) as reader:
         attrs = provenance_attrs(config, config["study"]["seed"], stage=STAGE, input=str(args.input))
-        if file_format == "h5part":
-            with sequence_writer(args.out, "h5part", reader.particle_radius, reader.frame_rate, attrs) as writer:
-                for frame in reader:
-                    writer.write(frame)
-        else:
-            with atomic_folder(args.out) as staging, \
-                    sequence_writer(staging, file_format, reader.particle_radius, reader.frame_rate) as writer:
-                for frame in reader:
-                    writer.write(frame)
-        log.info("convert: %d frames of %s -> %s (%s)", len(reader), args.input, args.out, file_format)
+        with atomic_outputs(target.file) as (file_tmp,), target.staged(file_tmp) as staging, \
+                target.writer(staging, reader.particle_radius, reader.frame_rate, attrs) as writer:
+            for frame in reader:
+                writer.write(frame)
+        log.info("convert: %d frames of %s -> %s (%s)", len(reader), args.input, target.path, target.format)

@@ -4,7 +4,10 @@ A *sequence* is one H5Part file (every frame inside), or per-frame ``.vtp`` / ``
 a folder of them or a glob pattern (``cache/frame_*.ply``), in natural order of their names
 (``frame_2`` before ``frame_10``). ``open_sequence`` reads any of them frame by frame, like
 ``ParticleSequenceReader`` (which the methods take); ``sequence_writer`` writes frames back
-in the format they came in.
+in the format they came in. A stage's ``--out`` names its format (``SequenceTarget.of``): an
+H5Part file name (``.h5``, ``.h5part``, ``.hdf5``), a pattern of per-frame files
+(``result/frame_*.ply``: the folder, the format and the names, ``*`` the frame index), or a
+folder, written in the format of the stage's input.
 
 Per-frame attributes, as Houdini, Blender and ParaView name them:
 
@@ -22,20 +25,33 @@ no 64-bit integers: larger ids are refused).
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import os
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
 import numpy as np
 
 from riverstudy.io.particles import Frame, InMemorySequence, ParticleSequenceReader, ParticleSequenceWriter
+from riverstudy.io.paths import same_file
 
 FRAME_SUFFIXES = (".vtp", ".ply")
-H5_SUFFIXES = (".h5", ".h5part", ".hdf5")
-FORMATS = {".vtp": "vtp", ".ply": "ply", ".h5": "h5part", ".h5part": "h5part", ".hdf5": "h5part"}
+H5PART_SUFFIXES = (".h5", ".h5part", ".hdf5")
+FORMATS = {".vtp": "vtp", ".ply": "ply", **{suffix: "h5part" for suffix in H5PART_SUFFIXES}}
 FRAME_NAME = "frame_{index:05d}"
+
+
+def is_h5part_name(path: str | os.PathLike) -> bool:
+    """Whether ``path`` names an H5Part file (by its suffix), not a folder or pattern of frames."""
+    return os.path.splitext(str(path))[1].lower() in H5PART_SUFFIXES
+
+
+def is_pattern(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a glob pattern (``cache/frame_*.ply``) rather than one file or folder."""
+    return any(char in str(path) for char in "*?[")
 
 
 def _natural_key(path: Path):
@@ -51,7 +67,7 @@ def sequence_files(source: str | os.PathLike) -> list[Path]:
         suffixes = {p.suffix.lower() for p in files}
         if len(suffixes) > 1:
             raise ValueError(f"{path}: holds both {' and '.join(sorted(suffixes))} frames; keep one format per folder")
-    elif any(char in text for char in "*?["):
+    elif is_pattern(text):
         files = [Path(p) for p in glob.glob(text)]
     else:
         files = [path] if path.exists() else []
@@ -63,8 +79,7 @@ def sequence_files(source: str | os.PathLike) -> list[Path]:
 
 def format_of(source: str | os.PathLike) -> str:
     """``h5part``, ``vtp`` or ``ply`` (a folder or pattern: its files' format)."""
-    suffix = Path(str(source)).suffix.lower()
-    if suffix in H5_SUFFIXES:
+    if is_h5part_name(source):
         return "h5part"
     return FORMATS[sequence_files(source)[0].suffix.lower()]
 
@@ -154,7 +169,8 @@ class FileSequence:
         radius = particle_radius if particle_radius is not None else stored_radius
         if radius is None:
             raise ValueError(f"{source}: the frames do not record their particle radius (VTP field data or PLY "
-                             "comment 'particle_radius'); give it (particle_radius=...)")
+                             "comment 'particle_radius'); give it (particle_radius=..., or the stage's "
+                             "--particle-radius / --<input>-radius option)")
         self.particle_radius = float(radius)
         self._sizes: dict[int, int] = {0: len(first)}
 
@@ -194,7 +210,7 @@ class FileSequence:
 def open_sequence(source: str | os.PathLike, particle_radius: float | None = None, frame_rate: float = 1.0,
                   rest_density: float = 1000.0):
     """A reader of ``source``: ``ParticleSequenceReader`` for H5Part, ``FileSequence`` otherwise."""
-    if Path(str(source)).suffix.lower() in H5_SUFFIXES:
+    if is_h5part_name(source):
         return ParticleSequenceReader(source)
     return FileSequence(source, particle_radius, frame_rate, rest_density)
 
@@ -252,21 +268,24 @@ FRAME_WRITERS = {"vtp": write_vtp, "ply": write_ply}
 
 
 class FrameFilesWriter:
-    """Writes each frame as ``<folder>/frame_00000.<format>``, ... (a writer like ``ParticleSequenceWriter``)."""
+    """Writes each frame as ``<folder>/frame_00000.<format>``, ... (a writer like ``ParticleSequenceWriter``);
+    ``name``: another file name template (``{index}`` the frame index), without the suffix."""
 
-    def __init__(self, folder: str | os.PathLike, file_format: str, particle_radius: float, frame_rate: float = 1.0):
+    def __init__(self, folder: str | os.PathLike, file_format: str, particle_radius: float, frame_rate: float = 1.0,
+                 name: str = FRAME_NAME):
         if file_format not in FRAME_WRITERS:
             raise ValueError(f"frame format {file_format!r} is not allowed; allowed: {', '.join(FRAME_WRITERS)}")
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.format = file_format
+        self.name = name
         self.particle_radius = float(particle_radius)
         self.frame_rate = float(frame_rate)
         self.n_frames = 0
         self.attrs: dict = {}
 
     def write(self, frame: Frame) -> None:
-        path = self.folder / (FRAME_NAME.format(index=self.n_frames) + "." + self.format)
+        path = self.folder / (self.name.format(index=self.n_frames) + "." + self.format)
         FRAME_WRITERS[self.format](path, frame, self.particle_radius)
         self.n_frames += 1
 
@@ -284,11 +303,114 @@ class FrameFilesWriter:
 
 
 def sequence_writer(target: str | os.PathLike, file_format: str, particle_radius: float, frame_rate: float = 1.0,
-                    attrs: dict | None = None):
-    """A writer of ``file_format`` (``h5part``: the file ``target``; ``vtp`` / ``ply``: the folder ``target``)."""
+                    attrs: dict | None = None, name: str = FRAME_NAME):
+    """A writer of ``file_format`` (``h5part``: the file ``target``; ``vtp`` / ``ply``: the folder ``target``,
+    files named by ``name``)."""
     if file_format == "h5part":
         return ParticleSequenceWriter(target, attrs or {}, particle_radius, frame_rate)
-    return FrameFilesWriter(target, file_format, particle_radius, frame_rate)
+    return FrameFilesWriter(target, file_format, particle_radius, frame_rate, name)
+
+
+@dataclass(frozen=True)
+class SequenceTarget:
+    """Where and in which format a stage writes a particle sequence: an H5Part file, or per-frame
+    files in a folder (``name``: their name template, without the suffix)."""
+
+    path: Path  # the H5Part file, or the folder of frames
+    format: str  # "h5part", "vtp" or "ply"
+    name: str = FRAME_NAME
+
+    @classmethod
+    def of(cls, out: str | os.PathLike, like: str | os.PathLike | None = None, file_format: str | None = None,
+           option: str = "--out", hint: str = "") -> "SequenceTarget":
+        """The target ``out`` names: an H5Part file name; a pattern ``folder/prefix*suffix.<vtp|ply>``
+        (``*``: the frame index, 5 digits); or a folder, in ``file_format`` if given, else in the
+        format of the sequence ``like`` (the stage's input) if that is per-frame files.
+        ``file_format`` given (``h5part``, ``vtp``, ``ply``) decides over ``out``'s name."""
+        text = str(out)
+        if file_format is not None and file_format not in FORMATS.values():
+            raise ValueError(f"format {file_format!r} is not allowed; allowed: h5part, {', '.join(FRAME_WRITERS)}")
+        if is_pattern(text):
+            folder, name = os.path.split(text)
+            stem, suffix = os.path.splitext(name)
+            named = FORMATS.get(suffix.lower())
+            if is_pattern(folder) or stem.count("*") != 1 or is_pattern(stem.replace("*", "")) or \
+                    named not in FRAME_WRITERS:
+                raise ValueError(f"{option} {out}: a pattern of per-frame output files has one '*' (the frame "
+                                 "index), only in the file name, and the suffix .vtp or .ply "
+                                 "(e.g. result/frame_*.ply)")
+            if file_format is not None and file_format != named:
+                raise ValueError(f"{option} {out}: names {named} files but the format asked for is {file_format}")
+            template = stem.replace("{", "{{").replace("}", "}}").replace("*", "{index:05d}")
+            return cls(Path(folder or "."), named, template)
+        if file_format is None and is_h5part_name(text):
+            file_format = "h5part"
+        if Path(text).suffix.lower() in FRAME_SUFFIXES:
+            raise ValueError(f"{option} {out}: names one {Path(text).suffix} file, but per-frame output is a folder "
+                             f"({Path(text).with_suffix('')}) or a pattern ({Path(text).with_suffix('')}/frame_*"
+                             f"{Path(text).suffix})")
+        if file_format is None and like is not None and format_of(like) in FRAME_WRITERS:
+            file_format = format_of(like)
+        if file_format is None:
+            raise ValueError(f"{option} {out}: names neither an H5Part file ({', '.join(H5PART_SUFFIXES)}) nor "
+                             "per-frame files (a pattern such as result/frame_*.ply, or a folder when the input "
+                             f"is per-frame files){hint}")
+        return cls(Path(text), file_format)
+
+    @property
+    def file(self) -> Path | None:
+        """The H5Part file, for a stage's ``atomic_outputs`` group; None for per-frame files."""
+        return self.path if self.format == "h5part" else None
+
+    def folder_problem(self, inputs=()) -> str | None:
+        """Why the per-frame folder cannot be written, or None: it is a file, the working directory
+        (or above it), the folder of one of the stage's ``inputs``, or holds anything but files of
+        this format (a folder of frames is replaced whole, so none of a user's other files goes)."""
+        if self.format == "h5part":
+            return None
+        folder, here = self.path, Path.cwd().resolve()
+        if folder.exists() and not folder.is_dir():
+            return "is a file; expected a folder for the frames"
+        if folder.resolve() in (here, *here.parents):
+            return "is the working directory or one of its parents; name a folder of its own for the frames"
+        for source in inputs:
+            source_folder = Path(os.path.dirname(str(source)) if is_pattern(source) or is_h5part_name(source)
+                                 else str(source))
+            if same_file(source_folder, folder):
+                return f"holds the input {source}; a stage never writes over its inputs: choose another folder"
+        if folder.is_dir():
+            others = sorted(entry.name for entry in folder.iterdir()
+                            if entry.is_dir() or entry.suffix.lower() != "." + self.format)
+            if others:
+                return (f"holds {len(others)} entr{'y' if len(others) == 1 else 'ies'} other than .{self.format} "
+                        f"frames (e.g. {others[0]!r}); a folder of frames is replaced whole: choose a new or "
+                        "empty folder")
+        return None
+
+    def check(self, option: str = "--out", inputs=()) -> None:
+        """Refuse (before any work) a folder ``folder_problem`` names a problem of."""
+        problem = self.folder_problem(inputs)
+        if problem:
+            raise ValueError(f"{option} {self.path} {problem}")
+
+    @contextlib.contextmanager
+    def staged(self, file_tmp: Path | None) -> Iterator[Path]:
+        """Where to write: ``file_tmp`` (the H5Part file's temporary in the stage's ``atomic_outputs``),
+        or a temporary folder that replaces the folder of frames when the block succeeds."""
+        if self.format == "h5part":
+            yield file_tmp
+            return
+        from riverstudy.io.atomic import atomic_folder
+
+        self.check()
+        with atomic_folder(self.path) as staging:
+            yield staging
+
+    def writer(self, path: str | os.PathLike, particle_radius: float, frame_rate: float = 1.0,
+               attrs: dict | None = None):
+        """The writer of this target at ``path`` (from ``staged``); per-frame files have no place for
+        ``attrs`` (a stage's diagnostics JSON holds its provenance)."""
+        return sequence_writer(path, self.format, particle_radius, frame_rate, attrs, self.name)
 
 
 def write_frames(target: str | os.PathLike, frames, file_format: str, particle_radius: float,

@@ -6,14 +6,19 @@ python3-paraview, blender, xvfb); a test skips, saying which program is missing,
 absent. Known limits of Debian's builds, checked rather than hidden: ParaView 5.11 picks its
 Xdmf3 reader for ``.xdmf``, which reads no HDF5 data there, so the XDMF index is opened with
 the XDMF (2) reader, as pyvista does; Blender 3.4 is built without USD (the USD test skips
-when ``bpy.app.build_options.usd`` is off).
+when ``bpy.app.build_options.usd`` is off). The USD cache is then imported by Blender 5 as a
+Python module (PyPI's ``bpy``, the extra ``blender``, which pins numpy < 2: install it with
+``pip install --no-deps bpy``; its audio module then fails to load, which the import does not
+need), in a subprocess of this Python; that test skips where ``bpy`` is not installed.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +27,7 @@ import pytest
 from riverstudy import methods
 from riverstudy.cli import main
 from riverstudy.io.atomic import save_mesh
-from riverstudy.io.particles import Frame, ParticleSequenceWriter
+from riverstudy.io.particles import Frame, ParticleSequenceWriter, read_sequence
 from riverstudy.io.vtk import index_path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -157,6 +162,44 @@ def test_blender_imports_the_ply_points_and_a_surface_mesh(outputs, blender_read
 
 def test_blender_imports_the_usd_point_cache(blender_read):
     if not blender_read["usd_built"]:
-        pytest.skip("Blender here is built without USD (bpy.app.build_options.usd is off): "
-                    "the USD point cache is checked with usd-core only (tests/unit/test_formats_export.py)")
+        pytest.skip("Blender here is built without USD (bpy.app.build_options.usd is off): the USD point cache "
+                    "is imported by bpy instead (test_blender_as_a_python_module_imports_the_usd_point_cache)")
     assert blender_read["usd_frames"] == [0, len(COUNTS) - 1]
+
+
+BPY_SCRIPT = r"""
+import bpy, json, sys
+import numpy as np
+path = sys.argv[1]
+bpy.ops.wm.read_factory_settings(use_empty=True)
+before = {o.name for o in bpy.data.objects}
+result = bpy.ops.wm.usd_import(filepath=path)
+scene = bpy.context.scene
+new = [o for o in bpy.data.objects if o.name not in before]
+out = {"version": bpy.app.version_string, "result": sorted(result), "types": [o.type for o in new],
+       "frames": [scene.frame_start, scene.frame_end], "fps": scene.render.fps / scene.render.fps_base,
+       "counts": [], "last_positions": None}
+for frame in range(scene.frame_start, scene.frame_end + 1):
+    scene.frame_set(frame)
+    cloud = new[0].evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    out["counts"].append(len(cloud.points))
+    positions = np.zeros(3 * len(cloud.points), dtype=np.float32)
+    cloud.attributes["position"].data.foreach_get("vector", positions)
+    out["last_positions"] = positions.reshape(-1, 3).tolist()
+print("RESULT " + json.dumps(out))
+"""
+
+
+def test_blender_as_a_python_module_imports_the_usd_point_cache(outputs):
+    """The USD cache read by Blender's own USD importer (``bpy``, Blender as a Python module):
+    one point cloud, every frame's particle count, the cache's frame range and the last frame's
+    positions (USD stores single precision)."""
+    if importlib.util.find_spec("bpy") is None:
+        pytest.skip("bpy (Blender as a Python module) is not installed: pip install --no-deps bpy "
+                    "(the extra 'blender'; PyPI's wheel for Python 3.11, about 375 MB)")
+    read = _client_json([sys.executable, "-c", BPY_SCRIPT, str(outputs / "points.usdc")])
+    frames = read_sequence(outputs / "run.h5")
+    assert read["result"] == ["FINISHED"] and read["types"] == ["POINTCLOUD"], read
+    assert read["frames"] == [0, len(COUNTS) - 1]
+    assert read["counts"] == list(COUNTS)
+    np.testing.assert_allclose(read["last_positions"], frames[-1].positions, rtol=1e-6, atol=1e-7)

@@ -22,11 +22,10 @@ import json
 import logging
 import time
 
+from riverstudy.deform import stage as deform_stage
 from riverstudy.deform.correction.sequence import FrameCorrector, correct_sequence, write_correction_diagnostics
-from riverstudy.deform.stage import derived_writer
 from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.json_files import read_json_object
-from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs
 from riverstudy.stage import INPUT, OUTPUT, StageError, add_config_argument, load_stage_config
 
@@ -37,12 +36,12 @@ STAGE = "correct"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--input", required=True, type=INPUT, help="deformed particle sequence (H5Part), e.g. method A or B")
+    deform_stage.add_sequence_input(parser, "--input", "deformed particle sequence, e.g. method A or B")
     parser.add_argument("--terrain", required=True, type=INPUT, help="terrain file the input was deformed onto")
-    parser.add_argument("--out", required=True, type=OUTPUT, help="corrected particle sequence (H5Part)")
+    deform_stage.add_sequence_output(parser, "corrected particle sequence", "--input")
     parser.add_argument("--diagnostics", required=True, type=OUTPUT, help="timings, compression before/after, shape change (JSON)")
     parser.add_argument("--method", help="method name of the input if its file has no 'method' attribute "
-                                         "(e.g. a simulation); the output is <method>+")
+                                         "(a simulation, or per-frame files); the output is <method>+")
     parser.add_argument("--method-diagnostics", type=INPUT,
                         help="the input method's diagnostics JSON, kept under 'method_diagnostics' in this "
                              "stage's diagnostics (as the method stages' --correct keeps them)")
@@ -63,15 +62,16 @@ def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     input_diagnostics = (read_json_object(args.method_diagnostics, "--method-diagnostics")
                          if args.method_diagnostics else None)
-    with ParticleSequenceReader(args.input) as reader, \
-            atomic_outputs(args.out, args.diagnostics) as (out_tmp, diagnostics_tmp):
+    out = deform_stage.output_target(args, "--input")
+    with deform_stage.open_input(args, "--input", config) as reader, \
+            atomic_outputs(out.file, args.diagnostics) as (file_tmp, diagnostics_tmp), out.staged(file_tmp) as out_tmp:
         method = input_method(reader.attrs, args.input, args.method)
         corrected_method = f"{method}+"
         corrector = FrameCorrector.for_terrain_file(config, args.terrain, reader.particle_radius)
         inputs = {"input": args.input, "terrain": args.terrain}
         provenance = provenance_attrs(config, config["study"]["seed"], stage=STAGE, method=corrected_method,
                                       inputs=inputs)
-        with derived_writer(out_tmp, reader, provenance, "input") as writer:
+        with deform_stage.derived_writer(out, out_tmp, reader, provenance, "input") as writer:
             front = correct_sequence(reader, writer, corrector)
             timings = dict(front.timings, stage_s=time.perf_counter() - start)
             writer.set_attrs(timings=json.dumps(timings))

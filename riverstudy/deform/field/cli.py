@@ -28,7 +28,6 @@ from riverstudy.deform.field.sequence import (
     write_field,
 )
 from riverstudy.io.atomic import atomic_outputs, save_mesh
-from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 
@@ -39,10 +38,10 @@ STAGE = "deform-field"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--reference", required=True, type=INPUT, help="stored high-resolution particle sequence (H5Part)")
+    deform_stage.add_sequence_input(parser, "--reference", "stored high-resolution particle sequence")
     parser.add_argument("--base-terrain", type=INPUT, help="terrain HDF5 the reference was simulated on (T0)")
     parser.add_argument("--deformed-terrain", type=INPUT, help="deformed terrain HDF5 (T1)")
-    parser.add_argument("--out", required=True, type=OUTPUT, help="deformed particle sequence (H5Part)")
+    deform_stage.add_sequence_output(parser, "deformed particle sequence", "--reference")
     parser.add_argument("--field", required=True, type=OUTPUT, help="the displacement field on its lattice (HDF5)")
     parser.add_argument("--field-vti", type=OUTPUT, help="also write the field as VTK image data (.vti) for ParaView")
     parser.add_argument("--diagnostics", required=True, type=OUTPUT,
@@ -61,6 +60,7 @@ def run(args: argparse.Namespace) -> None:
             "provides the correspondences"
         )
     terrains = load_terrains(given, settings)
+    target = deform_stage.output_target(args, "--reference")
     provenance = provenance_attrs(
         config,
         settings.seed,
@@ -71,10 +71,11 @@ def run(args: argparse.Namespace) -> None:
         deformed_terrain_file=str(args.deformed_terrain or ""),
         correspondence_source=settings.correspondence_source,
     )
-    with ParticleSequenceReader(args.reference) as reference, \
-            atomic_outputs(args.out, args.field, args.field_vti, args.diagnostics) as temporaries:
-        out_tmp, field_tmp, vti_tmp, diagnostics_tmp = temporaries
-        with deform_stage.derived_writer(out_tmp, reference, provenance, "reference") as writer:
+    with deform_stage.open_input(args, "--reference", config) as reference, \
+            atomic_outputs(target.file, args.field, args.field_vti, args.diagnostics) as temporaries, \
+            target.staged(temporaries[0]) as out_tmp:
+        _, field_tmp, vti_tmp, diagnostics_tmp = temporaries
+        with deform_stage.derived_writer(target, out_tmp, reference, provenance, "reference") as writer:
             front = deform_stage.correcting_writer(args, config, writer, args.deformed_terrain,
                                                    terrains[-1] if args.deformed_terrain else None)
             field_run = deform_sequence(reference, front or writer, terrains, settings,

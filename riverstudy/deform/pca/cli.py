@@ -30,7 +30,6 @@ from riverstudy.deform.pca.sequence import (
     groups_table,
 )
 from riverstudy.io.atomic import atomic_outputs
-from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs, provenance_header, provenance_json
 from riverstudy.io.tables import write_csv
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
@@ -45,15 +44,13 @@ GROUP_BYTES = 4096
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--reference", required=True, type=INPUT,
-                        help="high-res particle sequence on the base terrain (H5Part)")
-    parser.add_argument("--target", required=True, type=INPUT,
-                        help="low-res particle sequence on the deformed terrain (H5Part)")
+    deform_stage.add_sequence_input(parser, "--reference", "high-res particle sequence on the base terrain")
+    deform_stage.add_sequence_input(parser, "--target", "low-res particle sequence on the deformed terrain")
     parser.add_argument("--base-terrain", required=True, type=INPUT, help="terrain file the reference was simulated on")
     parser.add_argument("--deformed-terrain", required=True, type=INPUT, help="terrain file the target was simulated on")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="standard",
                         help="standard: group by distance from the emitter (B); flow: by channel arc length (B-flow)")
-    parser.add_argument("--out", required=True, type=OUTPUT, help="deformed particle sequence (H5Part)")
+    deform_stage.add_sequence_output(parser, "deformed particle sequence", "--reference")
     parser.add_argument("--groups", required=True, type=OUTPUT, help="per-group table (CSV)")
     parser.add_argument("--diagnostics", required=True, type=OUTPUT,
                         help="timings, degenerate cases, provenance (JSON)")
@@ -72,8 +69,11 @@ def run(args: argparse.Namespace) -> None:
     inputs = {"reference": args.reference, "target": args.target,
               "base_terrain": args.base_terrain, "deformed_terrain": args.deformed_terrain}
     seed = config["study"]["seed"]
-    with ParticleSequenceReader(args.reference) as reference, ParticleSequenceReader(args.target) as target, \
-            atomic_outputs(args.out, args.groups, args.diagnostics) as (out_tmp, groups_tmp, diagnostics_tmp):
+    out = deform_stage.output_target(args, "--reference")
+    with deform_stage.open_input(args, "--reference", config) as reference, \
+            deform_stage.open_input(args, "--target", config) as target, \
+            atomic_outputs(out.file, args.groups, args.diagnostics) as (file_tmp, groups_tmp, diagnostics_tmp), \
+            out.staged(file_tmp) as out_tmp:
         fits = len(reference) if settings.grouping == "per_frame" else 1
         check_memory(f"method B's {fits} fit(s) of {settings.groups} groups", fits * settings.groups * GROUP_BYTES,
                      config, "method_b.groups" + (" (and the frames: per_frame grouping)" if fits > 1 else ""))
@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> None:
         table = groups_table(fitted)
         provenance = provenance_attrs(config, seed, stage=STAGE, method=written, variant=args.variant,
                                       inputs=inputs)
-        with deform_stage.derived_writer(out_tmp, reference, provenance, "reference") as writer:
+        with deform_stage.derived_writer(out, out_tmp, reference, provenance, "reference") as writer:
             front = deform_stage.correcting_writer(args, config, writer, args.deformed_terrain, deformed)
             apply_start = time.perf_counter()
             apply_sequence(reference, front or writer, ref_corr, fitted)

@@ -20,7 +20,6 @@ from riverstudy.deform import stage as deform_stage
 from riverstudy.deform.transfer.method import TransferSettings
 from riverstudy.deform.transfer.sequence import METHOD, transfer_diagnostics, transfer_sequence
 from riverstudy.io.atomic import atomic_outputs
-from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs, provenance_json
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 
@@ -31,13 +30,12 @@ STAGE = "deform-transfer"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--reference", required=True, type=INPUT,
-                        help="high-res particle sequence on the base terrain (H5Part)")
-    parser.add_argument("--target", required=True, type=INPUT,
-                        help="low-res particle sequence on the deformed terrain (H5Part), as many frames")
+    deform_stage.add_sequence_input(parser, "--reference", "high-res particle sequence on the base terrain")
+    deform_stage.add_sequence_input(parser, "--target",
+                                    "low-res particle sequence on the deformed terrain, as many frames")
     parser.add_argument("--deformed-terrain", type=INPUT,
                         help="terrain file the target was simulated on (needed by --correct)")
-    parser.add_argument("--out", required=True, type=OUTPUT, help="carried particle sequence (H5Part)")
+    deform_stage.add_sequence_output(parser, "carried particle sequence", "--reference")
     parser.add_argument("--diagnostics", required=True, type=OUTPUT,
                         help="timings, bins and plans per frame, volume change, provenance (JSON)")
     deform_stage.add_correct_argument(parser)
@@ -51,9 +49,11 @@ def run(args: argparse.Namespace) -> None:
     seed = config["study"]["seed"]
     inputs = {"reference": args.reference, "target": args.target, "deformed_terrain": args.deformed_terrain or ""}
     provenance = provenance_attrs(config, seed, stage=STAGE, method=written, inputs=inputs)
-    with ParticleSequenceReader(args.reference) as reference, ParticleSequenceReader(args.target) as target, \
-            atomic_outputs(args.out, args.diagnostics) as (out_tmp, diagnostics_tmp):
-        with deform_stage.derived_writer(out_tmp, reference, provenance, "reference") as writer:
+    out = deform_stage.output_target(args, "--reference")
+    with deform_stage.open_input(args, "--reference", config) as reference, \
+            deform_stage.open_input(args, "--target", config) as target, \
+            atomic_outputs(out.file, args.diagnostics) as (file_tmp, diagnostics_tmp), out.staged(file_tmp) as out_tmp:
+        with deform_stage.derived_writer(out, out_tmp, reference, provenance, "reference") as writer:
             front = deform_stage.correcting_writer(args, config, writer, args.deformed_terrain, None)
             transfer_run = transfer_sequence(reference, target, front or writer, settings,
                                              config["study"]["memory_budget_mb"])
