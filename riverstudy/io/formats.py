@@ -373,9 +373,8 @@ class SequenceTarget:
             return "is a file; expected a folder for the frames"
         if folder.resolve() in (here, *here.parents):
             return "is the working directory or one of its parents; name a folder of its own for the frames"
-        for source in inputs:
-            source_folder = Path(os.path.dirname(str(source)) if is_pattern(source) or is_h5part_name(source)
-                                 else str(source))
+        for source in inputs:  # a folder of frames, or the folder of a pattern's or a file's
+            source_folder = str(source) if Path(str(source)).is_dir() else os.path.dirname(str(source)) or "."
             if same_file(source_folder, folder):
                 return f"holds the input {source}; a stage never writes over its inputs: choose another folder"
         if folder.is_dir():

@@ -21,9 +21,7 @@ from plyfile import PlyData, PlyElement
 from riverstudy.cli import main
 from riverstudy.config import load_config
 from riverstudy.io.particles import ParticleSequenceWriter, read_sequence
-from riverstudy.terrain.from_config import terrain_from_config
-from riverstudy.terrain.generate import save_terrain
-from tests.unit.test_pca_cli import water_frames
+from tests.unit.test_pca_cli import saved_terrains, water_frames
 
 TINY = Path(__file__).resolve().parents[2] / "workflows" / "config" / "tiny.yaml"
 FRAMES = 3
@@ -61,6 +59,7 @@ def write_vtp_cache(folder, frames, radius):
 
 
 def write_ply_cache(folder, frames, radius):
+    """``radius`` None: a cache without the radius comment, as most exporters write it."""
     folder.mkdir()
     for index, (time, points, velocities, density, ids) in enumerate(frames):
         vertex = np.empty(len(ids), dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("vx", "f4"), ("vy", "f4"),
@@ -69,8 +68,8 @@ def write_ply_cache(folder, frames, radius):
             vertex[name] = points[:, axis]
             vertex["v" + name] = velocities[:, axis]
         vertex["density"], vertex["id"] = density, ids
-        PlyData([PlyElement.describe(vertex, "vertex")], text=False,
-                comments=[f"time {time!r}", f"particle_radius {radius!r}"]).write(str(folder / f"water_{index + 1}.ply"))
+        comments = [f"time {time!r}"] + ([] if radius is None else [f"particle_radius {radius!r}"])
+        PlyData([PlyElement.describe(vertex, "vertex")], comments=comments).write(str(folder / f"water_{index + 1}.ply"))
 
 
 WRITERS = {"h5part": write_h5part, "vtp": write_vtp_cache, "ply": write_ply_cache}
@@ -84,15 +83,14 @@ def source(root, name, file_format):
 def scene(tmp_path_factory):
     root = tmp_path_factory.mktemp("own_caches")
     config = load_config(TINY)
-    base, deformed = terrain_from_config(config, "base"), terrain_from_config(config, "bend")
-    save_terrain(base, root / "T0.h5", config)
-    save_terrain(deformed, root / "T1.h5", config)
+    base, deformed = saved_terrains(root, config)
     radii = config["simulation"]["resolutions"]
     rng = np.random.default_rng(21)
     reference, target = cache_frames(base, rng, 400), cache_frames(deformed, rng, 150)
     for file_format, write in WRITERS.items():
         write(source(root, "ref", file_format), reference, radii["high"])
         write(source(root, "target", file_format), target, radii["low"])
+    write_ply_cache(root / "ref-bare", reference, None)
     # method A's correspondences: a smooth, non-uniform displacement of the terrain
     p0 = rng.uniform([-0.05, -0.05, -0.05], [1.25, 0.85, 0.5], (300, 3))
     p1 = p0 + np.column_stack([0.02 * np.sin(3 * p0[:, 1]), 0.03 * np.cos(2 * p0[:, 0]), np.zeros(len(p0))])
@@ -206,3 +204,15 @@ def test_a_folder_output_replaces_only_a_folder_of_its_own_frames(scene, capsys)
     (again / "frame_00007.ply").write_text("an earlier run's frame")
     assert main(method_argv(scene, "A", "ply", again)) == 0
     assert sorted(path.name for path in again.iterdir()) == [f"frame_{index:05d}.ply" for index in range(FRAMES)]
+
+
+def test_a_cache_without_its_radius_given_as_a_pattern_needs_the_radius_option(scene, from_h5part, capsys):
+    argv = method_argv(scene, "A", "ply", scene / "A-bare-out")
+    argv[argv.index("--reference") + 1] = str(scene / "ref-bare" / "water_*.ply")
+    assert main(argv) == 2
+    assert "do not record their particle radius" in capsys.readouterr().err
+    radius = load_config(TINY)["simulation"]["resolutions"]["high"]
+    assert main([*argv, "--reference-radius", str(radius)]) == 0
+    for (time, positions, ids), frame in zip(read_independently(scene / "A-bare-out", "ply"), from_h5part["A"]):
+        np.testing.assert_array_equal(ids, frame.ids)
+        np.testing.assert_allclose(positions, frame.positions, rtol=0, atol=1e-9)

@@ -44,14 +44,19 @@ def write_sequence(path, frames, radius):
             writer.write_frame(0.05 * index, points, velocities, np.full(count, 1000.0), np.arange(count))
 
 
+def saved_terrains(root, config):
+    """The tiny study's base and bend terrains, saved as ``root/T0.h5`` and ``root/T1.h5``."""
+    base, deformed = terrain_from_config(config, "base"), terrain_from_config(config, "bend")
+    save_terrain(base, root / "T0.h5", config)
+    save_terrain(deformed, root / "T1.h5", config)
+    return base, deformed
+
+
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     root = tmp_path_factory.mktemp("deform_pca")
     config = load_config(TINY)
-    base = terrain_from_config(config, "base")
-    deformed = terrain_from_config(config, "bend")
-    save_terrain(base, root / "T0.h5", config)
-    save_terrain(deformed, root / "T1.h5", config)
+    base, deformed = saved_terrains(root, config)
     rng = np.random.default_rng(40)
     radii = config["simulation"]["resolutions"]
     write_sequence(root / "ref.h5", water_frames(base, rng, 3000, FRAMES), radii["high"])
