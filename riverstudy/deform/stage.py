@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 
 from riverstudy.io.atomic import write_text_atomic
-from riverstudy.io.formats import SequenceTarget, is_h5part_name, open_sequence
+from riverstudy.io.formats import SequenceTarget, is_h5part_name, is_pattern, open_sequence
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
 from riverstudy.io.provenance import derived_attrs
 from riverstudy.stage import INPUT, PathRole
@@ -22,12 +23,13 @@ SEQUENCE_INPUTS = ("--reference", "--target", "--input")
 
 
 class SequenceOutputRole(PathRole):
-    """``--out`` of a stage writing a particle sequence: an H5Part name is an output file that
-    ``check_stage_paths`` checks; a folder or pattern of per-frame files, which may replace a folder
-    of frames, is checked by ``output_target`` instead."""
+    """``--out`` of a stage writing a particle sequence: ``check_stage_paths`` checks it as an output
+    file, but for a pattern or an existing folder not named as an H5Part file (per-frame files, which
+    a run replaces), checked by ``output_target`` instead."""
 
     def paths_of(self, value: str) -> list[str]:
-        return super().paths_of(value) if is_h5part_name(value) else []
+        per_frame = is_pattern(value) or (os.path.isdir(value) and not is_h5part_name(value))
+        return [] if per_frame else super().paths_of(value)
 
 
 OUTPUT_SEQUENCE = SequenceOutputRole("output")
@@ -53,14 +55,14 @@ def add_sequence_output(parser: argparse.ArgumentParser, what: str, like: str) -
     """``--out``, a particle sequence in the format its name gives (``SequenceTarget.of``)."""
     parser.add_argument("--out", required=True, type=OUTPUT_SEQUENCE,
                         help=f"{what}: an H5Part file (.h5), a pattern of per-frame files (out/frame_*.ply, "
-                             f"out/frame_*.vtp), or a folder, written in the format of {like}")
+                             f"out/frame_*.vtp), or another name, written in the format of {like} (a folder "
+                             "for per-frame files)")
 
 
 def output_target(args: argparse.Namespace, like: str) -> SequenceTarget:
     """Where and how ``--out`` is written (a folder: in the format of the input ``like``, an option),
     refused before any work if it cannot be (``SequenceTarget.check``)."""
-    target = SequenceTarget.of(args.out, like=getattr(args, _dest(like)),
-                               hint=f" ({like} is H5Part: name a pattern for per-frame output)")
+    target = SequenceTarget.of(args.out, like=getattr(args, _dest(like)))
     target.check("--out", [getattr(args, _dest(option)) for option in SEQUENCE_INPUTS
                            if getattr(args, _dest(option), None)])
     return target

@@ -7,7 +7,7 @@ a folder of them or a glob pattern (``cache/frame_*.ply``), in natural order of 
 in the format they came in. A stage's ``--out`` names its format (``SequenceTarget.of``): an
 H5Part file name (``.h5``, ``.h5part``, ``.hdf5``), a pattern of per-frame files
 (``result/frame_*.ply``: the folder, the format and the names, ``*`` the frame index), or a
-folder, written in the format of the stage's input.
+name (a folder for per-frame files), written in the format of the stage's input.
 
 Per-frame attributes, as Houdini, Blender and ParaView name them:
 
@@ -324,9 +324,9 @@ class SequenceTarget:
     def of(cls, out: str | os.PathLike, like: str | os.PathLike | None = None, file_format: str | None = None,
            option: str = "--out", hint: str = "") -> "SequenceTarget":
         """The target ``out`` names: an H5Part file name; a pattern ``folder/prefix*suffix.<vtp|ply>``
-        (``*``: the frame index, 5 digits); or a folder, in ``file_format`` if given, else in the
-        format of the sequence ``like`` (the stage's input) if that is per-frame files.
-        ``file_format`` given (``h5part``, ``vtp``, ``ply``) decides over ``out``'s name."""
+        (``*``: the frame index, 5 digits); or any other name in ``file_format`` if given, else in
+        the format of the sequence ``like`` (the stage's input: a folder of frames for per-frame
+        files, an H5Part file for H5Part). ``file_format`` decides over ``out``'s suffix."""
         text = str(out)
         if file_format is not None and file_format not in FORMATS.values():
             raise ValueError(f"format {file_format!r} is not allowed; allowed: h5part, {', '.join(FRAME_WRITERS)}")
@@ -349,12 +349,11 @@ class SequenceTarget:
             raise ValueError(f"{option} {out}: names one {Path(text).suffix} file, but per-frame output is a folder "
                              f"({Path(text).with_suffix('')}) or a pattern ({Path(text).with_suffix('')}/frame_*"
                              f"{Path(text).suffix})")
-        if file_format is None and like is not None and format_of(like) in FRAME_WRITERS:
+        if file_format is None and like is not None:
             file_format = format_of(like)
         if file_format is None:
             raise ValueError(f"{option} {out}: names neither an H5Part file ({', '.join(H5PART_SUFFIXES)}) nor "
-                             "per-frame files (a pattern such as result/frame_*.ply, or a folder when the input "
-                             f"is per-frame files){hint}")
+                             f"per-frame files (a pattern such as result/frame_*.ply){hint}")
         return cls(Path(text), file_format)
 
     @property

@@ -176,13 +176,13 @@ def test_a_per_frame_cache_comes_back_in_its_format_where_h5part_puts_it(scene, 
     assert max(float(np.abs(a.positions - b.positions).max()) for a, b in zip(expected, reference)) > 1e-3
 
 
-def test_a_per_frame_output_needs_a_name_that_says_its_format(scene, capsys):
-    """An H5Part input with a bare folder --out, or a single-file --out.ply, is refused before any work."""
-    for out, message in ((scene / "A-bare", "names neither an H5Part file"),
-                         (scene / "A-one.ply", "names one .ply file")):
-        assert main(method_argv(scene, "A", "h5part", out)) == 2
-        assert message in capsys.readouterr().err
-        assert not out.exists()
+def test_an_output_name_without_a_format_is_in_the_input_s(scene, from_h5part, capsys):
+    """A bare name is the input's format (H5Part here, as the rules have it); one .ply file is refused."""
+    assert main(method_argv(scene, "A", "h5part", scene / "A-bare")) == 0
+    assert read_sequence(scene / "A-bare")[-1].positions.tolist() == from_h5part["A"][-1].positions.tolist()
+    assert main(method_argv(scene, "A", "ply", scene / "A-one.ply")) == 2
+    assert "names one .ply file" in capsys.readouterr().err
+    assert not (scene / "A-one.ply").exists()
 
 
 def test_a_folder_output_replaces_only_a_folder_of_its_own_frames(scene, capsys):
