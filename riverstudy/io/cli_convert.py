@@ -1,8 +1,8 @@
 """Convert a particle sequence between H5Part and per-frame .vtp / .ply files.
 
-Brings a user's cache into the stages (``--out seq.h5``: the method stages read H5Part) and
-their results back out in the format the cache came in (``--like <the original cache>``), or
-in the ``--format`` given. ``riverstudy.io.formats`` says which attributes are read and
+The method stages read and write per-frame caches themselves; this converts between the
+formats (``--out seq.h5``), e.g. a result back in the format a cache came in (``--like <the
+original cache>``), or in the ``--format`` given. ``riverstudy.io.formats`` says which attributes are read and
 written; frames without a particle radius or time need ``--particle-radius`` / ``--frame-rate``.
 """
 
@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-from pathlib import Path
 
 from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.formats import FRAME_WRITERS, SequenceTarget, format_of, open_sequence
