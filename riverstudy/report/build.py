@@ -101,20 +101,25 @@ class ReportContext:
         return self._cache[name]
 
     def table(self, name: str, columns: list[str] | None = None, caption: str = "", headers: str = "columns",
-              digits: int = 3) -> str:
+              digits: int = 3, notes: tuple[str, ...] = ()) -> str:
         """A table of the write-up: the ``columns`` there are (all by default), headed by words and
         units (``report.columns``), every number with ``digits`` significant digits; ``caption``
-        above it, its first sentence in bold."""
+        above it, its first sentence in bold. In the ``notes`` columns a sentence (a fit's reason
+        for refusing) becomes a numbered note below the table, so it does not stretch its row over
+        half a page."""
         frame = self.frame(name)
         if columns:
             frame = frame[[c for c in columns if c in frame.columns]]
+        frame, texts = as_notes(frame, [column for column in notes if column in frame.columns])
         frame = frame.rename(columns={column: header(column, headers) for column in frame.columns})
         table = markdown_table(frame, digits=digits)
         if self.figure_links is not None:  # a repository's Markdown page: no HTML
-            return f"{_lead(caption, '**')}\n\n{table}" if caption else table
+            listed = "".join(f"\n\n[{number}] {text}" for number, text in enumerate(texts, 1))
+            return (f"{_lead(caption, '**')}\n\n{table}" if caption else table) + listed
         lead = f'<p class="caption">{_lead(html.escape(caption), "b")}</p>\n\n' if caption else ""
+        listed = "".join(f'\n<p class="caption">[{number}] {html.escape(text)}</p>' for number, text in enumerate(texts, 1))
         keep = " keep" if len(frame) <= KEEP_ROWS else ""  # a short table is never split over pages
-        return f'<div class="table-block{keep}">\n\n{lead}{table}\n</div>'
+        return f'<div class="table-block{keep}">\n\n{lead}{table}\n{listed}</div>'
 
     def value(self, name: str, column: str, where: dict | None = None, fmt: str = ".3g") -> str:
         """One number from a table: the row matching ``where`` (column -> value)."""
@@ -157,6 +162,26 @@ class ReportContext:
 
     def has_table(self, name: str) -> bool:
         return name in self._tables
+
+
+NOTE_LENGTH = 12  # a cell of a notes column longer than this ('ok', 'constant' are not) becomes a note
+
+
+def as_notes(frame: pd.DataFrame, columns: list[str]) -> tuple[pd.DataFrame, list[str]]:
+    """``frame`` with each long text in ``columns`` replaced by its note number ('[1]', ...; one
+    number per distinct text, in order of appearance), and the texts in that order."""
+    texts: list[str] = []
+    frame = frame.copy()
+    for column in columns:
+        def marker(value):
+            if not isinstance(value, str) or len(value) <= NOTE_LENGTH:
+                return value
+            if value not in texts:
+                texts.append(value)
+            return f"[{texts.index(value) + 1}]"
+
+        frame[column] = frame[column].map(marker)
+    return frame, texts
 
 
 def _lead(text: str, emphasis: str) -> str:

@@ -77,3 +77,20 @@ def test_the_docs_section_of_the_config_is_validated():
                                          "readme_block": "results-summary", "summary_template": "paper/summary.md.j2"}
     with pytest.raises(ConfigError, match="docs.readme_block"):
         validate_config(default_config({"docs": {"readme_block": "Bad Name!"}}))
+
+
+def test_long_texts_of_a_notes_column_become_numbered_notes_below_the_table(tmp_path):
+    refusal = "at least 4 measurements at 3 or more distinct particle counts are needed; this series has 2"
+    other = "the exponent is known no better than ±1: held at its mean"
+    pd.DataFrame({"series": ["a", "b", "c", "d"], "status": ["ok", refusal, other, refusal]}).to_csv(
+        tmp_path / "fits.csv", index=False)
+    for links in (None, "figures"):
+        context = ReportContext({"fits": tmp_path / "fits.csv"}, {}, figure_links=links)
+        text = context.table("fits", notes=("status",))
+        rows = [line for line in text.splitlines() if line.startswith("| ")]
+        assert [row.split("|")[2].strip() for row in rows[1:]] == ["ok", "[1]", "[2]", "[1]"]  # one number per text
+        assert text.count(refusal) == 1 and text.count(other) == 1
+        assert text.index(f"[1] {refusal}") < text.index("[2] the exponent")  # listed after the table, in order
+        assert text.index(rows[-1]) < text.index(f"[1] {refusal}")
+    plain = ReportContext({"fits": tmp_path / "fits.csv"}, {}).table("fits")  # not asked for: the texts in the cells
+    assert plain.count(refusal) == 2 and "[1]" not in plain
