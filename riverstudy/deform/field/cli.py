@@ -3,7 +3,7 @@
 Correspondences come from the two terrain files (``method_a.correspondences`` pairs sampled
 with the study seed) or from ``method_a.correspondence_file`` (CSV x0,y0,z0,x1,y1,z1; then
 the terrain files are optional). Writes the deformed sequence, the field on its lattice
-(HDF5, optionally .vti for ParaView; format in ``riverstudy.deform.field.sequence``) and a
+(HDF5; ``riverstudy export --kind field-vti`` makes VTK image data of it for ParaView; format in ``riverstudy.deform.field.sequence``) and a
 diagnostics JSON (timings, clamped particles, volume change det(I + grad v) - 1). All outputs
 appear together, only on success. With ``--correct`` every frame is corrected for
 incompressibility before it is written (variant A+, in this process; see
@@ -27,7 +27,6 @@ from riverstudy.deform.field.sequence import (
     write_field,
 )
 from riverstudy.io.atomic import atomic_outputs
-from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import provenance_attrs
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 
@@ -38,10 +37,10 @@ STAGE = "deform-field"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_argument(parser)
-    parser.add_argument("--reference", required=True, type=INPUT, help="stored high-resolution particle sequence (H5Part)")
+    deform_stage.add_sequence_input(parser, "--reference", "stored high-resolution particle sequence")
     parser.add_argument("--base-terrain", type=INPUT, help="terrain HDF5 the reference was simulated on (T0)")
     parser.add_argument("--deformed-terrain", type=INPUT, help="deformed terrain HDF5 (T1)")
-    parser.add_argument("--out", required=True, type=OUTPUT, help="deformed particle sequence (H5Part)")
+    deform_stage.add_sequence_output(parser, "deformed particle sequence", "--reference")
     parser.add_argument("--field", required=True, type=OUTPUT, help="the displacement field on its lattice (HDF5)")
     parser.add_argument("--diagnostics", required=True, type=OUTPUT,
                         help="diagnostics JSON (timings, clamping, volume change)")
@@ -59,6 +58,7 @@ def run(args: argparse.Namespace) -> None:
             "provides the correspondences"
         )
     terrains = load_terrains(given, settings)
+    target = deform_stage.output_target(args, "--reference")
     provenance = provenance_attrs(
         config,
         settings.seed,
@@ -69,10 +69,11 @@ def run(args: argparse.Namespace) -> None:
         deformed_terrain_file=str(args.deformed_terrain or ""),
         correspondence_source=settings.correspondence_source,
     )
-    with ParticleSequenceReader(args.reference) as reference, \
-            atomic_outputs(args.out, args.field, args.diagnostics) as temporaries:
-        out_tmp, field_tmp, diagnostics_tmp = temporaries
-        with deform_stage.derived_writer(out_tmp, reference, provenance, "reference") as writer:
+    with deform_stage.open_input(args, "--reference", config) as reference, \
+            atomic_outputs(target.file, args.field, args.diagnostics) as temporaries, \
+            target.staged(temporaries[0]) as out_tmp:
+        _, field_tmp, diagnostics_tmp = temporaries
+        with deform_stage.derived_writer(target, out_tmp, reference, provenance, "reference") as writer:
             front = deform_stage.correcting_writer(args, config, writer, args.deformed_terrain,
                                                    terrains[-1] if args.deformed_terrain else None)
             field_run = deform_sequence(reference, front or writer, terrains, settings,
