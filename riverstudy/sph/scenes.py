@@ -9,12 +9,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from riverstudy.sph.boundary import akinci_volumes, box_walls, river_walls, terrain_samples
+from riverstudy.sph.boundary import akinci_volumes, box_walls, rectangle_samples, river_walls, terrain_samples
 from riverstudy.sph.emitter import LayerEmitter
-from riverstudy.sph.kernels import FLUID_VOLUME_FACTOR, spacing_of, support_radius_of
-from riverstudy.sph.solver import Scene
+from riverstudy.sph.density import sph_density
+from riverstudy.sph.kernels import FLUID_VOLUME_FACTOR, SPACING_PER_RADIUS, spacing_of, support_radius_of
+from riverstudy.sph.solver import Scene, Simulation, SolverSettings
 
 
 def block_lattice(lower, upper, particle_radius: float, spacing: float | None = None) -> np.ndarray:
@@ -34,7 +37,9 @@ def block_lattice(lower, upper, particle_radius: float, spacing: float | None = 
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
-WALL_CLEARANCE = 2.5  # particle radii between boundaries and the centres of newly placed fluid
+# Particle radii between the river's inlet plate and the centres of the water its emitter adds
+# (closer, the Akinci boundary over-counts density and pushes the new layer off violently).
+WALL_CLEARANCE = 2.5
 
 
 def rest_lattice_spacing(particle_radius: float) -> float:
@@ -42,16 +47,77 @@ def rest_lattice_spacing(particle_radius: float) -> float:
     return spacing_of(particle_radius) * FLUID_VOLUME_FACTOR ** (1.0 / 3.0)
 
 
-def _box_scene(name: str, box, fluid_upper, fluid_lower, particle_radius: float, spacing_factor: float,
-               frames: int, frame_rate: float, lattice_spacing: float | None = None) -> Scene:
+def _first_layer_density(clearance: float, particle_radius: float, boundary_spacing: float) -> float:
+    # A flat wall of Akinci samples (z = 0) under rest lattice starting `clearance` above it: the
+    # mean relative density of the first layer's 4 x 4 central columns (at spacing 2 r over
+    # samples 1.5 r apart they cover the lattice's offsets against the samples). The lattice
+    # reaches a support radius beyond them, the wall another one beyond that (its own volumes).
+    spacing = rest_lattice_spacing(particle_radius)
+    support = support_radius_of(particle_radius)
+    half = 2.0 * spacing + 2.0 * support
+    wall = rectangle_samples([-half, -half, 0.0], [2.0 * half, 0.0, 0.0], [0.0, 2.0 * half, 0.0],
+                             boundary_spacing * particle_radius)
+    ticks = spacing * (np.arange(8) - 3.5)
+    fluid = np.stack(np.meshgrid(ticks, ticks, clearance + spacing * np.arange(3), indexing="ij"),
+                     axis=-1).reshape(-1, 3)
+    density, _ = sph_density(fluid, particle_radius, 1.0, wall, akinci_volumes(wall, particle_radius))
+    central = np.all(np.abs(fluid[:, :2]) < 2.0 * spacing, axis=1) & (fluid[:, 2] == clearance)
+    return float(density[central].mean())
+
+
+def wall_rest_clearance(particle_radius: float, boundary_spacing: float) -> float:
+    """Distance from a plane of Akinci boundary samples ``boundary_spacing`` radii apart at which
+    the first layer of a rest-density lattice has rest density (about 2.2 r at 1.5 r).
+
+    Water placed there is neither pushed off the wall nor falls towards it at t = 0; farther
+    away it slumps into the gap, closer the wall over-counts its density.
+    """
+    from scipy.optimize import brentq
+
+    r = float(particle_radius)
+    return float(brentq(lambda c: _first_layer_density(c, r, boundary_spacing) - 1.0, 0.5 * r,
+                        SPACING_PER_RADIUS * r + support_radius_of(r), xtol=1e-4 * r))
+
+
+def _fitted_axis(low: float, high: float, low_wall: bool, high_wall: bool, spacing: float,
+                 clearance: float) -> np.ndarray:
+    # Centres `clearance` from a wall, half a spacing inside a free face; the spacing stretched
+    # (by at most half a spacing over the whole span) so the end layers sit exactly there.
+    first = low + (clearance if low_wall else 0.5 * spacing)
+    last = high - (clearance if high_wall else 0.5 * spacing)
+    if last < first:
+        raise ValueError(f"fluid span {low}..{high} is too thin for its walls (clearance {clearance})")
+    count = int(round((last - first) / spacing)) + 1
+    return np.linspace(first, last, count) if count > 1 else np.array([0.5 * (first + last)])
+
+
+def wall_fitted_lattice(lower, upper, box, particle_radius: float, boundary_spacing: float) -> np.ndarray:
+    """Water filling [lower, upper] inside the box [0, box] at rest: every face on a box wall keeps
+    ``wall_rest_clearance`` to the wall's samples, every other face is a free surface.
+
+    Along x and y the lattice spacing is fitted to the span; along z (floor to free top) it is
+    set so each particle still fills one rest volume, V = s_x s_y s_z (the layer count puts the top
+    cell face nearest ``upper[2]``).
+    """
+    lower, upper, box = (np.asarray(a, dtype=np.float64) for a in (lower, upper, box))
+    spacing = rest_lattice_spacing(particle_radius)
+    clearance = wall_rest_clearance(particle_radius, boundary_spacing)
+    walls = np.isclose(lower, 0.0), np.isclose(upper, box)
+    if not walls[0][2] or walls[1][2]:
+        raise ValueError("a fitted water block stands on the floor (lower z = 0) under a free top (upper z < box)")
+    axes = [_fitted_axis(lower[k], upper[k], walls[0][k], walls[1][k], spacing, clearance) for k in range(2)]
+    steps = [np.diff(a).mean() if len(a) > 1 else spacing for a in axes]
+    step_z = spacing**3 / (steps[0] * steps[1])
+    layers = max(int(round((upper[2] - lower[2] - clearance) / step_z + 0.5)), 1)
+    axes.append(lower[2] + clearance + step_z * np.arange(layers))
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def _box_scene(name: str, box, fluid_upper, particle_radius: float, spacing_factor: float, frames: int,
+               frame_rate: float) -> Scene:
     box = np.asarray(box, dtype=np.float64)
     walls = box_walls(np.zeros(3), box, particle_radius, spacing_factor)
-    # Fluid centres start WALL_CLEARANCE radii from the walls: closer, the Akinci boundary
-    # over-counts density and pushes the first layer off violently at t = 0.
-    spacing = spacing_of(particle_radius) if lattice_spacing is None else lattice_spacing
-    inset = WALL_CLEARANCE * particle_radius - 0.5 * spacing
-    fluid = block_lattice(np.asarray(fluid_lower) + inset, np.minimum(fluid_upper, box - inset), particle_radius,
-                          spacing)
+    fluid = wall_fitted_lattice(np.zeros(3), fluid_upper, box, particle_radius, spacing_factor)
     margin = support_radius_of(particle_radius)
     return Scene(
         name=name, particle_radius=particle_radius, boundary_positions=walls,
@@ -61,17 +127,33 @@ def _box_scene(name: str, box, fluid_upper, fluid_lower, particle_radius: float,
     )
 
 
+def settle(scene: Scene, settings: SolverSettings, duration: float, damping_time: float) -> Scene:
+    """``scene`` with its water simulated for ``duration`` s with velocities damped at
+    ``damping_time`` (s) and then put to rest: nothing is stored from the settling, and the
+    scene's own clock still starts at ``scene.start_time``.
+
+    Gravity switched on at rest density is not an equilibrium: the column first falls and
+    sloshes while its pressure builds up (the constant-density solve's mean-error criterion
+    lets a tall column's upper layers fall during the first steps).
+    """
+    if duration <= 0.0:
+        return scene
+    settling = dataclasses.replace(scene, name=f"{scene.name}-settle", start_time=float(duration), frames=1)
+    simulation = Simulation(settling, settings, damping_time=damping_time)
+    simulation.run(lambda info: None)
+    return dataclasses.replace(scene, fluid_positions=simulation.positions.copy(),
+                               fluid_velocities=np.zeros_like(simulation.positions))
+
+
 def tank_scene(simulation: dict) -> Scene:
-    """Hydrostatic tank from ``simulation.scenes.tank``."""
+    """Hydrostatic tank from ``simulation.scenes.tank``: water at rest density against every wall, settled."""
     p = simulation["scenes"]["tank"]
     box = np.asarray(p["box"], dtype=np.float64)
     if p["water_depth"] > box[2]:
         raise ValueError(f"simulation.scenes.tank.water_depth {p['water_depth']} exceeds the box height {box[2]}")
-    # Water at rest starts at rest density on an isotropic lattice: settling a sparser lattice
-    # would compress it along z only and leave an anisotropic packing.
-    return _box_scene("tank", box, [box[0], box[1], p["water_depth"]], np.zeros(3), p["particle_radius"],
-                      simulation["boundary_spacing"], p["frames"], p["frame_rate"],
-                      rest_lattice_spacing(p["particle_radius"]))
+    scene = _box_scene("tank", box, [box[0], box[1], p["water_depth"]], p["particle_radius"],
+                       simulation["boundary_spacing"], p["frames"], p["frame_rate"])
+    return settle(scene, SolverSettings.from_config(simulation), p["settle_time"], p["settle_damping_time"])
 
 
 def dambreak_geometry(simulation: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -91,8 +173,8 @@ def dambreak_scene(simulation: dict) -> Scene:
     """Dam break from ``simulation.scenes.dambreak``: column at the x = 0, y = 0 corner."""
     p = simulation["scenes"]["dambreak"]
     box, column = dambreak_geometry(simulation)
-    return _box_scene("dambreak", box, column, np.zeros(3), p["particle_radius"], simulation["boundary_spacing"],
-                      p["frames"], p["frame_rate"])
+    return _box_scene("dambreak", box, column, p["particle_radius"], simulation["boundary_spacing"], p["frames"],
+                      p["frame_rate"])
 
 
 def surge_front(positions: np.ndarray, particle_radius: float, front_height: float, floor: float = 0.0) -> float:

@@ -142,9 +142,16 @@ def threads_for(particles: int, available: int, min_particles_per_thread: int) -
 
 
 class Simulation:
-    def __init__(self, scene: Scene, settings: SolverSettings):
+    """A DFSPH run of ``scene``. ``damping_time`` (s), finite only while a scene settles
+    (``riverstudy.sph.scenes.settle``), scales the velocities by exp(-dt / damping_time) after
+    every step; the default infinity leaves the dynamics untouched."""
+
+    def __init__(self, scene: Scene, settings: SolverSettings, damping_time: float = math.inf):
+        if not damping_time > 0:
+            raise ValueError(f"damping_time must be > 0 (infinity: no damping), got {damping_time}")
         self.scene = scene
         self.settings = settings
+        self.damping_time = float(damping_time)
         self.radius = scene.particle_radius
         self.spacing = spacing_of(self.radius)
         self.support = support_radius_of(self.radius)
@@ -299,6 +306,8 @@ class Simulation:
                 pressure = self._solve(DENSITY, dt)
             with self._timed("integration"):
                 fastest = advect(self.positions, self.velocities, dt)
+                if self.damping_time < math.inf:
+                    self.velocities *= math.exp(-dt / self.damping_time)
         self.time += dt
         self.step_index += 1
         self.particle_steps += n

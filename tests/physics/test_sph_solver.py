@@ -24,37 +24,63 @@ def _config(overrides: dict) -> dict:
     return validate_config({"study": {"name": "sphtest"}, "terrain": {}, **overrides})
 
 
+def _column_height(positions: np.ndarray, box: np.ndarray, spacing: float) -> float:
+    """Water height in the tank's interior: the mean over 2-spacing cells (x, y) of the top
+    particle's centre, plus half a spacing (the top of its cell)."""
+    interior = np.all((positions[:, :2] > 2 * spacing) & (positions[:, :2] < box[:2] - 2 * spacing), axis=1)
+    cells = np.floor(positions[interior, :2] / (2 * spacing)).astype(int)
+    _, cell = np.unique(cells, axis=0, return_inverse=True)
+    tops = np.full(cell.max() + 1, -np.inf)
+    np.maximum.at(tops, cell.ravel(), positions[interior, 2])
+    return float(tops.mean() + 0.5 * spacing)
+
+
 @pytest.mark.slow
-def test_hydrostatic_tank_pressure_is_rho_g_depth():
-    config = _config({"simulation": {"viscosity": 0.05, "warm_start": 0.5, "scenes": {"tank": {
-        "box": [0.12, 0.12, 0.2], "water_depth": 0.15, "particle_radius": 0.005, "frames": 13, "frame_rate": 10}}}})
+def test_hydrostatic_tank_is_at_rest_with_pressure_rho_g_depth():
+    """The tank with the DEFAULT solver settings and settling (a small tank: 11 x 11 x 14 particles).
+
+    At rest means at the solver's own noise floor: with the default dt_max and tolerances the
+    constant-density solve leaves a hydrostatic column an RMS speed of about 1 % of sqrt(2 g d)
+    however long it runs (benchmarks/tank_rest.py); water placed 2.5 r from the walls instead
+    slumps into the gap (the column drops about a spacing) and sloshes at 2.5 % after 1 s.
+    """
+    box = np.array([0.12, 0.12, 0.2])
+    depth, radius = 0.15, 0.005
+    config = _config({"simulation": {"scenes": {"tank": {
+        "box": box.tolist(), "water_depth": depth, "particle_radius": radius, "frames": 21, "frame_rate": 10}}}})
     simulation_config = config["simulation"]
     set_threads(2)
     sim = Simulation(tank_scene(simulation_config), SolverSettings.from_config(simulation_config))
-    samples = []
+    rho, g = simulation_config["rest_density"], simulation_config["gravity"]
+    spacing = 2 * radius
+    speed_scale = np.sqrt(2 * g * depth)
+    frames = []
 
     def record(info):
-        if info.index >= 8:  # settled: the last 0.4 s
-            samples.append((info.positions.copy(), sim.pressure(), info.velocities.copy(), info.row))
+        frames.append((info.time, info.positions.copy(), sim.pressure(), info.velocities.copy(), info.row))
 
     sim.run(record, disable_progress=True)
-    rho, g = simulation_config["rest_density"], simulation_config["gravity"]
     tolerance = simulation_config["density_tolerance"]
-    spacing = 2 * 0.005
     fractions = np.linspace(0.3, 0.85, 6)
     ratios = []
-    for positions, pressure, velocities, row in samples:
-        interior = np.all((positions[:, :2] > 3 * spacing) & (positions[:, :2] < 0.12 - 3 * spacing), axis=1)
-        surface = positions[interior, 2].max() + 0.005  # top of the highest interior particle
-        depth = surface - positions[:, 2]
-        column = depth.max()
-        ratios.append([pressure[interior & (np.abs(depth - f * column) < spacing)].mean() / (rho * g * f * column)
-                       for f in fractions])
-        speed = np.linalg.norm(velocities, axis=1)
-        assert np.sqrt(np.mean(speed**2)) < 0.03 * np.sqrt(2 * g * column)  # at rest, up to SPH noise
+    for time, positions, pressure, velocities, row in frames:
+        # The column keeps its placed depth: the fitted lattice's top is within half a layer
+        # of water_depth and its top layer, under-dense, sinks only a fraction of a spacing into
+        # the next; water slumping into gaps at the walls lowers it by a spacing or more.
+        assert abs(_column_height(positions, box, spacing) - depth) < 0.5 * spacing, time
+        if time < 1.0 - 1e-9:
+            continue
+        rms = np.sqrt(np.mean(np.sum(velocities**2, axis=1)))
+        assert rms < 0.02 * speed_scale, (time, rms / speed_scale)  # about twice the noise floor
         assert row["density_error_avg"] <= tolerance
         assert row["frame_density_error_avg"] <= 3 * tolerance
-    # Pressure (time-averaged over the settled frames) against rho g d at each depth.
+        interior = np.all((positions[:, :2] > 3 * spacing) & (positions[:, :2] < box[:2] - 3 * spacing), axis=1)
+        surface = positions[interior, 2].max() + radius  # top of the highest interior particle
+        below = surface - positions[:, 2]
+        column = below.max()
+        ratios.append([pressure[interior & (np.abs(below - f * column) < spacing)].mean() / (rho * g * f * column)
+                       for f in fractions])
+    # Pressure (time-averaged over the frames from 1 s on) against rho g d at each depth.
     errors = np.mean(ratios, axis=0) - 1.0
     assert np.max(np.abs(errors)) < 0.05, errors
 

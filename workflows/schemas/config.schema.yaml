@@ -219,6 +219,8 @@ properties:
               particle_radius: {type: number, exclusiveMinimum: 0, default: 0.005}
               frames: {type: integer, minimum: 1, maximum: 100000, default: 11}
               frame_rate: {type: number, exclusiveMinimum: 0, default: 10.0}
+              settle_time: {type: number, minimum: 0, default: 1.0, description: "seconds the placed water is simulated before t = 0 with its velocities damped (settle_damping_time), then put to rest; nothing of it is stored. Switched on at rest density, gravity makes the column fall and slosh while its pressure builds up; 0 = start from the placed lattice"}
+              settle_damping_time: {type: number, exclusiveMinimum: 0, default: 0.1, description: "e-folding time [s] of the velocity damping while the tank settles"}
           dambreak:
             type: object
             additionalProperties: false
