@@ -156,6 +156,19 @@ def tank_scene(simulation: dict) -> Scene:
     return settle(scene, SolverSettings.from_config(simulation), p["settle_time"], p["settle_damping_time"])
 
 
+def tank_water_height(positions: np.ndarray, box, spacing: float) -> float:
+    """Height of the water in a tank's interior (2 spacings from the side walls): the mean over
+    2-spacing cells in (x, y) of the top particle's centre, plus half a spacing (its cell's top)."""
+    box = np.asarray(box, dtype=np.float64)
+    interior = np.all((positions[:, :2] > 2 * spacing) & (positions[:, :2] < box[:2] - 2 * spacing), axis=1)
+    if not interior.any():
+        raise ValueError(f"no water 2 spacings ({2 * spacing} m) from the side walls of the box {box.tolist()}")
+    _, cell = np.unique(np.floor(positions[interior, :2] / (2 * spacing)).astype(int), axis=0, return_inverse=True)
+    tops = np.full(cell.max() + 1, -np.inf)
+    np.maximum.at(tops, cell.ravel(), positions[interior, 2])
+    return float(tops.mean() + 0.5 * spacing)
+
+
 def dambreak_geometry(simulation: dict) -> tuple[np.ndarray, np.ndarray]:
     """Box size (3,) and water column size (3,) of the dam break."""
     p = simulation["scenes"]["dambreak"]

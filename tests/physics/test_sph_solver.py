@@ -6,7 +6,8 @@ import pytest
 from riverstudy.cli import main
 from riverstudy.config import validate_config
 from riverstudy.io.particles import ParticleSequenceReader
-from riverstudy.sph.scenes import river_scene, tank_scene
+from riverstudy.sph.density import sph_density
+from riverstudy.sph.scenes import river_scene, tank_scene, tank_water_height, wall_rest_clearance
 from riverstudy.sph.solver import Simulation, SimulationUnstable, SolverSettings
 from riverstudy.stage import set_threads
 from riverstudy.terrain.from_config import terrain_from_config
@@ -24,15 +25,27 @@ def _config(overrides: dict) -> dict:
     return validate_config({"study": {"name": "sphtest"}, "terrain": {}, **overrides})
 
 
-def _column_height(positions: np.ndarray, box: np.ndarray, spacing: float) -> float:
-    """Water height in the tank's interior: the mean over 2-spacing cells (x, y) of the top
-    particle's centre, plus half a spacing (the top of its cell)."""
-    interior = np.all((positions[:, :2] > 2 * spacing) & (positions[:, :2] < box[:2] - 2 * spacing), axis=1)
-    cells = np.floor(positions[interior, :2] / (2 * spacing)).astype(int)
-    _, cell = np.unique(cells, axis=0, return_inverse=True)
-    tops = np.full(cell.max() + 1, -np.inf)
-    np.maximum.at(tops, cell.ravel(), positions[interior, 2])
-    return float(tops.mean() + 0.5 * spacing)
+@pytest.mark.parametrize("box, depth, radius", [((0.2, 0.2, 0.3), 0.2, 0.005), ((0.3, 0.17, 0.2), 0.13, 0.007)])
+def test_placed_tank_water_is_at_rest_density_against_every_wall(box, depth, radius):
+    # The default tank and one whose sides are no multiple of the spacing, before settling.
+    config = _config({"simulation": {"scenes": {"tank": {"box": list(box), "water_depth": depth,
+                                                         "particle_radius": radius, "settle_time": 0.0}}}})
+    simulation = config["simulation"]
+    scene = tank_scene(simulation)
+    positions = scene.fluid_positions
+    clearance = wall_rest_clearance(radius, simulation["boundary_spacing"])
+    assert 2.0 * radius < clearance < 2.5 * radius
+    # The same clearance to all five walls (the old placement left one spacing more at the far ones).
+    gaps = [positions[:, 0].min(), positions[:, 1].min(), positions[:, 2].min(),
+            box[0] - positions[:, 0].max(), box[1] - positions[:, 1].max()]
+    np.testing.assert_allclose(gaps, clearance, rtol=1e-9)
+    # Every particle but the free surface layer at rest density, at the walls, edges and corners
+    # too (the old placement: 0.85 at the far walls, 0.61 in the corners).
+    density, _ = sph_density(positions, radius, 1.0, scene.boundary_positions, scene.boundary_volumes)
+    below_top = positions[:, 2] < positions[:, 2].max() - 1e-9
+    assert np.abs(density[below_top] - 1.0).max() < 0.02
+    # The top of its cells within half a layer of the depth asked for.
+    assert abs(tank_water_height(positions, box, 2 * radius) - depth) < 0.5 * 2 * radius
 
 
 @pytest.mark.slow
@@ -67,7 +80,7 @@ def test_hydrostatic_tank_is_at_rest_with_pressure_rho_g_depth():
         # The column keeps its placed depth: the fitted lattice's top is within half a layer
         # of water_depth and its top layer, under-dense, sinks only a fraction of a spacing into
         # the next; water slumping into gaps at the walls lowers it by a spacing or more.
-        assert abs(_column_height(positions, box, spacing) - depth) < 0.5 * spacing, time
+        assert abs(tank_water_height(positions, box, spacing) - depth) < 0.5 * spacing, time
         if time < 1.0 - 1e-9:
             continue
         rms = np.sqrt(np.mean(np.sum(velocities**2, axis=1)))
