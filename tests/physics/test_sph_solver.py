@@ -54,8 +54,9 @@ def test_hydrostatic_tank_is_at_rest_with_pressure_rho_g_depth():
 
     At rest means at the solver's own noise floor: with the default dt_max and tolerances the
     constant-density solve leaves a hydrostatic column an RMS speed of about 1 % of sqrt(2 g d)
-    however long it runs (benchmarks/tank_rest.py); water placed 2.5 r from the walls instead
-    slumps into the gap (the column drops about a spacing) and sloshes at 2.5 % after 1 s.
+    however long it runs (benchmarks/tank_rest.py). Placed as before (2.5 r from the walls, one
+    spacing more at the far ones, no settling) this tank's column dropped 2.5 spacings into the
+    gaps and its RMS speed was 3.6 % at 1 s, 2.0 % at 2 s.
     """
     box = np.array([0.12, 0.12, 0.2])
     depth, radius = 0.15, 0.005
@@ -76,11 +77,16 @@ def test_hydrostatic_tank_is_at_rest_with_pressure_rho_g_depth():
     tolerance = simulation_config["density_tolerance"]
     fractions = np.linspace(0.3, 0.85, 6)
     ratios = []
+    start = tank_water_height(frames[0][1], box, spacing)
     for time, positions, pressure, velocities, row in frames:
-        # The column keeps its placed depth: the fitted lattice's top is within half a layer
-        # of water_depth and its top layer, under-dense, sinks only a fraction of a spacing into
-        # the next; water slumping into gaps at the walls lowers it by a spacing or more.
-        assert abs(tank_water_height(positions, box, spacing) - depth) < 0.5 * spacing, time
+        # The column keeps its depth: the fitted lattice's top lies within half a layer of it
+        # and only its top layer, under-dense, sinks into the hollows of the layer below (0.29
+        # spacing for a square layer on a square one) while the tank settles, before t = 0;
+        # from then on it holds still (hydrostatic compression: the density tolerance times
+        # the depth). Water slumping into gaps at the walls lowers it by spacings.
+        height = tank_water_height(positions, box, spacing)
+        assert abs(height - depth) < 0.5 * spacing, time
+        assert abs(height - start) < 0.1 * spacing, time
         if time < 1.0 - 1e-9:
             continue
         rms = np.sqrt(np.mean(np.sum(velocities**2, axis=1)))

@@ -1,0 +1,163 @@
+"""Is the hydrostatic tank at rest? Column height and RMS speed against time, this code against another.
+
+Runs ``simulation.scenes.tank`` of ``--config`` (the schema's defaults unless given: a
+0.2 x 0.2 m box, 0.2 m of water, r = 0.005 m) with its solver settings for ``--duration``
+simulated seconds, once with this checkout's riverstudy (``ours``) and, with ``--baseline
+DIR``, once with the riverstudy of DIR (e.g. ``git archive main`` unpacked there), each in
+its own process. ``--set key=value`` overrides ``simulation.key`` for both (e.g. ``dt_max=0.0025``
+to see how the noise floor moves with the time step). Each process stores its frames; this
+process reads them and prints per frame:
+
+- ``height``: the water height in the tank's interior minus ``water_depth`` [mm]
+  (``riverstudy.sph.scenes.tank_water_height``: the mean top of the particles' cells);
+- ``rms``: the RMS particle speed in per cent of sqrt(2 g d), d = ``water_depth``.
+
+and a summary per code: the first frame time from which the RMS speed stays below 0.5, 1 and
+2 % (``never`` if it does not by the end), its median over the last second (the noise floor
+once the start is forgotten), and the wall time of the scene's preparation (placement and,
+where the code has one, settling) and of the run. Not a timing benchmark: the runs are not
+repeated, the machine is shared (its load average is printed).
+
+    PYTHONPATH=. python benchmarks/tank_rest.py --baseline /tmp/main-code --duration 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from machine import load_average, machine_line  # noqa: E402
+
+THRESHOLDS = (0.005, 0.01, 0.02)  # RMS speed / sqrt(2 g d)
+
+
+def _raw_config(config_path: str | None, overrides: list[str], duration: float, frame_rate: float) -> dict:
+    """The config as written (each code fills in its own schema's defaults): ``--config``'s file
+    or a bare study, with the overrides and the tank's frames for ``duration``."""
+    import yaml
+
+    raw = yaml.safe_load(Path(config_path).read_text()) if config_path else {"study": {"name": "tank"}, "terrain": {}}
+    simulation = raw.setdefault("simulation", {})
+    for item in overrides:
+        key, _, value = item.partition("=")
+        simulation[key] = yaml.safe_load(value)
+    tank = simulation.setdefault("scenes", {}).setdefault("tank", {})
+    tank.update(frames=int(round(duration * frame_rate)) + 1, frame_rate=frame_rate)
+    return raw
+
+
+def worker(config_json: str, threads: int, out: str) -> None:
+    """Runs in the code under test: only APIs every version has (config, tank_scene, Simulation)."""
+    import time
+
+    from riverstudy.config import validate_config
+    from riverstudy.sph.scenes import tank_scene
+    from riverstudy.sph.solver import Simulation, SolverSettings
+    from riverstudy.stage import set_threads
+
+    config = validate_config(json.loads(config_json))
+    set_threads(threads)
+    started = time.perf_counter()
+    scene = tank_scene(config["simulation"])
+    prepared = time.perf_counter()
+    simulation = Simulation(scene, SolverSettings.from_config(config["simulation"]))
+    times, positions, velocities = [], [], []
+
+    def record(info):
+        times.append(info.time)
+        positions.append(info.positions.copy())
+        velocities.append(info.velocities.copy())
+
+    simulation.run(record, disable_progress=True)
+    np.savez(out, times=np.array(times), positions=np.array(positions, dtype=object),
+             velocities=np.array(velocities, dtype=object),
+             walls=np.array([prepared - started, time.perf_counter() - prepared]))
+
+
+def run_code(name: str, path: Path, raw: dict, threads: int, workdir: Path) -> dict:
+    out = workdir / f"{name}.npz"
+    env = dict(os.environ, PYTHONPATH=str(path.resolve()), NUMBA_NUM_THREADS=str(threads))
+    subprocess.run([sys.executable, __file__, "--worker", json.dumps(raw), "--threads", str(threads), "--out",
+                    str(out)], env=env, check=True)
+    with np.load(out, allow_pickle=True) as data:
+        return {"times": data["times"], "positions": list(data["positions"]), "velocities": list(data["velocities"]),
+                "prepare_wall": float(data["walls"][0]), "run_wall": float(data["walls"][1])}
+
+
+def measures(run: dict, tank: dict, gravity: float) -> tuple[np.ndarray, np.ndarray]:
+    from riverstudy.sph.kernels import spacing_of
+    from riverstudy.sph.scenes import tank_water_height
+
+    spacing = spacing_of(tank["particle_radius"])
+    heights = np.array([tank_water_height(x, tank["box"], spacing) for x in run["positions"]]) - tank["water_depth"]
+    scale = np.sqrt(2.0 * gravity * tank["water_depth"])
+    rms = np.array([np.sqrt(np.mean(np.sum(v**2, axis=1))) for v in run["velocities"]]) / scale
+    return heights, rms
+
+
+def settles_at(times: np.ndarray, rms: np.ndarray, threshold: float) -> str:
+    above = np.flatnonzero(rms >= threshold)
+    if not len(above):
+        return f"{times[0]:.2f} s"
+    return "never" if above[-1] == len(rms) - 1 else f"{times[above[-1] + 1]:.2f} s"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", help="study config (default: the schema's defaults)")
+    parser.add_argument("--baseline", help="checkout (or exported tree) whose riverstudy to compare with")
+    parser.add_argument("--duration", type=float, default=3.0, help="simulated seconds")
+    parser.add_argument("--frame-rate", type=float, default=10.0)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override simulation.KEY")
+    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    parser.add_argument("--out", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.worker:
+        worker(args.worker, args.threads, args.out)
+        return
+
+    from riverstudy.config import validate_config
+
+    raw = _raw_config(args.config, args.set, args.duration, args.frame_rate)
+    simulation = validate_config(json.loads(json.dumps(raw)))["simulation"]
+    tank, gravity = simulation["scenes"]["tank"], float(simulation["gravity"])
+    codes = {"ours": Path(__file__).resolve().parent.parent}
+    if args.baseline:
+        codes["baseline"] = Path(args.baseline)
+    print(machine_line())
+    print(f"load average before: {load_average()}")
+    print(f"tank {tank['box']} m, water depth {tank['water_depth']} m, r = {tank['particle_radius']} m, "
+          f"{args.duration} s, {args.threads} thread(s), overrides {args.set or 'none'}; codes: "
+          + ", ".join(f"{name} = {path}" for name, path in codes.items()))
+    results = {}
+    with tempfile.TemporaryDirectory() as workdir:
+        for name, path in codes.items():
+            run = run_code(name, path, raw, args.threads, Path(workdir))
+            results[name] = (run, *measures(run, tank, gravity))
+    print(f"load average after: {load_average()}")
+    names = list(results)
+    print(f"{'t [s]':>6}" + "".join(f"{name + ' height-d [mm]':>24}{name + ' rms [%]':>18}" for name in names))
+    times = results[names[0]][0]["times"]
+    for k, t in enumerate(times):
+        print(f"{t:>6.2f}" + "".join(f"{1000 * results[n][1][k]:>+24.2f}{100 * results[n][2][k]:>18.3f}" for n in names))
+    for name in names:
+        run, heights, rms = results[name]
+        last = run["times"] >= run["times"][-1] - 1.0 + 1e-9
+        stays = ", ".join(f"< {100 * c:g} % from {settles_at(run['times'], rms, c)}" for c in THRESHOLDS)
+        print(f"{name}: {len(run['positions'][0])} particles; rms {stays}; median rms over the last second "
+              f"{100 * np.median(rms[last]):.3f} %; height {1000 * heights[-1]:+.2f} mm at the end; wall "
+              f"{run['prepare_wall']:.1f} s preparing, {run['run_wall']:.1f} s running")
+
+
+if __name__ == "__main__":
+    main()
