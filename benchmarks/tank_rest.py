@@ -12,7 +12,9 @@ process reads them and prints per frame:
   (``riverstudy.sph.scenes.tank_water_height``: the mean top of the particles' cells);
 - ``rms``: the RMS particle speed in per cent of sqrt(2 g d), d = ``water_depth``.
 
-and a summary per code: the first frame time from which the RMS speed stays below 0.5, 1 and
+then the rest clearance of a flat Akinci wall (``wall_rest_clearance``) and the density of the
+water each code starts from at t = 0 (after settling where the code settles), and a summary
+per code: the first frame time from which the RMS speed stays below 0.5, 1 and
 2 % (``never`` if it does not by the end), its median over the last second (the noise floor
 once the start is forgotten), and the wall time of the scene's preparation (placement and,
 where the code has one, settling) and of the run. Not a timing benchmark: the runs are not
@@ -79,8 +81,8 @@ def worker(config_json: str, threads: int, out: str) -> None:
 
     simulation.run(record, disable_progress=True)
     np.savez(out, times=np.array(times), positions=np.array(positions, dtype=object),
-             velocities=np.array(velocities, dtype=object),
-             walls=np.array([prepared - started, time.perf_counter() - prepared]))
+             velocities=np.array(velocities, dtype=object), boundary=scene.boundary_positions,
+             boundary_volumes=scene.boundary_volumes, walls=np.array([prepared - started, time.perf_counter() - prepared]))
 
 
 def run_code(name: str, path: Path, raw: dict, threads: int, workdir: Path) -> dict:
@@ -90,6 +92,7 @@ def run_code(name: str, path: Path, raw: dict, threads: int, workdir: Path) -> d
                     str(out)], env=env, check=True)
     with np.load(out, allow_pickle=True) as data:
         return {"times": data["times"], "positions": list(data["positions"]), "velocities": list(data["velocities"]),
+                "boundary": data["boundary"], "boundary_volumes": data["boundary_volumes"],
                 "prepare_wall": float(data["walls"][0]), "run_wall": float(data["walls"][1])}
 
 
@@ -102,6 +105,32 @@ def measures(run: dict, tank: dict, gravity: float) -> tuple[np.ndarray, np.ndar
     scale = np.sqrt(2.0 * gravity * tank["water_depth"])
     rms = np.array([np.sqrt(np.mean(np.sum(v**2, axis=1))) for v in run["velocities"]]) / scale
     return heights, rms
+
+
+def start_density(run: dict, tank: dict) -> str:
+    """The density (rest = 1) of the water at t = 0 with the run's own boundary: below the top layer
+    its range, and the mean of the layer nearest each wall (x = 0, x = X, y = 0, y = Y, floor)."""
+    from riverstudy.sph.density import sph_density
+    from riverstudy.sph.kernels import spacing_of
+
+    positions, box, radius = run["positions"][0], np.asarray(tank["box"]), tank["particle_radius"]
+    density, _ = sph_density(positions, radius, 1.0, run["boundary"], run["boundary_volumes"])
+    below = positions[:, 2] < positions[:, 2].max() - 0.5 * spacing_of(radius)
+    gaps = np.column_stack([positions[:, 0], box[0] - positions[:, 0], positions[:, 1], box[1] - positions[:, 1],
+                            positions[:, 2]])
+    layers = [density[gaps[:, k] < gaps[:, k].min() + 0.5 * spacing_of(radius)].mean() for k in range(5)]
+    return (f"{density[below].min():.3f}..{density[below].max():.3f} below the top layer; wall layers "
+            + " ".join(f"{name} {value:.3f} ({gaps[:, k].min() / radius:.2f} r)"
+                       for k, (name, value) in enumerate(zip(("x=0", "x=X", "y=0", "y=Y", "floor"), layers))))
+
+
+def print_wall_clearance(radius: float) -> None:
+    from riverstudy.sph.scenes import wall_layer_density, wall_rest_clearance
+
+    print("rest clearance of a flat wall (this code): " + ", ".join(
+        f"{wall_rest_clearance(radius, b) / radius:.3f} r at boundary spacing {b} r" for b in (1.0, 1.5, 2.0)))
+    print("its first layer's density at 1.5 r spacing: " + ", ".join(
+        f"{wall_layer_density(c * radius, radius, 1.5):.3f} at {c} r" for c in (2.0, 2.2, 2.5, 3.5)))
 
 
 def settles_at(times: np.ndarray, rms: np.ndarray, threshold: float) -> str:
@@ -145,11 +174,14 @@ def main() -> None:
             run = run_code(name, path, raw, args.threads, Path(workdir))
             results[name] = (run, *measures(run, tank, gravity))
     print(f"load average after: {load_average()}")
+    print_wall_clearance(tank["particle_radius"])
+    for name, (run, _, _) in results.items():
+        print(f"{name} at t = 0, density: {start_density(run, tank)}")
     names = list(results)
-    print(f"{'t [s]':>6}" + "".join(f"{name + ' height-d [mm]':>24}{name + ' rms [%]':>18}" for name in names))
+    print(f"{'t [s]':>7}" + "".join(f"{name + ' height-d [mm]':>24}{name + ' rms [%]':>18}" for name in names))
     times = results[names[0]][0]["times"]
     for k, t in enumerate(times):
-        print(f"{t:>6.2f}" + "".join(f"{1000 * results[n][1][k]:>+24.2f}{100 * results[n][2][k]:>18.3f}" for n in names))
+        print(f"{t:>7.3f}" + "".join(f"{1000 * results[n][1][k]:>+24.2f}{100 * results[n][2][k]:>18.3f}" for n in names))
     for name in names:
         run, heights, rms = results[name]
         last = run["times"] >= run["times"][-1] - 1.0 + 1e-9

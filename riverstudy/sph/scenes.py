@@ -2,7 +2,8 @@
 
 - ``river_scene``: terrain band boundary, inlet plate and domain walls, a layer emitter at
   the terrain's inflow cross-section, an outlet plane at ``terrain.outlet_s``.
-- ``tank_scene``: water at rest in a box (hydrostatic validation).
+- ``tank_scene``: water at rest in a box (hydrostatic validation): placed at the walls' rest
+  clearance (``wall_fitted_lattice``), then settled before t = 0 (``settle``).
 - ``dambreak_scene``: a column of width a and height 2 a against the x = 0 wall, released
   at t = 0; ``surge_front`` measures the front (largest x of water touching the floor).
 """
@@ -47,11 +48,12 @@ def rest_lattice_spacing(particle_radius: float) -> float:
     return spacing_of(particle_radius) * FLUID_VOLUME_FACTOR ** (1.0 / 3.0)
 
 
-def _first_layer_density(clearance: float, particle_radius: float, boundary_spacing: float) -> float:
-    # A flat wall of Akinci samples (z = 0) under rest lattice starting `clearance` above it: the
-    # mean relative density of the first layer's 4 x 4 central columns (at spacing 2 r over
-    # samples 1.5 r apart they cover the lattice's offsets against the samples). The lattice
-    # reaches a support radius beyond them, the wall another one beyond that (its own volumes).
+def wall_layer_density(clearance: float, particle_radius: float, boundary_spacing: float) -> float:
+    """Relative density of the first layer of a rest lattice ``clearance`` from a flat wall of
+    Akinci samples ``boundary_spacing`` radii apart (the mean over its 4 x 4 central columns:
+    at spacing 2 r over samples 1.5 r apart they cover the lattice's offsets against the samples)."""
+    # The lattice reaches a support radius beyond those columns, the wall another one beyond
+    # that (for the samples' own Akinci volumes).
     spacing = rest_lattice_spacing(particle_radius)
     support = support_radius_of(particle_radius)
     half = 2.0 * spacing + 2.0 * support
@@ -75,7 +77,7 @@ def wall_rest_clearance(particle_radius: float, boundary_spacing: float) -> floa
     from scipy.optimize import brentq
 
     r = float(particle_radius)
-    return float(brentq(lambda c: _first_layer_density(c, r, boundary_spacing) - 1.0, 0.5 * r,
+    return float(brentq(lambda c: wall_layer_density(c, r, boundary_spacing) - 1.0, 0.5 * r,
                         SPACING_PER_RADIUS * r + support_radius_of(r), xtol=1e-4 * r))
 
 
