@@ -4,7 +4,10 @@ Runs ``simulation.scenes.tank`` of ``--config`` (the schema's defaults unless gi
 0.2 x 0.2 m box, 0.2 m of water, r = 0.005 m) with its solver settings for ``--duration``
 simulated seconds, once with this checkout's riverstudy (``ours``) and, with ``--baseline
 DIR``, once with the riverstudy of DIR (e.g. ``git archive main`` unpacked there), each in
-its own process. ``--set key=value`` overrides ``simulation.key`` for both (e.g. ``dt_max=0.0025``
+its own process, and with ``--splishsplash`` once with pySPlisHSPlasH (Akinci boundary
+particles, its own fluid-block placement: centres one particle diameter inside the box; the
+same solver settings, mapped from the config as in ``dambreak_vs_splishsplash.py``; run the
+script with the interpreter that has pySPlisHSPlasH, see README). ``--set key=value`` overrides ``simulation.key`` for both (e.g. ``dt_max=0.0025``
 to see how the noise floor moves with the time step). Each process stores its frames; this
 process reads them and prints per frame:
 
@@ -21,6 +24,7 @@ where the code has one, settling) and of the run. Not a timing benchmark: the ru
 repeated, the machine is shared (its load average is printed).
 
     PYTHONPATH=. python benchmarks/tank_rest.py --baseline /tmp/main-code --duration 3
+    PYTHONPATH=. /tmp/venv-sph/bin/python benchmarks/tank_rest.py --splishsplash --duration 3
 """
 
 from __future__ import annotations
@@ -85,11 +89,86 @@ def worker(config_json: str, threads: int, out: str) -> None:
              boundary_volumes=scene.boundary_volumes, walls=np.array([prepared - started, time.perf_counter() - prepared]))
 
 
+def worker_splishsplash(config_json: str, threads: int, out: str) -> None:
+    """The tank in pySPlisHSPlasH (y up; its box centred on x = z = 0), frames stored in our axes."""
+    import time
+
+    import pysplishsplash as sph
+
+    from riverstudy.config import validate_config
+
+    simulation = validate_config(json.loads(config_json))["simulation"]
+    tank = simulation["scenes"]["tank"]
+    (bx, by, bz), depth = tank["box"], tank["water_depth"]
+    workdir = Path(out).parent / "splishsplash"
+    workdir.mkdir()
+    scene = {
+        "Configuration": {
+            "particleRadius": tank["particle_radius"], "simulationMethod": 4, "gravitation": [0, -simulation["gravity"], 0],
+            "timeStepSize": simulation["dt_max"], "cflMethod": 1, "cflFactor": simulation["cfl"] / 0.4,
+            "cflMinTimeStepSize": simulation["dt_min"], "cflMaxTimeStepSize": simulation["dt_max"],
+            "boundaryHandlingMethod": 0,  # Akinci 2012 boundary particles, as ours
+            "DFSPH": {"minIterations": simulation["min_iterations"], "maxIterations": simulation["max_iterations"],
+                      "maxError": 100 * simulation["density_tolerance"],
+                      "maxIterationsV": simulation["divergence_max_iterations"],
+                      "maxErrorV": 100 * simulation["divergence_tolerance"],
+                      "enableDivergenceSolver": simulation["divergence_solve"]},
+        },
+        "Materials": [{"id": "Fluid", "density0": simulation["rest_density"], "viscosityMethod": 0,
+                       "xsph": simulation["viscosity"]}],
+        "RigidBodies": [{"geometryFile": str(Path(sys.executable).parent / "data" / "models" / "UnitBox.obj"),
+                         "translation": [0, bz / 2, 0], "scale": [bx, bz, by], "isDynamic": False, "isWall": True,
+                         "mapInvert": True, "mapThickness": 0.0, "mapResolution": [20, 30, 20]}],
+        "FluidBlocks": [{"denseMode": 0, "start": [-bx / 2, 0.0, -by / 2], "end": [bx / 2, depth, by / 2]}],
+    }
+    (workdir / "tank.json").write_text(json.dumps(scene))
+    frame_times = np.arange(tank["frames"]) / tank["frame_rate"]
+    times, positions, velocities = [], [], []
+
+    def to_ours(field, shift):  # ours (x, y, z) = SPlisHSPlasH (x, z, y) + shift
+        return field[:, [0, 2, 1]] + shift
+
+    def record():
+        model = sph.Simulation.getCurrent().getFluidModel(0)
+        n = model.numActiveParticles()
+        times.append(sph.TimeManager.getCurrent().getTime())
+        positions.append(to_ours(np.asarray(model.getFieldBuffer("position"))[:n].astype(np.float64),
+                                 np.array([bx / 2, by / 2, 0.0])))
+        velocities.append(to_ours(np.asarray(model.getFieldBuffer("velocity"))[:n].astype(np.float64), 0.0))
+
+    def on_step():  # after each step: store the state at each frame time passed
+        if len(times) < len(frame_times) and sph.TimeManager.getCurrent().getTime() >= frame_times[len(times)] - 1e-9:
+            record()
+
+    base = sph.Exec.SimulatorBase()
+    started = time.perf_counter()
+    base.init(sceneFile=str(workdir / "tank.json"), useCache=False, outputDir=str(workdir / "out"), initialPause=False,
+              useGui=False, stopAt=float(frame_times[-1]))
+    base.setTimeStepCB(on_step)
+    prepared = time.perf_counter()
+    base.run()  # its fluid exists only once it runs: the first frame is the state after its first step
+    from riverstudy.sph.boundary import akinci_volumes, box_walls
+
+    # Its boundary samples are not exposed: the starting density is taken against our walls of the same box.
+    walls = box_walls(np.zeros(3), tank["box"], tank["particle_radius"], simulation["boundary_spacing"])
+    np.savez(out, times=np.array(times), positions=np.array(positions, dtype=object),
+             velocities=np.array(velocities, dtype=object), boundary=walls,
+             boundary_volumes=akinci_volumes(walls, tank["particle_radius"]),
+             walls=np.array([prepared - started, time.perf_counter() - prepared]))
+
+
 def run_code(name: str, path: Path, raw: dict, threads: int, workdir: Path) -> dict:
     out = workdir / f"{name}.npz"
-    env = dict(os.environ, PYTHONPATH=str(path.resolve()), NUMBA_NUM_THREADS=str(threads))
-    subprocess.run([sys.executable, __file__, "--worker", json.dumps(raw), "--threads", str(threads), "--out",
-                    str(out)], env=env, check=True)
+    env = dict(os.environ, PYTHONPATH=str(path.resolve()), NUMBA_NUM_THREADS=str(threads), OMP_NUM_THREADS=str(threads),
+               OMP_WAIT_POLICY=os.environ.get("OMP_WAIT_POLICY", "PASSIVE"))
+    kind = ["--worker"]
+    if name == "splishsplash":
+        from dambreak_vs_splishsplash import gl_dispatch
+
+        env["LD_PRELOAD"] = gl_dispatch()
+        kind = ["--splishsplash-worker"]
+    subprocess.run([sys.executable, __file__, *kind, json.dumps(raw), "--threads", str(threads), "--out", str(out)],
+                   env=env, check=True)
     with np.load(out, allow_pickle=True) as data:
         return {"times": data["times"], "positions": list(data["positions"]), "velocities": list(data["velocities"]),
                 "boundary": data["boundary"], "boundary_volumes": data["boundary_volumes"],
@@ -148,11 +227,16 @@ def main() -> None:
     parser.add_argument("--frame-rate", type=float, default=10.0)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override simulation.KEY")
+    parser.add_argument("--splishsplash", action="store_true", help="also run the tank in pySPlisHSPlasH")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
+    parser.add_argument("--splishsplash-worker", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
         worker(args.worker, args.threads, args.out)
+        return
+    if args.splishsplash_worker:
+        worker_splishsplash(args.splishsplash_worker, args.threads, args.out)
         return
 
     from riverstudy.config import validate_config
@@ -163,6 +247,8 @@ def main() -> None:
     codes = {"ours": Path(__file__).resolve().parent.parent}
     if args.baseline:
         codes["baseline"] = Path(args.baseline)
+    if args.splishsplash:
+        codes["splishsplash"] = codes["ours"]  # its worker needs our config code only
     print(machine_line())
     print(f"load average before: {load_average()}")
     print(f"tank {tank['box']} m, water depth {tank['water_depth']} m, r = {tank['particle_radius']} m, "
@@ -176,12 +262,13 @@ def main() -> None:
     print(f"load average after: {load_average()}")
     print_wall_clearance(tank["particle_radius"])
     for name, (run, _, _) in results.items():
-        print(f"{name} at t = 0, density: {start_density(run, tank)}")
+        against = " (after its first step, against our walls of the box)" if name == "splishsplash" else ""
+        print(f"{name} at t = 0{against}, density: {start_density(run, tank)}")
     names = list(results)
-    print(f"{'t [s]':>7}" + "".join(f"{name + ' height-d [mm]':>24}{name + ' rms [%]':>18}" for name in names))
+    print(f"{'t [s]':>7}" + "".join(f"{name + ' height-d [mm]':>28}{name + ' rms [%]':>22}" for name in names))
     times = results[names[0]][0]["times"]
     for k, t in enumerate(times):
-        print(f"{t:>7.3f}" + "".join(f"{1000 * results[n][1][k]:>+24.2f}{100 * results[n][2][k]:>18.3f}" for n in names))
+        print(f"{t:>7.3f}" + "".join(f"{1000 * results[n][1][k]:>+28.2f}{100 * results[n][2][k]:>22.3f}" for n in names))
     for name in names:
         run, heights, rms = results[name]
         last = run["times"] >= run["times"][-1] - 1.0 + 1e-9
