@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 
 import numpy as np
 
@@ -19,6 +20,8 @@ from riverstudy.sph.emitter import LayerEmitter
 from riverstudy.sph.density import sph_density
 from riverstudy.sph.kernels import FLUID_VOLUME_FACTOR, SPACING_PER_RADIUS, spacing_of, support_radius_of
 from riverstudy.sph.solver import Scene, Simulation, SolverSettings
+
+log = logging.getLogger(__name__)
 
 
 def block_lattice(lower, upper, particle_radius: float, spacing: float | None = None) -> np.ndarray:
@@ -94,8 +97,9 @@ def _fitted_axis(low: float, high: float, low_wall: bool, high_wall: bool, spaci
 
 
 def wall_fitted_lattice(lower, upper, box, particle_radius: float, boundary_spacing: float) -> np.ndarray:
-    """Water filling [lower, upper] inside the box [0, box] at rest: every face on a box wall keeps
-    ``wall_rest_clearance`` to the wall's samples, every other face is a free surface.
+    """Water filling [lower, upper] inside the open box [0, box] (``box_walls``: floor and four
+    sides) at rest: every face on a wall keeps ``wall_rest_clearance`` to the wall's samples,
+    every other face, and the top, is a free surface.
 
     Along x and y the lattice spacing is fitted to the span; along z (floor to free top) it is
     set so each particle still fills one rest volume, V = s_x s_y s_z (the layer count puts the top
@@ -105,8 +109,8 @@ def wall_fitted_lattice(lower, upper, box, particle_radius: float, boundary_spac
     spacing = rest_lattice_spacing(particle_radius)
     clearance = wall_rest_clearance(particle_radius, boundary_spacing)
     walls = np.isclose(lower, 0.0), np.isclose(upper, box)
-    if not walls[0][2] or walls[1][2]:
-        raise ValueError("a fitted water block stands on the floor (lower z = 0) under a free top (upper z < box)")
+    if not walls[0][2]:
+        raise ValueError(f"a fitted water block stands on the floor (lower z = 0), not at z = {lower[2]}")
     axes = [_fitted_axis(lower[k], upper[k], walls[0][k], walls[1][k], spacing, clearance) for k in range(2)]
     steps = [np.diff(a).mean() if len(a) > 1 else spacing for a in axes]
     step_z = spacing**3 / (steps[0] * steps[1])
@@ -140,6 +144,8 @@ def settle(scene: Scene, settings: SolverSettings, duration: float, damping_time
     """
     if duration <= 0.0:
         return scene
+    log.info("%s: settling %d particles for %g s (velocities damped at %g s)", scene.name, len(scene.fluid_positions),
+             duration, damping_time)
     settling = dataclasses.replace(scene, name=f"{scene.name}-settle", start_time=float(duration), frames=1)
     simulation = Simulation(settling, settings, damping_time=damping_time)
     simulation.run(lambda info: None)
