@@ -167,8 +167,10 @@ def run_code(name: str, path: Path, raw: dict, threads: int, workdir: Path) -> d
 
         env["LD_PRELOAD"] = gl_dispatch()
         kind = ["--splishsplash-worker"]
-    subprocess.run([sys.executable, __file__, *kind, json.dumps(raw), "--threads", str(threads), "--out", str(out)],
-                   env=env, check=True)
+    result = subprocess.run([sys.executable, __file__, *kind, json.dumps(raw), "--threads", str(threads), "--out",
+                             str(out)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if result.returncode != 0:  # its log (SPlisHSPlasH's is long) only when it failed
+        raise SystemExit(f"{name} worker failed ({result.returncode}):\n{result.stdout[-3000:]}")
     with np.load(out, allow_pickle=True) as data:
         return {"times": data["times"], "positions": list(data["positions"]), "velocities": list(data["velocities"]),
                 "boundary": data["boundary"], "boundary_volumes": data["boundary_volumes"],
