@@ -19,7 +19,7 @@ then the rest clearance of a flat Akinci wall (``wall_rest_clearance``) and the 
 water each code starts from at t = 0 (after settling where the code settles), and a summary
 per code: the first frame time from which the RMS speed stays below 0.5, 1 and
 2 % (``never`` if it does not by the end), its median over the last second (the noise floor
-once the start is forgotten), and the wall time of the scene's preparation (placement and,
+once the start is forgotten), the steps and pressure iterations a step, and the wall time of the scene's preparation (placement and,
 where the code has one, settling) and of the run. Not a timing benchmark: the runs are not
 repeated, the machine is shared (its load average is printed).
 
@@ -83,9 +83,12 @@ def worker(config_json: str, threads: int, out: str) -> None:
         positions.append(info.positions.copy())
         velocities.append(info.velocities.copy())
 
-    simulation.run(record, disable_progress=True)
+    rows = simulation.run(record, disable_progress=True)
+    steps = sum(row["steps"] for row in rows[1:])
+    iterations = sum(row["pressure_iterations"] * row["steps"] for row in rows[1:]) / max(steps, 1)
     np.savez(out, times=np.array(times), positions=np.array(positions, dtype=object),
-             velocities=np.array(velocities, dtype=object), boundary=scene.boundary_positions,
+             velocities=np.array(velocities, dtype=object), iterations=np.array([iterations, steps]),
+             boundary=scene.boundary_positions,
              boundary_volumes=scene.boundary_volumes, walls=np.array([prepared - started, time.perf_counter() - prepared]))
 
 
@@ -136,7 +139,10 @@ def worker_splishsplash(config_json: str, threads: int, out: str) -> None:
                                  np.array([bx / 2, by / 2, 0.0])))
         velocities.append(to_ours(np.asarray(model.getFieldBuffer("velocity"))[:n].astype(np.float64), 0.0))
 
+    iterations = []
+
     def on_step():  # after each step: store the state at each frame time passed
+        iterations.append(sph.Simulation.getCurrent().getTimeStep().getValueInt(sph.TimeStepDFSPH.SOLVER_ITERATIONS))
         if len(times) < len(frame_times) and sph.TimeManager.getCurrent().getTime() >= frame_times[len(times)] - 1e-9:
             record()
 
@@ -152,7 +158,8 @@ def worker_splishsplash(config_json: str, threads: int, out: str) -> None:
     # Its boundary samples are not exposed: the starting density is taken against our walls of the same box.
     walls = box_walls(np.zeros(3), tank["box"], tank["particle_radius"], simulation["boundary_spacing"])
     np.savez(out, times=np.array(times), positions=np.array(positions, dtype=object),
-             velocities=np.array(velocities, dtype=object), boundary=walls,
+             velocities=np.array(velocities, dtype=object), iterations=np.array([np.mean(iterations), len(iterations)]),
+             boundary=walls,
              boundary_volumes=akinci_volumes(walls, tank["particle_radius"]),
              walls=np.array([prepared - started, time.perf_counter() - prepared]))
 
@@ -174,6 +181,7 @@ def run_code(name: str, path: Path, raw: dict, threads: int, workdir: Path) -> d
     with np.load(out, allow_pickle=True) as data:
         return {"times": data["times"], "positions": list(data["positions"]), "velocities": list(data["velocities"]),
                 "boundary": data["boundary"], "boundary_volumes": data["boundary_volumes"],
+                "pressure_iterations": float(data["iterations"][0]), "steps": int(data["iterations"][1]),
                 "prepare_wall": float(data["walls"][0]), "run_wall": float(data["walls"][1])}
 
 
@@ -276,7 +284,8 @@ def main() -> None:
         last = run["times"] >= run["times"][-1] - 1.0 + 1e-9
         stays = ", ".join(f"< {100 * c:g} % from {settles_at(run['times'], rms, c)}" for c in THRESHOLDS)
         print(f"{name}: {len(run['positions'][0])} particles; rms {stays}; median rms over the last second "
-              f"{100 * np.median(rms[last]):.3f} %; height {1000 * heights[-1]:+.2f} mm at the end; wall "
+              f"{100 * np.median(rms[last]):.3f} %; height {1000 * heights[-1]:+.2f} mm at the end; "
+              f"{run['steps']} steps, {run['pressure_iterations']:.1f} pressure iterations a step; wall "
               f"{run['prepare_wall']:.1f} s preparing, {run['run_wall']:.1f} s running")
 
 
