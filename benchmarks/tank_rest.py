@@ -1,27 +1,29 @@
-"""Is the hydrostatic tank at rest? Column height and RMS speed against time, this code against another.
+"""Is the hydrostatic tank at rest? Column height and RMS speed against time, this code against others.
 
 Runs ``simulation.scenes.tank`` of ``--config`` (the schema's defaults unless given: a
-0.2 x 0.2 m box, 0.2 m of water, r = 0.005 m) with its solver settings for ``--duration``
-simulated seconds, once with this checkout's riverstudy (``ours``) and, with ``--baseline
-DIR``, once with the riverstudy of DIR (e.g. ``git archive main`` unpacked there), each in
-its own process, and with ``--splishsplash`` once with pySPlisHSPlasH (Akinci boundary
-particles, its own fluid-block placement: centres one particle diameter inside the box; the
-same solver settings, mapped from the config as in ``dambreak_vs_splishsplash.py``; run the
-script with the interpreter that has pySPlisHSPlasH, see README). ``--set key=value`` overrides ``simulation.key`` for both (e.g. ``dt_max=0.0025``
-to see how the noise floor moves with the time step). Each process stores its frames; this
-process reads them and prints per frame:
+0.2 x 0.2 x 0.3 m box, 0.2 m of water, r = 0.005 m) with its solver settings for
+``--duration`` simulated seconds, once with this checkout's riverstudy (``ours``); with
+``--baseline DIR`` once with the riverstudy of DIR (e.g. ``git archive main`` unpacked
+there); with ``--splishsplash`` once with pySPlisHSPlasH (Akinci boundary particles, its own
+fluid-block placement: centres one particle diameter inside the box; the same solver
+settings, mapped from the config as in ``dambreak_vs_splishsplash.py``; run the script with
+the interpreter that has pySPlisHSPlasH, see the README). Each runs in its own process.
+``--set key=value`` overrides ``simulation.key`` for all (e.g. ``dt_max=0.0025``, to see how
+the noise floor moves with the time step). Each process stores its frames; this one reads
+them and prints the rest clearance of a flat Akinci wall (``wall_rest_clearance``), the
+density of the water each code starts from at t = 0 (after settling where the code settles),
+and per frame:
 
 - ``height``: the water height in the tank's interior minus ``water_depth`` [mm]
   (``riverstudy.sph.scenes.tank_water_height``: the mean top of the particles' cells);
-- ``rms``: the RMS particle speed in per cent of sqrt(2 g d), d = ``water_depth``.
+- ``rms``: the RMS particle speed in per cent of sqrt(2 g d), d = ``water_depth``;
 
-then the rest clearance of a flat Akinci wall (``wall_rest_clearance``) and the density of the
-water each code starts from at t = 0 (after settling where the code settles), and a summary
-per code: the first frame time from which the RMS speed stays below 0.5, 1 and
-2 % (``never`` if it does not by the end), its median over the last second (the noise floor
-once the start is forgotten), the steps and pressure iterations a step, and the wall time of the scene's preparation (placement and,
-where the code has one, settling) and of the run. Not a timing benchmark: the runs are not
-repeated, the machine is shared (its load average is printed).
+then per code: the first frame time from which the RMS speed stays below 0.5, 1 and 2 %
+(``never`` if it does not by the end), its median over the last second (the noise floor once
+the start is forgotten), the steps and pressure iterations a step, and the wall time of the
+scene's preparation (placement and, where the code has one, settling) and of the run. Not a
+timing benchmark: the runs are not repeated, the machine is shared (its load average is
+printed).
 
     PYTHONPATH=. python benchmarks/tank_rest.py --baseline /tmp/main-code --duration 3
     PYTHONPATH=. /tmp/venv-sph/bin/python benchmarks/tank_rest.py --splishsplash --duration 3
