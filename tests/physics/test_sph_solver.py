@@ -6,7 +6,8 @@ import pytest
 from riverstudy.cli import main
 from riverstudy.config import validate_config
 from riverstudy.io.particles import ParticleSequenceReader
-from riverstudy.sph.scenes import river_scene, tank_scene
+from riverstudy.sph.density import sph_density
+from riverstudy.sph.scenes import river_scene, tank_scene, tank_water_height, wall_rest_clearance
 from riverstudy.sph.solver import Simulation, SimulationUnstable, SolverSettings
 from riverstudy.stage import set_threads
 from riverstudy.terrain.from_config import terrain_from_config
@@ -24,37 +25,81 @@ def _config(overrides: dict) -> dict:
     return validate_config({"study": {"name": "sphtest"}, "terrain": {}, **overrides})
 
 
+@pytest.mark.parametrize("box, depth, radius", [((0.2, 0.2, 0.3), 0.2, 0.005), ((0.3, 0.17, 0.2), 0.13, 0.007)])
+def test_placed_tank_water_is_at_rest_density_against_every_wall(box, depth, radius):
+    # The default tank and one whose sides are no multiple of the spacing, before settling.
+    config = _config({"simulation": {"scenes": {"tank": {"box": list(box), "water_depth": depth,
+                                                         "particle_radius": radius, "settle_time": 0.0}}}})
+    simulation = config["simulation"]
+    scene = tank_scene(simulation)
+    positions = scene.fluid_positions
+    clearance = wall_rest_clearance(radius, simulation["boundary_spacing"])
+    assert 2.0 * radius < clearance < 2.5 * radius
+    # The same clearance to all five walls (the old placement left one spacing more at the far ones).
+    gaps = [positions[:, 0].min(), positions[:, 1].min(), positions[:, 2].min(),
+            box[0] - positions[:, 0].max(), box[1] - positions[:, 1].max()]
+    np.testing.assert_allclose(gaps, clearance, rtol=1e-9)
+    # Every particle but the free surface layer at rest density, at the walls, edges and corners
+    # too (the old placement: 0.85 at the far walls, 0.61 in the corners).
+    density, _ = sph_density(positions, radius, 1.0, scene.boundary_positions, scene.boundary_volumes)
+    below_top = positions[:, 2] < positions[:, 2].max() - 1e-9
+    assert np.abs(density[below_top] - 1.0).max() < 0.02
+    # The top of its cells within half a layer of the depth asked for.
+    assert abs(tank_water_height(positions, box, 2 * radius) - depth) < 0.5 * 2 * radius
+
+
 @pytest.mark.slow
-def test_hydrostatic_tank_pressure_is_rho_g_depth():
-    config = _config({"simulation": {"viscosity": 0.05, "warm_start": 0.5, "scenes": {"tank": {
-        "box": [0.12, 0.12, 0.2], "water_depth": 0.15, "particle_radius": 0.005, "frames": 13, "frame_rate": 10}}}})
+def test_hydrostatic_tank_is_at_rest_with_pressure_rho_g_depth():
+    """The tank with the DEFAULT solver settings and settling (a small tank: 11 x 11 x 14 particles).
+
+    At rest means at the solver's own noise floor: with the default dt_max and tolerances the
+    constant-density solve leaves a hydrostatic column an RMS speed of about 1 % of sqrt(2 g d)
+    however long it runs (benchmarks/tank_rest.py). Placed as before (2.5 r from the walls, one
+    spacing more at the far ones, no settling) this tank's column dropped 2.5 spacings into the
+    gaps and its RMS speed was 3.6 % at 1 s, 2.0 % at 2 s.
+    """
+    box = np.array([0.12, 0.12, 0.2])
+    depth, radius = 0.15, 0.005
+    config = _config({"simulation": {"scenes": {"tank": {
+        "box": box.tolist(), "water_depth": depth, "particle_radius": radius, "frames": 21, "frame_rate": 10}}}})
     simulation_config = config["simulation"]
     set_threads(2)
     sim = Simulation(tank_scene(simulation_config), SolverSettings.from_config(simulation_config))
-    samples = []
+    rho, g = simulation_config["rest_density"], simulation_config["gravity"]
+    spacing = 2 * radius
+    speed_scale = np.sqrt(2 * g * depth)
+    frames = []
 
     def record(info):
-        if info.index >= 8:  # settled: the last 0.4 s
-            samples.append((info.positions.copy(), sim.pressure(), info.velocities.copy(), info.row))
+        frames.append((info.time, info.positions.copy(), sim.pressure(), info.velocities.copy(), info.row))
 
     sim.run(record, disable_progress=True)
-    rho, g = simulation_config["rest_density"], simulation_config["gravity"]
     tolerance = simulation_config["density_tolerance"]
-    spacing = 2 * 0.005
     fractions = np.linspace(0.3, 0.85, 6)
     ratios = []
-    for positions, pressure, velocities, row in samples:
-        interior = np.all((positions[:, :2] > 3 * spacing) & (positions[:, :2] < 0.12 - 3 * spacing), axis=1)
-        surface = positions[interior, 2].max() + 0.005  # top of the highest interior particle
-        depth = surface - positions[:, 2]
-        column = depth.max()
-        ratios.append([pressure[interior & (np.abs(depth - f * column) < spacing)].mean() / (rho * g * f * column)
-                       for f in fractions])
-        speed = np.linalg.norm(velocities, axis=1)
-        assert np.sqrt(np.mean(speed**2)) < 0.03 * np.sqrt(2 * g * column)  # at rest, up to SPH noise
+    start = tank_water_height(frames[0][1], box, spacing)
+    for time, positions, pressure, velocities, row in frames:
+        # The column keeps its depth: the fitted lattice's top lies within half a layer of it
+        # and only its top layer, under-dense, sinks into the hollows of the layer below (0.29
+        # spacing for a square layer on a square one) while the tank settles, before t = 0;
+        # from then on it holds still (hydrostatic compression: the density tolerance times
+        # the depth). Water slumping into gaps at the walls lowers it by spacings.
+        height = tank_water_height(positions, box, spacing)
+        assert abs(height - depth) < 0.5 * spacing, time
+        assert abs(height - start) < 0.1 * spacing, time
+        if time < 1.0 - 1e-9:
+            continue
+        rms = np.sqrt(np.mean(np.sum(velocities**2, axis=1)))
+        assert rms < 0.02 * speed_scale, (time, rms / speed_scale)  # about twice the noise floor
         assert row["density_error_avg"] <= tolerance
         assert row["frame_density_error_avg"] <= 3 * tolerance
-    # Pressure (time-averaged over the settled frames) against rho g d at each depth.
+        interior = np.all((positions[:, :2] > 3 * spacing) & (positions[:, :2] < box[:2] - 3 * spacing), axis=1)
+        surface = positions[interior, 2].max() + radius  # top of the highest interior particle
+        below = surface - positions[:, 2]
+        column = below.max()
+        ratios.append([pressure[interior & (np.abs(below - f * column) < spacing)].mean() / (rho * g * f * column)
+                       for f in fractions])
+    # Pressure (time-averaged over the frames from 1 s on) against rho g d at each depth.
     errors = np.mean(ratios, axis=0) - 1.0
     assert np.max(np.abs(errors)) < 0.05, errors
 
