@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from riverstudy.metrics.shape import rest_spacing
 from riverstudy.terrain.generate import RiverTerrain
@@ -27,35 +28,80 @@ from riverstudy.terrain.generate import RiverTerrain
 BED_SAMPLES_PER_GRID_CELL = 4
 
 
-def interval_percentiles(centres: np.ndarray, half_width: float, percentiles) -> np.ndarray:
-    """Percentiles of the mixture of uniform distributions on [c - half_width, c + half_width].
+@njit(cache=True)
+def _mixture_percentiles(values, bounds, wanted, half_width, fractions, out):
+    """``out[b]``: the ``fractions`` quantiles of the mixture of uniform distributions on
+    [v - half_width, v + half_width] over v in values[bounds[b]:bounds[b + 1]], for every ``wanted`` bin.
 
-    The mixture's CDF is piecewise linear between the sorted interval ends, with slope equal
-    to the number of intervals open there; it is integrated exactly, then inverted.
+    The mixture's CDF is piecewise linear between the sorted interval ends, with slope equal to
+    the number of intervals open there; it is integrated exactly, then inverted. The operations
+    (a stable sort of the ends, lows first; a running sum) are those of the NumPy formulation
+    this replaced, so the results are the same to the last bit (tests/unit/test_metrics_width.py).
     """
-    centres = np.asarray(centres, dtype=np.float64)
-    fractions = np.asarray(percentiles, dtype=np.float64) / 100.0
-    if len(centres) == 0:
-        return np.full(fractions.shape, np.nan)
+    for b in range(bounds.shape[0] - 1):
+        if not wanted[b]:
+            continue
+        start, count = bounds[b], bounds[b + 1] - bounds[b]
+        ends = np.empty(2 * count)
+        for i in range(count):
+            ends[i] = values[start + i] - half_width
+            ends[count + i] = values[start + i] + half_width
+        order = np.argsort(ends, kind="mergesort")
+        ends = ends[order]
+        mass = np.empty(2 * count)
+        mass[0] = 0.0
+        open_count = 0.0
+        for i in range(2 * count - 1):
+            open_count += 1.0 if order[i] < count else -1.0
+            mass[i + 1] = mass[i] + open_count * (ends[i + 1] - ends[i])
+        mass /= mass[2 * count - 1]
+        out[b] = np.interp(fractions, mass, ends)
+
+
+def binned_interval_percentiles(values: np.ndarray, bounds: np.ndarray, half_width: float, percentiles,
+                                wanted: np.ndarray | None = None) -> np.ndarray:
+    """(B, P) percentiles of the mixture of uniform distributions on [v - half_width, v + half_width]
+    of each bin's ``values[bounds[b]:bounds[b + 1]]`` (values grouped by bin); NaN for an empty bin
+    or one not ``wanted``. ``half_width <= 0``: the percentiles of the values themselves."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    bounds = np.asarray(bounds, dtype=np.int64)
+    fractions = np.atleast_1d(np.asarray(percentiles, dtype=np.float64)) / 100.0
+    bins = len(bounds) - 1
+    wanted = np.ones(bins, dtype=bool) if wanted is None else np.asarray(wanted, dtype=bool)
+    wanted = wanted & (np.diff(bounds) > 0)
+    out = np.full((bins, len(fractions)), np.nan)
     if half_width <= 0:
-        return np.percentile(centres, 100.0 * fractions)
-    ends = np.concatenate([centres - half_width, centres + half_width])
-    order = np.argsort(ends, kind="stable")
-    ends = ends[order]
-    opened = np.where(order < len(centres), 1.0, -1.0)
-    open_count = np.cumsum(opened)
-    mass = np.concatenate([[0.0], np.cumsum(open_count[:-1] * np.diff(ends))])
-    mass /= mass[-1]
-    return np.interp(fractions, mass, ends)
+        for b in np.flatnonzero(wanted):
+            out[b] = np.percentile(values[bounds[b]:bounds[b + 1]], 100.0 * fractions)
+        return out
+    _mixture_percentiles(values, bounds, wanted, float(half_width), fractions, out)
+    return out
+
+
+def interval_percentiles(centres: np.ndarray, half_width: float, percentiles) -> np.ndarray:
+    """Percentiles of the mixture of uniform distributions on [c - half_width, c + half_width]."""
+    centres = np.asarray(centres, dtype=np.float64)
+    return binned_interval_percentiles(centres, [0, len(centres)], half_width, percentiles)[0]
+
+
+def _check_percentiles(lower: float, upper: float) -> None:
+    if not 0.0 <= lower < upper <= 100.0:
+        raise ValueError(f"percentiles must satisfy 0 <= lower < upper <= 100, got {lower}, {upper}")
+
+
+def _uniform_extent(low, high, lower: float, upper: float):
+    """[a, b] of the uniform distribution whose ``lower`` and ``upper`` percentiles are ``low`` and ``high``
+    (scalars or arrays)."""
+    span = (high - low) / (upper - lower)  # extent per percentile point
+    return low - lower * span, high + (100.0 - upper) * span
 
 
 def equivalent_extent(centres: np.ndarray, half_width: float, lower: float, upper: float) -> tuple[float, float]:
     """[a, b] of the uniform distribution whose ``lower`` and ``upper`` percentiles match the data's."""
-    if not 0.0 <= lower < upper <= 100.0:
-        raise ValueError(f"percentiles must satisfy 0 <= lower < upper <= 100, got {lower}, {upper}")
+    _check_percentiles(lower, upper)
     low, high = interval_percentiles(centres, half_width, [lower, upper])
-    span = (high - low) / (upper - lower)  # extent per percentile point
-    return float(low - lower * span), float(high + (100.0 - upper) * span)
+    start, stop = _uniform_extent(low, high, lower, upper)
+    return float(start), float(stop)
 
 
 def s_bin_edges(terrain: RiverTerrain, bins: int) -> np.ndarray:
@@ -119,15 +165,14 @@ def width_profile(s: np.ndarray, n: np.ndarray, height: np.ndarray, particle_rad
     index, n, height = index[order], n[order], height[order]
     bounds = np.searchsorted(index, np.arange(bins + 1))
     count = np.diff(bounds)
-    width = np.full(bins, np.nan)
-    depth = np.full(bins, np.nan)
-    for b in range(bins):
-        if count[b] < min_particles:
-            continue
-        part = slice(bounds[b], bounds[b + 1])
-        left, right = equivalent_extent(n[part], half_cell, lower, upper)
-        width[b] = right - left
-        depth[b] = equivalent_extent(height[part], half_cell, lower, upper)[1]
+    # every bin at once (a loop over the bins in Python cost about as much as the rest of a frame's metrics)
+    _check_percentiles(lower, upper)
+    wanted = count >= min_particles
+    lateral = binned_interval_percentiles(n, bounds, half_cell, [lower, upper], wanted)
+    vertical = binned_interval_percentiles(height, bounds, half_cell, [lower, upper], wanted)
+    left, right = _uniform_extent(lateral[:, 0], lateral[:, 1], lower, upper)
+    width = right - left
+    depth = _uniform_extent(vertical[:, 0], vertical[:, 1], lower, upper)[1]
     return WidthProfile(np.asarray(s_edges, dtype=np.float64), width, depth, count)
 
 

@@ -108,3 +108,83 @@ def test_profile_average_over_frames():
     np.testing.assert_allclose(mean.width, [2.0, 2.0])
     np.testing.assert_allclose(mean.depth, [0.2, 0.2])
     np.testing.assert_array_equal(mean.count, [2, 1])
+
+
+# ------------------------------------------------- the compiled profile against the former NumPy loop
+def _reference_interval_percentiles(centres, half_width, percentiles):
+    # the NumPy formulation the compiled kernel replaced, kept as the reference
+    centres = np.asarray(centres, dtype=np.float64)
+    fractions = np.asarray(percentiles, dtype=np.float64) / 100.0
+    if len(centres) == 0:
+        return np.full(fractions.shape, np.nan)
+    ends = np.concatenate([centres - half_width, centres + half_width])
+    order = np.argsort(ends, kind="stable")
+    ends = ends[order]
+    open_count = np.cumsum(np.where(order < len(centres), 1.0, -1.0))
+    mass = np.concatenate([[0.0], np.cumsum(open_count[:-1] * np.diff(ends))])
+    mass /= mass[-1]
+    return np.interp(fractions, mass, ends)
+
+
+def _reference_width_profile(s, n, height, radius, s_edges, percentiles, min_particles):
+    # the former per-bin Python loop
+    lower, upper = percentiles
+    half_cell = 0.5 * shape.rest_spacing(radius)
+    bins = len(s_edges) - 1
+    index = np.searchsorted(s_edges, s, side="right") - 1
+    inside = (index >= 0) & (index < bins)
+    index, n, height = index[inside], n[inside], height[inside]
+    order = np.argsort(index, kind="stable")
+    index, n, height = index[order], n[order], height[order]
+    bounds = np.searchsorted(index, np.arange(bins + 1))
+    count = np.diff(bounds)
+    result = np.full((2, bins), np.nan)
+    for b in range(bins):
+        if count[b] < min_particles:
+            continue
+        part = slice(bounds[b], bounds[b + 1])
+        extents = []
+        for values in (n[part], height[part]):
+            low, high = _reference_interval_percentiles(values, half_cell, [lower, upper])
+            span = (high - low) / (upper - lower)
+            extents.append((float(low - lower * span), float(high + (100.0 - upper) * span)))
+        result[0, b] = extents[0][1] - extents[0][0]
+        result[1, b] = extents[1][1]
+    return result, count
+
+
+def _clumpy_centres(rng, size):
+    # gaps between clusters (a CDF with flat stretches), repeated values and exact ties of interval ends
+    centres = np.concatenate([rng.normal(0.0, 0.05, size // 2), rng.normal(0.6, 0.02, size // 4),
+                              np.round(rng.uniform(-0.2, 0.2, size - size // 2 - size // 4), 2)])
+    return rng.permutation(centres)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_interval_percentiles_equal_the_former_numpy_code(seed):
+    rng = np.random.default_rng(seed)
+    half = [0.005, 0.01, 0.05][seed % 3]  # 0.01: half the rounding step, so interval ends coincide
+    percentiles = [0.0, 1.0, 5.0, 37.5, 50.0, 95.0, 100.0]
+    for size in (1, 2, 3, 17, 400):
+        centres = _clumpy_centres(rng, size)
+        np.testing.assert_array_equal(width.interval_percentiles(centres, half, percentiles),
+                                      _reference_interval_percentiles(centres, half, percentiles))
+    assert np.isnan(width.interval_percentiles([], half, [5.0, 95.0])).all()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_width_profile_equals_the_former_per_bin_loop(seed):
+    rng = np.random.default_rng(seed)
+    size, radius = 3000, 0.005
+    s = rng.uniform(-0.1, 1.1, size)  # some beyond the ends of the binned reach
+    s[:40] = np.linspace(0.0, 1.0, 11).repeat(4)[:40]  # particles exactly on bin edges
+    n, height = _clumpy_centres(rng, size), np.abs(_clumpy_centres(rng, size))
+    s[(s > 0.35) & (s < 0.45)] = 0.3  # a dry bin and a crowded one
+    edges = np.linspace(0.0, 1.0, 11)
+    for min_particles in (0, 1, 20, 400):
+        profile = width.width_profile(s, n, height, radius, edges, PERCENTILES, min_particles)
+        expected, count = _reference_width_profile(s, n, height, radius, edges, PERCENTILES, min_particles)
+        np.testing.assert_array_equal(profile.count, count)
+        np.testing.assert_array_equal(profile.width, expected[0])
+        np.testing.assert_array_equal(profile.depth, expected[1])
+        assert np.isnan(profile.width[count < max(min_particles, 1)]).all()
