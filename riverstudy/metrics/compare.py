@@ -252,7 +252,7 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
         else:
             distances = shape.shape_distances(positions["candidate"], positions["truth"],
                                               settings.hausdorff_percentile, settings.workers)
-            occupied = {role: shape.occupancy(field, settings.occupancy_threshold) for role, field in fields.items()}
+            occupied = {role: moving[role].occupied_cells(settings.occupancy_threshold) for role in fields}
             frame_iou = shape.iou(occupied["candidate"], occupied["truth"])
             truth_volume = np.count_nonzero(occupied["truth"])
             volume_ratio = np.count_nonzero(occupied["candidate"]) / truth_volume if truth_volume else nan

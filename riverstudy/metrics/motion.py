@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 
 from riverstudy.metrics import distribution, mass, temporal, velocity, width
-from riverstudy.metrics.shape import RunningMean, particle_volume
+from riverstudy.metrics.shape import RunningMean, occupancy, particle_volume
 
 LENGTH, RATIO = ("m", "spacing"), ("1",)
 ROLES = ("candidate", "truth")
@@ -104,6 +104,13 @@ class RoleFrame:
     s: np.ndarray | None = None  # channel coordinate of each particle (None: empty frame)
     fraction: np.ndarray | None = None  # volume fraction on the metrics' grid
     momentum: np.ndarray | None = None  # volume-weighted velocity sum on the grid
+    occupied: np.ndarray | None = None  # fraction >= metrics.occupancy_threshold, if the comparison has it
+
+    def occupied_cells(self, threshold: float) -> np.ndarray:
+        """The occupied voxels (``shape.occupancy`` of ``fraction``), computed once per frame."""
+        if self.occupied is None:
+            self.occupied = occupancy(self.fraction, threshold)
+        return self.occupied
 
 
 class _BinMean:
@@ -158,9 +165,8 @@ class MotionComparison:
                                                            frames[role].radius, self.s_edges))
             return
         c, t = frames["candidate"], frames["truth"]
-        cells = {role: velocity.cell_velocity(frames[role].fraction, frames[role].momentum, settings.occupancy_threshold)
-                 for role in ROLES}
-        error = velocity.velocity_field_error(*cells["candidate"], *cells["truth"])
+        error = velocity.deposit_velocity_error(*(value for role in ROLES for value in (
+            frames[role].occupied_cells(settings.occupancy_threshold), frames[role].fraction, frames[role].momentum)))
         add(index, time, "velocity_error", error.relative_l2, RATIO)
         add(index, time, "velocity_cells_mismatch", error.cells_mismatch, RATIO)
 

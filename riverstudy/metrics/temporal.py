@@ -28,17 +28,47 @@ def occupancy_change(field: np.ndarray, previous: np.ndarray) -> float:
     return float(np.abs(field - previous).sum() / volume)
 
 
-def rms_acceleration(frames: list[tuple[np.ndarray, np.ndarray]], frame_rate: float) -> float:
+class IdIndex:
+    """A frame's particle ids sorted once, so pairing its particles by id with other frames costs
+    binary searches instead of a sort of both frames' ids per pair (``numpy.intersect1d``)."""
+
+    def __init__(self, ids: np.ndarray):
+        ids = np.asarray(ids)
+        self.order = np.argsort(ids, kind="stable")  # rows in ascending id order (ids are unique)
+        self.sorted_ids = ids[self.order]
+
+    def contains(self, ids: np.ndarray) -> np.ndarray:
+        """Which of the sorted ``ids`` this frame holds."""
+        if len(self.sorted_ids) == 0:
+            return np.zeros(len(ids), dtype=bool)
+        position = np.minimum(np.searchsorted(self.sorted_ids, ids), len(self.sorted_ids) - 1)
+        return self.sorted_ids[position] == ids
+
+    def rows(self, ids: np.ndarray) -> np.ndarray:
+        """Rows of the ``ids`` (each held by this frame)."""
+        return self.order[np.searchsorted(self.sorted_ids, ids)]
+
+
+def common_rows(indexes: list[IdIndex]) -> list[np.ndarray]:
+    """For each frame, the rows of the ids every frame holds, in ascending id order (the pairing
+    ``numpy.intersect1d(..., return_indices=True)`` gives)."""
+    common = indexes[0].sorted_ids
+    for index in indexes[1:]:
+        common = common[index.contains(common)]
+    return [index.rows(common) for index in indexes]
+
+
+def rms_acceleration(frames: list[tuple[np.ndarray | IdIndex, np.ndarray]], frame_rate: float) -> float:
     """RMS of x_(t+1) - 2 x_t + x_(t-1), times frame_rate^2, over the particles (ids) present in all
-    three ``frames`` (ids, positions), oldest first; NaN when none is."""
+    three ``frames`` (ids or their ``IdIndex``, positions), oldest first; NaN when none is."""
     if len(frames) != 3:
         raise ValueError(f"an acceleration needs three consecutive frames, got {len(frames)}")
-    (ids0, x0), (ids1, x1), (ids2, x2) = frames
-    common, first, middle = np.intersect1d(ids0, ids1, assume_unique=True, return_indices=True)
-    common, kept, last = np.intersect1d(common, ids2, assume_unique=True, return_indices=True)
-    if len(common) == 0:
+    indexes = [ids if isinstance(ids, IdIndex) else IdIndex(ids) for ids, _ in frames]
+    first, middle, last = common_rows(indexes)
+    if len(first) == 0:
         return float("nan")
-    second = x2[last] - 2.0 * x1[middle[kept]] + x0[first[kept]]
+    (_, x0), (_, x1), (_, x2) = frames
+    second = x2[last] - 2.0 * x1[middle] + x0[first]
     return float(np.sqrt(np.mean(np.sum(second * second, axis=1))) * frame_rate * frame_rate)
 
 
@@ -58,13 +88,13 @@ def flicker_error(candidate: np.ndarray, truth: np.ndarray) -> tuple[float, floa
 
 
 class History:
-    """The last three frames (ids, positions) of one sequence, for ``rms_acceleration``."""
+    """The last three frames (ids sorted once, positions) of one sequence, for ``rms_acceleration``."""
 
     def __init__(self):
-        self.frames: list[tuple[np.ndarray, np.ndarray]] = []
+        self.frames: list[tuple[IdIndex, np.ndarray]] = []
 
     def push(self, ids: np.ndarray, positions: np.ndarray) -> None:
-        self.frames = (self.frames + [(np.asarray(ids), np.asarray(positions, dtype=np.float64))])[-3:]
+        self.frames = (self.frames + [(IdIndex(ids), np.asarray(positions, dtype=np.float64))])[-3:]
 
     @property
     def full(self) -> bool:

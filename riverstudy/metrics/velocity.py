@@ -41,18 +41,40 @@ def velocity_field_error(occupied: np.ndarray, velocity: np.ndarray, truth_occup
     """
     if occupied.shape != truth_occupied.shape or velocity.shape != truth_velocity.shape:
         raise ValueError(f"velocity fields differ in shape: {velocity.shape} vs {truth_velocity.shape}")
+    shared, mismatch = _shared_cells(occupied, truth_occupied)
+    if not shared.any():
+        return VelocityFieldError(float("nan"), mismatch)
+    return VelocityFieldError(_relative_l2(velocity[shared], truth_velocity[shared]), mismatch)
+
+
+def deposit_velocity_error(occupied: np.ndarray, fraction: np.ndarray, momentum: np.ndarray,
+                           truth_occupied: np.ndarray, truth_fraction: np.ndarray,
+                           truth_momentum: np.ndarray) -> VelocityFieldError:
+    """``velocity_field_error`` of the ``cell_velocity`` fields of two deposits (``occupied``: their
+    volume fractions at or above the threshold), the velocities divided out on the shared cells
+    only: the same values without building either whole velocity field."""
+    if fraction.shape != truth_fraction.shape or momentum.shape != truth_momentum.shape:
+        raise ValueError(f"deposits differ in shape: {momentum.shape} vs {truth_momentum.shape}")
+    shared, mismatch = _shared_cells(occupied, truth_occupied)
+    if not shared.any():
+        return VelocityFieldError(float("nan"), mismatch)
+    return VelocityFieldError(_relative_l2(momentum[shared] / fraction[shared][:, None],
+                                           truth_momentum[shared] / truth_fraction[shared][:, None]), mismatch)
+
+
+def _shared_cells(occupied: np.ndarray, truth_occupied: np.ndarray) -> tuple[np.ndarray, float]:
+    """The cells both occupy, and the share of the cells either occupies that only one does."""
     shared = occupied & truth_occupied
     union = np.count_nonzero(occupied | truth_occupied)
-    mismatch = (union - np.count_nonzero(shared)) / union if union else float("nan")
-    if not shared.any():
-        return VelocityFieldError(float("nan"), float(mismatch))
-    difference = float(np.sum((velocity[shared] - truth_velocity[shared]) ** 2))
-    reference = float(np.sum(truth_velocity[shared] ** 2))
+    return shared, float((union - np.count_nonzero(shared)) / union if union else float("nan"))
+
+
+def _relative_l2(velocity: np.ndarray, truth_velocity: np.ndarray) -> float:
+    difference = float(np.sum((velocity - truth_velocity) ** 2))
+    reference = float(np.sum(truth_velocity ** 2))
     if reference == 0.0:
-        relative = 0.0 if difference == 0.0 else float("inf")
-    else:
-        relative = float(np.sqrt(difference / reference))
-    return VelocityFieldError(relative, float(mismatch))
+        return 0.0 if difference == 0.0 else float("inf")
+    return float(np.sqrt(difference / reference))
 
 
 def kinetic_energy(velocities: np.ndarray, particle_radius: float, rest_density: float) -> float:

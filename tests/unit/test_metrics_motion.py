@@ -259,3 +259,65 @@ def test_flicker_error_of_the_truths_own_flicker_is_zero():
     steady = np.zeros(4)
     assert temporal.flicker_error(steady, steady) == (1.0, 0.0)
     assert temporal.flicker_error(truth, steady) == (np.inf, np.inf)
+
+
+# ------------------------------------------------ fast paths against the computations they replaced
+def _both_errors(deposits):
+    fast = velocity.deposit_velocity_error(*(value for fraction, momentum in deposits
+                                             for value in (shape.occupancy(fraction, 0.5), fraction, momentum)))
+    whole = velocity.velocity_field_error(*(value for fraction, momentum in deposits
+                                            for value in velocity.cell_velocity(fraction, momentum, 0.5)))
+    return fast, whole
+
+
+def test_deposit_velocity_error_equals_the_error_of_the_whole_cell_velocity_fields():
+    rng = np.random.default_rng(11)
+    points = box_lattice(*BOX, RADIUS)
+    kept = rng.permutation(len(points))[: len(points) * 3 // 4]
+    moved = points[kept] + rng.normal(scale=0.01, size=(len(kept), 3))
+    grid = _grid(points, moved)
+    support = shape.occupancy_support_radius([RADIUS, 0.015], VOXEL, 2.0)
+    for truth_velocity in (rng.normal(size=points.shape), np.zeros(points.shape)):
+        for candidate_velocity in (rng.normal(size=moved.shape), np.zeros(moved.shape)):
+            fast, whole = _both_errors([shape.volume_and_momentum(grid, p, v, RADIUS, support)
+                                        for p, v in ((moved, candidate_velocity), (points, truth_velocity))])
+            assert 0.0 < whole.cells_mismatch < 1.0
+            assert fast == whole  # exactly: the same divisions and sums
+    # disjoint sets: nothing shared, NaN in both
+    left, right = points[points[:, 0] < 0.08], points[points[:, 0] > 0.16]
+    fast, whole = _both_errors([shape.volume_and_momentum(grid, p, np.ones(p.shape), RADIUS, support)
+                                for p in (left, right)])
+    assert np.isnan(fast.relative_l2) and np.isnan(whole.relative_l2)
+    assert fast.cells_mismatch == whole.cells_mismatch == 1.0
+
+
+def _intersect1d_acceleration(frames, frame_rate):
+    # the former pairing by numpy.intersect1d, kept as the reference
+    (ids0, x0), (ids1, x1), (ids2, x2) = frames
+    common, first, middle = np.intersect1d(ids0, ids1, assume_unique=True, return_indices=True)
+    common, kept, last = np.intersect1d(common, ids2, assume_unique=True, return_indices=True)
+    if len(common) == 0:
+        return float("nan")
+    second = x2[last] - 2.0 * x1[middle[kept]] + x0[first[kept]]
+    return float(np.sqrt(np.mean(np.sum(second * second, axis=1))) * frame_rate * frame_rate)
+
+
+def test_sorted_id_pairing_equals_intersect1d_to_the_last_bit():
+    rng = np.random.default_rng(7)
+    history = temporal.History()
+    frames = []
+    for step in range(8):
+        # particles enter (new ids), leave, and come in any row order; one frame is empty
+        ids = rng.permutation(np.unique(rng.integers(step * 40, 2000 + step * 60, size=1500)))
+        if step == 5:
+            ids = ids[:0]
+        positions = rng.normal(size=(len(ids), 3))
+        frames = (frames + [(ids, positions)])[-3:]
+        history.push(ids, positions)
+        if len(frames) == 3:
+            expected = _intersect1d_acceleration(frames, 30.0)
+            assert temporal.rms_acceleration(history.frames, 30.0) == expected or np.isnan(expected)
+            assert np.isnan(temporal.rms_acceleration(history.frames, 30.0)) == np.isnan(expected)
+            assert temporal.rms_acceleration(frames, 30.0) == expected or np.isnan(expected)
+    disjoint = [(np.arange(5), np.zeros((5, 3))), (np.arange(5, 9), np.zeros((4, 3))), (np.arange(3), np.zeros((3, 3)))]
+    assert np.isnan(temporal.rms_acceleration(disjoint, 30.0))
