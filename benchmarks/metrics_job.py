@@ -44,9 +44,10 @@ TARGETS = ["results/quick/metrics/bend/A.csv", "results/quick/metrics/bend/B.csv
 
 
 def extract_package(revision: str, into: Path) -> Path:
-    """The ``riverstudy`` package of ``revision`` (git archive), as a tree to put on PYTHONPATH."""
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision, "riverstudy"], capture_output=True,
-                             check=True).stdout
+    """The ``riverstudy`` package of ``revision`` (git archive; with the config schema it links to), as a
+    tree to put on PYTHONPATH."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision, "riverstudy", "workflows/schemas"],
+                             capture_output=True, check=True).stdout
     with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
         tar.extractall(into, filter="data")
     return into
@@ -106,12 +107,14 @@ def main(argv=None) -> int:
     parser.add_argument("--config", default=str(ROOT / "workflows" / "config" / "quick.yaml"))
     parser.add_argument("--targets", nargs="+", default=TARGETS, help="metrics tables of the study (relative to --root)")
     parser.add_argument("--baseline", default="main", help="git revision to measure against")
+    parser.add_argument("--revision", help="git revision to measure (default: this working tree as it is)")
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
 
     scratch = Path(tempfile.mkdtemp(prefix="metrics-job-"))
     (scratch / "results").symlink_to(Path(args.root).resolve() / "results")  # read through, never written
-    trees = {"baseline": extract_package(args.baseline, scratch / "baseline"), "this": ROOT}
+    trees = {"baseline": extract_package(args.baseline, scratch / "baseline"),
+             "this": extract_package(args.revision, scratch / "this") if args.revision else ROOT}
     env = dict(os.environ)
     env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
     env.setdefault("NUMBA_NUM_THREADS", "1")
@@ -120,12 +123,17 @@ def main(argv=None) -> int:
     runs = {code: {target: redirected(command, scratch / code) for target, command in commands.items()}
             for code in trees}
     for code in trees:
-        (scratch / code).mkdir(exist_ok=True)
+        (scratch / code).mkdir(exist_ok=True)  # outputs beside the extracted package
     python = [sys.executable, "-m", "riverstudy.cli"]
 
     print(f"# {machine_line()}; NUMBA_NUM_THREADS={env['NUMBA_NUM_THREADS']}; nice {os.nice(0)}")
-    print(f"# baseline: {args.baseline} ({subprocess.run(['git', '-C', str(ROOT), 'rev-parse', '--short', args.baseline], capture_output=True, text=True).stdout.strip()}); "
-          f"this: {ROOT}; {args.repeats} interleaved repeats after one warm-up run each (Numba caches)")
+    def commit(revision: str) -> str:
+        return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", revision], capture_output=True,
+                              text=True).stdout.strip()
+
+    this = f"{args.revision} ({commit(args.revision)})" if args.revision else f"the working tree {ROOT}"
+    print(f"# baseline: {args.baseline} ({commit(args.baseline)}); this: {this}; {args.repeats} interleaved repeats "
+          "after one warm-up run each (Numba caches)")
     print(f"# load average {load_average()} (start)", flush=True)
     for target in args.targets:  # warm-up: a fresh tree compiles its Numba cache
         for code in trees:

@@ -134,9 +134,11 @@ def _deposit_volume(positions, values, volume_per_cell, support_radius, origin, 
     # Serial on purpose: a parallel scatter into one grid would race; one frame is ~10^7 cheap
     # stencil evaluations. Weights are normalised over the particle's whole stencil, including
     # voxels outside the grid, so what leaves the grid is lost rather than piled onto the edge.
-    # field[..., c] receives each particle's volume fraction times values[p, c] (a column of ones:
+    # field[c] receives each particle's volume fraction times values[p, c] (a column of ones:
     # the volume fraction itself; velocities: the volume-weighted momentum), one stencil for all.
-    nx, ny, nz, channels = field.shape
+    # Channel first: the volume fraction is one contiguous grid, so the whole-grid passes over it
+    # (sums, thresholds, time averages) read it alone, not the momentum beside every voxel.
+    channels, nx, ny, nz = field.shape
     reach = support_radius / voxel_size
     inv_support_sq = 1.0 / (support_radius * support_radius)
     for p in range(positions.shape[0]):
@@ -165,7 +167,7 @@ def _deposit_volume(positions, values, volume_per_cell, support_radius, origin, 
                                         inv_support_sq)
                     if w > 0.0:
                         for c in range(channels):
-                            field[i, j, k, c] += scale * w * values[p, c]
+                            field[c, i, j, k] += scale * w * values[p, c]
 
 
 def _check_deposit(grid: VoxelGrid, positions: np.ndarray, support_radius: float) -> np.ndarray:
@@ -182,7 +184,7 @@ def _check_deposit(grid: VoxelGrid, positions: np.ndarray, support_radius: float
 
 def _deposit(grid: VoxelGrid, positions: np.ndarray, values: np.ndarray, particle_radius: float,
              support_radius: float) -> np.ndarray:
-    field = np.zeros(grid.shape + (values.shape[1],), dtype=np.float64)
+    field = np.zeros((values.shape[1],) + grid.shape, dtype=np.float64)  # (channels, nx, ny, nz)
     _deposit_volume(positions, np.ascontiguousarray(values, dtype=np.float64),
                     particle_volume(particle_radius) / grid.cell_volume, float(support_radius),
                     np.asarray(grid.origin, dtype=np.float64), float(grid.voxel_size), field)
@@ -196,20 +198,21 @@ def volume_fraction(grid: VoxelGrid, positions: np.ndarray, particle_radius: flo
     equals ``len(positions) * (2r)^3``.
     """
     positions = _check_deposit(grid, positions, support_radius)
-    return _deposit(grid, positions, np.ones((len(positions), 1)), particle_radius, support_radius)[..., 0]
+    return _deposit(grid, positions, np.ones((len(positions), 1)), particle_radius, support_radius)[0]
 
 
 def volume_and_momentum(grid: VoxelGrid, positions: np.ndarray, velocities: np.ndarray, particle_radius: float,
                         support_radius: float) -> tuple[np.ndarray, np.ndarray]:
     """``volume_fraction`` and, with the same stencil, the volume-weighted velocity sum per voxel
-    (nx, ny, nz, 3): their quotient is the voxel's mean particle velocity (``velocity.cell_velocity``)."""
+    (nx, ny, nz, 3; a view of a channel-first array): their quotient is the voxel's mean particle velocity
+    (``velocity.cell_velocity``)."""
     positions = _check_deposit(grid, positions, support_radius)
     velocities = np.asarray(velocities, dtype=np.float64)
     if velocities.shape != positions.shape:
         raise ValueError(f"velocities must match positions {positions.shape}, got {velocities.shape}")
     field = _deposit(grid, positions, np.column_stack([np.ones(len(positions)), velocities]), particle_radius,
                      support_radius)
-    return field[..., 0], field[..., 1:]
+    return field[0], np.moveaxis(field[1:], 0, -1)
 
 
 def volume_outside(grid: VoxelGrid, field: np.ndarray, particle_count: int, particle_radius: float) -> float:

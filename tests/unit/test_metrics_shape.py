@@ -135,3 +135,56 @@ def test_iou_of_empty_grids_is_nan_and_support_rejects_sub_voxel_reach():
     assert np.isnan(shape.iou(empty, empty))
     with pytest.raises(ValueError, match="support_voxels"):
         shape.occupancy_support_radius([0.001], VOXEL, 0.5)
+
+
+def _reference_deposit(positions, values, volume_per_cell, support_radius, origin, voxel_size, shape_):
+    # the deposit in plain Python, channels last as it was stored before: the reference
+    field = np.zeros(shape_ + (values.shape[1],))
+    reach = support_radius / voxel_size
+    inv_support_sq = 1.0 / (support_radius * support_radius)
+
+    def weight(dx, dy, dz):
+        q2 = (dx * dx + dy * dy + dz * dz) * inv_support_sq
+        return 0.0 if q2 >= 1.0 else (1.0 - q2) * (1.0 - q2) * (1.0 - q2)
+
+    for p in range(len(positions)):
+        c = [(positions[p, a] - origin[a]) / voxel_size - 0.5 for a in range(3)]
+        low = [int(np.ceil(c[a] - reach)) for a in range(3)]
+        high = [int(np.floor(c[a] + reach)) for a in range(3)]
+        cells = [(i, j, k) for i in range(low[0], high[0] + 1) for j in range(low[1], high[1] + 1)
+                 for k in range(low[2], high[2] + 1)]
+        weights = [weight((i - c[0]) * voxel_size, (j - c[1]) * voxel_size, (k - c[2]) * voxel_size)
+                   for i, j, k in cells]
+        total = 0.0
+        for w in weights:
+            total += w
+        if total <= 0.0:
+            continue
+        scale = volume_per_cell / total
+        for (i, j, k), w in zip(cells, weights):
+            if 0 <= i < shape_[0] and 0 <= j < shape_[1] and 0 <= k < shape_[2] and w > 0.0:
+                for channel in range(values.shape[1]):
+                    field[i, j, k, channel] += scale * w * values[p, channel]
+    return field
+
+
+@pytest.mark.parametrize("support_voxels", [1.0, 2.0, 3.1])
+def test_channel_first_deposit_equals_the_plain_stencil_sum(support_voxels):
+    rng = np.random.default_rng(int(support_voxels * 10))
+    voxel, radius = 0.02, 0.01
+    grid = shape.VoxelGrid.spanning(np.zeros(3), np.array([0.2, 0.16, 0.1]), voxel, 0.0)
+    positions = rng.uniform(-0.03, [0.23, 0.19, 0.13], size=(300, 3))  # some beyond the grid's faces
+    positions[:20] = np.round(positions[:20] / voxel) * voxel  # on voxel faces: stencil ends on exact integers
+    velocities = rng.normal(size=positions.shape)
+    support = shape.occupancy_support_radius([radius], voxel, support_voxels)
+    fraction, momentum = shape.volume_and_momentum(grid, positions, velocities, radius, support)
+    expected = _reference_deposit(positions, np.column_stack([np.ones(len(positions)), velocities]),
+                                  shape.particle_volume(radius) / grid.cell_volume, support, grid.origin,
+                                  grid.voxel_size, grid.shape)
+    assert np.count_nonzero(expected[..., 0]) > 100
+    assert fraction.flags.c_contiguous and momentum.shape == grid.shape + (3,)
+    np.testing.assert_array_equal(fraction, expected[..., 0])
+    np.testing.assert_array_equal(momentum, expected[..., 1:])
+    np.testing.assert_array_equal(shape.volume_fraction(grid, positions, radius, support), expected[..., 0])
+    # a sum over the contiguous fraction is the sum over the former strided channel, to the last bit
+    assert fraction.sum() == expected[..., 0].sum()
