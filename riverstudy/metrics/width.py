@@ -34,26 +34,34 @@ def _mixture_percentiles(values, bounds, wanted, half_width, fractions, out):
     [v - half_width, v + half_width] over v in values[bounds[b]:bounds[b + 1]], for every ``wanted`` bin.
 
     The mixture's CDF is piecewise linear between the sorted interval ends, with slope equal to
-    the number of intervals open there; it is integrated exactly, then inverted. The operations
-    (a stable sort of the ends, lows first; a running sum) are those of the NumPy formulation
-    this replaced, so the results are the same to the last bit (tests/unit/test_metrics_width.py).
+    the number of intervals open there; it is integrated exactly, then inverted. The sorted ends are
+    the merge of the sorted lower and upper ends (which of two equal ends comes first does not matter:
+    the step between them adds exactly 0), the same sequence and running sum as the stable sort of all
+    ends in the NumPy formulation this replaced, so the results are the same to the last bit
+    (tests/unit/test_metrics_width.py).
     """
     for b in range(bounds.shape[0] - 1):
         if not wanted[b]:
             continue
         start, count = bounds[b], bounds[b + 1] - bounds[b]
+        centres = np.sort(values[start:start + count])
+        lows = centres - half_width  # both sorted: rounding keeps the order (non-strictly)
+        highs = centres + half_width
         ends = np.empty(2 * count)
-        for i in range(count):
-            ends[i] = values[start + i] - half_width
-            ends[count + i] = values[start + i] + half_width
-        order = np.argsort(ends, kind="mergesort")
-        ends = ends[order]
         mass = np.empty(2 * count)
-        mass[0] = 0.0
+        opened = closed = 0
         open_count = 0.0
-        for i in range(2 * count - 1):
-            open_count += 1.0 if order[i] < count else -1.0
-            mass[i + 1] = mass[i] + open_count * (ends[i + 1] - ends[i])
+        for i in range(2 * count):
+            if closed == count or (opened < count and lows[opened] <= highs[closed]):
+                ends[i] = lows[opened]
+                step = 1.0
+                opened += 1
+            else:
+                ends[i] = highs[closed]
+                step = -1.0
+                closed += 1
+            mass[i] = 0.0 if i == 0 else mass[i - 1] + open_count * (ends[i] - ends[i - 1])
+            open_count += step
         mass /= mass[2 * count - 1]
         out[b] = np.interp(fractions, mass, ends)
 

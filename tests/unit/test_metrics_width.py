@@ -170,6 +170,10 @@ def test_interval_percentiles_equal_the_former_numpy_code(seed):
         np.testing.assert_array_equal(width.interval_percentiles(centres, half, percentiles),
                                       _reference_interval_percentiles(centres, half, percentiles))
     assert np.isnan(width.interval_percentiles([], half, [5.0, 95.0])).all()
+    # intervals that tile a line exactly (binary fractions): every upper end equals the next lower end
+    tiles = rng.permutation(np.repeat(np.arange(12) * 0.25, [1, 2, 1, 3, 1, 1, 1, 2, 1, 1, 4, 1]))
+    np.testing.assert_array_equal(width.interval_percentiles(tiles, 0.125, percentiles),
+                                  _reference_interval_percentiles(tiles, 0.125, percentiles))
 
 
 @pytest.mark.parametrize("seed", range(4))
