@@ -12,6 +12,8 @@ import argparse
 import logging
 from pathlib import Path
 
+from threadpoolctl import threadpool_limits
+
 from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.json_files import read_json_object
 from riverstudy.io.particles import ParticleSequenceReader
@@ -58,7 +60,11 @@ def run(args: argparse.Namespace) -> None:
     volume_change = _volume_change(args.method_diagnostics)
     settings = MetricSettings.from_config(config, workers=config["study"]["threads"] if not args.threads else args.threads)
     profile_path = Path(args.profile) if args.profile else default_profile_path(args.out)
-    with ParticleSequenceReader(args.candidate) as candidate, ParticleSequenceReader(args.truth) as truth:
+    # The sliced Wasserstein projections are BLAS products, and OpenBLAS starts a thread per core whatever
+    # --threads says: beside the study's other jobs its waiting threads spin (measured on a quick job:
+    # 0.7-2 s of CPU of 6-7 s, benchmarks/README.md). Limited to the job's threads; the values are the same.
+    with threadpool_limits(limits=settings.workers, user_api="blas"), \
+            ParticleSequenceReader(args.candidate) as candidate, ParticleSequenceReader(args.truth) as truth:
         density = None
         if not args.no_density:
             density = CandidateDensity.from_config(terrain, candidate.particle_radius, config)

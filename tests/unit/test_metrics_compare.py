@@ -243,3 +243,28 @@ def test_cli_errors_write_nothing(setup, tmp_path, capsys):
                  "--cost", "A=nosuchstage", "--out", str(tmp_path / "s.csv")]) == 2
     assert "nosuchstage" in capsys.readouterr().err
     assert not (tmp_path / "s.csv").exists()
+
+
+def test_cli_metrics_limits_blas_threads_to_its_own(setup, tmp_path, monkeypatch):
+    # OpenBLAS starts a thread per core whatever --threads says; the stage runs its comparison with --threads
+    from threadpoolctl import threadpool_info
+
+    from riverstudy.metrics import cli as metrics_cli
+
+    config, terrain, folder, terrain_path = setup
+    radius = config["simulation"]["resolutions"]["high"]
+    truth = _write(tmp_path / "gt.h5", [_slab(terrain, radius)] * FRAMES, radius)
+    seen = []
+    original = metrics_cli.compare_sequences
+
+    def recording(*args, **kwargs):
+        seen.append([pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"])
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(metrics_cli, "compare_sequences", recording)
+    before = [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]
+    assert main(["metrics", "--config", CONFIG_PATH, "--threads", "1", "--no-density", "--truth", str(truth),
+                 "--terrain", str(terrain_path), "--candidate", str(truth), "--label", "bend/same",
+                 "--out", str(tmp_path / "same.csv")]) == 0
+    assert seen and seen[0] and all(count == 1 for count in seen[0])
+    assert [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"] == before  # restored
