@@ -104,6 +104,7 @@ def test_deform_field_outputs(study, tmp_path):
     assert set(diagnostics["volume_change"]) == {"mean", "std", "p1", "p99", "min", "max"}
     assert diagnostics["correspondences"] == {"count": 500, "source": "sampled", "splat": "nearest"}
     assert diagnostics["provenance"]["seed"] == 1 and "numpy" in diagnostics["provenance"]["versions"]
+    assert {"code", "machine", "created", "stage", "config"} <= set(diagnostics["provenance"])
     image = pv.read(tmp_path / "field.vti")
     nodes = lattice.node_positions()
     for index in [(0, 0, 0), (3, 5, 2), tuple(np.asarray(lattice.shape) - 1)]:

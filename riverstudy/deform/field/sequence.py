@@ -39,6 +39,7 @@ from riverstudy.deform.field.method import (
 from riverstudy.io.atomic import atomic_output
 from riverstudy.io.hdf5 import hdf5_output
 from riverstudy.io.particles import ParticleSequenceReader
+from riverstudy.io.provenance import provenance_json
 from riverstudy.terrain.deform import sample_correspondences
 from riverstudy.terrain.generate import RiverTerrain, load_terrain
 
@@ -208,12 +209,8 @@ def field_diagnostics(run: FieldRun, timings: dict, settings: FieldSettings, con
         "solver": run.solver_stats,
         "frames": len(run.clamped_per_frame),
         "particles_total": run.particles_total,
-        "provenance": {
-            "config": config,
-            "seed": settings.seed,
-            "versions": json.loads(provenance["versions"]),
-            "created": provenance["created"],
-        },
+        # the stage's whole provenance (code digest and machine too, as every other method's JSON)
+        "provenance": dict(provenance_json(provenance), config=config, seed=settings.seed),
     }
 
 
