@@ -29,6 +29,7 @@ started = time.process_time()
 import numpy as np  # noqa: E402
 
 from machine import load_average, machine_line  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
 from riverstudy.config import load_config  # noqa: E402
 from riverstudy.io import particles  # noqa: E402
 from riverstudy.metrics import density, distribution, mass, motion, shape, temporal, velocity, width  # noqa: E402
@@ -116,7 +117,8 @@ def main(argv=None) -> int:
     start = time.process_time()
     terrain = load_terrain(args.terrain)
     spent["load_terrain"] += time.process_time() - start
-    with particles.ParticleSequenceReader(args.candidate) as candidate, \
+    # as the stage runs it: BLAS on one thread (riverstudy.metrics.cli), Numba's from NUMBA_NUM_THREADS
+    with threadpool_limits(limits=1, user_api="blas"), particles.ParticleSequenceReader(args.candidate) as candidate, \
             particles.ParticleSequenceReader(args.truth) as truth:
         start = time.process_time()
         candidate_density = density.CandidateDensity.from_config(terrain, candidate.particle_radius, config)
