@@ -175,10 +175,13 @@ def _signal_after_line(process: subprocess.Popen, marker: str, signum: int) -> s
     return "".join(lines) + rest
 
 
+# long enough that the signal lands while the frames are written (40 frames took 0.4 s on an idle
+# machine: the run could end before the signal arrived)
+SIGNALLED_FRAMES = 400
 SIGNAL_CASES = {
-    "simulate SIGTERM": ("simulate", signal.SIGTERM, "frame 1/40"),
+    "simulate SIGTERM": ("simulate", signal.SIGTERM, f"frame 1/{SIGNALLED_FRAMES}"),
     "deform-field SIGTERM": ("deform-field", signal.SIGTERM, "method A frame 1/"),
-    "simulate SIGINT": ("simulate", signal.SIGINT, "frame 1/40"),
+    "simulate SIGINT": ("simulate", signal.SIGINT, f"frame 1/{SIGNALLED_FRAMES}"),
 }
 
 
@@ -186,7 +189,7 @@ SIGNAL_CASES = {
 def test_a_signal_ends_a_stage_with_one_line_and_no_temporary_file(inputs, tmp_path, case):
     stage, signum, marker = SIGNAL_CASES[case]
     if stage == "simulate":
-        config = write_config(tmp_path / "long.yaml", simulation={"frames": 40})
+        config = write_config(tmp_path / "long.yaml", simulation={"frames": SIGNALLED_FRAMES})
         argv, outputs = simulate_argv(inputs, tmp_path / "out", config=config)
     else:
         config = write_config(tmp_path / "fast.yaml", method_a=FAST_A)

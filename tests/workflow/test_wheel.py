@@ -94,3 +94,24 @@ def test_installed_console_script_runs_help_and_a_stage(installed):
     _run([str(script), "terrain", "--config", str(TINY), "--name", "base", "--out", str(out)], cwd=work, env=env)
     with h5py.File(out) as handle:
         assert "config" in handle.attrs and len(handle.keys()) > 0
+
+
+@pytest.mark.wheel_study
+def test_the_tiny_study_runs_from_the_wheel_and_gives_the_editable_installs_tables(installed, tiny_study):
+    """The whole tiny study with the wheel's package: Snakemake in the wheel's venv (the workflow's
+    own imports) and every rule's ``riverstudy`` command from its console script. Its tables equal
+    the session's tiny study, run from the source tree. Deselected from the README's command (a
+    fresh install compiles every Numba kernel: minutes); .ci/run runs it as a step of its own,
+    ``pytest -m wheel_study``."""
+    from tests.workflow.helpers import assert_same_tables
+
+    python, env, work, _ = installed
+    resolved = _run(["sh", "-c", "command -v riverstudy"], cwd=work, env=env).stdout.strip()
+    assert Path(resolved) == python.parent / "riverstudy"  # the rules' command is the wheel's
+    where = _run([str(python), "-c", "import riverstudy; print(riverstudy.__file__)"], cwd=work, env=env)
+    assert Path(where.stdout.strip()).is_relative_to(python.parent.parent)
+    _run([str(python), "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "--cores", "2",
+          "--configfile", str(TINY)], cwd=work, env=env)
+    tables = assert_same_tables(work / "results" / "tiny", tiny_study / "results" / "tiny")
+    assert Path("tables/summary.csv") in tables and Path("tables/table1.csv") in tables
+    assert (work / "results" / "tiny" / "report" / "study.html").stat().st_size > 10_000
