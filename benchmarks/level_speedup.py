@@ -38,7 +38,8 @@ RULES = {"A": "deform_field", "B": "deform_pca", "B-flow": "deform_pca", "C": "d
 
 def job(target: str, rule: str, configs: list[str], workdir: Path, scratch: Path) -> list[str]:
     """The rule's command for ``target`` with every output of the job moved into ``scratch``."""
-    command = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "-n", "-p",
+    # --cores all: a dry run without it plans every job on one core, so its commands would say --threads 1
+    command = [sys.executable, "-m", "snakemake", "--snakefile", str(ROOT / "Snakefile"), "-n", "-p", "--cores", "all",
                "--forcerun", rule, "--configfile", *configs, "--", target]
     out = subprocess.run(command, cwd=workdir, capture_output=True, text=True)
     if out.returncode != 0:

@@ -101,15 +101,16 @@ def test_missing_frames_are_detected(tmp_path):
         ParticleSequenceReader(path)
 
 
-def test_nan_positions_are_rejected_on_read(tmp_path):
+@pytest.mark.parametrize("read", ["frame", "positions"])  # a whole frame, or its positions alone (a lattice box)
+def test_nan_positions_are_rejected_on_read(tmp_path, read):
     path = tmp_path / "seq.h5"
     frames = _frames(2)
     frames[1][1][3, 0] = np.nan
     _write(path, frames)
     with ParticleSequenceReader(path) as reader:
-        reader.frame(0)
-        with pytest.raises(ParticleFileError, match="NaN or inf"):
-            reader.frame(1)
+        getattr(reader, read)(0)
+        with pytest.raises(ParticleFileError, match="NaN or inf.*particle 3"):
+            getattr(reader, read)(1)
 
 
 def test_positions_alone_equal_the_frames_positions_in_every_reader(tmp_path):
@@ -132,17 +133,6 @@ def test_positions_alone_equal_the_frames_positions_in_every_reader(tmp_path):
         np.testing.assert_array_equal(reader.positions(2), frames[2].positions)
         with pytest.raises(IndexError, match="out of range"):
             reader.positions(len(frames))
-
-
-def test_nan_positions_are_rejected_by_positions_alone(tmp_path):
-    path = tmp_path / "seq.h5"
-    frames = _frames(2)
-    frames[1][1][3, 0] = np.nan
-    _write(path, frames)
-    with ParticleSequenceReader(path) as reader:
-        reader.positions(0)
-        with pytest.raises(ParticleFileError, match="NaN or inf.*particle 3"):
-            reader.positions(1)
 
 
 def test_missing_file_is_named(tmp_path):
