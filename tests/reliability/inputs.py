@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -177,12 +178,19 @@ def run_cli(argv: list[str], timeout: float = 300) -> subprocess.CompletedProces
                           env=env, timeout=timeout, cwd=ROOT)
 
 
+def default_interrupt() -> None:
+    """A child's SIGINT back at its default (``preexec_fn``): a test run started in the background
+    (``.ci/run &``, ``nohup``) inherits SIGINT ignored, and a stage keeps an ignored SIGINT ignored,
+    as a background job should, so the signal tests would find Ctrl-C ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_stage(argv: list[str]) -> subprocess.Popen:
     """``python -m riverstudy.cli -v ARGV`` started in a real process, its log on ``stderr`` (a pipe)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     return subprocess.Popen([sys.executable, "-m", "riverstudy.cli", "-v", *argv], stderr=subprocess.PIPE,
-                            stdout=subprocess.DEVNULL, text=True, env=env, cwd=ROOT)
+                            stdout=subprocess.DEVNULL, text=True, env=env, cwd=ROOT, preexec_fn=default_interrupt)
 
 
 def lines_until(process: subprocess.Popen, marker: str, wait: float = 300) -> list[str]:

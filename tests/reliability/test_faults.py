@@ -175,9 +175,7 @@ def _signal_after_line(process: subprocess.Popen, marker: str, signum: int) -> s
     return "".join(lines) + rest
 
 
-# long enough that the signal lands while the frames are written (40 frames took 0.4 s on an idle
-# machine: the run could end before the signal arrived)
-SIGNALLED_FRAMES = 400
+SIGNALLED_FRAMES = 40  # a run of a few tenths of a second: the signal is sent after its first frame
 SIGNAL_CASES = {
     "simulate SIGTERM": ("simulate", signal.SIGTERM, f"frame 1/{SIGNALLED_FRAMES}"),
     "deform-field SIGTERM": ("deform-field", signal.SIGTERM, "method A frame 1/"),

@@ -29,8 +29,8 @@ import pytest
 from riverstudy.cli import main
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.terrain.generate import load_terrain
-from tests.reliability.inputs import (TINY, field_argv, lines_until, simulate_argv, start_stage, write_config,
-                                      write_water)
+from tests.reliability.inputs import (TINY, default_interrupt, field_argv, lines_until, simulate_argv, start_stage,
+                                      write_config, write_water)
 from tests.workflow.helpers import SNAKEFILE, snakemake_env
 
 WAIT = 300  # seconds: generous, the machine is shared
@@ -91,11 +91,7 @@ def _snakemake(workdir: Path, *extra: str) -> subprocess.Popen:
         # SIGINT restored to its default: a test run started in the background (e.g. `.ci/run &`)
         # inherits it ignored, and Ctrl-C would then never reach Snakemake.
         return subprocess.Popen(command, cwd=workdir, env=snakemake_env(), stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True, preexec_fn=_default_interrupt)
-
-
-def _default_interrupt() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
+                                start_new_session=True, preexec_fn=default_interrupt)
 
 
 def _log_tail(workdir: Path) -> str:
