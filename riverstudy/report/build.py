@@ -14,6 +14,7 @@ import re
 from pathlib import Path
 
 import jinja2
+import numpy as np
 import pandas as pd
 from markdown_it import MarkdownIt
 
@@ -103,16 +104,17 @@ class ReportContext:
     def table(self, name: str, columns: list[str] | None = None, caption: str = "", headers: str = "columns",
               digits: int = 3, notes: tuple[str, ...] = ()) -> str:
         """A table of the write-up: the ``columns`` there are (all by default), headed by words and
-        units (``report.columns``), every number with ``digits`` significant digits; ``caption``
-        above it, its first sentence in bold. In the ``notes`` columns a sentence (a fit's reason
+        units (``report.columns``), every number with ``digits`` significant digits, followed by
+        its interval where the table has one that is not the value itself (``with_intervals``);
+        ``caption`` above it, its first sentence in bold. In the ``notes`` columns a sentence (a fit's reason
         for refusing) becomes a numbered note below the table, so it does not stretch its row over
         half a page."""
-        frame = self.frame(name)
-        if columns:
-            frame = frame[[c for c in columns if c in frame.columns]]
+        full = self.frame(name)
+        frame = full[[c for c in columns if c in full.columns]] if columns else full
+        frame, ranged = with_intervals(frame, full, digits)
         frame, texts = as_notes(frame, [column for column in notes if column in frame.columns])
         frame = frame.rename(columns={column: header(column, headers) for column in frame.columns})
-        table = markdown_table(frame, digits=digits)
+        table = markdown_table(frame, digits=digits, right=[header(column, headers) for column in ranged])
         if self.figure_links is not None:  # a repository's Markdown page: no HTML
             listed = "".join(f"\n\n[{number}] {text}" for number, text in enumerate(texts, 1))
             return (f"{_lead(caption, '**')}\n\n{table}" if caption else table) + listed
@@ -162,6 +164,29 @@ class ReportContext:
 
     def has_table(self, name: str) -> bool:
         return name in self._tables
+
+
+def with_intervals(frame: pd.DataFrame, full: pd.DataFrame, digits: int) -> tuple[pd.DataFrame, list[str]]:
+    """``frame`` with every column ``c`` whose interval ``c_lo``, ``c_hi`` the table ``full`` holds
+    written as "value [lo–hi]" in the rows where the interval is not the value itself (several
+    seeds: the summary's noise-floor pairs and replicates), and the names of those columns.
+    A row with one seed keeps its bare number, so a single-seed study's tables are unchanged."""
+    ranged = []
+    frame = frame.copy()
+    for column in frame.columns:
+        ends = [f"{column}_lo", f"{column}_hi"]
+        if not set(ends) <= set(full.columns) or not pd.api.types.is_numeric_dtype(frame[column]):
+            continue
+        value = frame[column].to_numpy(dtype=float)
+        low, high = (full.loc[frame.index, end].to_numpy(dtype=float) for end in ends)
+        spread = np.isfinite(low) & np.isfinite(high) & ((low != value) | (high != value))
+        if not spread.any():
+            continue
+        ranged.append(column)
+        frame[column] = [f"{significant(v, digits)} [{significant(lo, digits)}–{significant(hi, digits)}]"
+                         if wide else significant(v, digits)
+                         for v, lo, hi, wide in zip(value, low, high, spread)]
+    return frame, ranged
 
 
 NOTE_LENGTH = 12  # a cell of a notes column longer than this ('ok', 'constant' are not) becomes a note

@@ -94,3 +94,21 @@ def test_long_texts_of_a_notes_column_become_numbered_notes_below_the_table(tmp_
         assert text.index(rows[-1]) < text.index(f"[1] {refusal}")
     plain = ReportContext({"fits": tmp_path / "fits.csv"}, {}).table("fits")  # not asked for: the texts in the cells
     assert plain.count(refusal) == 2 and "[1]" not in plain
+
+
+def test_a_multiple_with_an_interval_is_shown_with_it_and_one_without_stays_bare(tmp_path):
+    # row A: several seeds (an interval); row B: one seed (lo = hi = value); row C: no interval known
+    pd.DataFrame({"label": ["A", "B", "C"], "chamfer_x_floor": [2.0, 3.0, 4.0],
+                  "chamfer_x_floor_lo": [1.5, 3.0, float("nan")], "chamfer_x_floor_hi": [2.75, 3.0, float("nan")],
+                  "speedup": [10.0, 20.0, 30.0]}).to_csv(tmp_path / "s.csv", index=False)
+    context = ReportContext({"summary": tmp_path / "s.csv"}, {}, figure_links="figures")
+    table = context.table("summary", ["label", "chamfer_x_floor", "speedup"])
+    lines = table.splitlines()
+    row = {line.split("|")[1].strip(): [cell.strip() for cell in line.split("|")[2:-1]] for line in lines[2:]}
+    assert row["A"] == ["2.00 [1.50–2.75]", "10"]
+    assert row["B"] == ["3.00", "20"] and row["C"] == ["4.00", "30"]
+    assert lines[1].split("|")[2].strip().endswith(":")  # the column of numbers with intervals stays right-aligned
+    # the interval columns themselves are not shown, and a table without intervals is unchanged
+    assert len(lines[0].split("|")) == 5 and "_lo" not in table
+    plain = context.table("summary", ["label", "speedup"])
+    assert "–" not in plain

@@ -18,3 +18,7 @@ render:
   stability_errors: [chamfer_x_floor, width_ratio_mad_x_floor, iou_time_averaged_error_x_floor,
                      velocity_error_x_floor, volume_deficit_max_x_floor, sliced_wasserstein_phase_x_floor,
                      flicker_acceleration_error_x_floor, worst_x_floor]
+docs:            # `snakemake --cores all --configfile workflows/config/quick.yaml workflows/config/stability.yaml docs`
+  page: docs/stability-results.md
+  figures: docs/figures/stability
+  readme_block: null

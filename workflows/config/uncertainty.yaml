@@ -21,3 +21,7 @@ render:
   accuracy_errors: [chamfer_x_floor, width_ratio_mad_x_floor, iou_time_averaged_error_x_floor,
                     velocity_error_x_floor, volume_deficit_max_x_floor, sliced_wasserstein_phase_x_floor,
                     flicker_acceleration_error_x_floor]
+docs:            # `snakemake --cores all --configfile workflows/config/quick.yaml workflows/config/uncertainty.yaml docs`
+  page: docs/uncertainty-results.md
+  figures: docs/figures/uncertainty
+  readme_block: null
