@@ -148,17 +148,16 @@ def numeric_columns(table: pd.DataFrame) -> list:
 
 
 def markdown_table(table: pd.DataFrame, float_format: str = ".3g", aligned: bool = True,
-                   digits: int | None = None, right=()) -> str:
+                   digits: int | None = None) -> str:
     """A GitHub-style Markdown table; floats formatted with ``float_format``, NaN cells blank.
 
     ``aligned``: a pipe table padded to column widths with numbers right-aligned (tabulate, the
     report's and Table 1's rendering); otherwise one unpadded line per row with ``---`` rules
     (``summary.md``). ``digits``: every number with that many significant digits instead
-    (``significant``), numeric columns and those named in ``right`` (numbers already written
-    as text) right-aligned.
+    (``significant``), numeric columns right-aligned.
     """
     if digits is not None:
-        numbers = set(numeric_columns(table)) | set(right)
+        numbers = set(numeric_columns(table))
         cells = display_cells(table, digits)
         cells.columns = [str(name).replace("|", "\\|") for name in table.columns]
         align = ["right" if name in numbers else "left" for name in table.columns]

@@ -111,10 +111,10 @@ class ReportContext:
         half a page."""
         full = self.frame(name)
         frame = full[[c for c in columns if c in full.columns]] if columns else full
-        frame, ranged = with_intervals(frame, full, digits)
+        frame = with_intervals(frame, full, digits)
         frame, texts = as_notes(frame, [column for column in notes if column in frame.columns])
         frame = frame.rename(columns={column: header(column, headers) for column in frame.columns})
-        table = markdown_table(frame, digits=digits, right=[header(column, headers) for column in ranged])
+        table = markdown_table(frame, digits=digits)
         if self.figure_links is not None:  # a repository's Markdown page: no HTML
             listed = "".join(f"\n\n[{number}] {text}" for number, text in enumerate(texts, 1))
             return (f"{_lead(caption, '**')}\n\n{table}" if caption else table) + listed
@@ -166,12 +166,12 @@ class ReportContext:
         return name in self._tables
 
 
-def with_intervals(frame: pd.DataFrame, full: pd.DataFrame, digits: int) -> tuple[pd.DataFrame, list[str]]:
+def with_intervals(frame: pd.DataFrame, full: pd.DataFrame, digits: int) -> pd.DataFrame:
     """``frame`` with every column ``c`` whose interval ``c_lo``, ``c_hi`` the table ``full`` holds
     written as "value [lo–hi]" in the rows where the interval is not the value itself (several
-    seeds: the summary's noise-floor pairs and replicates), and the names of those columns.
-    A row with one seed keeps its bare number, so a single-seed study's tables are unchanged."""
-    ranged = []
+    seeds: the summary's noise-floor pairs and replicates). A row with one seed keeps its bare
+    number, so a single-seed study's tables are unchanged. (Such a column is text, so it is set
+    left-aligned.)"""
     frame = frame.copy()
     for column in frame.columns:
         ends = [f"{column}_lo", f"{column}_hi"]
@@ -182,11 +182,10 @@ def with_intervals(frame: pd.DataFrame, full: pd.DataFrame, digits: int) -> tupl
         spread = np.isfinite(low) & np.isfinite(high) & ((low != value) | (high != value))
         if not spread.any():
             continue
-        ranged.append(column)
         frame[column] = [f"{significant(v, digits)} [{significant(lo, digits)}–{significant(hi, digits)}]"
                          if wide else significant(v, digits)
                          for v, lo, hi, wide in zip(value, low, high, spread)]
-    return frame, ranged
+    return frame
 
 
 NOTE_LENGTH = 12  # a cell of a notes column longer than this ('ok', 'constant' are not) becomes a note

@@ -107,7 +107,6 @@ def test_a_multiple_with_an_interval_is_shown_with_it_and_one_without_stays_bare
     row = {line.split("|")[1].strip(): [cell.strip() for cell in line.split("|")[2:-1]] for line in lines[2:]}
     assert row["A"] == ["2.00 [1.50–2.75]", "10"]
     assert row["B"] == ["3.00", "20"] and row["C"] == ["4.00", "30"]
-    assert lines[1].split("|")[2].strip().endswith(":")  # the column of numbers with intervals stays right-aligned
     # the interval columns themselves are not shown, and a table without intervals is unchanged
     assert len(lines[0].split("|")) == 5 and "_lo" not in table
     plain = context.table("summary", ["label", "speedup"])
