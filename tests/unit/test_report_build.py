@@ -111,3 +111,23 @@ def test_a_multiple_with_an_interval_is_shown_with_it_and_one_without_stays_bare
     assert len(lines[0].split("|")) == 5 and "_lo" not in table
     plain = context.table("summary", ["label", "speedup"])
     assert "–" not in plain
+
+
+def test_the_error_bar_summary_calls_a_difference_significant_only_when_the_intervals_are_apart(tmp_path):
+    from pathlib import Path
+
+    template = Path(__file__).resolve().parents[2] / "paper" / "uncertainty-summary.md.j2"
+    # the low-res baseline's width multiple spans [2, 3]; method A's [4, 6] lies above it, B's [2.5, 5] overlaps it
+    rows = [("bend/A", 1.5, 5.0, 4.0, 6.0, False), ("bend/B", 1.8, 3.5, 2.5, 5.0, False),
+            ("bend/low-res", 1.9, 2.5, 2.0, 3.0, False), ("bend/noise floor", 1.0, 1.0, 0.8, 1.3, True)]
+    pd.DataFrame([{"label": label, "terrain": "bend", "is_noise_floor": floor, "floor_pairs": 10, "replicates": 3,
+                   "chamfer_x_floor": chamfer, "chamfer_x_floor_lo": chamfer - 0.1, "chamfer_x_floor_hi": chamfer + 0.1,
+                   "width_ratio_mad_x_floor": width, "width_ratio_mad_x_floor_lo": low, "width_ratio_mad_x_floor_hi": high}
+                  for label, chamfer, width, low, high, floor in rows]).to_csv(tmp_path / "summary.csv", index=False)
+    config = {"study": {"name": "u"}, "deformations": {"bend": {}}, "docs": {"page": "docs/u.md"},
+              "simulation": {"seeds": {"ground_truth": [1, 2, 3, 4, 5]}}, "metrics": {"interval_percentiles": [0, 100]}}
+    context = ReportContext({"summary": tmp_path / "summary.csv"}, {}, facts={"config": config}, figure_links="f")
+    text = render_markdown(template, context)
+    assert "A 1.5 [1.4–1.6] / 5.0 [4.0–6.0]" in text and "noise floor 1.0" not in text
+    significant, overlapping = text.split("(significant):")[1].split("overlapping it:")
+    assert significant.strip(" \n;") == "A" and overlapping.strip(" \n.") == "B"

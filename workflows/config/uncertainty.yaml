@@ -24,4 +24,5 @@ render:
 docs:            # `snakemake --cores all --configfile workflows/config/quick.yaml workflows/config/uncertainty.yaml docs`
   page: docs/uncertainty-results.md
   figures: docs/figures/uncertainty
-  readme_block: null
+  readme_block: uncertainty-summary
+  summary_template: paper/uncertainty-summary.md.j2
