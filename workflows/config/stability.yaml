@@ -7,6 +7,8 @@
 # is the second reference line. Each strength costs two high-res runs (truth and noise-floor seed),
 # a low- and a medium-res run and the sweep's methods: far beyond quick's 20 minutes, so the fine
 # points live here and quick keeps its own sweep table.
+# bendback goes up to 1.1 only: from about 1.2 its channel's banks leave the domain (the terrain
+# stage refuses 1.25: banks at y = +-1.255 m, domain +-1.2 m).
 study:
   name: stability
 sweeps:
