@@ -11,6 +11,7 @@ from snakemake.utils import Paramspace, validate
 from riverstudy.config import validate_config
 from riverstudy.io.provenance import stage_code_digest
 from riverstudy.study.model import Study
+from riverstudy.study.preflight import check_terrains
 from riverstudy.study.names import (REPLICATE_PATTERN, VARIANT, core_stem, correct_option, display, label_of,
                                     method_of, set_arguments, split_variant)
 from riverstudy.study.sweeps import FAMILY_COLUMN, check_sweep_columns, check_sweep_table
@@ -51,6 +52,8 @@ if SWEEP is not None:
     check_sweep_columns(SWEEP.dataframe.columns, SWEEP.dataframe.get(FAMILY_COLUMN, []), config,
                         f"sweep table {SWEEP_TABLE}")
     check_sweep_table(SWEEP.dataframe.columns, f"sweep table {SWEEP_TABLE}")
+# every procedural terrain the study and its sweep name, built before any job runs
+check_terrains(config, SWEEP.dataframe.to_dict("records") if SWEEP is not None else (), f"sweep table {SWEEP_TABLE}")
 
 
 def sweep_point(wildcards):
