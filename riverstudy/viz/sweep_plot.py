@@ -234,7 +234,9 @@ def onset_bracket(panel: pd.DataFrame, parameter: str = "strength") -> dict:
     largest one below it at which it held. It is ``bracketed`` when at least ``BRACKET_POINTS``
     points below the onset hold and at least as many from the onset on are broken (a breakdown
     that comes and goes between tested points is not). The verdict says it in words: 'breaks
-    down at 2 (holds at 1.5)', 'broken from the first point (0.5)' or 'holds to 3'.
+    down at 2 (holds at 1.5)', 'broken from the first point (0.5)', 'broken on the unchanged
+    terrain (0)' (strength 0 already fails: the method's own error, not the deformation's) or
+    'holds to 3'.
     """
     values = panel.sort_values(parameter)
     broken = values.loc[values["broken"], parameter]
@@ -247,7 +249,12 @@ def onset_bracket(panel: pd.DataFrame, parameter: str = "strength") -> dict:
     after = values[values[parameter] >= onset]
     holding_below, broken_after = int(len(below)), int(after["broken"].sum())
     bracketed = holding_below >= BRACKET_POINTS and broken_after >= BRACKET_POINTS and bool(after["broken"].all())
-    if below.empty:
+    if below.empty and parameter == "strength" and onset == 0.0:
+        # strength 0 is the unchanged terrain: no deformation to break down under; the error there
+        # is what the method costs before any deformation, so it has no onset to bracket
+        verdict = "broken on the unchanged terrain (0)"
+        last = float("nan")
+    elif below.empty:
         verdict = f"broken from the first point ({onset:g})"
         last = float("nan")
     else:

@@ -236,6 +236,13 @@ def test_sweep_and_stability_cli(tmp_path):
     first = sweep_plot.onset_bracket(points[(points.method == "A") & (points.error_name == "worst_x_floor")
                                             & (points.strength >= 2.0)])
     assert first["verdict"] == "broken from the first point (2)" and not first["bracketed"]
+    # broken already at strength 0, the unchanged terrain: the method's own cost, said so, not "unbracketed"
+    unchanged = pd.DataFrame({"strength": [0.0, 0.5, 1.0], "broken": [True, True, True]})
+    assert sweep_plot.onset_bracket(unchanged)["verdict"] == "broken on the unchanged terrain (0)"
+    assert sweep_plot.onset_bracket(unchanged.assign(strength=[0.1, 0.5, 1.0]))["verdict"] == \
+        "broken from the first point (0.1)"
+    assert sweep_plot.onset_bracket(unchanged.rename(columns={"strength": "groups"}), "groups")["verdict"] == \
+        "broken from the first point (0)"
     write_csv(tmp_path / "flat.csv", synthetic_sweep().drop(columns=["strength", "groups"]))
     assert main(["figure-sweep", "--config", str(TINY), "--sweep", str(tmp_path / "flat.csv"),
                  "--out", str(tmp_path / "flat.png")]) == 2
