@@ -1,13 +1,15 @@
 """Neighbour search: a uniform cell grid filled by a counting sort, and compact (CSR) lists.
 
-The grid has cells of one support radius, so a point's neighbours lie in the 27 cells
-around its own. ``sort_into_cells`` is a counting sort (cell histogram, prefix sum,
-stable scatter): ``cell_start[c]:cell_start[c + 1]`` indexes ``order``, which lists the
-points of cell c in input order. ``neighbour_lists`` builds CSR lists from one parallel
-scan into a fixed-capacity table (rescanning with a larger one if a point overflows it),
-then a parallel compaction; within a list, neighbours
-appear in a fixed cell order, which keeps every sum over them bit-for-bit reproducible
-for any thread count. Points outside the grid are clamped into its border cells, which
+``sort_into_cells`` is a counting sort (cell histogram, prefix sum, stable scatter):
+``cell_start[c]:cell_start[c + 1]`` indexes ``order``, which lists the points of cell c in
+input order. ``neighbour_lists`` builds CSR lists from one parallel scan into a
+fixed-capacity table (rescanning with a larger one if a point overflows it), then a parallel
+compaction. The scan visits the cells within the radius along each axis (any radius: a cell
+of the support radius gives the usual 3 x 3 x 3); within a list, neighbours appear in cell
+order, which keeps every sum over them bit-for-bit reproducible for any thread count. For
+sources stored in cell order (the solver's fluid after its re-sort, ``SortedPoints`` with
+``cell_ordered``) the scan reads them directly, without ``order``, and each list comes out
+in increasing index order. Points outside the grid are clamped into its border cells, which
 keeps the search exact (clamping never separates two points by more than one cell).
 """
 
@@ -79,6 +81,15 @@ def cell_span(value, origin, cell_size, count):
     return max(c - 1, 0), min(c + 2, count)
 
 
+@njit(cache=True, inline="always")
+def cell_range(value, reach, origin, cell_size, count):
+    # The cells [first, last) along one axis that hold every point within ``reach`` of ``value``
+    # (clamping is monotone, so a clamped point lies between the clamped ends). Any reach works,
+    # and with reach = cell size it is ``cell_span`` less the side cell that cannot hold a neighbour.
+    return (cell_coordinate(value - reach, origin, cell_size, count),
+            cell_coordinate(value + reach, origin, cell_size, count) + 1)
+
+
 # Serial: at the sizes searched here (10^3 - 10^5 points) starting the threads costs more
 # than the loop (5,900 points: 53 us on one thread, 133 us on two).
 @njit(cache=True)
@@ -131,31 +142,39 @@ def sort_cells(cells: np.ndarray, grid: CellGrid) -> tuple[np.ndarray, np.ndarra
 @dataclass(frozen=True)
 class SortedPoints:
     """Points that stay put (boundary samples), counting-sorted into ``grid`` once and then
-    searched against as often as needed: the sort is not repeated at every list build."""
+    searched against as often as needed: the sort is not repeated at every list build.
+
+    With ``cell_ordered`` the points are stored in cell order (``positions`` is the input
+    permuted by ``order``: per-point data goes along as ``data[order]``) and searches read
+    them directly; the lists index the stored order."""
 
     positions: np.ndarray  # (M, 3)
     grid: CellGrid
     cell_start: np.ndarray
     order: np.ndarray
+    cell_ordered: bool = False
 
     @classmethod
-    def sort(cls, positions: np.ndarray, grid: CellGrid) -> "SortedPoints":
+    def sort(cls, positions: np.ndarray, grid: CellGrid, cell_ordered: bool = False) -> "SortedPoints":
         positions = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 3)
         cell_start, order = sort_into_cells(positions, grid)
+        if cell_ordered:
+            return cls(np.ascontiguousarray(positions[order]), grid, cell_start, order, True)
         return cls(positions, grid, cell_start, order)
 
     def neighbours(self, query: np.ndarray, radius: float, search: "NeighbourSearch") -> tuple[np.ndarray, np.ndarray]:
         """CSR lists of these points strictly within ``radius`` of each query point (``search`` keeps its table)."""
-        return search(query, self.positions, self.grid, self.cell_start, self.order, radius, False)
+        return search(query, self.positions, self.grid, self.cell_start, None if self.cell_ordered else self.order,
+                      radius, False)
 
 
 def neighbour_lists(query: np.ndarray, source: np.ndarray, grid: CellGrid, cell_start: np.ndarray,
                     order: np.ndarray, radius: float, same_set: bool) -> tuple[np.ndarray, np.ndarray]:
     """CSR lists of the ``source`` points strictly closer than ``radius`` to each ``query`` point.
 
-    ``cell_start``/``order`` come from ``sort_into_cells(source, grid)`` and ``radius`` must not
-    exceed ``grid.cell_size``. With ``same_set`` (query is source) a point is not its own
-    neighbour. Returns ``offsets`` (Nq + 1,) int64 and ``indices`` (offsets[-1],) int32.
+    ``cell_start``/``order`` come from ``sort_into_cells(source, grid)``; ``order`` None means
+    ``source`` is stored in cell order (``source[order]`` of its sort). With ``same_set``
+    (query is source) a point is not its own neighbour. Returns ``offsets`` (Nq + 1,) int64 and ``indices`` (offsets[-1],) int32.
     Repeated searches (the solver) should keep a ``NeighbourSearch`` to reuse its table.
     """
     return NeighbourSearch()(query, source, grid, cell_start, order, radius, same_set)
@@ -182,22 +201,22 @@ class NeighbourSearch:
     def __init__(self, capacity: int = 48):
         self.capacity = int(capacity)
         # int32 indices: every solver iteration streams them, half the bytes of int64.
-        self._table = np.empty((0, self.capacity), dtype=np.int32)
+        self._table = np.empty((0, self.capacity + 1), dtype=np.int32)
 
     def __call__(self, query, source, grid: CellGrid, cell_start, order, radius: float,
                  same_set: bool) -> tuple[np.ndarray, np.ndarray]:
-        if radius > grid.cell_size * (1 + 1e-12):
-            raise ValueError(f"search radius {radius} exceeds the grid cell size {grid.cell_size}")
+        """``order`` None: ``source`` is in cell order (see ``neighbour_lists``)."""
         n = len(query)
         offsets = np.zeros(n + 1, dtype=np.int64)
         if n == 0:
             return offsets, np.empty(0, dtype=np.int32)
         counts = np.empty(n, dtype=np.int64)
         while True:
-            if self._table.shape[0] < n or self._table.shape[1] != self.capacity:
-                self._table = np.empty((int(n * 1.25) + 16, self.capacity), dtype=np.int32)
-            _scan_capped(query, source, cell_start, order, grid.origin, grid.cell_size, grid.dims, radius, same_set,
-                         self._table, counts)
+            if self._table.shape[0] < n or self._table.shape[1] != self.capacity + 1:
+                # one column more than the capacity: the scan's overflow slot
+                self._table = np.empty((int(n * 1.25) + 16, self.capacity + 1), dtype=np.int32)
+            _scan_capped(query, source, cell_start, _NO_ORDER if order is None else order, order is None,
+                         grid.origin, grid.cell_size, grid.dims, radius, same_set, self._table, counts)
             largest = int(counts.max())
             if largest <= self.capacity:
                 break
@@ -206,34 +225,38 @@ class NeighbourSearch:
         return offsets, _compact(self._table, counts, offsets)
 
 
+_NO_ORDER = np.empty(0, dtype=np.int64)
+
+
 @njit(cache=True, parallel=True)
-def _scan_capped(query, source, cell_start, order, origin, cell_size, dims, radius, same_set, table, counts):
-    # Neighbours of query point i go to table[i, :count]; count may exceed the capacity,
-    # then the caller rescans with a larger table.
+def _scan_capped(query, source, cell_start, order, cell_ordered, origin, cell_size, dims, radius, same_set, table,
+                 counts):
+    # Neighbours of query point i go to table[i, :count]; count may exceed the capacity
+    # (table.shape[1] - 1), then the caller rescans with a larger table. cell_ordered: the
+    # k-th point of the sort is source[k] (``order`` unused). Branch-free: every candidate is
+    # written at slot ``count`` (the last column takes the overflow) and count grows by the
+    # test's outcome; about one candidate in six is a neighbour, so a branch on the test
+    # mispredicts often (this loop took 1.6x as long with the branch and the indirection).
     radius2 = radius * radius
-    capacity = table.shape[1]
+    capacity = table.shape[1] - 1
     for i in prange(query.shape[0]):
         xi = query[i, 0]
         yi = query[i, 1]
         zi = query[i, 2]
-        x0, x1 = cell_span(xi, origin[0], cell_size, dims[0])
-        y0, y1 = cell_span(yi, origin[1], cell_size, dims[1])
-        z0, z1 = cell_span(zi, origin[2], cell_size, dims[2])
+        x0, x1 = cell_range(xi, radius, origin[0], cell_size, dims[0])
+        y0, y1 = cell_range(yi, radius, origin[1], cell_size, dims[1])
+        z0, z1 = cell_range(zi, radius, origin[2], cell_size, dims[2])
         count = 0
         for z in range(z0, z1):
             for y in range(y0, y1):
                 row = (z * dims[1] + y) * dims[0]
                 for k in range(cell_start[row + x0], cell_start[row + x1]):
-                    j = order[k]
-                    if same_set and j == i:
-                        continue
+                    j = k if cell_ordered else order[k]
                     dx = xi - source[j, 0]
                     dy = yi - source[j, 1]
                     dz = zi - source[j, 2]
-                    if dx * dx + dy * dy + dz * dz < radius2:
-                        if count < capacity:
-                            table[i, count] = j
-                        count += 1
+                    table[i, min(count, capacity)] = j
+                    count += (dx * dx + dy * dy + dz * dz < radius2) and not (same_set and j == i)
         counts[i] = count
 
 

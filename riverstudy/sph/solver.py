@@ -3,7 +3,8 @@
 The loop is Python; every per-particle loop is a Numba kernel. A step:
 
 1. remove particles beyond the outlet or outside the domain (counted), emit a layer if due,
-   re-sort particles by cell every ``reorder_every`` steps (memory locality);
+   re-sort particles by cell every ``reorder_every`` steps (memory locality; at every step, the
+   default, the fluid scan reads them in cell order directly);
 2. counting-sort the fluid into the cell grid, build fluid-fluid and fluid-boundary CSR
    neighbour lists (once per step: every solver iteration reuses them), then density, DFSPH
    factors and the per-pair kernel gradients in one fused pass; the step runs on as many
@@ -158,9 +159,12 @@ class Simulation:
         self.volume = fluid_volume_of(self.radius)
         self.mass = self.volume * settings.rest_density
         self.grid = make_grid(scene.lower, scene.upper, self.support)
-        self.boundary = SortedPoints.sort(scene.boundary_positions, self.grid)
+        # Stored in cell order (volumes alongside): every step's boundary scan reads the
+        # samples of a cell contiguously; the boundary lists index this order.
+        self.boundary = SortedPoints.sort(scene.boundary_positions, self.grid, cell_ordered=True)
         self.boundary_positions = self.boundary.positions
-        self.boundary_volumes = np.ascontiguousarray(scene.boundary_volumes, dtype=np.float64)
+        self.boundary_volumes = np.ascontiguousarray(
+            np.asarray(scene.boundary_volumes, dtype=np.float64)[self.boundary.order])
         self._fluid_search = NeighbourSearch()
         self._boundary_search = NeighbourSearch()
         self.positions = np.ascontiguousarray(scene.fluid_positions, dtype=np.float64).reshape(-1, 3)
@@ -237,13 +241,16 @@ class Simulation:
     def _prepare(self) -> None:
         with self._timed("fluid_neighbours"):
             cell_start, order = sort_into_cells(self.positions, self.grid)
-        if self.step_index % self.settings.reorder_every == 0:
+        reordered = self.step_index % self.settings.reorder_every == 0
+        if reordered:
             with self._timed("reorder"):
-                self._keep(order)  # cell order: neighbours become near in memory
-                cell_start, order = sort_into_cells(self.positions, self.grid)
+                # Cell order: neighbours near in memory, and the scan reads them directly
+                # (the sort's cell_start holds for the permuted particles as they are).
+                self._keep(order)
         with self._timed("fluid_neighbours"):
             self.fluid_offsets, self.fluid_indices = self._fluid_search(
-                self.positions, self.positions, self.grid, cell_start, order, self.support, True)
+                self.positions, self.positions, self.grid, cell_start, None if reordered else order, self.support,
+                True)
         with self._timed("boundary_neighbours"):
             self.boundary_offsets, self.boundary_indices = self.boundary.neighbours(self.positions, self.support,
                                                                                    self._boundary_search)

@@ -7,7 +7,8 @@ import pytest
 from scipy import integrate
 
 from riverstudy.sph.kernels import cubic_kernel, cubic_kernel_derivative, cubic_kernel_gradient
-from riverstudy.sph.neighbors import find_neighbours, grid_for_points, make_grid, sort_into_cells
+from riverstudy.sph.neighbors import NeighbourSearch, SortedPoints, find_neighbours, grid_for_points, make_grid, \
+    sort_into_cells
 
 SUPPORT = 0.04
 
@@ -133,3 +134,31 @@ def test_counting_sort_groups_points_by_cell():
         members = order[cell_start[c]:cell_start[c + 1]]
         assert set(members.tolist()) == set(np.flatnonzero(flat == c).tolist())
         assert np.all(np.diff(members) > 0)  # stable
+
+
+@pytest.mark.parametrize("cells_per_radius", [1.0, 2.0, 0.7])
+def test_cell_ordered_search_equals_brute_force_with_points_outside_the_grid(cells_per_radius):
+    # The solver's path: particles permuted into cell order and searched without ``order``,
+    # boundary samples stored in cell order (SortedPoints cell_ordered); cells of the radius,
+    # of half of it and larger than it; a grid that leaves points outside on every side.
+    rng = np.random.default_rng(8)
+    points = rng.uniform(-0.1, 0.1, (900, 3))
+    points[:40] *= 2.5  # outside the grid below
+    grid = make_grid(np.full(3, -0.08), np.full(3, 0.08), SUPPORT / cells_per_radius)
+    cell_start, order = sort_into_cells(points, grid)
+    ordered = np.ascontiguousarray(points[order])
+    search = NeighbourSearch(capacity=4)  # too small: the overflow slot and the rescan are exercised
+    offsets, indices = search(ordered, ordered, grid, cell_start, None, SUPPORT, True)
+    assert _lists(offsets, indices) == _brute(ordered, ordered, SUPPORT, True)
+    # Lists of cell-ordered particles come out in increasing index order.
+    assert all(np.all(np.diff(indices[offsets[i]:offsets[i + 1]]) > 0) for i in range(len(ordered)))
+    # The same search through ``order`` on the unpermuted points gives the same lists, renamed.
+    offsets_o, indices_o = search(points, points, grid, cell_start, order, SUPPORT, True)
+    assert [set(order[sorted(lst)].tolist()) for lst in _lists(offsets, indices)] == \
+        [_lists(offsets_o, indices_o)[j] for j in order]
+    samples = rng.uniform(-0.2, 0.2, (500, 3))
+    stored = SortedPoints.sort(samples, grid, cell_ordered=True)
+    np.testing.assert_array_equal(stored.positions, samples[stored.order])
+    offsets, indices = stored.neighbours(ordered, SUPPORT, search)
+    assert [set(stored.order[sorted(lst)].tolist()) for lst in _lists(offsets, indices)] == \
+        _brute(ordered, samples, SUPPORT, False)

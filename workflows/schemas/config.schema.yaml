@@ -188,7 +188,7 @@ properties:
       dt_max: {type: number, exclusiveMinimum: 0, default: 0.005}
       viscosity: {type: number, minimum: 0, default: 0.01, description: "XSPH velocity smoothing coefficient"}
       max_speed: {type: number, exclusiveMinimum: 0, default: 20.0, description: "a particle faster than this stops the run as unstable"}
-      reorder_every: {type: integer, minimum: 1, maximum: 1000000, default: 25, description: "steps between spatial re-sorts of the particles"}
+      reorder_every: {type: integer, minimum: 1, maximum: 1000000, default: 1, description: "steps between spatial re-sorts of the particles (1: every step, then the neighbour scan reads the particles in cell order directly)"}
       min_particles_per_thread: {type: integer, minimum: 1, maximum: 100000000, default: 5000, description: "a step uses only as many threads as give each at least this many fluid particles (at least one): on a shared machine a short parallel loop waits longer for a descheduled thread than it saves"}
       boundary_margin: {type: number, minimum: 0, default: 0.1, description: "terrain sampled as boundary only within the channel band plus this margin"}
       emitter_speed: {type: number, exclusiveMinimum: 0, default: 1.0, description: "inflow speed along the channel tangent"}
