@@ -15,6 +15,9 @@ import numpy as np
 from numba import njit, prange
 
 EMIT_GAP = 0.9  # spacings from any particle a lattice point needs to emit
+# Only particles within this many spacings of the emitter plane (along the tangent) can be
+# within EMIT_GAP of a candidate (candidates lie within ``jitter`` <= 0.5 spacings of it).
+NEAR_BAND = 2.0
 KEEP = 0
 OUTLET = 1
 ESCAPED = 2
@@ -70,13 +73,43 @@ class LayerEmitter:
         offsets = self.rng.uniform(-self.jitter, self.jitter, self.template.shape) * self.spacing
         candidates = self.template + offsets
         if len(positions):
-            along = (positions - self.center) @ self.tangent
-            near = positions[np.abs(along) < 2.0 * self.spacing]
-            if len(near):
-                gap2 = ((candidates[:, None, :] - near[None, :, :]) ** 2).sum(axis=-1).min(axis=1)
-                candidates = candidates[gap2 >= (EMIT_GAP * self.spacing) ** 2]
+            candidates = candidates[room_to_emit(candidates, np.ascontiguousarray(positions, dtype=np.float64),
+                                                 self.center, self.tangent, NEAR_BAND * self.spacing,
+                                                 EMIT_GAP * self.spacing)]
         velocities = np.tile(self.speed * self.tangent, (len(candidates), 1))
         return candidates, velocities
+
+
+@njit(cache=True)
+def room_to_emit(candidates, positions, center, tangent, band, gap):
+    """Mask (K,) of the candidates with no particle closer than ``gap``; only particles within
+    ``band`` of the emitter plane (along ``tangent``) are tested.
+
+    Every step asks this, and most steps most candidates are blocked by the layer in front:
+    the test of a candidate stops at its first particle that is too close (the dense
+    candidate x particle distance table it replaces took 9 % of a river run).
+    """
+    n = positions.shape[0]
+    near = np.empty(n, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        along = ((positions[i, 0] - center[0]) * tangent[0] + (positions[i, 1] - center[1]) * tangent[1]
+                 + (positions[i, 2] - center[2]) * tangent[2])
+        if abs(along) < band:
+            near[count] = i
+            count += 1
+    gap2 = gap * gap
+    free = np.ones(candidates.shape[0], dtype=np.bool_)
+    for c in range(candidates.shape[0]):
+        for q in range(count):
+            j = near[q]
+            dx = candidates[c, 0] - positions[j, 0]
+            dy = candidates[c, 1] - positions[j, 1]
+            dz = candidates[c, 2] - positions[j, 2]
+            if dx * dx + dy * dy + dz * dz < gap2:
+                free[c] = False
+                break
+    return free
 
 
 @njit(cache=True, parallel=True)
