@@ -21,9 +21,10 @@ Configurations (``--configs``):
 Each configuration runs ``--repeats`` times, interleaved (round r runs every configuration
 once, in the given order), each run in its own process; wall time covers the time loop only
 (not set-up, not Numba compilation, not the density sampling; SPlisHSPlasH's from the end of
-its first step, in which it builds its volume maps: one step of several hundred uncounted). The table gives medians with
+its first step, in which it builds its volume maps: one step of several hundred uncounted); CPU time
+(``time.process_time``, the process's threads summed) over the same span beside it. The table gives medians with
 the spread (min - max) over the repeats, and the ratios ours / other of the medians and of
-the runs of the same round. On a shared machine absolute times are inflated by the other
+the runs of the same round, of wall and of CPU time. On a shared machine absolute times are inflated by the other
 jobs; interleaving exposes every configuration to the same load, so the ratios stay
 meaningful. "density error" is the mean over samples every 0.05 s of the average compression
 max(rho / rho_0 - 1, 0) over all particles, from each solver's own densities.
@@ -109,6 +110,7 @@ def worker_splishsplash(radius: float, workdir: Path, duration: float, boundary_
         if "first_step_end" not in state:
             # SPlisHSPlasH builds its volume maps inside the first step: the clock starts after it.
             state["first_step_end"] = time.perf_counter()
+            state["first_step_cpu"] = time.process_time()
         sim = sph.Simulation.getCurrent()
         step = sim.getTimeStep()
         iterations.append(step.getValueInt(sph.TimeStepDFSPH.SOLVER_ITERATIONS))
@@ -127,7 +129,8 @@ def worker_splishsplash(radius: float, workdir: Path, duration: float, boundary_
     base.setTimeStepCB(on_step)
     base.run()
     wall = time.perf_counter() - state["first_step_end"] - sampling[0]
-    return {"wall": wall, "steps": len(iterations), "pressure_iterations": float(np.mean(iterations)),
+    cpu = time.process_time() - state["first_step_cpu"] - sampling[0]
+    return {"wall": wall, "cpu": cpu, "steps": len(iterations), "pressure_iterations": float(np.mean(iterations)),
             "divergence_iterations": float(np.mean(iterations_v)), "density_error": float(np.mean(errors)),
             "particles": state.get("n", 0)}
 
@@ -185,13 +188,15 @@ def worker_ours(radius: float, threads: int, duration: float) -> dict:
         sampling[0] += time.perf_counter() - started
 
     started = time.perf_counter()
+    started_cpu = time.process_time()
     rows = simulation.run(on_frame, disable_progress=True)
     wall = time.perf_counter() - started - sampling[0]
+    cpu = time.process_time() - started_cpu - sampling[0]
     steps = [row["steps"] for row in rows[1:]]
     weighted = lambda key: float(np.sum([row[key] * row["steps"] for row in rows[1:]]) / np.sum(steps))
     import numba
 
-    return {"wall": wall, "steps": int(simulation.step_index), "layer": numba.threading_layer(),
+    return {"wall": wall, "cpu": cpu, "steps": int(simulation.step_index), "layer": numba.threading_layer(),
             "pressure_iterations": weighted("pressure_iterations"),
             "divergence_iterations": weighted("divergence_iterations"), "density_error": float(np.mean(errors)),
             "particles": len(scene.fluid_positions)}
@@ -265,25 +270,29 @@ def main() -> None:
             for kind in args.configs:
                 r = run_worker(kind, threads, args.radius, args.duration, args.baseline, args.baseline_layer)
                 runs[kind].append(r)
-                print(f"  threads {threads} round {repeat + 1} {kind:<20} {r['wall']:8.1f} s  "
+                print(f"  threads {threads} round {repeat + 1} {kind:<20} {r['wall']:8.1f} s (CPU {r['cpu']:.1f} s)  "
                       f"{r.get('layer', 'OpenMP (SPlisHSPlasH)'):<22} load average {load_average()}", flush=True)
-        print(f"{'threads':>7} {'configuration':<20} {'particles':>9} {'wall s median (min-max)':>26} {'steps':>6} "
-              f"{'p-iter':>7} {'v-iter':>7} {'dens.err %':>10}")
+        print(f"{'threads':>7} {'configuration':<20} {'particles':>9} {'wall s median (min-max)':>26} "
+              f"{'CPU s median (min-max)':>26} {'steps':>6} {'p-iter':>7} {'v-iter':>7} {'dens.err %':>10}")
         for kind, results in runs.items():
-            walls = [r["wall"] for r in results]
             median = lambda key: float(np.median([r[key] for r in results]))
-            print(f"{threads:>7} {kind:<20} {results[0]['particles']:>9} {_spread(walls):>26} {median('steps'):>6.0f} "
+            print(f"{threads:>7} {kind:<20} {results[0]['particles']:>9} {_spread([r['wall'] for r in results]):>26} "
+                  f"{_spread([r['cpu'] for r in results]):>26} {median('steps'):>6.0f} "
                   f"{median('pressure_iterations'):>7.2f} {median('divergence_iterations'):>7.2f} "
                   f"{100 * median('density_error'):>10.4f}")
         if "ours" in runs:
-            ours = [r["wall"] for r in runs["ours"]]
-            for kind in args.configs:
-                if kind == "ours":
-                    continue
-                other = [r["wall"] for r in runs[kind]]
-                rounds = [a / b for a, b in zip(ours, other)]
-                print(f"{threads:>7} ours / {kind:<20} ratio of medians {np.median(ours) / np.median(other):.2f}; "
-                      f"per round {', '.join(f'{x:.2f}' for x in rounds)} (median {np.median(rounds):.2f})")
+            # CPU seconds (the process's, over the time loop) as well as wall: on a shared machine a
+            # run's wall time also counts the time it waited for a core, its CPU time much less so.
+            for clock in ("wall", "cpu"):
+                ours = [r[clock] for r in runs["ours"]]
+                for kind in args.configs:
+                    if kind == "ours":
+                        continue
+                    other = [r[clock] for r in runs[kind]]
+                    rounds = [a / b for a, b in zip(ours, other)]
+                    print(f"{threads:>7} ours / {kind:<20} {clock:<4} ratio of medians "
+                          f"{np.median(ours) / np.median(other):.2f}; per round {', '.join(f'{x:.2f}' for x in rounds)} "
+                          f"(median {np.median(rounds):.2f})")
         print(f"load average {load_average()}")
         sys.stdout.flush()
 

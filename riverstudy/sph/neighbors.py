@@ -174,7 +174,8 @@ def neighbour_lists(query: np.ndarray, source: np.ndarray, grid: CellGrid, cell_
 
     ``cell_start``/``order`` come from ``sort_into_cells(source, grid)``; ``order`` None means
     ``source`` is stored in cell order (``source[order]`` of its sort). With ``same_set``
-    (query is source) a point is not its own neighbour. Returns ``offsets`` (Nq + 1,) int64 and ``indices`` (offsets[-1],) int32.
+    (query is source) a point is not its own neighbour. Returns ``offsets`` (Nq + 1,) int64
+    and ``indices`` (offsets[-1],) int32.
     Repeated searches (the solver) should keep a ``NeighbourSearch`` to reuse its table.
     """
     return NeighbourSearch()(query, source, grid, cell_start, order, radius, same_set)
