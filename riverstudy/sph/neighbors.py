@@ -211,33 +211,67 @@ class NeighbourSearch:
         offsets = np.zeros(n + 1, dtype=np.int64)
         if n == 0:
             return offsets, np.empty(0, dtype=np.int32)
+        # Points in cell order searched against themselves: the scan finds each pair once (the
+        # neighbours of higher index) and the mirror adds the lower ones, the same lists (in
+        # increasing index order) for half the distance tests.
+        mirrored = same_set and order is None and query is source
         counts = np.empty(n, dtype=np.int64)
         while True:
             if self._table.shape[0] < n or self._table.shape[1] != self.capacity + 1:
                 # one column more than the capacity: the scan's overflow slot
                 self._table = np.empty((int(n * 1.25) + 16, self.capacity + 1), dtype=np.int32)
-            _scan_capped(query, source, cell_start, _NO_ORDER if order is None else order, order is None,
+            _scan_capped(query, source, cell_start, _NO_ORDER if order is None else order, order is None, mirrored,
                          grid.origin, grid.cell_size, grid.dims, radius, same_set, self._table, counts)
             largest = int(counts.max())
             if largest <= self.capacity:
                 break
             self.capacity = int(largest * 1.25) + 8
+        if mirrored:
+            return _mirror(self._table, counts)
         np.cumsum(counts, out=offsets[1:])
         return offsets, _compact(self._table, counts, offsets)
+
+
+@njit(cache=True)
+def _mirror(table, upper_counts):
+    # Full CSR lists from each point's neighbours of higher index (table rows, increasing):
+    # point i's list is its lower neighbours j < i, then its upper ones. Serial, so the lower
+    # parts fill in increasing order (and the same for any thread count).
+    n = upper_counts.shape[0]
+    lower_counts = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        for t in range(upper_counts[i]):
+            lower_counts[table[i, t]] += 1
+    offsets = np.empty(n + 1, dtype=np.int64)
+    offsets[0] = 0
+    for i in range(n):
+        offsets[i + 1] = offsets[i] + lower_counts[i] + upper_counts[i]
+    indices = np.empty(offsets[n], dtype=np.int32)
+    cursor = offsets[:n].copy()  # next free slot of each lower part
+    for i in range(n):
+        upper = offsets[i] + lower_counts[i]
+        for t in range(upper_counts[i]):
+            j = table[i, t]
+            indices[upper + t] = j
+            indices[cursor[j]] = i
+            cursor[j] += 1
+    return offsets, indices
 
 
 _NO_ORDER = np.empty(0, dtype=np.int64)
 
 
 @njit(cache=True, parallel=True)
-def _scan_capped(query, source, cell_start, order, cell_ordered, origin, cell_size, dims, radius, same_set, table,
-                 counts):
+def _scan_capped(query, source, cell_start, order, cell_ordered, upper_only, origin, cell_size, dims, radius, same_set,
+                 table, counts):
     # Neighbours of query point i go to table[i, :count]; count may exceed the capacity
     # (table.shape[1] - 1), then the caller rescans with a larger table. cell_ordered: the
     # k-th point of the sort is source[k] (``order`` unused). Branch-free: every candidate is
     # written at slot ``count`` (the last column takes the overflow) and count grows by the
     # test's outcome; about one candidate in six is a neighbour, so a branch on the test
     # mispredicts often (this loop took 1.6x as long with the branch and the indirection).
+    # upper_only (query is the cell-ordered source): only neighbours of higher index, which lie
+    # in the point's own cell row after it and in the rows after that row.
     radius2 = radius * radius
     capacity = table.shape[1] - 1
     for i in prange(query.shape[0]):
@@ -247,11 +281,19 @@ def _scan_capped(query, source, cell_start, order, cell_ordered, origin, cell_si
         x0, x1 = cell_range(xi, radius, origin[0], cell_size, dims[0])
         y0, y1 = cell_range(yi, radius, origin[1], cell_size, dims[1])
         z0, z1 = cell_range(zi, radius, origin[2], cell_size, dims[2])
+        own_y = cell_coordinate(yi, origin[1], cell_size, dims[1])
+        own_z = cell_coordinate(zi, origin[2], cell_size, dims[2])
         count = 0
         for z in range(z0, z1):
             for y in range(y0, y1):
                 row = (z * dims[1] + y) * dims[0]
-                for k in range(cell_start[row + x0], cell_start[row + x1]):
+                start = cell_start[row + x0]
+                if upper_only:
+                    if z < own_z or (z == own_z and y < own_y):
+                        continue  # a row before the point's own: lower indices only
+                    if z == own_z and y == own_y:
+                        start = i + 1
+                for k in range(start, cell_start[row + x1]):
                     j = k if cell_ordered else order[k]
                     dx = xi - source[j, 0]
                     dy = yi - source[j, 1]

@@ -152,6 +152,11 @@ def test_cell_ordered_search_equals_brute_force_with_points_outside_the_grid(cel
     assert _lists(offsets, indices) == _brute(ordered, ordered, SUPPORT, True)
     # Lists of cell-ordered particles come out in increasing index order.
     assert all(np.all(np.diff(indices[offsets[i]:offsets[i + 1]]) > 0) for i in range(len(ordered)))
+    # Searched against itself (the same array) the scan finds each pair once and mirrors it:
+    # exactly the lists of the full scan (a copy of the points as the source).
+    full_offsets, full_indices = search(ordered, ordered.copy(), grid, cell_start, None, SUPPORT, True)
+    np.testing.assert_array_equal(full_offsets, offsets)
+    np.testing.assert_array_equal(full_indices, indices)
     # The same search through ``order`` on the unpermuted points gives the same lists, renamed.
     offsets_o, indices_o = search(points, points, grid, cell_start, order, SUPPORT, True)
     assert [set(order[sorted(lst)].tolist()) for lst in _lists(offsets, indices)] == \
