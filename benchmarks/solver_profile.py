@@ -18,7 +18,15 @@ DFSPH factors, per-pair kernel gradients and boundary gradient sums: the boundar
 the sums is inside these kernels), divergence_solve, pressure_solve, integration (CFL step,
 gravity and viscosity, advection) and io (diagnostics row and frame writing).
 
+With ``--pair-precision`` it then times, on the state the dam break ended in, the kernels
+that read the per-pair kernel gradients (the fused density pass that writes them, the
+solver's error pass and its pressure update) with the gradients stored in float64 (the
+solver's) and in float32 (half the bytes every Jacobi iteration streams): the minimum over
+``--repeats`` calls of the calling thread's CPU time (``time.thread_time``: with one thread
+all the work runs on it), which the machine's other jobs disturb far less than wall time.
+
     PYTHONPATH=. python benchmarks/solver_profile.py --threads 2
+    PYTHONPATH=. python benchmarks/solver_profile.py --threads 1 --scenes dambreak --pair-precision
 """
 
 from __future__ import annotations
@@ -77,6 +85,41 @@ def river_simulation(config: dict, resolution: str, frames: int | None = None):
     return Simulation(scene, SolverSettings.from_config(simulation_config))
 
 
+def pair_precision_times(simulation, repeats: int) -> None:
+    """Thread CPU ms of the per-pair kernels with float64 and float32 pair gradients (see the module doc)."""
+    from riverstudy.sph.dfsph import DENSITY, apply_pressure, density_factor_and_gradients, solver_error
+
+    sim = simulation
+    n = len(sim.positions)
+    print(f"per-pair kernels on the dam break's last state: {n} particles, {len(sim.fluid_indices)} fluid pairs; "
+          f"thread CPU ms, min of {repeats}")
+    for dtype in (np.float64, np.float32):
+        pairs = np.empty((len(sim.fluid_indices), 3), dtype=dtype)
+        density, boundary_gradient, alpha = np.empty(n), np.empty((n, 3)), np.empty(n)
+        kappa, kappa_total = np.empty(n), np.zeros(n)
+        velocities = sim.velocities.copy()
+        calls = {
+            "density_factor": lambda: density_factor_and_gradients(
+                sim.positions, sim.fluid_offsets, sim.fluid_indices, sim.boundary_positions, sim.boundary_offsets,
+                sim.boundary_indices, sim.boundary_volumes, sim.volume, sim.support, density, pairs, boundary_gradient,
+                alpha),
+            "solver_error": lambda: solver_error(velocities, density, alpha, pairs, boundary_gradient, sim.fluid_offsets,
+                                                 sim.fluid_indices, sim.neighbour_counts, 0, sim.dt, DENSITY, kappa),
+            "apply_pressure": lambda: apply_pressure(velocities, kappa, kappa_total, pairs, boundary_gradient,
+                                                     sim.fluid_offsets, sim.fluid_indices, sim.dt),
+        }
+        best = {}
+        for name, call in calls.items():
+            call()  # compiles the float32 variant
+            times = []
+            for _ in range(repeats):
+                started = time.thread_time()
+                call()
+                times.append(time.thread_time() - started)
+            best[name] = 1000 * min(times)
+        print(f"  {np.dtype(dtype).name:<8}" + "  ".join(f"{name} {ms:.2f}" for name, ms in best.items()))
+
+
 def print_profile(results: dict[str, dict]) -> None:
     from riverstudy.sph.solver import PHASES
 
@@ -112,6 +155,9 @@ def main() -> None:
     parser.add_argument("--dambreak-time", type=float, default=0.3, help="simulated seconds of the dam break")
     parser.add_argument("--scenes", nargs="+", default=["dambreak", "river-low", "river-high"],
                         choices=["dambreak", "river-low", "river-high"])
+    parser.add_argument("--pair-precision", action="store_true",
+                        help="then time the per-pair kernels with float64 and float32 gradients (needs dambreak)")
+    parser.add_argument("--repeats", type=int, default=15, help="calls per kernel timing of --pair-precision")
     args = parser.parse_args()
 
     from riverstudy.config import load_config
@@ -129,12 +175,16 @@ def main() -> None:
                 "river-low": lambda: river_simulation(config, "low"),
                 "river-high": lambda: river_simulation(config, "high")}
     results = {}
+    simulations = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.scenes:
-            results[name] = _run(builders[name](), Path(tmp), name)
+            simulations[name] = builders[name]()
+            results[name] = _run(simulations[name], Path(tmp), name)
             print(f"  {name}: {results[name]['wall']:.1f} s, load average {load_average()}", flush=True)
     print(f"dam break: {args.dambreak_time} s simulated; river: {args.config}, base terrain, whole run")
     print_profile(results)
+    if args.pair_precision and "dambreak" in simulations:
+        pair_precision_times(simulations["dambreak"], args.repeats)
     print(f"load average at end {load_average()}")
 
 
