@@ -25,7 +25,12 @@ solver's) and in float32 (half the bytes every Jacobi iteration streams): the mi
 ``--repeats`` calls of the calling thread's CPU time (``time.thread_time``: with one thread
 all the work runs on it), which the machine's other jobs disturb far less than wall time.
 
+With ``--clock thread`` (one thread only) every timer, the phases' and the runs', reads the
+calling thread's CPU time instead of the wall clock: on a shared machine the wall clock also
+counts the time the run waited for a core, which moves the split by more than the code does.
+
     PYTHONPATH=. python benchmarks/solver_profile.py --threads 2
+    PYTHONPATH=. python benchmarks/solver_profile.py --threads 1 --clock thread
     PYTHONPATH=. python benchmarks/solver_profile.py --threads 1 --scenes dambreak --pair-precision
 """
 
@@ -158,7 +163,13 @@ def main() -> None:
     parser.add_argument("--pair-precision", action="store_true",
                         help="then time the per-pair kernels with float64 and float32 gradients (needs dambreak)")
     parser.add_argument("--repeats", type=int, default=15, help="calls per kernel timing of --pair-precision")
+    parser.add_argument("--clock", choices=["wall", "thread"], default="wall",
+                        help="thread: the timers read the thread's CPU time (with --threads 1: all the work)")
     args = parser.parse_args()
+    if args.clock == "thread":
+        if args.threads != 1:
+            parser.error("--clock thread needs --threads 1 (other threads' work would go uncounted)")
+        time.perf_counter = time.thread_time  # Simulation.timings and _run read perf_counter
 
     from riverstudy.config import load_config
     from riverstudy.stage import set_threads
@@ -166,7 +177,7 @@ def main() -> None:
     set_threads(args.threads)
     config = load_config(args.config)
     print(machine_line())
-    print(f"threads {args.threads}; load average at start {load_average()}")
+    print(f"threads {args.threads}; clock {args.clock}; load average at start {load_average()}")
     # Load (or compile) every kernel outside the timed runs.
     with tempfile.TemporaryDirectory() as tmp:
         _run(dambreak_simulation(0.1, radius=0.05), Path(tmp), "warm-dambreak")
