@@ -80,7 +80,7 @@ def main() -> None:
     parser.add_argument("--lengths", type=float, nargs="+", default=[1.2, 2.4])
     args = parser.parse_args()
     config = validate_config({"study": {"name": "bench"}, "terrain": {}})
-    base = dataclasses.replace(TransferSettings.from_config(config["method_c"], config["method_a"]), time_window=1)
+    base = TransferSettings.from_config(config["method_c"], config["method_a"])
     print(f"CPU: {cpu_model()}; cores: {os.cpu_count()}; load average before: {os.getloadavg()}")
     print(f"method_c defaults: cell {base.cell}, map_cells {base.map_cells}, blur {base.blur} cells, "
           f"max_iterations {base.max_iterations}, tolerance {base.tolerance}")

@@ -374,7 +374,7 @@ def test_mesh_terrain_pair_and_ply_cache_through_terrain_import_and_methods_a_b_
                            settings=methods.PcaSettings.defaults(groups=6))
     c = methods.deform_transfer(frames, [{"positions": t, "time": f.time} for t, f in zip(target, frames)],
                                 reference_radius=0.005, target_radius=0.008,
-                                settings=methods.TransferSettings.defaults(time_window=1, plan_stride=1))
+                                settings=methods.TransferSettings.defaults(plan_stride=1))
     for result in (b, c):
         assert abs(np.median(result.frames[0].positions[:, 1] - water[:, 1]) - 0.08) < 0.01
     corrected = methods.correct(a.frames, moved, 0.005)  # A+ on the mesh terrain

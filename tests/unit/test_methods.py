@@ -179,7 +179,7 @@ def test_deform_transfer_on_arrays():
     water = block_lattice(np.zeros(3), np.array([0.6, 0.2, 0.06]), 0.01) + rng.uniform(-0.002, 0.002, (1, 3))
     frames = [{"positions": water, "velocities": np.tile([0.3, 0.0, 0.0], (len(water), 1)), "time": 0.05 * k}
               for k in range(3)]
-    settings = methods.TransferSettings.defaults(time_window=1, plan_stride=1)
+    settings = methods.TransferSettings.defaults(plan_stride=1)
     same = methods.deform_transfer(frames, frames, reference_radius=0.01, target_radius=0.01, settings=settings)
     assert len(same.frames) == 3 and len(same.per_frame) == 3
     for before, after in zip(frames, same.frames):  # an identical target: the reference, bit for bit

@@ -10,16 +10,19 @@ import pytest
 from riverstudy.config import validate_config
 from riverstudy.deform.field.method import interpolate
 from riverstudy.deform.transfer.method import (
-    FieldWindow,
-    KeyFrameFields,
+    PathSmoother,
+    SmoothedFields,
+    TimeKernel,
     TransferSettings,
     bin_particles,
     is_key_frame,
     frame_field,
+    smooth_in_space,
     transfer,
     transfer_lattice,
     transport_plan,
 )
+from riverstudy.methods import deform_transfer
 from riverstudy.sph.kernels import fluid_volume_of, spacing_of
 from riverstudy.sph.scenes import block_lattice
 
@@ -30,7 +33,7 @@ BOX = np.array([1.2, 0.24, 0.08])  # a straight reach of river water, x along th
 
 def settings(**changes) -> TransferSettings:
     base = TransferSettings.from_config(CONFIG["method_c"], CONFIG["method_a"])
-    return dataclasses.replace(base, **({"time_window": 1} | changes))
+    return dataclasses.replace(base, **changes)
 
 
 def water(radius: float, box=BOX, jitter: float = 0.0, rng=None) -> np.ndarray:
@@ -153,53 +156,138 @@ def test_velocities_are_the_targets_large_scales_plus_the_references_small_scale
     assert np.linalg.norm(flow(reference) + detail - carried.velocities, axis=1).mean() > 0.2
 
 
-def test_a_stationary_target_gives_successive_maps_within_the_sampling_noise():
+# ------------------------------------------------------------------------ coherence in time
+SEQUENCE_FRAMES = 13
+SHORT_BOX = np.array([0.6, 0.24, 0.08])
+FLICKERING = {"plan_stride": 1, "time_sigma": 0.0, "space_sigma": 0.0, "path_sigma": 0.0}  # a raw plan per frame
+
+
+def carried_sequence(velocity: float, jitter: float, rng, **keys) -> np.ndarray:
+    """(frames, N, 3) carried positions of a still reference block onto a low-res target moving by
+    ``velocity`` target spacings per frame along x, its particles jittered by up to ``jitter``
+    spacings afresh in every frame (the sampling noise), through the public API."""
+    spacing = spacing_of(LOW)
+    reference, low = water(HIGH, SHORT_BOX), water(LOW, SHORT_BOX)
+    frames = [{"positions": reference, "velocities": np.zeros_like(reference), "time": 0.1 * k}
+              for k in range(SEQUENCE_FRAMES)]
+    targets = [{"positions": low + [velocity * spacing * k, 0.02, 0.0] + rng.uniform(-jitter, jitter, low.shape) * spacing,
+                "velocities": np.zeros_like(low), "time": 0.1 * k} for k in range(SEQUENCE_FRAMES)]
+    result = deform_transfer(frames, targets, reference_radius=HIGH, target_radius=LOW,
+                             settings=TransferSettings.defaults(**keys))
+    return np.array([frame.positions for frame in result.frames])
+
+
+def per_frame_rms(steps: np.ndarray) -> np.ndarray:
+    """RMS over the particles of each frame's vector (frames, N, 3), in target spacings."""
+    return np.sqrt((steps**2).sum(axis=-1).mean(axis=1)) / spacing_of(LOW)
+
+
+def test_a_stationary_target_gives_maps_that_change_by_less_than_the_sampling_noise():
+    """The target's particles jitter by 0.2 spacings from frame to frame; a plan per frame follows
+    that jitter (its maps move the water by ~0.09 spacings a frame), the default smoothing in time
+    and space must not: the carried water stays put to well below the noise."""
     rng = np.random.default_rng(5)
-    reference = water(HIGH)
-    noise = 0.2 * spacing_of(LOW)  # the target's particles jitter by up to this from frame to frame
-    config = settings()
-    frames = [water(LOW, jitter=noise, rng=rng) + [0.03, 0.02, 0.0] for _ in range(5)]
-    lattice = transfer_lattice([reference, *frames], config.lengths(LOW))
-    fields = [frame_field(lattice, reference, HIGH, frame, LOW, config)[0]
-              for frame in frames]
-
-    def successive_change(fields):
-        maps = [interpolate(field, lattice, reference)[0] for field in fields]
-        return max(np.linalg.norm(b - a, axis=1).mean() for a, b in zip(maps, maps[1:]))
-
-    raw = successive_change(fields)
-    own = max(np.linalg.norm(b - a, axis=1).mean() for a, b in zip(frames, frames[1:]))
-    assert raw < 0.5 * own, (raw, own)  # the maps change by less than half the target's own particles
-    window = FieldWindow(3)
-    smoothed = [out for field in fields for out in window.push(field)] + window.finish()
-    assert len(smoothed) == len(fields)
-    assert successive_change(smoothed) < raw
+    smooth = per_frame_rms(np.diff(carried_sequence(0.0, 0.2, rng), axis=0))
+    flicker = per_frame_rms(np.diff(carried_sequence(0.0, 0.2, rng, **FLICKERING), axis=0))
+    assert flicker.mean() > 0.05, flicker  # the test sees a flickering map
+    assert smooth.max() < 0.02, smooth
+    assert smooth.max() < 0.25 * flicker.mean()
 
 
-def test_field_window_is_the_truncated_centred_mean():
-    rng = np.random.default_rng(6)
-    fields = [rng.normal(size=(2, 2, 2, 3)) for _ in range(6)]
-    for size in (1, 2, 3, 4):
-        window = FieldWindow(size)
-        out = [o for f in fields for o in window.push(f)] + window.finish()
-        before, after = (size - 1) // 2, size // 2
-        expected = [np.mean(fields[max(i - before, 0): i + after + 1], axis=0) for i in range(len(fields))]
-        assert len(out) == len(expected)
-        for got, want in zip(out, expected):
-            np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
-        assert len(window.fields) <= size
+def test_a_target_at_constant_velocity_gives_displacements_linear_in_time_across_plan_frames():
+    """A target moving 0.3 spacings per frame (sampled afresh each frame): the carried water moves
+    with it, linearly in time: zero second difference up to the sampling noise at every frame,
+    the plan frames (every 3rd) and the sequence's ends included, and no lag. Linear interpolation
+    between plans (time_sigma 0) puts each plan's error into a kink at its frame, a plan per frame
+    into every frame: both fail the bound."""
+    rng = np.random.default_rng(8)
+    velocity = 0.3
+    carried = carried_sequence(velocity, 0.2, rng, plan_stride=3)
+    second = per_frame_rms(carried[2:] - 2 * carried[1:-1] + carried[:-2])
+    assert second.max() < 0.01, second
+    mean_move = (carried - carried[0]).mean(axis=1)[:, 0] / spacing_of(LOW)
+    np.testing.assert_allclose(mean_move, velocity * np.arange(SEQUENCE_FRAMES), rtol=0, atol=0.05)
+    for keys in (dict(plan_stride=3, time_sigma=0.0, space_sigma=0.0, path_sigma=0.0), FLICKERING):
+        moving = carried_sequence(velocity, 0.2, rng, **keys)
+        assert per_frame_rms(moving[2:] - 2 * moving[1:-1] + moving[:-2]).max() > 0.02, keys
 
 
-def test_key_frames_and_the_fields_between_them_linear_in_time():
-    assert [i for i in range(8) if is_key_frame(i, 8, 3)] == [0, 3, 6, 7]
-    assert [i for i in range(5) if is_key_frame(i, 5, 1)] == [0, 1, 2, 3, 4]
+@pytest.mark.parametrize("frames, stride, sigma", [(13, 3, 6.0), (13, 3, 0.0), (20, 6, 2.0), (8, 1, 1.5), (1, 3, 6.0),
+                                                   (7, 4, 30.0)])
+def test_time_kernel_keeps_a_map_linear_in_time_at_every_frame(frames, stride, sigma):
     rng = np.random.default_rng(7)
     start, slope = rng.normal(size=(2, 2, 2, 3)), rng.normal(size=(2, 2, 2, 3))
-    truth = [start + slope * t for t in range(8)]  # a map changing linearly in time is recovered exactly
-    between = KeyFrameFields()
-    fields = [f for i in range(8) if is_key_frame(i, 8, 3) for f in between.add(i, truth[i])]
-    assert len(fields) == 8
-    for got, want in zip(fields, truth):
-        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
-    with pytest.raises(ValueError, match="increase"):
-        between.add(7, truth[7])
+    truth = [start + slope * t for t in range(frames)]
+    kernel = TimeKernel(frames, stride, sigma)
+    assert list(kernel.keys) == [i for i in range(frames) if is_key_frame(i, frames, stride)]
+    smoothed = SmoothedFields(kernel)
+    held = SmoothedFields.most_held(kernel)
+    fields = []
+    for key in kernel.keys:
+        fields += smoothed.add(truth[key])
+        assert len(smoothed.fields) <= held
+    fields += smoothed.finish()
+    assert len(fields) == frames
+    for frame, (got, want) in enumerate(zip(fields, truth)):
+        chosen, weights = kernel.weights(frame)
+        assert weights.sum() == pytest.approx(1.0, abs=1e-12)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="key"):
+        smoothed.add(truth[0])
+
+
+def test_time_kernel_of_zero_width_is_linear_interpolation_between_plans_and_wider_averages_noise():
+    kernel = TimeKernel(8, 3, 0.0)
+    assert list(kernel.keys) == [0, 3, 6, 7]
+    chosen, weights = kernel.weights(4)
+    np.testing.assert_allclose(weights, [2 / 3, 1 / 3], rtol=0, atol=1e-12)
+    assert list(kernel.keys[chosen]) == [3, 6]
+    assert list(kernel.weights(3)[0]) == [1]  # a plan frame keeps its own plan
+    # independent noise on every plan: the wide fit's fields vary much less than the plans'
+    rng = np.random.default_rng(3)
+    noisy = TimeKernel(60, 1, 6.0)
+    plans = rng.normal(size=(60, 1))
+    fitted = np.array([weights @ plans[chosen] for chosen, weights in map(noisy.weights, range(60))])
+    assert np.std(np.diff(fitted[10:-10], axis=0)) < 0.1 * np.std(np.diff(plans, axis=0))
+
+
+def test_smoothing_in_space_keeps_rigid_and_uniform_maps_and_removes_dither():
+    rng = np.random.default_rng(12)
+    shape = (9, 7, 5)
+    grid = np.stack(np.meshgrid(*[np.arange(n, dtype=float) for n in shape], indexing="ij"), axis=-1)
+    linear = grid @ rng.normal(size=(3, 3)) + rng.normal(size=3)  # any affine map of the nodes
+    np.testing.assert_allclose(smooth_in_space(linear, 1.0), linear, rtol=0, atol=1e-10)
+    zero = np.zeros(shape + (3,))
+    assert smooth_in_space(zero, 1.0) is zero
+    assert smooth_in_space(linear, 0.0) is linear
+    dither = rng.choice([-0.5, 0.5], size=shape + (3,))  # the plan's floor-or-ceiling of a sub-cell shift
+    left = (smooth_in_space(linear + dither, 1.0) - linear)[1:-1, 1:-1, 1:-1]  # the faces keep theirs
+    assert np.sqrt(np.mean(left**2)) < 0.3 * 0.5, np.sqrt(np.mean(left**2))
+
+
+def test_path_smoothing_keeps_displacements_linear_in_time_as_particles_come_and_go():
+    """Particles enter and leave (an emitter, an outlet) and frames hold them in any order: each
+    particle's displacement, linear in time, comes back exactly; noise on it is averaged down."""
+    rng = np.random.default_rng(13)
+    frames, particles = 12, 40
+    start, slope = rng.normal(size=(particles, 3)), rng.normal(size=(particles, 3))
+    born, dies = rng.integers(0, 6, particles), rng.integers(6, frames + 1, particles)
+    jitter = rng.normal(0.0, 0.1, (frames, particles, 3))
+    for noise in (0.0, 1.0):
+        paths = PathSmoother(1.5)
+        out = []
+        for t in range(frames):
+            ids = rng.permutation(np.flatnonzero((born <= t) & (t < dies)))
+            out += paths.push(ids, start[ids] + slope[ids] * t + noise * jitter[t, ids], (t, ids))
+            assert len(paths.held) <= 2 * paths.reach + 1
+        out += paths.finish()
+        assert [t for (t, _), _ in out] == list(range(frames))
+        errors = np.concatenate([smoothed - (start[ids] + slope[ids] * t) for (t, ids), smoothed in out])
+        if noise == 0.0:
+            np.testing.assert_allclose(errors, 0.0, rtol=0, atol=1e-9)
+        else:  # a particle seen in one frame keeps its own value; the rest are averaged
+            assert np.sqrt(np.mean(errors**2)) < 0.75 * 0.1
+    values = rng.normal(size=(5, 3))
+    (payload, same), = PathSmoother(0.0).push(np.arange(5), values, "frame")  # 0: at once, unchanged
+    assert payload == "frame"
+    np.testing.assert_array_equal(same, values)

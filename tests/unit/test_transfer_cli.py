@@ -11,8 +11,8 @@ import yaml
 
 from riverstudy.cli import main
 from riverstudy.config import load_config
-from riverstudy.deform.transfer.method import (FieldWindow, KeyFrameFields, TransferSettings, carry, frame_field,
-                                               is_key_frame)
+from riverstudy.deform.transfer.method import (PathSmoother, SmoothedFields, TimeKernel, TransferSettings, carry,
+                                               frame_field, is_key_frame)
 from riverstudy.deform.transfer.sequence import sequence_lattice
 from riverstudy.io.particles import ParticleSequenceReader, read_sequence
 from riverstudy.terrain.from_config import terrain_from_config
@@ -70,19 +70,24 @@ def test_the_stage_writes_what_the_plain_array_api_computes(study):
         lattice = sequence_lattice(ref_reader, tgt_reader, settings, None)
         radii = ref_reader.particle_radius, tgt_reader.particle_radius
         split = settings.lengths(radii[1]).velocity_split
-    # the stage's frames are the plain-array API's, frame by frame: plans on the key frames, the
-    # fields between them interpolated, then the window's averages
-    between, window = KeyFrameFields(), FieldWindow(settings.time_window)
+    # the stage's frames are the plain-array API's, frame by frame: plans on the key frames, every
+    # frame's field fitted in time to theirs, the particles carried, their paths smoothed
+    smoothed = SmoothedFields(TimeKernel(FRAMES, settings.plan_stride, settings.time_sigma))
     fields = [out for index, (ref, tgt) in enumerate(zip(reference, target))
               if is_key_frame(index, FRAMES, settings.plan_stride)
-              for key_field in between.add(index, frame_field(lattice, ref.positions, radii[0], tgt.positions,
-                                                              radii[1], settings)[0])
-              for out in window.push(key_field)] + window.finish()
-    assert settings.plan_stride > 1  # the default: the test sees interpolated frames
-    for frame, ref, tgt, field in zip(written, reference, target, fields):
-        expected = carry(field, lattice, ref.positions, ref.velocities, tgt.positions, tgt.velocities, split)
-        np.testing.assert_allclose(frame.positions, expected.positions, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(frame.velocities, expected.velocities, rtol=0, atol=1e-12)
+              for out in smoothed.add(frame_field(lattice, ref.positions, radii[0], tgt.positions, radii[1],
+                                                  settings)[0])] + smoothed.finish()
+    assert settings.plan_stride > 1  # the default: the test sees fitted frames between the plans
+    paths = PathSmoother(settings.path_sigma)
+    expected = []
+    for ref, tgt, field in zip(reference, target, fields, strict=True):
+        carried = carry(field, lattice, ref.positions, ref.velocities, tgt.positions, tgt.velocities, split)
+        expected += paths.push(ref.ids, carried.positions - ref.positions, carried.velocities)
+    expected += paths.finish()
+    assert paths.reach > 0  # the default: the test sees smoothed paths
+    for frame, ref, (velocities, displacement) in zip(written, reference, expected, strict=True):
+        np.testing.assert_allclose(frame.positions, ref.positions + displacement, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(frame.velocities, velocities, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(frame.ids, ref.ids)
         assert frame.time == ref.time
     diagnostics = json.loads((root / "C.json").read_text())

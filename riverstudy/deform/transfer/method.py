@@ -29,10 +29,14 @@ Per frame, three steps on plain arrays:
    water do not pull the average towards zero. Where the target has no water within one split
    cell of x', the reference's own large-scale velocity is kept (counted as ``uncovered``).
 
-Coherence in time: ``FieldWindow`` averages the per-frame fields over a centred window of
-frames (truncated at the ends), all frames sharing one lattice; ``KeyFrameFields`` interpolates
-the fields linearly between frames with a plan (every ``plan_stride``-th); the sequence layer
-uses both.
+Coherence in time (measured on the quick study, benchmarks/README.md): the carried water's jitter
+came mostly from the particles flowing through a map that is rough at the scale of its nodes (the
+exact plan's dither), little from the map's change at the plan frames. ``TimeKernel`` and
+``SmoothedFields`` make every frame's field from the plans' (every ``plan_stride``-th frame) by a
+local-linear fit in time with Gaussian weights (``time_sigma`` frames); ``smooth_in_space``
+optionally smooths each plan's field (``space_sigma`` nodes); ``PathSmoother`` fits each particle's
+displacement along its own path in time (``path_sigma`` frames). All three keep a map that is
+constant, or linear in time or space, exactly.
 
 Identical reference and target give back the reference bit for bit: the exact plan is the
 identity, every D_k is 0 exactly (P_kk / a_k = 1 and y_k - c_k = 0), the all-zero constraints
@@ -51,6 +55,7 @@ from riverstudy.budget import check_memory
 from riverstudy.deform.field.laplace import solve_laplace
 from riverstudy.deform.field.lattice import Lattice
 from riverstudy.deform.field.method import assign_correspondences, corner_weights, deform_frame, interpolate
+from riverstudy.metrics.temporal import IdIndex  # a frame's ids sorted once, searched by the other frames
 from riverstudy.sph.kernels import fluid_volume_of, spacing_of
 
 SOLVERS = ("exact", "entropic")
@@ -72,8 +77,10 @@ class TransferSettings:
     mass_relaxation: float | None  # entropic only: semi-relaxed target marginal, in cells; None = balanced
     max_iterations: int  # entropic only: Sinkhorn iterations at most
     tolerance: float  # entropic only: Sinkhorn stop threshold
-    time_window: int  # fields averaged over this many frames (centred)
-    plan_stride: int  # a plan every this many frames, fields interpolated in time between
+    plan_stride: int  # a plan every this many frames (and the last)
+    time_sigma: float  # Gaussian width of the local-linear fit in time over the plans' fields, in frames
+    space_sigma: float  # Gaussian width of each plan's field's smoothing, in map lattice nodes
+    path_sigma: float  # Gaussian width of the local-linear fit of each particle's displacement along its path, in frames
     velocity_split: float  # scale separating large-scale from small-scale velocity, in target spacings
     laplace_solver: str
     cg_preconditioner: str
@@ -89,7 +96,8 @@ class TransferSettings:
             cell=float(m["cell"]), map_cells=int(m["map_cells"]), lattice_padding=float(m["lattice_padding"]), solver=m["solver"],
             blur=float(m["blur"]), mass_relaxation=None if relaxation is None else float(relaxation),
             max_iterations=int(m["max_iterations"]), tolerance=float(m["tolerance"]),
-            time_window=int(m["time_window"]), plan_stride=int(m["plan_stride"]), velocity_split=float(m["velocity_split"]),
+            plan_stride=int(m["plan_stride"]), time_sigma=float(m["time_sigma"]),
+            space_sigma=float(m["space_sigma"]), path_sigma=float(m["path_sigma"]), velocity_split=float(m["velocity_split"]),
             laplace_solver=method_a["solver"], cg_preconditioner=method_a["cg_preconditioner"],
             cg_tolerance=float(method_a["cg_tolerance"]), cg_max_iterations=int(method_a["cg_max_iterations"]),
             direct_max_unknowns=int(method_a["direct_max_unknowns"]),
@@ -250,7 +258,31 @@ def frame_field(lattice: Lattice, reference_positions: np.ndarray, reference_rad
                  len(reference) * len(target) * PLAN_PAIR_BYTES, memory_budget_mb, "raise method_c.cell")
     displacement, stats = bin_displacements(reference, target, bins_lattice.spacing, settings)
     field, laplace_stats = displacement_field(lattice, reference, displacement, settings)
-    return field, dict(stats, laplace=laplace_stats)
+    return smooth_in_space(field, settings.space_sigma), dict(stats, laplace=laplace_stats)
+
+
+# the spatial Gaussian is cut at this many sigma (scipy's default)
+SPACE_SUPPORT = 4.0
+
+
+def smooth_in_space(field: np.ndarray, sigma: float) -> np.ndarray:
+    """The field (nx, ny, nz, 3) convolved with a Gaussian of ``sigma`` nodes per axis; 0: unchanged.
+
+    Why: the exact plan's displacements dither by about a cell from node to node, and a particle
+    moving through the trilinear field picks up the change of its gradient at every cell face as a
+    jump of its velocity: the carried water flickers although each frame's map is right on average.
+    The field is extended beyond the lattice by odd reflection (f(-x) = 2 f(0) - f(x)), so a
+    constant or linear field (a rigid shift, a uniform stretch) is left as it is, to rounding."""
+    if sigma <= 0 or not np.any(field):
+        return field
+    from scipy.ndimage import gaussian_filter
+
+    pad = int(np.ceil(SPACE_SUPPORT * sigma))
+    widths = [(pad, pad)] * 3 + [(0, 0)]
+    extended = np.pad(field, widths, mode="reflect", reflect_type="odd")
+    smoothed = gaussian_filter(extended, sigma=(sigma, sigma, sigma, 0), mode="nearest", truncate=SPACE_SUPPORT)
+    inner = tuple(slice(w[0], w[0] + n) for w, n in zip(widths[:3], field.shape[:3]))
+    return smoothed[inner]
 
 
 # --------------------------------------------------------------------- velocities
@@ -331,71 +363,171 @@ def is_key_frame(index: int, frames: int, stride: int) -> bool:
     return index % stride == 0 or index == frames - 1
 
 
-class KeyFrameFields:
-    """Fields of the frames between two key frames, linear in time between the key frames' fields.
+class TimeKernel:
+    """Each frame's field as a weighted sum of the key frames' fields: local-linear regression in time
+    with a Gaussian weight of ``sigma`` frames, over the key frames within ``TIME_SUPPORT`` sigma and
+    the two key frames around the frame (so ``sigma`` 0 is linear interpolation between plans).
 
-    ``add(index, field)`` takes the field of key frame ``index`` and returns the fields of every frame
-    since the previous key frame up to this one, in frame order (the first key frame: its own).
+    A local-linear fit (not a plain weighted mean) reproduces a map that changes linearly in time
+    exactly, at the sequence's ends too, so a steadily moving target is followed without lag; and the
+    weights change smoothly with the frame, so the map has no kink at the plan frames (linear
+    interpolation between plans puts the whole change of slope into one frame's second difference).
+    Plans farther apart than about ``sigma`` leave the fit close to the piecewise-linear one.
     """
 
-    def __init__(self):
-        self.last: tuple[int, np.ndarray] | None = None
+    def __init__(self, frames: int, stride: int, sigma: float):
+        if frames < 1 or stride < 1 or not sigma >= 0:
+            raise ValueError(f"a time kernel needs frames >= 1, stride >= 1 and sigma >= 0, got {frames}, {stride}, {sigma}")
+        self.keys = np.array([i for i in range(frames) if is_key_frame(i, frames, stride)])
+        self.sigma = float(sigma)
+        self.reach = TIME_SUPPORT * self.sigma
+        self.frames = frames
 
-    def add(self, index: int, field: np.ndarray) -> list[np.ndarray]:
-        if self.last is None:
-            self.last = (index, field)
-            return [field]
-        start, previous = self.last
-        if index <= start:
-            raise ValueError(f"key frames must increase: {index} after {start}")
-        fields = [previous + (field - previous) * ((frame - start) / (index - start))
-                  for frame in range(start + 1, index)] + [field]
-        self.last = (index, field)
-        return fields
+    def weights(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        """(positions in ``keys``, weights summing to 1) of the key fields making frame ``frame``'s field."""
+        below = int(np.searchsorted(self.keys, frame, side="right")) - 1  # the key at or before the frame
+        above = min(below + 1, len(self.keys) - 1) if self.keys[below] != frame else below
+        near = np.flatnonzero(np.abs(self.keys - frame) <= self.reach)
+        chosen = np.union1d(near, [below, above])
+        offsets = (self.keys[chosen] - frame).astype(np.float64)
+        if self.sigma > 0:
+            kernel = np.exp(-0.5 * (offsets / self.sigma) ** 2)
+        else:  # only the two around the frame: their line, i.e. linear interpolation
+            kernel = np.isin(chosen, [below, above]).astype(np.float64)
+        weights = local_linear_weights(offsets, kernel[:, None])[:, 0]
+        keep = weights != 0.0
+        return chosen[keep], weights[keep]
+
+    def last_key_needed(self, frame: int) -> int:
+        """Position in ``keys`` of the latest key field frame ``frame`` needs."""
+        return int(self.weights(frame)[0].max())
 
 
-class FieldWindow:
-    """Centred moving average of per-frame fields over ``window`` frames, truncated at the ends.
+# the Gaussian weights are cut at this many sigma (their weight there: exp(-4.5) = 1 %)
+TIME_SUPPORT = 3.0
 
-    ``push(field)`` returns the averaged fields that became complete (frame order), ``finish()``
-    the rest; at most ``window`` fields are held.
+
+def local_linear_weights(offsets: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """Weights (K, M) giving, per column, the value at offset 0 of the line fitted to K samples at
+    ``offsets`` (K,) by least squares with weights ``kernel`` (K, M) (0 where a sample is missing):
+    w_k = kernel_k (S2 - offset_k S1) / (S0 S2 - S1^2), S_n = sum kernel offset^n. They sum to 1 and
+    reproduce any linear function of the offset exactly; a column with samples at one offset only
+    gets its kernel-weighted mean."""
+    offsets = np.asarray(offsets, dtype=np.float64)[:, None]
+    s0 = kernel.sum(axis=0)
+    s1 = (kernel * offsets).sum(axis=0)
+    s2 = (kernel * offsets * offsets).sum(axis=0)
+    determinant = s0 * s2 - s1 * s1
+    line = determinant > 1e-12 * s0 * np.maximum(s2, 1.0)
+    weights = kernel / np.where(s0 > 0, s0, 1.0)
+    safe = np.where(line, determinant, 1.0)
+    return np.where(line, kernel * (s2 - offsets * s1) / safe, weights)
+
+
+class PathSmoother:
+    """Each carried particle's displacement smoothed along its own path in time: the local-linear fit
+    (``local_linear_weights``), with Gaussian weights of ``sigma`` frames, to its displacements in the
+    frames within ``TIME_SUPPORT`` sigma that hold it (paired by id).
+
+    Why: the map is right on average but not smooth at the scale of its nodes (the plan's dither),
+    and a particle flowing through it picks up that roughness as jitter of its path; the time fit of
+    the map at fixed nodes cannot remove it (it is in space), smoothing the map in space also blurs
+    the water's shape. Along the path, a displacement changing linearly in time is kept exactly.
+
+    ``push(ids, displacement, payload)`` takes the next frame's particle ids, their displacements and
+    anything to hand back with them, and returns the (payload, smoothed displacement) pairs that
+    became complete, in frame order; ``finish()`` the rest. Holds 2 * reach + 1 frames.
     """
 
-    def __init__(self, window: int):
-        if window < 1:
-            raise ValueError(f"time window must be at least 1 frame, got {window}")
-        self.before = (window - 1) // 2
-        self.after = window // 2
-        self.fields: deque = deque()
-        self.first = 0  # frame index of fields[0]
-        self.next_out = 0  # next frame to emit
-        self.count = 0  # fields pushed
+    def __init__(self, sigma: float):
+        if not sigma >= 0:
+            raise ValueError(f"path smoothing width must be >= 0 frames, got {sigma}")
+        self.sigma = float(sigma)
+        self.reach = int(np.floor(TIME_SUPPORT * self.sigma))
+        self.held: deque = deque()  # (index, ids, IdIndex, displacement, payload)
+        self.next_out = 0
+        self.count = 0
 
-    def _average(self, index: int) -> np.ndarray:
-        low = max(index - self.before, 0)
-        high = min(index + self.after, self.count - 1)
-        chosen = [self.fields[i - self.first] for i in range(low, high + 1)]
-        return chosen[0] if len(chosen) == 1 else np.mean(chosen, axis=0)
+    def _smoothed(self, position: int) -> tuple[object, np.ndarray]:
+        index, own_ids, _, displacement, payload = self.held[position]
+        if self.reach == 0:
+            return payload, displacement
+        offsets = np.array([other[0] - index for other in self.held], dtype=np.float64)
+        samples = np.zeros((len(self.held),) + displacement.shape)
+        kernel = np.zeros((len(self.held), len(displacement)))
+        for k, (_, _, ids, values, _) in enumerate(self.held):
+            present = ids.contains(own_ids)
+            samples[k, present] = values[ids.rows(own_ids[present])]
+            kernel[k, present] = np.exp(-0.5 * (offsets[k] / self.sigma) ** 2)
+        weights = local_linear_weights(offsets, kernel)
+        return payload, np.einsum("kn,knc->nc", weights, samples)
 
-    def _drop_unneeded(self) -> None:
-        while self.fields and self.first < self.next_out - self.before:
-            self.fields.popleft()
-            self.first += 1
-
-    def push(self, field: np.ndarray) -> list[np.ndarray]:
-        self.fields.append(field)
-        self.count += 1
+    def _emit(self, complete) -> list[tuple[object, np.ndarray]]:
         out = []
-        while self.next_out + self.after < self.count:
-            out.append(self._average(self.next_out))
+        while self.next_out < self.count and complete(self.next_out):
+            first = self.held[0][0]
+            out.append(self._smoothed(self.next_out - first))
             self.next_out += 1
-            self._drop_unneeded()
+            while self.held and self.held[0][0] < self.next_out - self.reach:
+                self.held.popleft()
         return out
+
+    def push(self, ids: np.ndarray, displacement: np.ndarray, payload=None) -> list[tuple[object, np.ndarray]]:
+        ids = np.asarray(ids)
+        self.held.append((self.count, ids, IdIndex(ids), np.asarray(displacement, dtype=np.float64), payload))
+        self.count += 1
+        return self._emit(lambda index: index + self.reach < self.count)
+
+    def finish(self) -> list[tuple[object, np.ndarray]]:
+        return self._emit(lambda index: True)
+
+
+class SmoothedFields:
+    """The fields of every frame from the key frames' fields, streamed: ``add(field)`` takes the next key
+    frame's field and returns the fields of the frames that became complete (frame order), ``finish()``
+    the rest. Holds only the key fields a frame still to come needs."""
+
+    def __init__(self, kernel: TimeKernel):
+        self.kernel = kernel
+        self.fields: dict[int, np.ndarray] = {}  # position in kernel.keys -> field
+        self.added = 0
+        self.next_out = 0
+
+    def _field(self, frame: int) -> np.ndarray:
+        chosen, weights = self.kernel.weights(frame)
+        if len(chosen) == 1:
+            return self.fields[int(chosen[0])]
+        out = weights[0] * self.fields[int(chosen[0])]
+        for key, weight in zip(chosen[1:], weights[1:]):
+            out = out + weight * self.fields[int(key)]
+        return out
+
+    def _emit(self, ready) -> list[np.ndarray]:
+        out = []
+        while self.next_out < self.kernel.frames and ready(self.next_out):
+            out.append(self._field(self.next_out))
+            self.next_out += 1
+        if self.next_out < self.kernel.frames:
+            first_needed = int(self.kernel.weights(self.next_out)[0].min())
+            for key in [k for k in self.fields if k < first_needed]:
+                del self.fields[key]
+        return out
+
+    def add(self, field: np.ndarray) -> list[np.ndarray]:
+        if self.added >= len(self.kernel.keys):
+            raise ValueError(f"more key fields than the {len(self.kernel.keys)} key frames")
+        self.fields[self.added] = field
+        self.added += 1
+        return self._emit(lambda frame: self.kernel.last_key_needed(frame) < self.added)
 
     def finish(self) -> list[np.ndarray]:
-        out = []
-        while self.next_out < self.count:
-            out.append(self._average(self.next_out))
-            self.next_out += 1
-            self._drop_unneeded()
-        return out
+        if self.added != len(self.kernel.keys):
+            raise ValueError(f"{self.added} key fields for {len(self.kernel.keys)} key frames")
+        return self._emit(lambda frame: True)
+
+    @staticmethod
+    def most_held(kernel: TimeKernel) -> int:
+        """At least as many key fields as are held at once (the memory check's count): a frame's
+        span of key frames and the one added ahead of it."""
+        spans = [kernel.weights(frame)[0] for frame in range(kernel.frames)]
+        return max(int(span.max() - span.min()) + 2 for span in spans)

@@ -2,10 +2,13 @@
 
 ``transfer_sequence`` reads both sequences one frame pair at a time: every pair gives its
 field on one lattice shared by the whole sequence (enclosing every frame of both sets plus
-``method_c.lattice_padding``; a plan every ``method_c.plan_stride`` frames, the fields between
-interpolated linearly by ``KeyFrameFields``), ``FieldWindow`` averages the fields over ``method_c.time_window``
-frames, and each reference frame is carried by its averaged field (velocities from its own
-target frame) into the writer. At most ``time_window + plan_stride`` frame pairs and fields are held.
+``method_c.lattice_padding``; a plan every ``method_c.plan_stride`` frames), ``SmoothedFields`` makes
+every frame's field from the plans' fields by a local-linear fit in time (``TimeKernel``, Gaussian
+of ``method_c.time_sigma`` frames), each reference frame is carried by its field (velocities
+from its own target frame), ``PathSmoother`` smooths every particle's displacement along its own
+path (``method_c.path_sigma`` frames), and the frames go to the writer. The frame pairs waiting
+for their field and the key fields they need are held: about ``2 * 3 * time_sigma / plan_stride``
+fields and ``3 * (time_sigma + path_sigma) + plan_stride`` frames.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from riverstudy.budget import check_memory
 from riverstudy.deform.field.lattice import Lattice
 from riverstudy.deform.field.method import StreamingSummary
 from riverstudy.deform.field.sequence import INVERTED_VOLUME_CHANGE, LATTICE_NODE_BYTES, frame_box, inverted_entry
-from riverstudy.deform.transfer.method import (FieldWindow, KeyFrameFields, TransferSettings, carry, frame_field,
+from riverstudy.deform.transfer.method import (PathSmoother, SmoothedFields, TimeKernel, TransferSettings, carry, frame_field,
                                                is_key_frame)
 from riverstudy.io.particles import ParticleSequenceReader, check_paired
 
@@ -43,17 +46,23 @@ class TransferRun:
     inverted_particles: int = 0
 
 
+def time_kernel(settings: TransferSettings, frames: int) -> TimeKernel:
+    return TimeKernel(frames, settings.plan_stride, settings.time_sigma)
+
+
 def sequence_lattice(reference: ParticleSequenceReader, target: ParticleSequenceReader,
                      settings: TransferSettings, memory_budget_mb: float | None) -> Lattice:
     """The map's lattice around every frame of both sequences, refused above the memory budget."""
     boxes = [frame_box(reader, index) for reader in (reference, target) for index in range(len(reader))]
     lengths = settings.lengths(target.particle_radius)
     lattice = Lattice.enclosing(boxes, lengths.map_spacing, lengths.padding)
-    # the fields of the time window and of the frames between two plans, and the transport's lattice
-    # (map_cells^3 more nodes) while binning
-    nodes = lattice.n_nodes * (settings.time_window + settings.plan_stride + 1 + settings.map_cells**3)
-    check_memory(f"method C's lattice of {lattice.shape} nodes and {settings.time_window} field(s)",
-                 nodes * LATTICE_NODE_BYTES, memory_budget_mb, "raise method_c.cell or lower method_c.time_window or plan_stride")
+    # the key fields the time fit holds, the one being made, and the transport's lattice (map_cells^3
+    # more nodes) while binning
+    held = SmoothedFields.most_held(time_kernel(settings, len(reference)))
+    nodes = lattice.n_nodes * (held + 1 + settings.map_cells**3)
+    check_memory(f"method C's lattice of {lattice.shape} nodes and {held} key field(s)",
+                 nodes * LATTICE_NODE_BYTES, memory_budget_mb,
+                 "raise method_c.cell or plan_stride or lower method_c.time_sigma")
     return lattice
 
 
@@ -68,22 +77,26 @@ def transfer_sequence(reference: ParticleSequenceReader, target: ParticleSequenc
     run.particles_total = int(sum(reference.frame_size(i) for i in range(len(reference))))
     volume_change = StreamingSummary(run.particles_total)
     split = settings.lengths(target.particle_radius).velocity_split
-    window = FieldWindow(settings.time_window)
-    pending: deque = deque()  # frame pairs waiting for their averaged field
+    smoothed = SmoothedFields(time_kernel(settings, len(reference)))
+    paths = PathSmoother(settings.path_sigma)
+    pending: deque = deque()  # frame pairs waiting for their field
+
+    def write(done) -> None:
+        for (ref_frame, velocities), displacement in done:
+            writer.write(ref_frame.with_positions(ref_frame.positions + displacement, velocities))
 
     def emit(fields: list[np.ndarray]) -> None:
-        for averaged in fields:
+        for field_of_frame in fields:
             tick = time.perf_counter()
             index, ref_frame, tgt_frame = pending.popleft()
-            carried = carry(averaged, lattice, ref_frame.positions, ref_frame.velocities, tgt_frame.positions,
+            carried = carry(field_of_frame, lattice, ref_frame.positions, ref_frame.velocities, tgt_frame.positions,
                             tgt_frame.velocities, split)
-            writer.write(ref_frame.with_positions(carried.positions, carried.velocities))
+            write(paths.push(ref_frame.ids, carried.positions - ref_frame.positions, (ref_frame, carried.velocities)))
             volume_change.add(carried.volume_change)
             run.inverted_particles += int(np.count_nonzero(carried.volume_change <= INVERTED_VOLUME_CHANGE))
             run.frames[index]["uncovered"] = carried.uncovered
             run.timings["apply_s"] += time.perf_counter() - tick
 
-    key_frames = KeyFrameFields()
     frames = len(reference)
     pairs = zip(reference, target)
     for index, (ref_frame, tgt_frame) in enumerate(tqdm(pairs, total=frames, desc="method C", unit="frame",
@@ -95,14 +108,16 @@ def transfer_sequence(reference: ParticleSequenceReader, target: ParticleSequenc
         tick = time.perf_counter()
         field_now, stats = frame_field(lattice, ref_frame.positions, reference.particle_radius, tgt_frame.positions,
                                        target.particle_radius, settings, memory_budget_mb)
-        fields = key_frames.add(index, field_now)
+        ready = smoothed.add(field_now)
         seconds = time.perf_counter() - tick
         run.timings["transport_s"] += seconds
         run.frames[index].update(stats, seconds=seconds)
         log.debug("method C frame %d/%d: %s", index + 1, frames, stats)
-        for field_of_frame in fields:
-            emit(window.push(field_of_frame))
-    emit(window.finish())
+        emit(ready)
+    emit(smoothed.finish())
+    tick = time.perf_counter()
+    write(paths.finish())
+    run.timings["apply_s"] += time.perf_counter() - tick
     run.volume_change = volume_change.result()
     if run.inverted_particles:
         log.warning("method C's map inverts space (det(I + grad d) <= 0) at %d of %d particle-frames",
