@@ -184,14 +184,15 @@ def per_frame_rms(steps: np.ndarray) -> np.ndarray:
 
 def test_a_stationary_target_gives_maps_that_change_by_less_than_the_sampling_noise():
     """The target's particles jitter by 0.2 spacings from frame to frame; a plan per frame follows
-    that jitter (its maps move the water by ~0.09 spacings a frame), the default smoothing in time
-    and space must not: the carried water stays put to well below the noise."""
+    that jitter (its maps move the water by ~0.09 spacings a frame), the default fits in time and
+    along the paths must not: the carried water stays put to well below the noise."""
     rng = np.random.default_rng(5)
     smooth = per_frame_rms(np.diff(carried_sequence(0.0, 0.2, rng), axis=0))
     flicker = per_frame_rms(np.diff(carried_sequence(0.0, 0.2, rng, **FLICKERING), axis=0))
     assert flicker.mean() > 0.05, flicker  # the test sees a flickering map
-    assert smooth.max() < 0.02, smooth
-    assert smooth.max() < 0.25 * flicker.mean()
+    # at most a seventh of the noise at any frame: the one-sided fit at the sequence's ends varies most
+    assert smooth.max() < 0.03, smooth
+    assert smooth.mean() < 0.25 * flicker.mean()
 
 
 def test_a_target_at_constant_velocity_gives_displacements_linear_in_time_across_plan_frames():

@@ -29,6 +29,7 @@ simulation:
   spinup: 1.0
 method_c:
   plan_stride: 6   # a transport plan every 6th frame: on 63 frames as accurate as every 3rd, for half the plans (benchmarks/README.md)
+  time_sigma: 6    # the maps' fit in time as wide as the plans' spacing: no kink at the plan frames (benchmarks/README.md)
 sweeps:
   table: workflows/config/sweeps/quick.tsv
   methods: [A, B, B-flow, C]   # the corrected variants at the base points only: quick's 20 minutes

@@ -35,6 +35,7 @@ simulation:
   spinup: 1.0
 method_c:
   plan_stride: 6   # a transport plan every 6th frame: on 63 frames as accurate as every 3rd, for half the plans (benchmarks/README.md)
+  time_sigma: 6    # the maps' fit in time as wide as the plans' spacing: no kink at the plan frames (benchmarks/README.md)
 sweeps:
   table: null    # the one-at-a-time sweeps are quick's; here the levels are the sweep
 scaling:

@@ -5,7 +5,8 @@ where each part of the reference's water goes; its displacements are the constra
 method A's Laplace lattice, so the map is smooth and the reference's detail below the lattice
 survives; velocities take the target's large scales and keep the reference's small ones.
 
-- ``method.py``: ``TransferSettings``, binning, the plan, the field, the velocities, ``FieldWindow``;
+- ``method.py``: ``TransferSettings``, binning, the plan, the field, the velocities, the fits in time
+  (``TimeKernel``, ``SmoothedFields``, ``PathSmoother``);
 - ``sequence.py``: ``transfer_sequence``, the method over a reference and a target sequence;
 - ``cli.py``: the ``deform-transfer`` stage (``--correct``: variant C+).
 """
