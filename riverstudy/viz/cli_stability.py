@@ -36,10 +36,11 @@ def run(args: argparse.Namespace) -> None:
     table = read_sweep(args.sweep, ["strength"] + errors)
     metadata = figure_metadata(config, "figure-stability", config_file=args.config, sweep=args.sweep)
     points = stability_figure(args.out, table, errors, config["metrics"]["breakdown_multiple"], title=args.title,
-                              metadata=metadata)
+                              metadata=metadata, baseline=config["sweeps"]["stability_baseline"])
     if args.points:
         write_table(args.points, points, config, stage="figure-stability", sweep=args.sweep, errors=",".join(errors))
     criterion = dict(errors=",".join(errors), breakdown_multiple=config["metrics"]["breakdown_multiple"],
+                     stability_baseline=config["sweeps"]["stability_baseline"],
                      breakdown_errors=",".join(config["metrics"]["breakdown_errors"]))
     if args.onsets:
         write_table(args.onsets, breakdown_onsets(points), config, stage="figure-stability", sweep=args.sweep,

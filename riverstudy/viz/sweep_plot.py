@@ -180,14 +180,34 @@ def sweep_figure(path, table: pd.DataFrame, errors: list[str], breakdown_multipl
 
 
 # ------------------------------------------------------------------------------- stability
+STABILITY_BASELINES = ("floor", "unchanged")  # sweeps.stability_baseline
+
+
+def unchanged_baselines(rows: pd.DataFrame, error: str) -> dict[tuple[str, str], float]:
+    """{(terrain family, method): the error's floor multiple at strength 0}, the unchanged terrain:
+    what the method costs before any deformation. A family without a strength-0 point is an error."""
+    baselines = {}
+    for (terrain, method), line in rows.groupby(["terrain", "method"], sort=False):
+        unchanged = line[line["strength"] == 0.0]
+        if unchanged.empty:
+            raise ValueError(f"sweeps.stability_baseline = 'unchanged' needs a strength-0 point (the unchanged "
+                             f"terrain) for family {terrain!r}, method {method!r}; the sweep's strengths there: "
+                             f"{sorted(line['strength'].unique().tolist())}; allowed: {', '.join(STABILITY_BASELINES)}")
+        baselines[(terrain, method)] = float(unchanged[error].iloc[0])
+    return baselines
+
+
 def breakdown_points(rows: pd.DataFrame, error: str, threshold: float, parameter: str = "strength",
-                     own_error_only: bool = False) -> pd.DataFrame:
+                     own_error_only: bool = False, baselines: dict | None = None) -> pd.DataFrame:
     """Per row: whether the method broke down there, and why.
 
     In order: a non-empty ``reason`` (e.g. degenerate groups) given by the sweep; no result
     (NaN error); an infinite error; the error above ``threshold`` noise floors; the summary's
     ``breaks_down`` (another error above the threshold). With ``own_error_only`` only the
     error itself decides (NaN, infinite, above the threshold): one panel per error.
+    ``baselines`` ({(terrain, method): multiple}, ``unchanged_baselines``) raise each method's
+    threshold to ``threshold`` times the larger of the floor and its own error on the unchanged
+    terrain: it breaks down where the deformation makes it that much worse than both.
     """
     out = []
     for row in rows.to_dict("records"):
@@ -195,14 +215,19 @@ def breakdown_points(rows: pd.DataFrame, error: str, threshold: float, parameter
         # the interval of the multiple (summary *_lo, *_hi; the value itself without one): the error
         # breaks down only where the interval's lower end is above the threshold (significantly)
         low, high = (float(row.get(f"{error}{end}", value)) for end in ("_lo", "_hi"))
+        base = max(1.0, baselines.get((row["terrain"], row["method"]), 1.0)) if baselines else 1.0
+        if not math.isfinite(base):
+            base = 1.0  # an infinite or missing error at strength 0 gives no baseline: the floor's
+        limit = threshold * base
         if row["reason"] and not own_error_only:
             reason = row["reason"]
         elif math.isnan(value):
             reason = "no result (NaN error)"
         elif math.isinf(value):
             reason = "infinite error"
-        elif low > threshold:
-            reason = f"{error_name(error)} > {threshold:g} x floor"
+        elif low > limit:
+            reason = (f"{error_name(error)} > {threshold:g} x floor" if base == 1.0 else
+                      f"{error_name(error)} > {threshold:g} x its unchanged-terrain error ({limit:.3g} x floor)")
         elif row["breaks_down"] and not own_error_only:
             reason = f"another error > {threshold:g} x floor"
         else:
@@ -330,10 +355,14 @@ def _stability_panel(ax, points: pd.DataFrame, error: str, breakdown_multiple: f
 
 
 def stability_figure(path, table: pd.DataFrame, errors: list[str] | str, breakdown_multiple: float, title: str = "",
-                     metadata: dict | None = None) -> pd.DataFrame:
+                     metadata: dict | None = None, baseline: str = "floor") -> pd.DataFrame:
     """One panel per error (x floor, log) against deformation strength, one line per (family, method),
     breakdowns marked by that error alone; colour and marker say the method, line style the terrain
-    family, both in the legend. Returns the points of every panel (column ``error_name``)."""
+    family, both in the legend. ``baseline`` 'floor': a point breaks down above ``breakdown_multiple``
+    noise floors; 'unchanged': above that multiple of the larger of the floor and the method's own
+    error on the unchanged terrain (strength 0). Returns the points of every panel (column ``error_name``)."""
+    if baseline not in STABILITY_BASELINES:
+        raise ValueError(f"sweeps.stability_baseline = {baseline!r}; allowed: {', '.join(STABILITY_BASELINES)}")
     errors = [errors] if isinstance(errors, str) else list(errors)
     missing = [error for error in errors if error not in table.columns]
     if missing:
@@ -347,7 +376,8 @@ def stability_figure(path, table: pd.DataFrame, errors: list[str] | str, breakdo
     fig, axes = figure(panel_rows, columns, 2.5 * panel_rows + 0.9)
     panels = []
     for ax, error in zip(axes.flat, errors):
-        points = breakdown_points(rows, error, breakdown_multiple, own_error_only=True)
+        baselines = unchanged_baselines(rows, error) if baseline == "unchanged" else None
+        points = breakdown_points(rows, error, breakdown_multiple, own_error_only=True, baselines=baselines)
         _stability_panel(ax, points, error, breakdown_multiple, methods, families)
         panels.append(points)
     for ax in list(axes.flat)[len(errors):]:

@@ -444,3 +444,25 @@ def test_stability_calls_a_breakdown_only_where_the_interval_is_above_the_thresh
                                          own_error_only=True)
     broken = points[(points.method == "A") & points.broken]["strength"].tolist()
     assert broken == [3.0]
+
+
+def test_the_unchanged_terrain_baseline_brackets_a_method_that_is_already_off_at_strength_zero():
+    # B is 6x the floor with no deformation and 30x at strength 2; A is 0 (the reference itself) and breaks at 1
+    strengths = [0.0, 0.5, 1.0, 2.0, 3.0]
+    b_errors = [6.0, 7.0, 9.0, 30.0, 40.0]
+    a_errors = [0.0, 2.0, 5.0, 8.0, 9.0]
+    rows = pd.DataFrame([{"label": f"bend@{s}/{m}", "terrain": "bend", "method": m, "strength": s, "reason": "",
+                          "breaks_down": False, "chamfer_x_floor": e}
+                         for m, errors in (("A", a_errors), ("B", b_errors)) for s, e in zip(strengths, errors)])
+    by_floor = sweep_plot.breakdown_points(rows, "chamfer_x_floor", 4.0, own_error_only=True)
+    onsets = sweep_plot.breakdown_onsets(by_floor).set_index("method")["chamfer_x_floor"]
+    assert onsets["B"] == "broken on the unchanged terrain (0)" and onsets["A"] == "1 (holds at 0.5)"
+    baselines = sweep_plot.unchanged_baselines(rows, "chamfer_x_floor")
+    assert baselines == {("bend", "A"): 0.0, ("bend", "B"): 6.0}
+    relative = sweep_plot.breakdown_points(rows, "chamfer_x_floor", 4.0, own_error_only=True, baselines=baselines)
+    onsets = sweep_plot.breakdown_onsets(relative).set_index("method")["chamfer_x_floor"]
+    # B: 4 x 6 = 24 floors; A keeps the floor (its own error at 0 is below it)
+    assert onsets["B"] == "2 (holds at 1)" and onsets["A"] == "1 (holds at 0.5)"
+    assert "unchanged-terrain error (24 x floor)" in relative.loc[relative["broken"], "reason"].iloc[-1]
+    with pytest.raises(ValueError, match="needs a strength-0 point"):
+        sweep_plot.unchanged_baselines(rows[rows["strength"] > 0], "chamfer_x_floor")

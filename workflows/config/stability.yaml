@@ -14,6 +14,10 @@ study:
 sweeps:
   table: workflows/config/sweeps/stability.tsv
   medium_reference: true
+  # B, B-flow, C and both re-simulations are above 4x the floor on width and water deficit already at
+  # strength 0: judged against the floor they are 'broken on the unchanged terrain'. Against their own
+  # error there, the map shows how far each may be deformed before it gets 4x worse than that.
+  stability_baseline: unchanged
 render:
   # the shape errors of quick's map beside what a viewer sees: motion, water along the river,
   # distribution and flicker (metrics.breakdown_errors, the criterion, stays quick's)

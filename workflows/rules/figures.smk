@@ -173,7 +173,7 @@ rule figure_stability:
     params:
         config=STUDY_CONFIG,
         code=stage_code_digest("figure-stability"),
-        fingerprint=study.config_hash("render", "metrics"),
+        fingerprint=study.config_hash("render", "metrics", "sweeps"),
     log:
         study.log_path("figure_stability", "study"),
     benchmark:

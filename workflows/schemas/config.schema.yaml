@@ -400,6 +400,7 @@ properties:
         uniqueItems: true
         default: ["A", "B", "B-flow", "A+", "B+", "C", "C+"]
         description: "methods evaluated at every sweep point (the low-res baseline always is)"
+      stability_baseline: {enum: ["floor", "unchanged"], default: "floor", description: "the stability map's breakdown criterion: 'floor' = an error breaks down where its noise-floor multiple exceeds metrics.breakdown_multiple; 'unchanged' = where it exceeds that multiple of the larger of the floor and the method's own error on the unchanged terrain (strength 0, which the sweep must then hold for every family): how far a terrain may be deformed before the method gets that much worse than it already is without any deformation"}
       medium_reference: {type: boolean, default: false, description: "also re-simulate at medium resolution (simulation.resolutions.medium, seed simulation.seeds.target) at every sweep point: the medium-res re-simulation's error is the stability map's second reference line beside the seed floor, the honest cheap alternative (costs one medium-res run per swept terrain)"}
 
   docs:
