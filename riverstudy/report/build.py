@@ -102,14 +102,17 @@ class ReportContext:
         return self._cache[name]
 
     def table(self, name: str, columns: list[str] | None = None, caption: str = "", headers: str = "columns",
-              digits: int = 3, notes: tuple[str, ...] = ()) -> str:
+              digits: int = 3, notes: tuple[str, ...] = (), drop_labels: str | None = None) -> str:
         """A table of the write-up: the ``columns`` there are (all by default), headed by words and
         units (``report.columns``), every number with ``digits`` significant digits, followed by
         its interval where the table has one that is not the value itself (``with_intervals``);
         ``caption`` above it, its first sentence in bold. In the ``notes`` columns a sentence (a fit's reason
         for refusing) becomes a numbered note below the table, so it does not stretch its row over
-        half a page."""
+        half a page. ``drop_labels``: a regular expression; rows whose ``label`` it matches are left out
+        (the further noise-floor pairs of a study with several seeds: their spread is the intervals)."""
         full = self.frame(name)
+        if drop_labels:
+            full = full[~full["label"].astype(str).str.contains(drop_labels, regex=True)]
         frame = full[[c for c in columns if c in full.columns]] if columns else full
         frame = with_intervals(frame, full, digits)
         frame, texts = as_notes(frame, [column for column in notes if column in frame.columns])

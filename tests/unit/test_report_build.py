@@ -131,3 +131,12 @@ def test_the_error_bar_summary_calls_a_difference_significant_only_when_the_inte
     assert "A 1.5 [1.4–1.6] / 5.0 [4.0–6.0]" in text and "noise floor 1.0" not in text
     significant, overlapping = text.split("(significant):")[1].split("overlapping it:")
     assert significant.strip(" \n;") == "A" and overlapping.strip(" \n.") == "B"
+
+
+def test_the_further_noise_floor_pairs_can_be_left_out_of_a_table(tmp_path):
+    pd.DataFrame({"label": ["bend/A", "bend/noise floor", "bend/noise floor 1-3", "bend/noise floor 2-3"],
+                  "chamfer_x_floor": [2.0, 1.0, 0.9, 1.1]}).to_csv(tmp_path / "s.csv", index=False)
+    context = ReportContext({"summary": tmp_path / "s.csv"}, {}, figure_links="figures")
+    kept = context.table("summary", drop_labels=r"noise floor \d+-\d+$")
+    assert "bend/A" in kept and "bend/noise floor " in kept and "1-3" not in kept and "2-3" not in kept
+    assert "2-3" in context.table("summary")
