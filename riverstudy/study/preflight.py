@@ -16,7 +16,7 @@ import math
 
 from riverstudy.study.sweeps import FAMILY_COLUMN, point_deformation
 from riverstudy.terrain.deform import deformed_params
-from riverstudy.terrain.from_config import height_map_settings
+from riverstudy.terrain.from_config import height_map_settings, terrain_params
 from riverstudy.terrain.generate import RiverTerrain
 
 
@@ -25,17 +25,17 @@ def check_terrains(config: dict, points=(), source: str = "sweep table") -> None
     (``points``: the sweep table's rows as dicts); raise ValueError naming the first that fails."""
     if height_map_settings(config, "base") is not None:
         return
-    base = config["terrain"]
-    wanted = [("terrain 'base'", base)] + [
-        (f"deformation '{name}' (strength {spec.get('strength', 1.0):g})", deformed_params(base, spec))
-        for name, spec in sorted(config["deformations"].items())]
+    deformations = config["deformations"]
+    wanted = [("terrain 'base'", terrain_params(config, "base"))] + [
+        (f"deformation '{name}' (strength {deformations[name]['strength']:g})", terrain_params(config, name))
+        for name in sorted(deformations)]
     for row, point in enumerate(points, start=1):
         if "strength" not in point or (isinstance(point["strength"], float) and math.isnan(point["strength"])):
             continue
         family = point_deformation(point, config)
-        spec = dict(config["deformations"][family], strength=float(point["strength"]))
+        spec = dict(deformations[family], strength=float(point["strength"]))
         wanted.append((f"{source}, row {row} ({FAMILY_COLUMN} {family}, strength {float(point['strength']):g})",
-                       deformed_params(base, spec)))
+                       deformed_params(config["terrain"], spec)))
     for where, params in wanted:
         try:
             RiverTerrain(params)
