@@ -30,6 +30,7 @@ class VolumeComparison:
     deficit_max: float  # largest (V_t - V_c) / V_t over the bins the truth fills, at least 0
     deficit_s: float  # centre s of that bin [m]; NaN without a deficit
     total_ratio: float  # sum_b V_c / sum_b V_t
+    excess_max: float  # largest (V_c - V_t) / V_c over the bins the candidate fills: the truth's deficit against it
 
 
 def compare_volumes(candidate: np.ndarray, truth: np.ndarray, s_edges: np.ndarray,
@@ -38,7 +39,9 @@ def compare_volumes(candidate: np.ndarray, truth: np.ndarray, s_edges: np.ndarra
 
     The deficit is relative to each bin's own truth volume (1: the reach is dry), over the bins
     holding at least ``min_truth_volume`` of truth water, so a few splash particles in a bin do
-    not make a deficit of it.
+    not make a deficit of it. The excess is the same measure with the roles swapped: a deficit is
+    one-sided, so two runs that differ only by seed have a deficit of 0 whenever one holds more water
+    everywhere; the noise floor takes the larger of the two directions (``summary.ONE_SIDED_FLOORS``).
     """
     candidate = np.asarray(candidate, dtype=np.float64)
     truth = np.asarray(truth, dtype=np.float64)
@@ -48,9 +51,7 @@ def compare_volumes(candidate: np.ndarray, truth: np.ndarray, s_edges: np.ndarra
     if total <= 0:
         nan = float("nan")
         return VolumeComparison(nan, nan, nan, nan)
-    filled = truth >= max(min_truth_volume, np.finfo(float).tiny)
-    deficit = np.zeros_like(truth)
-    deficit[filled] = np.maximum(truth[filled] - candidate[filled], 0.0) / truth[filled]
+    deficit = _bin_deficits(candidate, truth, min_truth_volume)
     worst = int(np.argmax(deficit))
     deficit_max = float(deficit[worst])
     centre = 0.5 * (s_edges[worst] + s_edges[worst + 1])
@@ -59,4 +60,13 @@ def compare_volumes(candidate: np.ndarray, truth: np.ndarray, s_edges: np.ndarra
         deficit_max=deficit_max,
         deficit_s=float(centre) if deficit_max > 0 else float("nan"),
         total_ratio=float(candidate.sum() / total),
+        excess_max=float(_bin_deficits(truth, candidate, min_truth_volume).max()),
     )
+
+
+def _bin_deficits(candidate: np.ndarray, truth: np.ndarray, min_truth_volume: float) -> np.ndarray:
+    """(truth - candidate) / truth per bin the truth fills (at least ``min_truth_volume``), at least 0."""
+    filled = truth >= max(min_truth_volume, np.finfo(float).tiny)
+    deficit = np.zeros_like(truth)
+    deficit[filled] = np.maximum(truth[filled] - candidate[filled], 0.0) / truth[filled]
+    return deficit

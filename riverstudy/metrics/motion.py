@@ -38,6 +38,8 @@ METRICS: dict[str, tuple[tuple[str, ...], str, str]] = {
                              "the share of the water misplaced along the river (sequence: frame-averaged profiles)"),
     "volume_deficit_max": (RATIO, "both", "largest (truth - candidate) / truth volume of an s-bin the truth fills "
                            "(metrics.width_min_particles truth particles): 1 = a dry reach"),
+    "volume_excess_max": (RATIO, "both", "largest (candidate - truth) / candidate volume of an s-bin the candidate "
+                          "fills: the truth's deficit against the candidate (the deficit's noise floor is two-sided)"),
     "volume_deficit_s": (("m",), "both", "channel coordinate s of the centre of that bin (NaN without a deficit)"),
     "sliced_wasserstein": (LENGTH, "frame", "sliced 2-Wasserstein distance of the particle positions "
                            "(every metrics.wasserstein_frame_stride-th frame)"),
@@ -158,7 +160,7 @@ class MotionComparison:
         if empty:
             for name in ("velocity_error", "velocity_cells_mismatch", "kinetic_energy_ratio", "kinetic_energy_error",
                          "flow_velocity_ratio_mad", "volume_total_ratio", "volume_profile_error",
-                         "volume_deficit_max", "volume_deficit_s"):
+                         "volume_deficit_max", "volume_excess_max", "volume_deficit_s"):
                 add(index, time, name, nan, METRICS[name][0])
             for role in ROLES:
                 self._volume[role].add(mass.volume_profile(frames[role].s if frames[role].s is not None else [],
@@ -205,6 +207,7 @@ class MotionComparison:
     def _volume_rows(add: AddRow, index: int, time: float, compared: mass.VolumeComparison) -> None:
         add(index, time, "volume_profile_error", compared.profile_error, RATIO)
         add(index, time, "volume_deficit_max", compared.deficit_max, RATIO)
+        add(index, time, "volume_excess_max", compared.excess_max, RATIO)
         add(index, time, "volume_deficit_s", compared.deficit_s, ("m",))
 
     def _temporal_rows(self, add: AddRow, index: int, time: float, frames: dict[str, RoleFrame]) -> None:

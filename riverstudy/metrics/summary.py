@@ -60,6 +60,7 @@ SEQUENCE_COLUMNS = [
     ("flow_velocity_ratio_mad", "flow_velocity_ratio_mad", "1"),
     ("volume_profile_error", "volume_profile_error", "1"),
     ("volume_deficit_max", "volume_deficit_max", "1"),
+    ("volume_excess_max", "volume_excess_max", "1"),
     ("volume_deficit_s", "volume_deficit_s", "m"),
     ("flicker_occupancy_ratio", "flicker_occupancy_ratio", "1"),
     ("flicker_occupancy_error", "flicker_occupancy_error", "1"),
@@ -85,6 +86,10 @@ FLOOR_COLUMNS = [
     ("flicker_occupancy_error_x_floor", "flicker_occupancy_error", "distance"),
     ("flicker_acceleration_error_x_floor", "flicker_acceleration_error", "distance"),
 ]
+# a one-sided error's floor: the larger of the floor pair's value and its partner's (the same measure
+# with the two seeds' roles swapped), since which seed is the truth is arbitrary; one-sided alone,
+# a pair in which one seed holds more water in every reach would give a floor of 0
+ONE_SIDED_FLOORS = {"volume_deficit_max": "volume_excess_max"}
 WORST_COLUMN = "worst_x_floor"  # the largest of the metrics.breakdown_errors multiples
 VOLUME_CHANGE_PREFIX = "volume_change_"
 SUMMARY_COLUMNS = ["terrain", "label", "is_noise_floor", "wall_time_s", "truth_wall_time_s"]  # read_summary requires
@@ -147,6 +152,15 @@ def floor_error(value: float, kind: str) -> float:
     return 1.0 - value if kind == "one_minus" else value
 
 
+def _floor_pair_error(row: dict, source: str, kind: str) -> float:
+    """One floor pair's error of ``source``: for a one-sided measure the larger of both directions."""
+    partner = ONE_SIDED_FLOORS.get(source)
+    error = floor_error(row[source], kind)
+    if partner is not None and np.isfinite(row.get(partner, np.nan)):
+        error = max(error, float(row[partner])) if np.isfinite(error) else float(row[partner])
+    return error
+
+
 @dataclass(frozen=True)
 class Floor:
     """A terrain's noise floor over its seed pairs: per summary column, the median error and the
@@ -162,7 +176,7 @@ class Floor:
     def of(cls, rows: list[dict], percentiles=(0.0, 100.0)) -> "Floor":
         median, low, high = {}, {}, {}
         for _, source, kind in FLOOR_COLUMNS:
-            errors = np.array([floor_error(row[source], kind) for row in rows], dtype=np.float64)
+            errors = np.array([_floor_pair_error(row, source, kind) for row in rows], dtype=np.float64)
             errors = errors[np.isfinite(errors)]
             if len(errors) == 0:
                 median[source] = low[source] = high[source] = float("nan")

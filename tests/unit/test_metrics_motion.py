@@ -140,6 +140,19 @@ def test_a_set_missing_one_reach_shows_the_deficit_there_and_nowhere_else():
     assert result.profile_error == pytest.approx(truth[5] / truth.sum())
     assert result.total_ratio == pytest.approx(1.0 - truth[5] / truth.sum())
     np.testing.assert_array_equal(candidate[np.arange(8) != 5], truth[np.arange(8) != 5])  # nowhere else
+    assert result.excess_max == 0.0  # the candidate holds nowhere more than the truth
+    # the roles swapped: the truth's deficit against the candidate is the candidate's excess
+    swapped = mass.compare_volumes(truth, candidate, edges, 20 * shape.particle_volume(radius))
+    assert swapped.deficit_max == 0.0 and swapped.excess_max == 1.0
+
+
+def test_the_excess_is_the_deficit_with_the_roles_swapped():
+    edges = np.linspace(0.0, 1.0, 6)
+    truth = np.array([4.0, 4.0, 4.0, 4.0, 4.0])
+    candidate = np.array([5.0, 4.0, 3.0, 8.0, 4.0])  # short by 1/4 in bin 2, 1/2 of its own water extra in bin 3
+    forward, backward = mass.compare_volumes(candidate, truth, edges, 0.0), mass.compare_volumes(truth, candidate, edges, 0.0)
+    assert forward.deficit_max == pytest.approx(0.25) and forward.excess_max == pytest.approx(0.5)
+    assert (backward.deficit_max, backward.excess_max) == pytest.approx((forward.excess_max, forward.deficit_max))
 
 
 def test_the_same_water_at_another_resolution_has_the_same_volume_profile():

@@ -100,7 +100,7 @@ def test_a_candidate_jumping_between_two_states_flickers_against_a_slowly_moving
 def _table(label, values):
     rows = []
     for metric, value in values.items():
-        frame, unit = (-1, "1") if metric.startswith(("flicker", "volume_profile_error", "flow_velocity")) else (0, "1")
+        frame, unit = (-1, "1") if metric.startswith(("flicker", "volume_", "flow_velocity")) else (0, "1")
         for u in (("m", "spacing") if metric.startswith("sliced") else (unit,)):
             rows.append((label, "bend", frame, np.nan if frame < 0 else 0.0, metric, value, u))
     return pd.DataFrame(rows, columns=COMPARISON_COLUMNS)
@@ -171,3 +171,16 @@ def test_replicates_of_a_label_give_its_median_and_widen_its_interval():
     assert (b.sliced_wasserstein_m_lo, b.sliced_wasserstein_m_hi) == pytest.approx((0.006, 0.020))  # its own spread
     with pytest.raises(ValueError, match="replicates of label"):
         summarize([main], floors, 4.0, replicates=[_table("bend/C", {"sliced_wasserstein": 0.01})])
+
+
+def test_a_one_sided_error_takes_its_floor_from_both_directions_of_the_seed_pair():
+    # the second seed holds more water in every reach: its deficit against the first is 0, the
+    # first's against it (the excess) 0.05; the floor is 0.05, not 0 (which made every multiple infinite)
+    floors = [_table("bend/noise floor", {"volume_deficit_max": 0.0, "volume_excess_max": 0.05})]
+    methods = [_table("bend/B", {"volume_deficit_max": 0.5, "volume_excess_max": 0.0})]
+    b = summarize(methods, floors, 4.0, breakdown_errors=["volume_deficit_max_x_floor"]).set_index("label").loc["bend/B"]
+    assert b.volume_deficit_max_x_floor == pytest.approx(10.0) and b.breaks_down
+    # a pair whose deficit is the larger direction keeps it
+    floors = [_table("bend/noise floor", {"volume_deficit_max": 0.1, "volume_excess_max": 0.05})]
+    b = summarize(methods, floors, 4.0).set_index("label").loc["bend/B"]
+    assert b.volume_deficit_max_x_floor == pytest.approx(5.0)

@@ -8,7 +8,9 @@
 # a low- and a medium-res run and the sweep's methods: far beyond quick's 20 minutes, so the fine
 # points live here and quick keeps its own sweep table.
 # bendback goes up to 1.1 only: from about 1.2 its channel's banks leave the domain (the terrain
-# stage refuses 1.25: banks at y = +-1.255 m, domain +-1.2 m).
+# stage refuses 1.25: banks at y = +-1.255 m, domain +-1.2 m). bendback 0.05 brackets the onsets at
+# 0.1 with two holding points below; bendback 1.05 and bend 2.5 put a second point beside the
+# largest strengths, where a breakdown at the top of the range has only one broken point above it.
 study:
   name: stability
 sweeps:
