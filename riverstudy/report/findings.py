@@ -15,6 +15,8 @@ from riverstudy.study.names import BASELINE_LABELS
 # the summary's error columns the findings rank by, with the words for them
 ERRORS = {"chamfer_x_floor": "Chamfer distance", "width_ratio_mad_x_floor": "width error"}
 LOW_RES = BASELINE_LABELS["low"]
+CARRIED, MOVED = "C", "A"  # method C carries the stored water onto the low-res target; A moves it without one
+PLACEMENT = "volume_profile_error_x_floor"  # the share of the water misplaced along the river, x floor
 BASELINES = (LOW_RES, BASELINE_LABELS["medium"])
 
 
@@ -54,11 +56,51 @@ def terrain_findings(summary: pd.DataFrame, terrain: str) -> dict:
     by_cost = compared.iloc[int(np.nanargmin(cost))] if np.isfinite(cost).any() else None
     chamfer = compared["chamfer_x_floor"].to_numpy(dtype=float)
     closest = compared.iloc[int(np.nanargmin(chamfer))] if np.isfinite(chamfer).any() else None
+    rows = {name: dict(row) for name, (_, row) in zip(names, compared.iterrows())}
     return {
+        "carried": carried_against_target(rows, beating),
         "labels": [dict(row, name=name) for name, (_, row) in zip(names, compared.iterrows())],
         "cheapest": None if by_cost is None else dict(by_cost, name=_name(by_cost["label"])),
         "closest": None if closest is None else dict(closest, name=_name(closest["label"])),
         "fronts": fronts,
         "methods_beating_low_res": beating,
         "floor": dict(here[is_floor].iloc[0]) if is_floor.any() else None,
+    }
+
+
+def carried_against_target(rows: dict[str, dict], beating: list[str]) -> dict | None:
+    """Method C against the low-res simulation it is carried onto, for the write-up's 'why'.
+
+    C starts from the low-res target (its cost includes the target's run) and puts the stored
+    water where the target's is, so the target's placement of water along the river is the best C
+    can do there, and whatever C gains must come from the stored run's detail. Keys: ``beats``
+    (C is at most as costly and better in every error of ``ERRORS``), ``cost_ratio`` (C's wall
+    time over the target's), ``target_s`` and ``own_s`` (C's wall time split into the target's
+    run and the rest), ``better`` / ``worse`` ({error words: (C's, the target's multiple)}),
+    ``placement`` ((C's, the target's) ``PLACEMENT`` multiple, or None) and ``width_between``
+    ((A's, C's, the target's) width multiple when C's lies between A's and the target's, else
+    None). None when the summary lacks C or the low-res simulation.
+    """
+    carried, target = rows.get(CARRIED), rows.get(LOW_RES)
+    if carried is None or target is None:
+        return None
+    cost, target_cost = float(carried["wall_time_s"]), float(target["wall_time_s"])
+    compared = {words: (float(carried[column]), float(target[column])) for column, words in ERRORS.items()}
+    placement = (float(carried[PLACEMENT]), float(target[PLACEMENT])) if PLACEMENT in carried else None
+    width = "width_ratio_mad_x_floor"
+    moved = rows.get(MOVED)
+    between = None
+    if moved is not None:
+        values = (float(moved[width]), float(carried[width]), float(target[width]))
+        if min(values[0], values[2]) < values[1] < max(values[0], values[2]):
+            between = values
+    return {
+        "beats": CARRIED in beating,
+        "cost_ratio": cost / target_cost if target_cost > 0 else float("nan"),
+        "target_s": target_cost,
+        "own_s": cost - target_cost,
+        "better": {words: pair for words, pair in compared.items() if pair[0] < pair[1]},
+        "worse": {words: pair for words, pair in compared.items() if not pair[0] < pair[1]},
+        "placement": placement if placement and all(np.isfinite(placement)) else None,
+        "width_between": between,
     }

@@ -28,7 +28,8 @@ PAPER_ROWS = [
     ("B", "Fig. 7(b): method B (target simulation + fit)", 34.0),
 ]
 PAPER_RESIMULATION = ("Fig. 7(c): high-res re-simulation", 124.0)
-SPLIT_LABELS = ("B",)  # rows shown with their stages below them (the paper's "target simulation + fit")
+# rows shown with their stages below them: the paper's "target simulation + fit", and C's target + transport
+SPLIT_LABELS = ("B", "C")
 # stage-name prefix (riverstudy's workflow benchmark names) -> what the stage does
 STAGE_NAMES = [
     ("sim_low_", "low-res target simulation"),
@@ -68,13 +69,13 @@ def _method(label: str) -> str:
 
 def table1(summary: pd.DataFrame, stage_timings: pd.DataFrame | None, terrain: str,
            frames: int | None = None, split: list[tuple[str, float]] | None = None) -> pd.DataFrame:
-    """Table 1 rows for ``terrain``: the paper's three results, B's stages, then our extra variants.
+    """Table 1 rows for ``terrain``: the paper's three results, B's stages, then our extra variants (C's stages).
 
     ``summary`` is the study summary (non-noise-floor rows of ``terrain`` are used), ``frames``
     our frame count (default: the summary's ``frames`` of each row). Method B's stages are
     ``split`` ((name, wall time s) in order) when given, else the stages named in its
-    ``cost_stages`` looked up in ``stage_timings``; a split that does not add up to B's wall
-    time is logged.
+    ``cost_stages`` looked up in ``stage_timings``, as are method C's; a split that does not add
+    up to the method's wall time is logged.
     """
     rows = summary[(summary["terrain"].astype(str) == terrain) & ~summary["is_noise_floor"]]
     if rows.empty:
@@ -103,25 +104,30 @@ def table1(summary: pd.DataFrame, stage_timings: pd.DataFrame | None, terrain: s
             "frames": our_frames(row), "paper_frames": PAPER_FRAMES if np.isfinite(paper_time) else float("nan"),
         })
 
+    def add_stages(method, row, given):
+        if row is None or method not in SPLIT_LABELS:
+            return
+        parts = given if given is not None else _named_stages(row, stage_timings, timings, f"{terrain}/{method}")
+        for stage, seconds in parts:
+            add(f"of which: {stage_name(stage)}", stage, seconds, with_speedup=False, row=row)
+        total = sum(seconds for _, seconds in parts)
+        if parts and not np.isclose(total, float(row["wall_time_s"]), rtol=0.01):
+            log.warning("%s/%s: its stages add up to %.3g s, its wall time is %.3g s", terrain, method, total,
+                        float(row["wall_time_s"]))
+
     for method, name, paper_time in PAPER_ROWS:
         row = by_method.get(method)
         if row is None:
             log.warning("terrain %s: no %s/%s in the summary: its Table 1 row is empty", terrain, terrain, method)
         add(name, f"{terrain}/{method}", float(row["wall_time_s"]) if row else float("nan"), paper_time, row=row)
-        if row is not None and method in SPLIT_LABELS:
-            parts = split if split is not None else _named_stages(row, stage_timings, timings, f"{terrain}/{method}")
-            for stage, seconds in parts:
-                add(f"of which: {stage_name(stage)}", stage, seconds, with_speedup=False, row=row)
-            total = sum(seconds for _, seconds in parts)
-            if parts and not np.isclose(total, float(row["wall_time_s"]), rtol=0.01):
-                log.warning("%s/%s: its stages add up to %.3g s, its wall time is %.3g s", terrain, method, total,
-                            float(row["wall_time_s"]))
+        add_stages(method, row, split if method == "B" else None)
     truth_row = next(iter(by_method.values()))
     add(PAPER_RESIMULATION[0], f"{terrain}/ground truth", truth_time, paper_truth, row=truth_row)
     for method, row in by_method.items():
         if method in {m for m, _, _ in PAPER_ROWS}:
             continue
         add(EXTRA_NAMES.get(method, method), row["label"], float(row["wall_time_s"]), row=row)
+        add_stages(method, row, None)
         corrected = CORRECTED.get(method)
         if corrected in by_method and COST_REFERENCE in by_method:
             cost = float(row["wall_time_s"]) - float(by_method[corrected]["wall_time_s"])

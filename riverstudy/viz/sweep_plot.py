@@ -201,7 +201,8 @@ def breakdown_points(rows: pd.DataFrame, error: str, threshold: float, parameter
                      own_error_only: bool = False, baselines: dict | None = None) -> pd.DataFrame:
     """Per row: whether the method broke down there, and why.
 
-    In order: a non-empty ``reason`` (e.g. degenerate groups) given by the sweep; no result
+    ``limit`` is the multiple above which the row's error breaks down. In order: a non-empty
+    ``reason`` (e.g. degenerate groups) given by the sweep; no result
     (NaN error); an infinite error; the error above ``threshold`` noise floors; the summary's
     ``breaks_down`` (another error above the threshold). With ``own_error_only`` only the
     error itself decides (NaN, infinite, above the threshold): one panel per error.
@@ -234,9 +235,9 @@ def breakdown_points(rows: pd.DataFrame, error: str, threshold: float, parameter
             reason = ""
         out.append({"label": row["label"], "terrain": row["terrain"], "method": row["method"],
                     parameter: row[parameter], "error_name": error, "error": value, "error_lo": low,
-                    "error_hi": high, "broken": bool(reason), "reason": reason})
+                    "error_hi": high, "limit": limit, "broken": bool(reason), "reason": reason})
     return pd.DataFrame(out, columns=["label", "terrain", "method", parameter, "error_name", "error", "error_lo",
-                                      "error_hi", "broken", "reason"])
+                                      "error_hi", "limit", "broken", "reason"])
 
 
 def first_breakdown(points: pd.DataFrame, parameter: str = "strength") -> dict[str, float]:
@@ -314,6 +315,9 @@ def breakdown_onsets(points: pd.DataFrame, parameter: str = "strength") -> pd.Da
     return pd.DataFrame(rows)
 
 
+OWN_LIMIT_TICK = (0.05, 0.10)  # where the tick of a method's own limit sits right of the data, x the strength span
+
+
 def _stability_panel(ax, points: pd.DataFrame, error: str, breakdown_multiple: float, methods, families) -> None:
     shown = points["error"].to_numpy(dtype=float)
     finite = shown[np.isfinite(shown) & (shown > 0)]
@@ -334,6 +338,12 @@ def _stability_panel(ax, points: pd.DataFrame, error: str, breakdown_multiple: f
         spread = np.isfinite(low) & np.isfinite(high) & (low > 0) & (high > low)
         if spread.any():  # the interval of the multiple (seed pairs of the floor, replicates)
             ax.vlines(x[spread], low[spread], high[spread], color=color, lw=0.9, alpha=0.7)
+        limit = float(line["limit"].iloc[0])
+        if limit > breakdown_multiple:  # a method's own limit (unchanged baseline): a tick right of the data
+            width = span[1] - span[0] or 1.0
+            ax.hlines(limit, span[1] + OWN_LIMIT_TICK[0] * width, span[1] + OWN_LIMIT_TICK[1] * width, color=color,
+                      lw=2.4, alpha=0.8)
+            ax.set_xlim(right=span[1] + (OWN_LIMIT_TICK[1] + 0.02) * width)
         broken = line["broken"].to_numpy()
         y = np.where(np.isfinite(values[broken]) & (values[broken] > 0), values[broken], top / 1.5)
         ax.scatter(x[broken], y, marker="x", s=36, linewidths=1.2, color=BROKEN_COLOR, zorder=4)
@@ -383,7 +393,10 @@ def stability_figure(path, table: pd.DataFrame, errors: list[str] | str, breakdo
     for ax in list(axes.flat)[len(errors):]:
         ax.set_visible(False)
     broken = Line2D([], [], ls="none", marker="x", color=BROKEN_COLOR, markeredgewidth=1.2)
-    handles, labels = style_legend(methods, families, _reference_lines(breakdown_multiple) +
+    own = ([(Line2D([], [], color="0.4", lw=2.4), f"a method's own limit: {breakdown_multiple:g}{TIMES} its error "
+                                                   "at strength 0 (tick at the right)")]
+           if baseline == "unchanged" else [])
+    handles, labels = style_legend(methods, families, _reference_lines(breakdown_multiple) + own +
                                    [(broken, "broken down (no result: drawn at the top)")])
     legend_below(fig, handles, labels, columns=4)
     if title:

@@ -72,3 +72,23 @@ def test_terrains_are_kept_apart_and_an_unknown_one_is_an_error():
     assert terrain_findings(both, "bend")["cheapest"]["wall_time_s"] == 4.0
     with pytest.raises(KeyError, match="nothing on terrain 'flat'"):
         terrain_findings(both, "flat")
+
+
+def test_method_c_is_set_against_its_own_target_with_the_reasons_it_quotes():
+    rows = [("A", 3.0, 1.5, 8.0), ("C", 26.0, 1.4, 5.0), ("low-res", 2.0, 1.9, 2.0)]
+    summary = _summary(rows)
+    summary["volume_profile_error_x_floor"] = [9.0, 6.0, 4.0, 1.0]
+    carried = terrain_findings(summary, "bend")["carried"]
+    assert not carried["beats"]
+    assert carried["cost_ratio"] == pytest.approx(13.0)
+    assert (carried["target_s"], carried["own_s"]) == pytest.approx((2.0, 24.0))  # C's cost includes its target's
+    assert carried["better"] == {"Chamfer distance": (1.4, 1.9)}
+    assert carried["worse"] == {"width error": (5.0, 2.0)}
+    assert carried["placement"] == (6.0, 4.0)
+    assert carried["width_between"] == (8.0, 5.0, 2.0)  # between A's and the target's
+    # cheaper and better in both: C beats its target, and a width outside A..target is not 'between'
+    rows = [("A", 3.0, 1.5, 8.0), ("C", 1.5, 1.4, 1.0), ("low-res", 2.0, 1.9, 2.0)]
+    carried = terrain_findings(_summary(rows), "bend")["carried"]
+    assert carried["beats"] and carried["worse"] == {} and carried["width_between"] is None
+    assert carried["placement"] is None  # the summary has no placement column
+    assert terrain_findings(_summary(ROWS), "bend")["carried"] is None  # no C in the study

@@ -120,3 +120,18 @@ def test_split_from_benchmark_files(tmp_path, caplog):
     assert "add up to 1 s" in caplog.text and "fit" in set(rows["label"])
     assert main(arguments[:-2] + ["--stage", "no-path", "--out", str(tmp_path / "bad")]) == 2
     assert not list(tmp_path.glob("bad*"))
+
+
+def test_method_c_is_split_into_its_target_and_its_transport_like_b():
+    summary = synthetic_summary()
+    carried = dict(summary[summary["label"] == "bend/B"].iloc[0], label="bend/C", wall_time_s=55.0,
+                   cost_stages="sim_low_bend+transfer_C_bend")
+    summary = pd.concat([summary, pd.DataFrame([carried])], ignore_index=True)
+    timings = pd.concat([synthetic_stage_timings(), pd.DataFrame([{"stage": "transfer_C_bend", "wall_time_s": 25.0,
+                                                                    "max_rss_mb": 100.0}])], ignore_index=True)
+    table = t1.table1(summary, timings, "bend")
+    labels = table["label"].tolist()
+    c = labels.index("bend/C")
+    assert labels[c + 1:c + 3] == ["sim_low_bend", "transfer_C_bend"]
+    assert table.iloc[c + 1:c + 3]["time_s"].tolist() == [STAGE_SECONDS["sim_low"], 25.0]  # adds up to C's 55 s
+    assert table.iloc[c + 2]["result"] == "of which: transport onto the target and apply"

@@ -464,5 +464,6 @@ def test_the_unchanged_terrain_baseline_brackets_a_method_that_is_already_off_at
     # B: 4 x 6 = 24 floors; A keeps the floor (its own error at 0 is below it)
     assert onsets["B"] == "2 (holds at 1)" and onsets["A"] == "1 (holds at 0.5)"
     assert "unchanged-terrain error (24 x floor)" in relative.loc[relative["broken"], "reason"].iloc[-1]
+    assert set(relative.groupby("method")["limit"].unique().map(tuple)) == {(4.0,), (24.0,)}  # each its own limit
     with pytest.raises(ValueError, match="needs a strength-0 point"):
         sweep_plot.unchanged_baselines(rows[rows["strength"] > 0], "chamfer_x_floor")
