@@ -21,7 +21,7 @@ from markdown_it import MarkdownIt
 from riverstudy.io.atomic import write_text_atomic
 from riverstudy.io.tables import markdown_table, read_table, significant
 from riverstudy.report.columns import SUMMARY_APPENDIX, SUMMARY_MAIN, header
-from riverstudy.report.findings import ERRORS, terrain_findings
+from riverstudy.report.findings import ERRORS, onset_counts, terrain_findings
 
 # The screen page: a text column of about 64 characters' measure, figures as wide as the column
 # (they are drawn for it: riverstudy.viz.plots.FIGURE_WIDTH), tables scrolled sideways rather
@@ -162,6 +162,10 @@ class ReportContext:
         """What the summary table says about ``terrain`` (``report.findings.terrain_findings``)."""
         return terrain_findings(self.frame("summary"), terrain)
 
+    def onsets(self) -> dict:
+        """How well the stability sweep brackets its onsets (``report.findings.onset_counts``)."""
+        return onset_counts(self.frame("stability_brackets"))
+
     def has_figure(self, name: str) -> bool:
         return name in self._figures
 
@@ -233,7 +237,7 @@ def render_markdown(template_path: str | os.PathLike, context: ReportContext) ->
     template = environment.get_template(template_path.name)
     return template.render(table=context.table, figure=context.figure, value=context.value, rows=context.rows,
                            has_figure=context.has_figure, has_table=context.has_table, facts=context.facts,
-                           findings=context.findings, error_names=ERRORS, summary_main=SUMMARY_MAIN,
+                           findings=context.findings, onsets=context.onsets, error_names=ERRORS, summary_main=SUMMARY_MAIN,
                            summary_appendix=SUMMARY_APPENDIX)
 
 

@@ -104,3 +104,25 @@ def carried_against_target(rows: dict[str, dict], beating: list[str]) -> dict | 
         "placement": placement if placement and all(np.isfinite(placement)) else None,
         "width_between": between,
     }
+
+
+def onset_counts(brackets: pd.DataFrame, points: int = 2) -> dict:
+    """How well a stability sweep brackets its onsets, read off its brackets table
+    (``viz.sweep_plot.breakdown_brackets``): of the onsets above strength 0 (``onsets``), how many
+    are ``bracketed`` (``points`` holding points below, every point from the onset on broken), how
+    many ``come_and_go`` (a point above the onset holds again), how many have fewer than ``points``
+    tested points below (``few_below``) or from the onset on (``few_above``, the top of the range);
+    ``unchanged``: errors broken already at strength 0; ``holding``: errors that never break down.
+    A cell may fall short in more than one way."""
+    onset = brackets["onset"].astype(float)
+    deformed = brackets[onset > 0]
+    return {
+        "cells": int(len(brackets)),
+        "holding": int(onset.isna().sum()),
+        "unchanged": int((onset == 0).sum()),
+        "onsets": int(len(deformed)),
+        "bracketed": int(deformed["bracketed"].astype(str).eq("True").sum()),
+        "come_and_go": int((deformed["broken_from_onset"] < deformed["points_from_onset"]).sum()),
+        "few_below": int((deformed["holding_below"] < points).sum()),
+        "few_above": int((deformed["points_from_onset"] < points).sum()),
+    }

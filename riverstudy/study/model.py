@@ -396,7 +396,8 @@ class Study:
                   "table1": self.results / "tables" / "table1.csv"}
         if self.has_sweep:
             tables |= {name: self.results / "tables" / f"{name}.csv" for name in ("sweep", "stability",
-                                                                                   "stability_onsets")}
+                                                                                   "stability_onsets",
+                                                                                   "stability_brackets")}
         if self.has_scaling:
             tables |= self.scaling_tables()
         return tables

@@ -250,7 +250,7 @@ def first_breakdown(points: pd.DataFrame, parameter: str = "strength") -> dict[s
 
 BRACKET_POINTS = 2  # an onset is bracketed by this many holding points below it and broken points from it on
 BRACKET_COLUMNS = ["terrain", "method", "error_name", "onset", "last_holding", "holding_below", "broken_from_onset",
-                   "bracketed", "verdict"]
+                   "points_from_onset", "bracketed", "verdict"]
 
 
 def onset_bracket(panel: pd.DataFrame, parameter: str = "strength") -> dict:
@@ -269,7 +269,8 @@ def onset_bracket(panel: pd.DataFrame, parameter: str = "strength") -> dict:
     if broken.empty:
         top = values[parameter].max()
         return {"onset": float("nan"), "last_holding": float(top), "holding_below": int(len(values)),
-                "broken_from_onset": 0, "bracketed": len(values) >= BRACKET_POINTS, "verdict": f"holds to {top:g}"}
+                "broken_from_onset": 0, "points_from_onset": 0, "bracketed": len(values) >= BRACKET_POINTS,
+                "verdict": f"holds to {top:g}"}
     onset = float(broken.min())
     below = values[values[parameter] < onset]
     after = values[values[parameter] >= onset]
@@ -287,7 +288,7 @@ def onset_bracket(panel: pd.DataFrame, parameter: str = "strength") -> dict:
         last = float(below[parameter].max())
         verdict = f"{onset:g} (holds at {last:g})"
     return {"onset": onset, "last_holding": last, "holding_below": holding_below, "broken_from_onset": broken_after,
-            "bracketed": bracketed, "verdict": verdict}
+            "points_from_onset": int(len(after)), "bracketed": bracketed, "verdict": verdict}
 
 
 def breakdown_brackets(points: pd.DataFrame, parameter: str = "strength") -> pd.DataFrame:

@@ -92,3 +92,17 @@ def test_method_c_is_set_against_its_own_target_with_the_reasons_it_quotes():
     assert carried["beats"] and carried["worse"] == {} and carried["width_between"] is None
     assert carried["placement"] is None  # the summary has no placement column
     assert terrain_findings(_summary(ROWS), "bend")["carried"] is None  # no C in the study
+
+
+def test_onset_counts_tell_bracketed_onsets_from_those_that_come_and_go_or_sit_at_an_end():
+    from riverstudy.report.findings import onset_counts
+    from riverstudy.viz.sweep_plot import breakdown_brackets
+
+    strengths = [0.0, 0.1, 0.2, 0.3, 0.5]
+    broken = {"held": [0, 0, 0, 0, 0], "clean": [0, 0, 1, 1, 1], "flicker": [0, 0, 1, 0, 1],
+              "early": [0, 1, 1, 1, 1], "late": [0, 0, 0, 0, 1], "unchanged": [1, 1, 1, 1, 1]}
+    points = pd.DataFrame([{"terrain": "bend", "method": method, "error_name": "chamfer_x_floor", "strength": s,
+                            "broken": bool(b)} for method, flags in broken.items() for s, b in zip(strengths, flags)])
+    counts = onset_counts(breakdown_brackets(points))
+    assert counts == {"cells": 6, "holding": 1, "unchanged": 1, "onsets": 4, "bracketed": 1, "come_and_go": 1,
+                      "few_below": 1, "few_above": 1}
