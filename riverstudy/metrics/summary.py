@@ -274,11 +274,7 @@ def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame],
         for column, source, kind in FLOOR_COLUMNS:
             row[column], row[f"{column}_lo"], row[f"{column}_hi"] = (
                 floor.multiples(errors[source], source, interval_percentiles) if floor else (nan, nan, nan))
-        for suffix in ("", "_lo", "_hi"):
-            multiples = np.array([row[f"{column}{suffix}"] for column in criterion], dtype=np.float64)
-            known = multiples[~np.isnan(multiples)]
-            row[f"{WORST_COLUMN}{suffix}"] = float(known.max()) if len(known) else nan
-        row["breaks_down"] = bool(row[f"{WORST_COLUMN}_lo"] > breakdown_multiple)  # significant: NaN is not
+        row.update(worst_multiples(row, criterion, breakdown_multiple))
 
         cost = costs.get(row["label"])
         truth_cost = truth_costs.get(row["terrain"], truth_costs.get(""))
@@ -290,6 +286,52 @@ def summarize(comparisons: list[pd.DataFrame], noise_floors: list[pd.DataFrame],
     table = pd.DataFrame(rows)
     leading = ["terrain", "label", "is_noise_floor", "frames"]
     return table[leading + [c for c in table.columns if c not in leading]]
+
+
+def worst_multiples(row, criterion: list[str], breakdown_multiple: float) -> dict:
+    """``WORST_COLUMN`` (and its interval's ends): the largest of the ``criterion`` multiples of a
+    row, and ``breaks_down``: whether that interval's lower end exceeds ``breakdown_multiple``
+    (significantly; NaN does not)."""
+    worst = {}
+    for suffix in ("", "_lo", "_hi"):
+        multiples = np.array([row[f"{column}{suffix}"] for column in criterion], dtype=np.float64)
+        known = multiples[~np.isnan(multiples)]
+        worst[f"{WORST_COLUMN}{suffix}"] = float(known.max()) if len(known) else float("nan")
+    worst["breaks_down"] = bool(worst[f"{WORST_COLUMN}_lo"] > breakdown_multiple)
+    return worst
+
+
+def pool_floors(table: pd.DataFrame, groups, breakdown_multiple: float, breakdown_errors=None,
+                interval_percentiles=(0.0, 100.0)) -> pd.DataFrame:
+    """``table`` (summary rows of several terrains, e.g. a sweep's) with every floor multiple, its
+    interval, the worst multiple and ``breaks_down`` taken against the noise floor pooled over each
+    group of terrains (``groups``: one key per row, e.g. the terrain family of each strength): the
+    group's floor pairs together are its pairs, their median the floor, their spread the interval.
+
+    A sweep point has one seed pair of its own, whose floor of a small error (a flicker ratio, the
+    largest deficit of a reach) moves by an order of magnitude from one strength to the next; the
+    seed-to-seed noise of the truth hardly depends on a small deformation, so the family's pairs
+    together pin it down, and a breakdown is called only above the family's whole spread."""
+    table = table.copy()
+    groups = pd.Series(np.asarray(groups), index=table.index)
+    is_floor = as_bool(table["is_noise_floor"])
+    criterion = breakdown_columns(breakdown_errors) if breakdown_errors is not None else [
+        column for column, _, _ in FLOOR_COLUMNS]
+    for group in groups[is_floor].unique():
+        floor = Floor.of(table[is_floor & (groups == group)].to_dict("records"), interval_percentiles)
+        for index in table.index[~is_floor & (groups == group)]:
+            row = table.loc[index].to_dict()
+            for column, source, kind in FLOOR_COLUMNS:
+                values = [row.get(f"{source}{end}", np.nan) for end in ("", "_lo", "_hi")]
+                errors = np.array([floor_error(float(v), kind) for v in values if np.isfinite(float(v))])
+                row[column], row[f"{column}_lo"], row[f"{column}_hi"] = floor.multiples(
+                    errors if len(errors) else np.array([np.nan]), source, interval_percentiles)
+            row.update(worst_multiples(row, criterion, breakdown_multiple))
+            for key in [c for c, _, _ in FLOOR_COLUMNS] + [WORST_COLUMN]:
+                for suffix in ("", "_lo", "_hi"):
+                    table.loc[index, f"{key}{suffix}"] = row[f"{key}{suffix}"]
+            table.loc[index, "breaks_down"] = row["breaks_down"]
+    return table
 
 
 def stage_timings(benchmarks: dict[str, StageCost]) -> pd.DataFrame:

@@ -10,10 +10,12 @@ from __future__ import annotations
 import argparse
 import logging
 
-from riverstudy.io.tables import write_table
+from riverstudy.io.tables import read_table, write_table
+from riverstudy.metrics.summary import pool_floors
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.viz.metadata import figure_metadata
-from riverstudy.viz.sweep_plot import breakdown_brackets, breakdown_onsets, first_breakdown, read_sweep, stability_figure
+from riverstudy.viz.sweep_plot import (breakdown_brackets, breakdown_onsets, first_breakdown, prepare, read_sweep,
+                                      stability_figure, terrain_family)
 
 log = logging.getLogger(__name__)
 
@@ -34,6 +36,11 @@ def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     errors = config["render"]["stability_errors"]
     table = read_sweep(args.sweep, ["strength"] + errors)
+    if config["sweeps"]["stability_floor"] == "family":
+        metrics = config["metrics"]
+        raw = read_table(args.sweep, ["label", "terrain", "is_noise_floor"])
+        table = prepare(pool_floors(raw, terrain_family(raw), metrics["breakdown_multiple"],
+                                    metrics["breakdown_errors"], metrics["interval_percentiles"]))
     metadata = figure_metadata(config, "figure-stability", config_file=args.config, sweep=args.sweep)
     points = stability_figure(args.out, table, errors, config["metrics"]["breakdown_multiple"], title=args.title,
                               metadata=metadata, baseline=config["sweeps"]["stability_baseline"])
@@ -41,6 +48,7 @@ def run(args: argparse.Namespace) -> None:
         write_table(args.points, points, config, stage="figure-stability", sweep=args.sweep, errors=",".join(errors))
     criterion = dict(errors=",".join(errors), breakdown_multiple=config["metrics"]["breakdown_multiple"],
                      stability_baseline=config["sweeps"]["stability_baseline"],
+                     stability_floor=config["sweeps"]["stability_floor"],
                      breakdown_errors=",".join(config["metrics"]["breakdown_errors"]))
     if args.onsets:
         write_table(args.onsets, breakdown_onsets(points), config, stage="figure-stability", sweep=args.sweep,

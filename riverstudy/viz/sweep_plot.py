@@ -53,13 +53,17 @@ def prepare(table: pd.DataFrame) -> pd.DataFrame:
     if "method" not in table.columns:
         table["method"] = table["label"].astype(str).str.split("/", n=1).str[-1].str.split("@").str[0]
     table["method"] = table["method"].astype(str)
-    if "terrain" in table.columns:
-        table["terrain"] = table["terrain"].fillna("").astype(str).str.split("@").str[0]
-    else:
-        table["terrain"] = table["label"].astype(str).str.split("/", n=1).str[0].str.split("@").str[0]
+    table["terrain"] = terrain_family(table)
     table["reason"] = table["reason"].fillna("").astype(str).str.strip() if "reason" in table.columns else ""
     table["breaks_down"] = as_bool(table["breaks_down"]) if "breaks_down" in table.columns else False
     return table
+
+
+def terrain_family(table: pd.DataFrame) -> pd.Series:
+    """Each row's terrain family: its terrain's (or label's) name before any '@' of a sweep point."""
+    if "terrain" in table.columns:
+        return table["terrain"].fillna("").astype(str).str.split("@").str[0]
+    return table["label"].astype(str).str.split("/", n=1).str[0].str.split("@").str[0]
 
 
 def swept_parameters(table: pd.DataFrame) -> list[str]:

@@ -184,3 +184,27 @@ def test_a_one_sided_error_takes_its_floor_from_both_directions_of_the_seed_pair
     floors = [_table("bend/noise floor", {"volume_deficit_max": 0.1, "volume_excess_max": 0.05})]
     b = summarize(methods, floors, 4.0).set_index("label").loc["bend/B"]
     assert b.volume_deficit_max_x_floor == pytest.approx(5.0)
+
+
+def test_pooled_floors_take_every_multiple_against_the_familys_pairs_together():
+    from riverstudy.metrics.summary import pool_floors
+
+    # three strengths of one family, floors 1, 2 and 10 mm; B's 8 mm at the second strength is 4x its
+    # own point's floor, but 4x the family's median (2 mm), within [8/10, 8/1]: not significant
+    floors = [_table(f"bend@{k}/noise floor", {"sliced_wasserstein": v}) for k, v in enumerate([0.001, 0.002, 0.010])]
+    methods = [_table(f"bend@{k}/B", {"sliced_wasserstein": v}) for k, v in enumerate([0.003, 0.008, 0.030])]
+    for table, k in zip(floors + methods, [0, 1, 2, 0, 1, 2]):
+        table["terrain"] = f"bend@{k}"
+    criterion = ["sliced_wasserstein_x_floor"]
+    tables = [summarize([m], [f], 4.0, breakdown_errors=criterion) for m, f in zip(methods, floors)]
+    sweep = pd.concat(tables, ignore_index=True)
+    family = sweep["terrain"].str.split("@").str[0]
+    pooled = pool_floors(sweep, family, 4.0, criterion).set_index("label")
+    b = pooled.loc["bend@1/B"]
+    assert (b.sliced_wasserstein_x_floor, b.sliced_wasserstein_x_floor_lo, b.sliced_wasserstein_x_floor_hi) == \
+        pytest.approx((4.0, 0.8, 8.0))
+    assert b.worst_x_floor == pytest.approx(4.0) and not b.breaks_down
+    assert pooled.loc["bend@2/B"].worst_x_floor_lo == pytest.approx(3.0)  # 30 mm over the largest floor, 10 mm
+    assert sweep.set_index("label").loc["bend@2/B"].sliced_wasserstein_x_floor == pytest.approx(3.0)  # its own pair
+    # the floors' own rows are left as they are
+    assert pooled.loc["bend@0/noise floor"].sliced_wasserstein_x_floor == pytest.approx(1.0)

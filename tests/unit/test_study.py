@@ -342,7 +342,8 @@ def test_config_hash_is_the_fingerprint_studies_ran_with(study, config):
 
 def test_report_lists_and_figures(study, config):
     assert study.figure_kinds == ["width", "fig6", "fig7", "fig5"]
-    assert set(study.report_tables()) == {"summary", "table1", "sweep", "stability", "stability_onsets"}
+    assert set(study.report_tables()) == {"summary", "table1", "sweep", "stability", "stability_onsets",
+                                         "stability_brackets"}
     assert "fig5_wiggle" in study.report_figures() and "stability" in study.report_figures()
     no_sweep = copy.deepcopy(config)
     no_sweep["sweeps"]["table"] = None
