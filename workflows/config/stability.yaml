@@ -8,9 +8,10 @@
 # a low- and a medium-res run and the sweep's methods: far beyond quick's 20 minutes, so the fine
 # points live here and quick keeps its own sweep table.
 # bendback goes up to 1.1 only: from about 1.2 its channel's banks leave the domain (the terrain
-# stage refuses 1.25: banks at y = +-1.255 m, domain +-1.2 m). bendback 0.05 brackets the onsets at
-# 0.1 with two holding points below; bendback 1.05 and bend 2.5 put a second point beside the
-# largest strengths, where a breakdown at the top of the range has only one broken point above it.
+# stage refuses 1.25: banks at y = +-1.255 m, domain +-1.2 m). The small strengths (bend 0.05,
+# bendback 0.025 and 0.05) give the onsets at 0.05-0.1 two holding points below; bendback 1.05 and
+# bend 2.5 a second point beside the largest strengths, where a breakdown at the top of the range
+# would have only one broken point above it.
 study:
   name: stability
 sweeps:
@@ -20,6 +21,10 @@ sweeps:
   # strength 0: judged against the floor they are 'broken on the unchanged terrain'. Against their own
   # error there, the map shows how far each may be deformed before it gets 4x worse than that.
   stability_baseline: unchanged
+  # each strength has one seed pair of its own: its floor of a small error (the flicker ratio, a reach's
+  # deficit) moved by more than 20x between strengths, so the re-simulations, which deform nothing,
+  # 'broke down' at 0.025 and onsets came and went; the family's pairs together give a steady floor
+  stability_floor: family
 render:
   # the shape errors of quick's map beside what a viewer sees: motion, water along the river,
   # distribution and flicker (metrics.breakdown_errors, the criterion, stays quick's)
