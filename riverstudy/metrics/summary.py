@@ -309,14 +309,18 @@ def pool_floors(table: pd.DataFrame, groups, breakdown_multiple: float, breakdow
     group's floor pairs together are its pairs, their median the floor, their spread the interval.
 
     A sweep point has one seed pair of its own, whose floor of a small error (a flicker ratio, the
-    largest deficit of a reach) moves by an order of magnitude from one strength to the next; the
-    seed-to-seed noise of the truth hardly depends on a small deformation, so the family's pairs
-    together pin it down, and a breakdown is called only above the family's whole spread."""
+    largest deficit of a reach) moves by an order of magnitude from one strength to the next; on
+    the assumption that the truth's seed-to-seed noise does not depend on the deformation, the
+    family's pairs together pin it down, and a breakdown is called only where the multiple's
+    interval over their spread (``interval_percentiles``) lies above ``breakdown_multiple``.
+    The floors' own rows are left as they are."""
     table = table.copy()
     groups = pd.Series(np.asarray(groups), index=table.index)
     is_floor = as_bool(table["is_noise_floor"])
     criterion = breakdown_columns(breakdown_errors) if breakdown_errors is not None else [
         column for column, _, _ in FLOOR_COLUMNS]
+    pooled = [f"{key}{suffix}" for key in [c for c, _, _ in FLOOR_COLUMNS] + [WORST_COLUMN]
+              for suffix in ("", "_lo", "_hi")] + ["breaks_down"]
     for group in groups[is_floor].unique():
         floor = Floor.of(table[is_floor & (groups == group)].to_dict("records"), interval_percentiles)
         for index in table.index[~is_floor & (groups == group)]:
@@ -327,10 +331,7 @@ def pool_floors(table: pd.DataFrame, groups, breakdown_multiple: float, breakdow
                 row[column], row[f"{column}_lo"], row[f"{column}_hi"] = floor.multiples(
                     errors if len(errors) else np.array([np.nan]), source, interval_percentiles)
             row.update(worst_multiples(row, criterion, breakdown_multiple))
-            for key in [c for c, _, _ in FLOOR_COLUMNS] + [WORST_COLUMN]:
-                for suffix in ("", "_lo", "_hi"):
-                    table.loc[index, f"{key}{suffix}"] = row[f"{key}{suffix}"]
-            table.loc[index, "breaks_down"] = row["breaks_down"]
+            table.loc[index, pooled] = [row[key] for key in pooled]
     return table
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from riverstudy.io.tables import as_bool
 from riverstudy.metrics.pareto import pareto_front
 from riverstudy.study.names import BASELINE_LABELS
 
@@ -59,7 +60,7 @@ def terrain_findings(summary: pd.DataFrame, terrain: str) -> dict:
     rows = {name: dict(row) for name, (_, row) in zip(names, compared.iterrows())}
     return {
         "carried": carried_against_target(rows, beating),
-        "labels": [dict(row, name=name) for name, (_, row) in zip(names, compared.iterrows())],
+        "labels": [dict(row, name=name) for name, row in rows.items()],
         "cheapest": None if by_cost is None else dict(by_cost, name=_name(by_cost["label"])),
         "closest": None if closest is None else dict(closest, name=_name(closest["label"])),
         "fronts": fronts,
@@ -121,7 +122,7 @@ def onset_counts(brackets: pd.DataFrame, points: int = 2) -> dict:
         "holding": int(onset.isna().sum()),
         "unchanged": int((onset == 0).sum()),
         "onsets": int(len(deformed)),
-        "bracketed": int(deformed["bracketed"].astype(str).eq("True").sum()),
+        "bracketed": int(as_bool(deformed["bracketed"]).sum()),
         "come_and_go": int((deformed["broken_from_onset"] < deformed["points_from_onset"]).sum()),
         "few_below": int((deformed["holding_below"] < points).sum()),
         "few_above": int((deformed["points_from_onset"] < points).sum()),

@@ -10,12 +10,12 @@ from __future__ import annotations
 import argparse
 import logging
 
-from riverstudy.io.tables import read_table, write_table
+from riverstudy.io.tables import write_table
 from riverstudy.metrics.summary import pool_floors
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.viz.metadata import figure_metadata
-from riverstudy.viz.sweep_plot import (breakdown_brackets, breakdown_onsets, first_breakdown, prepare, read_sweep,
-                                      stability_figure, terrain_family)
+from riverstudy.viz.sweep_plot import (breakdown_brackets, breakdown_onsets, first_breakdown, prepare,
+                                      read_sweep_table, stability_figure, terrain_family)
 
 log = logging.getLogger(__name__)
 
@@ -35,12 +35,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> None:
     config = load_stage_config(args)
     errors = config["render"]["stability_errors"]
-    table = read_sweep(args.sweep, ["strength"] + errors)
-    if config["sweeps"]["stability_floor"] == "family":
+    family = config["sweeps"]["stability_floor"] == "family"
+    table = read_sweep_table(args.sweep, ["strength"] + errors + (["is_noise_floor"] if family else []))
+    if family:
         metrics = config["metrics"]
-        raw = read_table(args.sweep, ["label", "terrain", "is_noise_floor"])
-        table = prepare(pool_floors(raw, terrain_family(raw), metrics["breakdown_multiple"],
-                                    metrics["breakdown_errors"], metrics["interval_percentiles"]))
+        table = pool_floors(table, terrain_family(table), metrics["breakdown_multiple"], metrics["breakdown_errors"],
+                            metrics["interval_percentiles"])
+    table = prepare(table)
     metadata = figure_metadata(config, "figure-stability", config_file=args.config, sweep=args.sweep)
     points = stability_figure(args.out, table, errors, config["metrics"]["breakdown_multiple"], title=args.title,
                               metadata=metadata, baseline=config["sweeps"]["stability_baseline"])

@@ -38,11 +38,17 @@ MEDIUM_REFERENCE = "medium-res"  # the medium-res re-simulation (sweeps.medium_r
 
 
 def read_sweep(path, columns=()) -> pd.DataFrame:
+    """The sweep table, ``prepare``d for the figures."""
+    return prepare(read_sweep_table(path, columns))
+
+
+def read_sweep_table(path, columns=()) -> pd.DataFrame:
+    """The sweep table as written (noise-floor rows included), with ``columns`` and a sweep parameter."""
     table = read_table(path, ["label"] + list(columns))
     if not any(p in table.columns for p in SWEEP_PARAMETERS):
         raise ValueError(f"{path}: no sweep parameter column (any of {list(SWEEP_PARAMETERS)}); "
                          f"has {list(table.columns)}")
-    return prepare(table)
+    return table
 
 
 def prepare(table: pd.DataFrame) -> pd.DataFrame:
