@@ -17,6 +17,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import re
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
@@ -94,6 +95,16 @@ FiniteValidator = jsonschema.validators.extend(jsonschema.Draft202012Validator, 
 # before anything else, and the pure-Python parser takes most of a second on the schema alone
 # (benchmarks/stage_fixed_cost.py); the objects built are the same (one SafeConstructor).
 SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+# what YAML 1.1 (PyYAML, Snakemake) leaves as text although it is a number: an exponent without a
+# '.' in the mantissa (1e-6) or without a sign (1.5e6)
+YAML11_TEXT_NUMBER = re.compile(r"[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)[eE][-+]?[0-9]+")
+
+
+def yaml11_number(value: float) -> str:
+    """``value`` written so YAML 1.1 reads a number: 1.0e-06, 1.5e+06."""
+    mantissa, exponent = f"{value:e}".split("e")
+    mantissa = mantissa.rstrip("0")
+    return f"{mantissa}0e{exponent}" if mantissa.endswith(".") else f"{mantissa}e{exponent}"
 
 
 def load_yaml(text_or_stream):
@@ -130,6 +141,9 @@ def _describe(error: jsonschema.ValidationError) -> str:
         return f"key '{key}': {error.message}"
     if validator == "type" and isinstance(value, float) and not math.isfinite(value):
         return f"key '{key}': value {value!r} is not a finite number; allowed: finite numbers"
+    if validator == "type" and isinstance(value, str) and YAML11_TEXT_NUMBER.fullmatch(value.strip()):
+        return (f"key '{key}': value {quote(value)} is text, not a number: YAML reads a number in exponent "
+                f"form without a '.' or an exponent sign as text; write it as {yaml11_number(float(value))}")
     if validator == "type":
         return f"key '{key}': value {quote(value)} has the wrong type; expected {schema.get('type')}"
     if validator in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
@@ -284,9 +298,11 @@ def apply_overrides(config: dict, overrides: list[str] | None) -> dict:
         if not sep or not key:
             raise ConfigError(f"override {quote(override)}: expected KEY=VALUE, e.g. method_b.groups=8")
         try:
-            value = yaml.safe_load(text)
+            value = load_yaml(text)
         except yaml.YAMLError as err:
             raise ConfigError(f"override {quote(override)}: value is not valid YAML: {err}") from err
+        if isinstance(value, str) and YAML11_TEXT_NUMBER.fullmatch(value.strip()):
+            value = float(value)  # 1e-6 on a command line means the number (YAML 1.1 reads it as text)
         node = config
         parts = key.split(".")
         for part in parts[:-1]:

@@ -6,6 +6,8 @@ stage runs (``riverstudy.cli.main`` calls it for every stage)."""
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 from pathlib import Path
 from typing import Callable
 
@@ -137,7 +139,21 @@ def named_arguments(option: str, items: list[str], form: str = "NAME=VALUE") -> 
 
 
 def set_threads(threads: int) -> None:
-    import numba
+    """Numba's thread count from the caller (Snakemake does not set it), capped at what Numba may use.
 
-    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    A stage that has not imported Numba (tables, figures, the report) is not made to import it
+    (a third of a second) for this: the count goes to ``NUMBA_NUM_THREADS``, which Numba reads when
+    it is first imported, so a kernel imported later runs on the same count.
+    """
+    numba = sys.modules.get("numba")
+    if numba is not None:
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+        return
+    # what numba.config.NUMBA_NUM_THREADS will be: the variable if set, else the CPUs this process may use
+    preset = os.environ.get("NUMBA_NUM_THREADS", "")
+    if preset.isdigit() and int(preset) > 0:
+        available = int(preset)
+    else:
+        available = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    os.environ["NUMBA_NUM_THREADS"] = str(max(1, min(int(threads), available)))
 

@@ -3,8 +3,9 @@
 Layout: root attributes hold provenance (config YAML, seed, versions, particle radius,
 frame rate, ...); groups ``Step#0``, ``Step#1``, ... each hold the 1-D datasets
 ``x, y, z, vx, vy, vz, density`` (float64) and ``id`` (int64) of equal length, with the
-attributes ``TimeValue`` and ``crc32`` (the CRC-32 of each dataset's bytes in that order,
-checked on every read when present). Frames are streamed: the writer appends one step at a time and
+attributes ``TimeValue``, ``crc32`` (the CRC-32 of each dataset's bytes in that order,
+checked on every read when present) and, in a frame with particles, ``box`` (the positions' (2, 3)
+min/max corners). Frames are streamed: the writer appends one step at a time and
 the reader loads one step at a time, so no sequence is ever held whole in memory. Beside each
 file the writer leaves ``<name>.xdmf``, an index that ParaView and pyvista open directly
 (``riverstudy.io.vtk``).
@@ -79,6 +80,7 @@ def _check_frame_arrays(positions, velocities, density, ids) -> tuple[np.ndarray
     return positions, velocities, density, ids
 
 
+BOX_ATTR = "box"  # per non-empty step: (2, 3) min/max corners of its positions
 CHECKSUM_ATTR = "crc32"  # per step: CRC-32 of each dataset's little-endian bytes, in FIELDS order
 
 
@@ -133,6 +135,8 @@ class ParticleSequenceWriter:
             # passing as wrong numbers (HDF5's own Fletcher-32 filter needs chunked storage, whose
             # per-dataset bookkeeping made a reader's memory grow with every frame read).
             group.attrs[CHECKSUM_ATTR] = np.array([_crc32(columns[name]) for name in FIELDS], dtype=np.uint32)
+            if len(ids):
+                group.attrs[BOX_ATTR] = np.vstack([positions.min(axis=0), positions.max(axis=0)])
             del group
         self._h5.check()
         self.n_frames += 1
@@ -341,6 +345,20 @@ class ParticleSequenceReader:
         if not np.isfinite(positions).all():
             self.frame(index)  # names the particle and the field
         return positions
+
+    def stored_box(self, index: int) -> np.ndarray | None:
+        """(2, 3) min/max corners of one frame's positions as the writer stored them (``box``), or None
+        where it did not (an empty frame, a file of another writer): a stage that needs every frame's
+        extent before it streams the frames then reads no particle data for it."""
+        if not 0 <= index < self.n_frames:
+            raise IndexError(f"{self.path}: frame {index} out of range 0..{self.n_frames - 1}")
+        box = self._file[f"{STEP_PREFIX}{index}"].attrs.get(BOX_ATTR)
+        if box is None:
+            return None
+        box = np.asarray(box, dtype=np.float64)
+        if box.shape != (2, 3) or not np.isfinite(box).all() or (box[0] > box[1]).any():
+            raise ParticleFileError(f"{self.path}: {STEP_PREFIX}{index} has a broken '{BOX_ATTR}' attribute {box!r}")
+        return box
 
     def _check_checksums(self, name: str, data: dict[str, np.ndarray], stored) -> None:
         stored = np.asarray(stored).ravel()

@@ -15,18 +15,22 @@ the table's, only their rendering differs.
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 import yaml
 
 from riverstudy.io.atomic import atomic_output, atomic_outputs, write_text_atomic
 from riverstudy.io.paths import missing_reason
 from riverstudy.io.provenance import provenance_header
+
+if TYPE_CHECKING:
+    import pandas as pd  # imported where a table is read or rendered: a stage that only writes rows needs none
 
 FORBIDDEN_NAME_CHARACTERS = "#,=\n\r\""
 
@@ -46,12 +50,36 @@ def check_name(kind: str, name: str) -> str:
     return name
 
 
-def write_csv(path: str | os.PathLike, table: pd.DataFrame, header: str = "") -> None:
-    """Write ``table`` as CSV (no index) under ``header`` (``# key: value`` lines), atomically."""
+def write_csv(path: str | os.PathLike, table: pd.DataFrame | list[dict], header: str = "") -> None:
+    """Write ``table`` as CSV (no index) under ``header`` (``# key: value`` lines), atomically.
+
+    ``table`` is a DataFrame, or rows (one dict per row) for a stage that needs no pandas otherwise
+    (a simulation's diagnostics): written as ``pandas.DataFrame(rows).to_csv`` would write them.
+    """
     with atomic_output(path) as tmp:
         with open(tmp, "w", newline="") as handle:
             handle.write(header)
-            table.to_csv(handle, index=False)
+            if isinstance(table, list):
+                _write_rows(handle, table)
+            else:
+                table.to_csv(handle, index=False)
+
+
+def _csv_cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(value)  # pandas writes NaN as an empty cell
+    return str(value)
+
+
+def _write_rows(handle, rows: list[dict]) -> None:
+    columns = list(dict.fromkeys(key for row in rows for key in row))  # every key, in order of appearance
+    writer = csv.writer(handle, lineterminator="\n")
+    writer.writerow(columns)
+    writer.writerows([_csv_cell(row.get(column)) for column in columns] for row in rows)
 
 
 def write_table(path: str | os.PathLike, table: pd.DataFrame, config: dict, **provenance) -> None:
@@ -67,6 +95,8 @@ def read_table(path: str | os.PathLike, required_columns=()) -> pd.DataFrame:
     missing = missing_reason(path)
     if missing:
         raise FileNotFoundError(f"table {path} {missing}")
+    import pandas as pd
+
     try:
         table = pd.read_csv(path, comment="#")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
@@ -122,6 +152,8 @@ def significant(value, digits: int = 3, latex: bool = False) -> str:
 
 def _whole(column: pd.Series) -> bool:
     """A float column holding only whole numbers (counts read back with blanks), shown as integers."""
+    import pandas as pd
+
     if not pd.api.types.is_float_dtype(column):
         return False
     known = column[np.isfinite(column.to_numpy(dtype=float))]
@@ -139,10 +171,14 @@ def display_cells(table: pd.DataFrame, digits: int = 3, latex: bool = False) -> 
                            for v in column]
         else:
             cells[name] = [significant(v, digits, latex) for v in column]
+    import pandas as pd
+
     return pd.DataFrame(cells, columns=table.columns, index=table.index)
 
 
 def numeric_columns(table: pd.DataFrame) -> list:
+    import pandas as pd
+
     return [name for name in table.columns
             if pd.api.types.is_numeric_dtype(table[name]) and not pd.api.types.is_bool_dtype(table[name])]
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from xml.sax.saxutils import escape, quoteattr
+from html import escape  # XML's escapes (xml.sax.saxutils would import urllib and http at every stage's start)
 
 import numpy as np
 
@@ -32,7 +32,7 @@ def particle_index_xdmf(h5_name: str, steps: list[tuple[float, int]], step_prefi
 
     def item(step: int, name: str, count: int, number: str = "Float") -> str:
         return (f'<DataItem Dimensions="{count}" NumberType="{number}" Precision="8" Format="HDF">'
-                f'{escape(h5_name)}:/{step_prefix}{step}/{name}</DataItem>')
+                f'{escape(h5_name, quote=False)}:/{step_prefix}{step}/{name}</DataItem>')
 
     grids = []
     for step, (time, count) in enumerate(steps):
@@ -55,7 +55,7 @@ def particle_index_xdmf(h5_name: str, steps: list[tuple[float, int]], step_prefi
             f'  <Attribute Name="id" AttributeType="Scalar" Center="Node">{item(step, "id", count, "Int")}'
             '</Attribute>\n</Grid>')
     return ('<?xml version="1.0" ?>\n<Xdmf Version="2.0">\n<Domain>\n'
-            f'<Grid Name={quoteattr(Path(h5_name).stem)} GridType="Collection" CollectionType="Temporal">\n'
+            f'<Grid Name="{escape(Path(h5_name).stem)}" GridType="Collection" CollectionType="Temporal">\n'
             + "\n".join(grids) + "\n</Grid>\n</Domain>\n</Xdmf>\n")
 
 

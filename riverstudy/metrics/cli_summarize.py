@@ -16,7 +16,7 @@ from pathlib import Path
 from riverstudy.stage import INPUT, NAMED_INPUT, OUTPUT, StageError
 from riverstudy.io.atomic import atomic_outputs, write_text_atomic
 from riverstudy.io.tables import check_name, markdown_table, read_table, write_table
-from riverstudy.metrics.compare import COMPARISON_COLUMNS
+from riverstudy.metrics.columns import COMPARISON_COLUMNS
 from riverstudy.metrics.summary import MARKDOWN_COLUMNS, stage_timings, summarize
 from riverstudy.metrics.timing import StageCost, read_benchmark
 from riverstudy.stage import add_config_argument, load_stage_config, named_arguments, split_assignment

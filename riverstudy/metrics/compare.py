@@ -27,6 +27,7 @@ from tqdm import tqdm
 from riverstudy.budget import check_memory
 from riverstudy.io.particles import ParticleSequenceReader, check_paired
 from riverstudy.metrics import motion, shape, width
+from riverstudy.metrics.columns import COMPARISON_COLUMNS, PROFILE_COLUMNS  # noqa: F401 (re-exported)
 from riverstudy.sph.density import DENSITY_METRICS
 from riverstudy.sph.kernels import spacing_of
 from riverstudy.terrain.generate import RiverTerrain
@@ -83,8 +84,6 @@ PROFILE_METRICS: dict[str, tuple[tuple[str, ...], str]] = {
     **motion.PROFILE_METRICS,
 }
 
-COMPARISON_COLUMNS = ["label", "terrain", "frame", "time", "metric", "value", "unit"]
-PROFILE_COLUMNS = ["label", "terrain", "s_bin", "s", "s_lo", "s_hi", "metric", "value", "unit"]
 
 DensityFunction = Callable[[np.ndarray], dict[str, float]]
 

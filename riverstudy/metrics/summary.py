@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from riverstudy.io.tables import as_bool, read_table
-from riverstudy.metrics.compare import COMPARISON_COLUMNS
+from riverstudy.metrics.columns import COMPARISON_COLUMNS
 from riverstudy.metrics.timing import StageCost, speedup
 
 log = logging.getLogger(__name__)

@@ -31,7 +31,7 @@ import pandas as pd
 
 from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.tables import read_table, write_table
-from riverstudy.metrics.compare import COMPARISON_COLUMNS
+from riverstudy.metrics.columns import COMPARISON_COLUMNS
 from riverstudy.metrics.scaling import IllPosedFit, crossover, fit_cost, observed_order, project
 from riverstudy.metrics.summary import label_metrics, read_summary
 from riverstudy.metrics.timing import read_benchmark

@@ -13,8 +13,6 @@ import resource
 import time
 from pathlib import Path
 
-import pandas as pd
-
 from riverstudy.budget import check_memory
 from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.particles import ParticleSequenceWriter
@@ -78,7 +76,7 @@ def _simulate(scene, config: dict, seed: int, out: str, diagnostics: str, extra_
             # be a second class when the CLI runs as ``python -m riverstudy.cli``).
             raise ValueError(f"simulation unstable ({Path(out).name} not written): {err}") from err
         header = provenance_header(config, seed, scene=scene.name, **extra_attrs)
-        write_csv(diagnostics_tmp, pd.DataFrame(rows), header)
+        write_csv(diagnostics_tmp, list(rows), header)
         for (_, write), tmp in zip(extra_outputs, extra_tmps):
             write(tmp)
     log.info("%s: %d frames, %d steps, %.1f s wall, %d emitted, %d removed at the outlet, %d escaped -> %s",
@@ -122,5 +120,5 @@ def run_scene(args: argparse.Namespace) -> None:
     extra_outputs = []
     if args.front:
         header = provenance_header(config, config["study"]["seed"], scene="dambreak")
-        extra_outputs.append((args.front, lambda tmp: write_csv(tmp, pd.DataFrame(fronts), header)))
+        extra_outputs.append((args.front, lambda tmp: write_csv(tmp, fronts, header)))
     _simulate(scene, config, config["study"]["seed"], args.out, args.diagnostics, {}, on_frame, extra_outputs)

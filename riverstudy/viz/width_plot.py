@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from riverstudy.io.tables import read_table
-from riverstudy.metrics.compare import PROFILE_COLUMNS
+from riverstudy.metrics.columns import PROFILE_COLUMNS
 from riverstudy.viz.plots import display_name, figure, legend_below, method_order, method_style, save_figure, style_legend
 
 FLOOR_COLOR = "#8c8c8c"

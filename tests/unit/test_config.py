@@ -135,3 +135,18 @@ def test_overrides_are_applied_and_validated(repo_root):
         load_config(path, ["method_b.grups=3"])
     with pytest.raises(ConfigError, match="expected KEY=VALUE"):
         load_config(path, ["method_b.groups"])
+
+
+@pytest.mark.parametrize("text, number", [("1e-6", 1e-6), ("1.5e6", 1.5e6), ("-2E+3", -2000.0), ("5e-3", 0.005)])
+def test_an_override_in_exponent_form_is_the_number_yaml_11_would_read_as_text(text, number):
+    from riverstudy.config import apply_overrides, yaml11_number
+
+    assert yaml.safe_load(text) == text  # the YAML 1.1 pitfall this guards against
+    config = apply_overrides({"study": {"name": "t"}}, [f"method_a.cg_tolerance={text}"])
+    assert config["method_a"]["cg_tolerance"] == number
+    assert yaml.safe_load(yaml11_number(number)) == number
+
+
+def test_a_number_yaml_read_as_text_gets_an_error_that_says_how_to_write_it():
+    with pytest.raises(ConfigError, match=r"'method_a.cg_tolerance': value '1e-6' is text, not a number.*1\.0e-06"):
+        validate_config({"study": {"name": "t"}, "terrain": {}, "method_a": {"cg_tolerance": "1e-6"}})

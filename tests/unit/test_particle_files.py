@@ -185,3 +185,41 @@ def test_writer_rejects_inconsistent_arrays(tmp_path):
 def test_read_sequence_returns_all_frames(tmp_path):
     _write(tmp_path / "a.h5", _frames(3))
     assert [len(f) for f in read_sequence(tmp_path / "a.h5")] == [10, 17, 24]
+
+
+def test_frame_box_comes_from_the_stored_box_without_reading_positions_and_equals_the_positions_extent(tmp_path):
+    from riverstudy.deform.field.sequence import frame_box
+    from riverstudy.io.particles import BOX_ATTR, InMemorySequence, Frame
+
+    frames = _frames() + [(0.5, np.empty((0, 3)), np.empty((0, 3)), np.empty(0), np.empty(0, dtype=np.int64))]
+    path = tmp_path / "run.h5"
+    _write(path, frames)
+    with ParticleSequenceReader(path) as reader:
+        computed = [frame_box(InMemorySequence([Frame(t, p, v, d, i)], 0.01), 0) for t, p, v, d, i in frames]
+        reader.positions = lambda index: pytest.fail("the box of a non-empty frame was computed from its positions")
+        for index, (_, positions, *_rest) in enumerate(frames[:-1]):
+            box = frame_box(reader, index)
+            np.testing.assert_array_equal(box, [positions.min(axis=0), positions.max(axis=0)])  # exact
+            np.testing.assert_array_equal(box, computed[index])
+    with ParticleSequenceReader(path) as reader:
+        assert frame_box(reader, len(frames) - 1).shape == (0, 3) == computed[-1].shape
+    # a file without the attribute (another writer's) gives the same boxes from its positions
+    with h5py.File(path, "r+") as handle:
+        for index in range(len(frames) - 1):
+            del handle[f"Step#{index}"].attrs[BOX_ATTR]
+    with ParticleSequenceReader(path) as reader:
+        for index in range(len(frames) - 1):
+            assert reader.stored_box(index) is None
+            np.testing.assert_array_equal(frame_box(reader, index), computed[index])
+
+
+def test_a_broken_stored_box_is_an_error_naming_the_frame(tmp_path):
+    from riverstudy.io.particles import BOX_ATTR
+
+    path = tmp_path / "run.h5"
+    _write(path, _frames())
+    with h5py.File(path, "r+") as handle:
+        handle["Step#2"].attrs[BOX_ATTR] = np.array([[1.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
+    with ParticleSequenceReader(path) as reader:
+        with pytest.raises(ParticleFileError, match=r"Step#2 has a broken 'box'"):
+            reader.stored_box(2)

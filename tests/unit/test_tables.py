@@ -60,3 +60,20 @@ def test_numbers_keep_three_significant_digits_alike():
     assert rows == [["bend/A", "0.660", "63", "yes"], ["bend/B", "4.25 × 10⁻⁵", "", "no"]]
     assert markdown.splitlines()[1].count("---:") == 2  # the number columns right-aligned
     assert "bend/A & 0.660 & 63 & yes" in latex_table(table, digits=3)
+
+
+def test_rows_are_written_as_pandas_writes_their_frame(tmp_path):
+    from riverstudy.io.tables import write_csv
+
+    rows = [{"frame": 0, "time": 0.1, "label": "a, b", "ok": True, "dt": np.float64(1 / 3)},
+            {"frame": 1, "time": float("nan"), "label": 'say "x"', "ok": False, "dt": None, "extra": 7},
+            {"frame": 2, "time": 1e-17, "label": "", "ok": True, "dt": 2.5e300}]
+    header = "# seed: 1\n"
+    write_csv(tmp_path / "rows.csv", rows, header)
+    write_csv(tmp_path / "frame.csv", pd.DataFrame(rows), header)
+    assert (tmp_path / "rows.csv").read_text().startswith(header)
+    pd.testing.assert_frame_equal(read_table(tmp_path / "rows.csv"), read_table(tmp_path / "frame.csv"))
+    complete = [{"frame": i, "time": i / 30, "n": np.int64(5 * i), "ok": True} for i in range(3)]
+    write_csv(tmp_path / "rows.csv", complete)
+    write_csv(tmp_path / "frame.csv", pd.DataFrame(complete))
+    assert (tmp_path / "rows.csv").read_text() == (tmp_path / "frame.csv").read_text()

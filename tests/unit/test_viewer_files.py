@@ -84,3 +84,16 @@ def test_polydata_per_frame(tmp_path):
             np.testing.assert_array_equal(cloud.point_data["id"], frame.ids)
             assert cloud.field_data["time"][0] == frame.time
         assert clouds[1].n_points == 0 and frame_polydata(reader.frame(2)).n_points == 61
+
+
+def test_index_of_a_file_whose_name_needs_xml_escapes_is_well_formed_and_names_it():
+    import xml.etree.ElementTree as ElementTree
+
+    from riverstudy.io.vtk import particle_index_xdmf
+
+    name = 'A&B "<quoted>" it\'s.h5'
+    root = ElementTree.fromstring(particle_index_xdmf(name, [(0.05, 3), (0.15, 0)]))
+    collection = root.find("Domain/Grid")
+    assert collection.get("Name") == name[:-3]
+    items = [item.text for item in root.iter("DataItem") if item.get("Format") == "HDF"]
+    assert items and all(text.startswith(f"{name}:/Step#0/") for text in items)

@@ -106,7 +106,12 @@ def same_terrain(first: RiverTerrain, second: RiverTerrain) -> bool:
 
 
 def frame_box(reader: ParticleSequenceReader, index: int) -> np.ndarray:
-    """(2, 3) min/max corners of one frame's positions ((0, 3) for an empty frame)."""
+    """(2, 3) min/max corners of one frame's positions ((0, 3) for an empty frame): the box the
+    writer stored with the frame where there is one, else from the frame's positions."""
+    stored = getattr(reader, "stored_box", None)  # in-memory sequences have none: their positions are at hand
+    box = stored(index) if stored is not None else None
+    if box is not None:
+        return box
     positions = reader.positions(index)
     if len(positions) == 0:
         return np.empty((0, 3))
