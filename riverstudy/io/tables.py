@@ -50,16 +50,22 @@ def check_name(kind: str, name: str) -> str:
     return name
 
 
-def write_csv(path: str | os.PathLike, table: pd.DataFrame | list[dict], header: str = "") -> None:
+def write_csv(path: str | os.PathLike, table: pd.DataFrame | list[dict] | dict, header: str = "") -> None:
     """Write ``table`` as CSV (no index) under ``header`` (``# key: value`` lines), atomically.
 
-    ``table`` is a DataFrame, or rows (one dict per row) for a stage that needs no pandas otherwise
-    (a simulation's diagnostics): written as ``pandas.DataFrame(rows).to_csv`` would write them.
+    ``table`` is a DataFrame, or for a stage that needs no pandas otherwise rows (one dict per row: a
+    simulation's diagnostics) or columns (a dict of equal-length arrays: method B's groups), written
+    as ``pandas.DataFrame(table).to_csv`` would write them.
     """
     with atomic_output(path) as tmp:
         with open(tmp, "w", newline="") as handle:
             handle.write(header)
-            if isinstance(table, list):
+            if isinstance(table, dict):
+                lengths = {len(column) for column in table.values()}
+                if len(lengths) > 1:
+                    raise ValueError(f"{path}: columns of different lengths {sorted(lengths)}")
+                _write_rows(handle, [dict(zip(table, row)) for row in zip(*table.values())], list(table))
+            elif isinstance(table, list):
                 _write_rows(handle, table)
             else:
                 table.to_csv(handle, index=False)
@@ -75,8 +81,9 @@ def _csv_cell(value) -> str:
     return str(value)
 
 
-def _write_rows(handle, rows: list[dict]) -> None:
-    columns = list(dict.fromkeys(key for row in rows for key in row))  # every key, in order of appearance
+def _write_rows(handle, rows: list[dict], columns: list | None = None) -> None:
+    if columns is None:
+        columns = list(dict.fromkeys(key for row in rows for key in row))  # every key, in order of appearance
     writer = csv.writer(handle, lineterminator="\n")
     writer.writerow(columns)
     writer.writerows([_csv_cell(row.get(column)) for column in columns] for row in rows)

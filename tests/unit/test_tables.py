@@ -77,3 +77,17 @@ def test_rows_are_written_as_pandas_writes_their_frame(tmp_path):
     write_csv(tmp_path / "rows.csv", complete)
     write_csv(tmp_path / "frame.csv", pd.DataFrame(complete))
     assert (tmp_path / "rows.csv").read_text() == (tmp_path / "frame.csv").read_text()
+
+
+def test_columns_are_written_as_pandas_writes_their_frame(tmp_path):
+    from riverstudy.io.tables import write_csv
+
+    rng = np.random.default_rng(3)
+    columns = {"frame": np.repeat([-1, 0], 3), "group": np.tile(np.arange(3), 2), "valid": rng.random(6) > 0.5,
+               "det_S": rng.normal(size=6) * 10.0 ** rng.integers(-8, 8, 6), "flags": np.array(["ok", "too_few"] * 3)}
+    write_csv(tmp_path / "columns.csv", columns)
+    write_csv(tmp_path / "frame.csv", pd.DataFrame(columns))
+    assert (tmp_path / "columns.csv").read_text() == (tmp_path / "frame.csv").read_text()
+    with pytest.raises(ValueError, match="columns of different lengths"):
+        write_csv(tmp_path / "bad.csv", {"a": [1, 2], "b": [1]})
+    assert not (tmp_path / "bad.csv").exists()

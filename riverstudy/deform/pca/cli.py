@@ -27,7 +27,7 @@ from riverstudy.deform.pca.sequence import (
     apply_sequence,
     degenerate_reports,
     fit_sequence,
-    groups_table,
+    groups_columns,
 )
 from riverstudy.io.atomic import atomic_outputs
 from riverstudy.io.provenance import provenance_attrs, provenance_header, provenance_json
@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> None:
         fitted = fit_sequence(reference, target, ref_corr, tgt_corr, settings)
         fit_seconds = time.perf_counter() - start
         log.info("%s fit: %d fit(s) of %d groups in %.2f s", method, len(fitted.fits), settings.groups, fit_seconds)
-        table = groups_table(fitted)
+        table = groups_columns(fitted)
         provenance = provenance_attrs(config, seed, stage=STAGE, method=written, variant=args.variant,
                                       inputs=inputs)
         with deform_stage.derived_writer(out, out_tmp, reference, provenance, "reference") as writer:

@@ -19,8 +19,9 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import pandas as pd
 from tqdm import tqdm
 
 from riverstudy.deform.pca.method import (
@@ -34,6 +35,9 @@ from riverstudy.deform.pca.method import (
     range_report,
 )
 from riverstudy.io.particles import ParticleSequenceReader, ParticleSequenceWriter
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 log = logging.getLogger(__name__)
 
@@ -198,6 +202,14 @@ def _vector_columns(prefix: str, values: np.ndarray) -> dict[str, np.ndarray]:
 
 def groups_table(fitted: SequenceFit) -> pd.DataFrame:
     """One row per (frame, group): counts, centroids, frames, std devs, scales, det(S), flags."""
+    import pandas as pd
+
+    return pd.DataFrame(groups_columns(fitted))
+
+
+def groups_columns(fitted: SequenceFit) -> dict[str, np.ndarray]:
+    """``groups_table``'s columns, every frame's groups one after another (the stage writes them with
+    ``riverstudy.io.tables.write_csv``, so method B's process needs no pandas)."""
     tables = []
     for frame, fit in zip(fitted.frame_labels, fitted.fits):
         n_groups = len(fit.valid)
@@ -230,8 +242,8 @@ def groups_table(fitted: SequenceFit) -> pd.DataFrame:
             "det_S": fit.det_s,
             "flags": [";".join(sorted(flags)) if flags else "ok" for flags in fit.flags],
         })
-        tables.append(pd.DataFrame(columns))
-    return pd.concat(tables, ignore_index=True)
+        tables.append(columns)
+    return {name: np.concatenate([np.asarray(table[name]) for table in tables]) for name in tables[0]}
 
 
 def degenerate_reports(fitted: SequenceFit) -> dict:
