@@ -80,6 +80,7 @@ def _check_frame_arrays(positions, velocities, density, ids) -> tuple[np.ndarray
     return positions, velocities, density, ids
 
 
+ID_COUNT_SPAN = 64  # ids below this many times a frame's particle count are checked for repeats by counting
 BOX_ATTR = "box"  # per non-empty step: (2, 3) min/max corners of its positions
 CHECKSUM_ATTR = "crc32"  # per step: CRC-32 of each dataset's little-endian bytes, in FIELDS order
 
@@ -390,13 +391,21 @@ class ParticleSequenceReader:
 
     def _check_unique_ids(self, name: str, ids: np.ndarray) -> None:
         """Every stage pairs particles across frames by id: one id twice in a frame is a broken file."""
-        ordered = np.sort(ids, kind="stable")
-        repeated = ordered[1:][ordered[1:] == ordered[:-1]]
+        if len(ids) == 0:
+            return
+        if ids.min() >= 0 and ids.max() < ID_COUNT_SPAN * len(ids):
+            # ids as an emitter numbers them (0, 1, 2, ... minus the removed): counted in one pass, where
+            # sorting a frame took about as long as reading it
+            counts = np.bincount(ids)
+            repeated = np.flatnonzero(counts > 1)
+        else:
+            ordered = np.sort(ids, kind="stable")
+            repeated = np.unique(ordered[1:][ordered[1:] == ordered[:-1]])
         if len(repeated):
             first = int(repeated[0])
             rows = np.flatnonzero(ids == first)[:2]
             raise ParticleFileError(
-                f"{self.path}: {name} holds {len(np.unique(repeated))} particle id(s) more than once: id {first} "
+                f"{self.path}: {name} holds {len(repeated)} particle id(s) more than once: id {first} "
                 f"at particles {int(rows[0])} and {int(rows[1])}; expected unique ids within a frame")
 
     def __iter__(self) -> Iterator[Frame]:

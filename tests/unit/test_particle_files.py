@@ -223,3 +223,21 @@ def test_a_broken_stored_box_is_an_error_naming_the_frame(tmp_path):
     with ParticleSequenceReader(path) as reader:
         with pytest.raises(ParticleFileError, match=r"Step#2 has a broken 'box'"):
             reader.stored_box(2)
+
+
+@pytest.mark.parametrize("offset", [0, -5, 10**12], ids=["counted", "negative ids sorted", "sparse ids sorted"])
+def test_repeated_ids_are_found_alike_by_counting_and_by_sorting(tmp_path, offset):
+    frames = _frames(count=2)
+    time, positions, velocities, density, ids = frames[1]
+    ids = ids + offset
+    ids[[3, 9, 12]] = ids[[7, 4, 7]]  # two ids repeated, one of them three times
+    frames[1] = (time, positions, velocities, density, ids)
+    path = tmp_path / "run.h5"
+    _write(path, frames)
+    smallest = int(min(ids[7], ids[4]))
+    rows = np.flatnonzero(ids == smallest)[:2]
+    with ParticleSequenceReader(path) as reader:
+        reader.frame(0)
+        with pytest.raises(ParticleFileError, match=rf"holds 2 particle id\(s\) more than once: id {smallest} "
+                                                     rf"at particles {rows[0]} and {rows[1]}"):
+            reader.frame(1)
