@@ -3,8 +3,9 @@
 Layout: root attributes hold provenance (config YAML, seed, versions, particle radius,
 frame rate, ...); groups ``Step#0``, ``Step#1``, ... each hold the 1-D datasets
 ``x, y, z, vx, vy, vz, density`` (float64) and ``id`` (int64) of equal length, with the
-attributes ``TimeValue`` and ``crc32`` (the CRC-32 of each dataset's bytes in that order,
-checked on every read when present). Frames are streamed: the writer appends one step at a time and
+attributes ``TimeValue``, ``crc32`` (the CRC-32 of each dataset's bytes in that order,
+checked on every read when present) and, in a frame with particles, ``box`` (the positions' (2, 3)
+min/max corners). Frames are streamed: the writer appends one step at a time and
 the reader loads one step at a time, so no sequence is ever held whole in memory. Beside each
 file the writer leaves ``<name>.xdmf``, an index that ParaView and pyvista open directly
 (``riverstudy.io.vtk``).
@@ -79,6 +80,8 @@ def _check_frame_arrays(positions, velocities, density, ids) -> tuple[np.ndarray
     return positions, velocities, density, ids
 
 
+ID_COUNT_SPAN = 64  # ids below this many times a frame's particle count are checked for repeats by counting
+BOX_ATTR = "box"  # per non-empty step: (2, 3) min/max corners of its positions
 CHECKSUM_ATTR = "crc32"  # per step: CRC-32 of each dataset's little-endian bytes, in FIELDS order
 
 
@@ -133,6 +136,8 @@ class ParticleSequenceWriter:
             # passing as wrong numbers (HDF5's own Fletcher-32 filter needs chunked storage, whose
             # per-dataset bookkeeping made a reader's memory grow with every frame read).
             group.attrs[CHECKSUM_ATTR] = np.array([_crc32(columns[name]) for name in FIELDS], dtype=np.uint32)
+            if len(ids):
+                group.attrs[BOX_ATTR] = np.vstack([positions.min(axis=0), positions.max(axis=0)])
             del group
         self._h5.check()
         self.n_frames += 1
@@ -342,6 +347,20 @@ class ParticleSequenceReader:
             self.frame(index)  # names the particle and the field
         return positions
 
+    def stored_box(self, index: int) -> np.ndarray | None:
+        """(2, 3) min/max corners of one frame's positions as the writer stored them (``box``), or None
+        where it did not (an empty frame, a file of another writer): a stage that needs every frame's
+        extent before it streams the frames then reads no particle data for it."""
+        if not 0 <= index < self.n_frames:
+            raise IndexError(f"{self.path}: frame {index} out of range 0..{self.n_frames - 1}")
+        box = self._file[f"{STEP_PREFIX}{index}"].attrs.get(BOX_ATTR)
+        if box is None:
+            return None
+        box = np.asarray(box, dtype=np.float64)
+        if box.shape != (2, 3) or not np.isfinite(box).all() or (box[0] > box[1]).any():
+            raise ParticleFileError(f"{self.path}: {STEP_PREFIX}{index} has a broken '{BOX_ATTR}' attribute {box!r}")
+        return box
+
     def _check_checksums(self, name: str, data: dict[str, np.ndarray], stored) -> None:
         stored = np.asarray(stored).ravel()
         if len(stored) != len(FIELDS):
@@ -372,13 +391,21 @@ class ParticleSequenceReader:
 
     def _check_unique_ids(self, name: str, ids: np.ndarray) -> None:
         """Every stage pairs particles across frames by id: one id twice in a frame is a broken file."""
-        ordered = np.sort(ids, kind="stable")
-        repeated = ordered[1:][ordered[1:] == ordered[:-1]]
+        if len(ids) == 0:
+            return
+        if ids.min() >= 0 and ids.max() < ID_COUNT_SPAN * len(ids):
+            # ids as an emitter numbers them (0, 1, 2, ... minus the removed): counted in one pass, where
+            # sorting a frame took about as long as reading it
+            counts = np.bincount(ids)
+            repeated = np.flatnonzero(counts > 1)
+        else:
+            ordered = np.sort(ids, kind="stable")
+            repeated = np.unique(ordered[1:][ordered[1:] == ordered[:-1]])
         if len(repeated):
             first = int(repeated[0])
             rows = np.flatnonzero(ids == first)[:2]
             raise ParticleFileError(
-                f"{self.path}: {name} holds {len(np.unique(repeated))} particle id(s) more than once: id {first} "
+                f"{self.path}: {name} holds {len(repeated)} particle id(s) more than once: id {first} "
                 f"at particles {int(rows[0])} and {int(rows[1])}; expected unique ids within a frame")
 
     def __iter__(self) -> Iterator[Frame]:
