@@ -7,7 +7,8 @@ Cost: the whole sequence layer (``transfer_sequence``, frames carried but not wr
 interleaved in every repeat; median and range of the wall time and of its transport part. Accuracy:
 each setting once through the stage (``riverstudy deform-transfer --set ...``) and the metrics stage
 (``riverstudy metrics``) against the ground truth, as floor multiples of the noise floor's comparison
-(the summary's ``label_metrics`` of both tables) and the RMS acceleration ratio to the truth's.
+(the summary stage's own ``summarize`` of the two tables, so the numbers are the study's
+``summary.csv`` columns) and the RMS acceleration ratio to the truth's.
 
     PYTHONPATH=. NUMBA_NUM_THREADS=1 OMP_NUM_THREADS=1 python benchmarks/transfer_coherence.py \\
         --config CONFIG --reference REF.h5 --target LOW.h5 --truth TRUTH.h5 --terrain TERRAIN.h5 \\
@@ -31,11 +32,15 @@ from riverstudy.config import load_config
 from riverstudy.deform.transfer.method import TransferSettings
 from riverstudy.deform.transfer.sequence import transfer_sequence
 from riverstudy.io.particles import ParticleSequenceReader
-from riverstudy.io.provenance import cpu_model
-from riverstudy.metrics.summary import FLOOR_COLUMNS, floor_error, floor_multiple, label_metrics
+from riverstudy.metrics.summary import summarize
 
-MULTIPLES = ["flicker_acceleration_error_x_floor", "chamfer_x_floor", "width_ratio_mad_x_floor",
-             "volume_deficit_max_x_floor"]
+from machine import load_average, machine_line  # benchmarks/ is the script's own directory
+
+# (summary column, table heading, decimals)
+MULTIPLES = [("flicker_acceleration_error_x_floor", "flicker x floor", 1), ("chamfer_x_floor", "Chamfer x floor", 2),
+             ("width_ratio_mad_x_floor", "width x floor", 2), ("volume_deficit_max_x_floor", "deficit x floor", 1),
+             ("volume_profile_error_x_floor", "profile x floor", 2),
+             ("iou_time_averaged_error_x_floor", "IoU (time-averaged) x floor", 2)]
 
 
 class Discard:
@@ -53,21 +58,19 @@ def accuracy(args, name: str, keys: dict[str, str], work: Path) -> dict:
     sets = [argument for key, value in keys.items() for argument in ("--set", f"method_c.{key}={value}")]
     out, diagnostics, table = work / f"{name}.h5", work / f"{name}.json", work / f"{name}.csv"
     common = ["--config", args.config, "--threads", "1"]
+    floor = pd.read_csv(args.floor, comment="#")
+    terrain = str(floor["terrain"].dropna().iloc[0])  # the label's terrain must be the floor's to be compared
     if riverstudy(["deform-transfer", *common, *sets, "--reference", args.reference, "--target", args.target,
                    "--out", str(out), "--diagnostics", str(diagnostics)]) != 0:
         raise RuntimeError(f"deform-transfer failed for {name}")
     if riverstudy(["metrics", *common, "--candidate", str(out), "--truth", args.truth, "--terrain", args.terrain,
-                   "--label", name, "--terrain-name", "t", "--method-diagnostics", str(diagnostics),
+                   "--label", f"{terrain}/{name}", "--terrain-name", terrain, "--method-diagnostics", str(diagnostics),
                    "--out", str(table), "--profile", str(work / f"{name}_profile.csv")]) != 0:
         raise RuntimeError(f"metrics failed for {name}")
-    row = label_metrics(pd.read_csv(table, comment="#"))
-    floor = label_metrics(pd.read_csv(args.floor, comment="#"))
-    result = {"acceleration_ratio": row["flicker_acceleration_ratio"]}
-    for column, source, kind in FLOOR_COLUMNS:
-        if column in MULTIPLES:
-            result[column] = floor_multiple(floor_error(row[source], kind), floor_error(floor[source], kind), kind)
+    summary = summarize([pd.read_csv(table, comment="#")], [floor], breakdown_multiple=4.0)
+    row = summary[~summary["is_noise_floor"]].iloc[0]
     out.unlink()
-    return result
+    return {"acceleration_ratio": row["flicker_acceleration_ratio"]} | {column: row[column] for column, _, _ in MULTIPLES}
 
 
 def main() -> None:
@@ -87,12 +90,13 @@ def main() -> None:
         cast = {"int": int, "float": float, "str": str}
         return dataclasses.replace(base, **{k: cast[fields[k].split(" ")[0]](v) for k, v in keys.items()})
 
-    print(f"CPU: {cpu_model()}; cores: {os.cpu_count()}; load average before: "
-          f"{' / '.join(f'{v:.2f}' for v in os.getloadavg())}", flush=True)
+    print(f"{machine_line()}; NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', '(unset)')}; "
+          f"load average {load_average()} (start)", flush=True)
     seconds = {name: [] for name in settings}
     cpu = {name: [] for name in settings}  # this process's CPU time: less disturbed by other jobs on a shared machine
     transport = {name: [] for name in settings}
     plans: dict[str, int] = {}
+    bins: dict[str, float] = {}  # median reference bins per plan
     with ParticleSequenceReader(args.reference) as reference, ParticleSequenceReader(args.target) as target:
         transfer_sequence(reference, target, Discard(), typed(next(iter(settings.values()))))  # warm-up (JIT)
         for _ in range(args.repeats):  # interleaved: each repeat runs every setting once
@@ -103,23 +107,24 @@ def main() -> None:
                 cpu[name].append(time.process_time() - start_cpu)
                 transport[name].append(run.timings["transport_s"])
                 plans[name] = sum("bins" in frame for frame in run.frames)
+                bins[name] = float(np.median([frame["bins"][0] for frame in run.frames if "bins" in frame]))
         frames = len(reference)
-    load_after = os.getloadavg()
+    load_after = load_average()
     with tempfile.TemporaryDirectory(prefix="transfer_coherence-") as work:
         accuracies = {name: accuracy(args, name, keys, Path(work)) for name, keys in settings.items()}
-    print(f"\n{frames} frames; {args.repeats} interleaved repeats; load average after: "
-          f"{' / '.join(f'{v:.2f}' for v in load_after)}\n")
-    print("| setting | method_c keys | plans | sequence median [min, max] s | CPU median [min, max] s "
-          "| transport median s | flicker x floor | acceleration ratio | Chamfer x floor | width x floor "
-          "| deficit x floor |")
-    print("| --- | --- | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print(f"\n{frames} frames; {args.repeats} interleaved repeats; load average {load_after} (end of the timed runs)\n")
+    print("| setting | method_c keys | plans | bins per plan | sequence median [min, max] s | CPU median [min, max] s "
+          "| transport median [min, max] s | acceleration ratio | " + " | ".join(head for _, head, _ in MULTIPLES) + " |")
+    print("| --- | --- | ---: | ---: | --- | --- | --- | ---: |" + " ---: |" * len(MULTIPLES))
     for name, keys in settings.items():
-        t, c, a = np.array(seconds[name]), np.array(cpu[name]), accuracies[name]
+        t, c, p, a = np.array(seconds[name]), np.array(cpu[name]), np.array(transport[name]), accuracies[name]
         print(f"| {name} | {', '.join(f'{k}={v}' for k, v in keys.items()) or '(config)'} | {plans[name]} "
-              f"| {np.median(t):.2f} [{t.min():.2f}, {t.max():.2f}] | {np.median(c):.2f} [{c.min():.2f}, {c.max():.2f}] "
-              f"| {np.median(transport[name]):.2f} "
-              f"| {a['flicker_acceleration_error_x_floor']:.1f} | {a['acceleration_ratio']:.3f} "
-              f"| {a['chamfer_x_floor']:.2f} | {a['width_ratio_mad_x_floor']:.2f} | {a['volume_deficit_max_x_floor']:.1f} |")
+              f"| {bins[name]:.0f} | {spread(t)} | {spread(c)} | {spread(p)} | {a['acceleration_ratio']:.3f} | "
+              + " | ".join(f"{a[column]:.{decimals}f}" for column, _, decimals in MULTIPLES) + " |")
+
+
+def spread(values: np.ndarray) -> str:
+    return f"{np.median(values):.2f} [{values.min():.2f}, {values.max():.2f}]"
 
 
 if __name__ == "__main__":

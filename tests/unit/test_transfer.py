@@ -292,3 +292,54 @@ def test_path_smoothing_keeps_displacements_linear_in_time_as_particles_come_and
     (payload, same), = PathSmoother(0.0).push(np.arange(5), values, "frame")  # 0: at once, unchanged
     assert payload == "frame"
     np.testing.assert_array_equal(same, values)
+
+
+def rigid_case():
+    """A reach of reference water and its rigidly moved copy (4 degrees, (6, 5, 1) cm), sampled at the
+    target's resolution: (reference, target, the motion as a function)."""
+    reference = water(HIGH)
+    centre = reference.mean(axis=0)
+    rotation, shift = rotation_z(np.radians(4.0)), np.array([0.06, 0.05, 0.01])
+
+    def rigid(points):
+        return (points - centre) @ rotation.T + centre + shift
+
+    return reference, rigid(water(LOW)), rigid
+
+
+def test_a_looser_map_stop_changes_the_map_by_far_less_than_the_plans_dither():
+    reference, target, _ = rigid_case()
+    tight_settings, loose_settings = settings(), settings(map_tolerance=1e-4)
+    assert tight_settings.laplace_tolerance == CONFIG["method_a"]["cg_tolerance"]
+    assert loose_settings.laplace_tolerance == 1e-4
+    lattice = transfer_lattice([reference, target], tight_settings.lengths(LOW))
+    tight, _ = frame_field(lattice, reference, HIGH, target, LOW, tight_settings)
+    loose, _ = frame_field(lattice, reference, HIGH, target, LOW, loose_settings)
+    # the plan's dither is about 0.4 cells; the stop moves the map by a small fraction of a percent of that
+    assert np.abs(loose - tight).max() < 0.002 * spacing_of(LOW), np.abs(loose - tight).max()
+
+
+def test_coarser_transport_bins_on_the_maps_own_lattice_still_recover_a_rigid_motion():
+    """quick.yaml's and scaling.yaml's transport (bins of 1.5 target spacings, one per map node): fewer
+    bins, a map as accurate as the default's (same bounds), without bias, conserving the mass."""
+    reference, target, rigid = rigid_case()
+    coarse = settings(cell=1.5, map_cells=1, map_tolerance=1e-4)
+    carried, _, stats = transfer(reference, flow(reference), HIGH, target, np.zeros_like(target), LOW, coarse)
+    assert stats["plan_mass"] == pytest.approx(1.0, abs=1e-12)
+    error = carried.positions - rigid(reference)
+    distance = np.linalg.norm(error, axis=1)
+    assert np.abs(error.mean(axis=0)).max() < 0.05 * spacing_of(LOW), error.mean(axis=0)
+    assert np.median(distance) < 0.35 * spacing_of(LOW), np.median(distance)
+    assert np.percentile(distance, 90) < 0.6 * spacing_of(LOW), np.percentile(distance, 90)
+
+
+@pytest.mark.parametrize("cell", [1.5, 2.0])
+def test_coarser_transport_bins_still_give_back_an_identical_target_exactly(cell):
+    rng = np.random.default_rng(1)
+    positions = water(HIGH, jitter=0.002, rng=rng)
+    velocities = flow(positions)
+    carried, field, _ = transfer(positions, velocities, HIGH, positions, velocities, HIGH,
+                                 settings(cell=cell, map_cells=1, map_tolerance=1e-4))
+    assert not field.any()
+    np.testing.assert_array_equal(carried.positions, positions)
+    np.testing.assert_array_equal(carried.velocities, velocities)

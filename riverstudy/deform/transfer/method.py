@@ -82,6 +82,7 @@ class TransferSettings:
     space_sigma: float  # Gaussian width of each plan's field's smoothing, in map lattice nodes
     path_sigma: float  # Gaussian width of the local-linear fit of each particle's displacement along its path, in frames
     velocity_split: float  # scale separating large-scale from small-scale velocity, in target spacings
+    map_tolerance: float | None  # the map's cg stop (relative residual); None = method A's cg_tolerance
     laplace_solver: str
     cg_preconditioner: str
     cg_tolerance: float
@@ -98,6 +99,7 @@ class TransferSettings:
             max_iterations=int(m["max_iterations"]), tolerance=float(m["tolerance"]),
             plan_stride=int(m["plan_stride"]), time_sigma=float(m["time_sigma"]),
             space_sigma=float(m["space_sigma"]), path_sigma=float(m["path_sigma"]), velocity_split=float(m["velocity_split"]),
+            map_tolerance=None if m["map_tolerance"] is None else float(m["map_tolerance"]),
             laplace_solver=method_a["solver"], cg_preconditioner=method_a["cg_preconditioner"],
             cg_tolerance=float(method_a["cg_tolerance"]), cg_max_iterations=int(method_a["cg_max_iterations"]),
             direct_max_unknowns=int(method_a["direct_max_unknowns"]),
@@ -111,6 +113,11 @@ class TransferSettings:
 
         config = default_config({"method_c": keys, "method_a": method_a or {}})
         return cls.from_config(config["method_c"], config["method_a"])
+
+    @property
+    def laplace_tolerance(self) -> float:
+        """The cg stop of the map's Laplace solve: ``map_tolerance``, else method A's."""
+        return self.cg_tolerance if self.map_tolerance is None else self.map_tolerance
 
     def lengths(self, target_radius: float) -> "TransferLengths":
         """The settings' lengths in metres for a target of particle radius ``target_radius``."""
@@ -228,7 +235,7 @@ def displacement_field(lattice: Lattice, reference: Bins, displacement: np.ndarr
     fixed, values = assign_correspondences(lattice, reference.centroids, reference.centroids + displacement,
                                            splat="trilinear")
     stats: dict = {}
-    field = solve_laplace(lattice, fixed, values, solver=settings.laplace_solver, tol=settings.cg_tolerance,
+    field = solve_laplace(lattice, fixed, values, solver=settings.laplace_solver, tol=settings.laplace_tolerance,
                           max_iterations=settings.cg_max_iterations, preconditioner=settings.cg_preconditioner,
                           direct_max_unknowns=settings.direct_max_unknowns, stats=stats)
     return field, dict(stats, solved=True)
