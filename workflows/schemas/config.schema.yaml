@@ -301,6 +301,7 @@ properties:
       space_sigma: {type: number, minimum: 0, maximum: 100, default: 0.0, description: "coherence along the particles' paths: each plan's map is smoothed by a Gaussian of this many map-lattice nodes (odd reflection at the lattice's faces, so rigid and uniform maps are kept); without it the plan's node-to-node dithering makes the carried water jitter as it flows through the map (measured in benchmarks/README.md); 0 = none"}
       path_sigma: {type: number, minimum: 0, maximum: 100000, default: 1.0, description: "coherence along the particles' paths: each carried particle's displacement is the local-linear fit, with Gaussian weights of this many frames, to its own displacements in the frames within 3 path_sigma that hold it (paired by id): removes the jitter a particle picks up flowing through the map's node-scale roughness, keeps a displacement changing linearly in time; 0 = none"}
       velocity_split: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 2.0, description: "scale separating the target's large-scale velocity from the reference's small-scale part, in target particle spacings"}
+      map_tolerance: {type: ["number", "null"], exclusiveMinimum: 0, maximum: 1, default: null, description: "cg only: the map's Laplace solve stops at this residual relative to the right-hand side, per component; the plan's own dither is about 0.4 cells, so a map solved far below that changes nothing measurable (benchmarks/README.md); null = method_a.cg_tolerance"}
 
   correction:
     type: object
