@@ -36,7 +36,7 @@ simulation:
 method_c:
   plan_stride: 6   # a transport plan every 6th frame: on 63 frames as accurate as every 3rd, for half the plans (benchmarks/README.md)
   time_sigma: 6    # the maps' fit in time as wide as the plans' spacing: no kink at the plan frames (benchmarks/README.md)
-  cell: 1.5        # transport bins of 1.5 target spacings, one per map node (map_cells 1): the plans 5x cheaper, the map's lattice finer (benchmarks/README.md, "Method C's cost")
+  cell: 1.5        # transport bins of 1.5 target spacings, one per map node (map_cells 1): the transport 3-5x cheaper (bend 4.7x, bendback 2.9x), the map's lattice finer (benchmarks/README.md, "Method C's cost")
   map_cells: 1
   path_sigma: 1.5  # one bin per map node leaves the plan's dither unaveraged: a wider fit along the paths keeps the flicker at cell 1's
   map_tolerance: 0.0001  # the map solved to 1e-4, far below the plan's dither, for fewer cg iterations
