@@ -42,6 +42,7 @@ class NoGrowth(IllPosedFit):
     models it as a constant)."""
 
 
+FIXED_ON_BOUND = 1e-6  # a fitted fixed cost below this share of the smallest cost sits on its bound 0
 MAX_EXPONENT_ERROR = 1.0  # a fitted b less certain than this (1σ) says nothing about growth: a constant
 
 
@@ -78,19 +79,22 @@ class PowerLawFit:
         return _model(np.asarray(n, dtype=np.float64) / self.n_ref, *self.parameters)
 
     def samples(self, draws: int, seed: int) -> np.ndarray:
-        """``draws`` parameter sets (rows of centred parameters) from the fit's covariance, bounds kept."""
+        """``draws`` parameter sets (rows of centred parameters) from the fit's covariance, the exponent
+        kept in its bounds. The fixed cost is not clipped at 0: on its bound (a fit that finds no
+        fixed cost) clipping half the draws up would break their correlation with the work and
+        shift every draw's prediction up, so the interval would miss the fit's own estimate; a
+        negative total is clipped instead (``predict_samples``)."""
         rng = np.random.default_rng(seed)
         sampled = rng.multivariate_normal(self.parameters, self.covariance, size=draws, check_valid="ignore")
-        sampled[:, 0] = np.maximum(sampled[:, 0], 0.0)
         sampled[:, 2] = np.clip(sampled[:, 2], *EXPONENT_BOUNDS)
         return sampled
 
     def predict_samples(self, n, draws: int, seed: int) -> np.ndarray:
-        """Predictions at ``n`` for each sampled parameter set: shape (draws, len(n))."""
+        """Predictions at ``n`` for each sampled parameter set (a cost, so at least 0): shape (draws, len(n))."""
         scaled = np.atleast_1d(np.asarray(n, dtype=np.float64)) / self.n_ref
         p = self.samples(draws, seed)
         with np.errstate(over="ignore", invalid="ignore"):  # a draw far out in a wide covariance: inf, not a warning
-            return p[:, :1] + np.exp(p[:, 1:2]) * scaled[None, :] ** p[:, 2:3]
+            return np.maximum(p[:, :1] + np.exp(p[:, 1:2]) * scaled[None, :] ** p[:, 2:3], 0.0)
 
     def is_extrapolated(self, n: float) -> bool:
         return outside_measured(n, self.n_min, self.n_max)
@@ -144,6 +148,9 @@ def fit_power_law(n, y, what: str = "cost") -> PowerLawFit:
                                max_nfev=20000)
     except (RuntimeError, ValueError) as err:
         raise IllPosedFit(f"{what}: the fit of fixed cost + a·N^b did not converge: {err}") from err
+    if popt[0] <= FIXED_ON_BOUND * float(y.min()) and np.sqrt(max(pcov[2, 2], 0.0)) <= MAX_EXPONENT_ERROR:
+        # (a b the full fit leaves open stays so: fit_cost makes that cost a constant)
+        popt, pcov = _fit_without_fixed_cost(scaled, y, popt, bounds, what)
     if not np.all(np.isfinite(pcov)):
         raise IllPosedFit(f"{what}: fixed cost + a·N^b is not determined by these measurements "
                           f"(the parameters' covariance is infinite; N = {sorted(set(n.tolist()))})")
@@ -165,6 +172,29 @@ def fit_power_law(n, y, what: str = "cost") -> PowerLawFit:
                        covariance=np.asarray(pcov, dtype=np.float64), n_ref=n_ref, n_min=float(n.min()),
                        n_max=float(n.max()), points=len(n), distinct_counts=distinct,
                        relative_rms=float(np.sqrt(np.mean(residual ** 2))))
+
+
+def _fit_without_fixed_cost(scaled, y, popt, bounds, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """``a·N^b`` alone, for a fit that puts the fixed cost on its bound 0.
+
+    There the three-parameter covariance is a one-sided linearisation that says nothing (method A's
+    times in the scaling study gave a fixed cost of 0 ± 8 s for costs of 2-4 s, and an interval
+    that missed the fit's own estimate); with the bound active the fixed cost is 0 exactly, and the
+    work's two parameters get the covariance of the fit that holds it there.
+    """
+    from scipy.optimize import curve_fit
+
+    def work_only(scaled_n, log_work, exponent):
+        return _model(scaled_n, 0.0, log_work, exponent)
+
+    try:
+        work, work_covariance = curve_fit(work_only, scaled, y, p0=popt[1:], sigma=y, absolute_sigma=False,
+                                          bounds=(bounds[0][1:], bounds[1][1:]), max_nfev=20000)
+    except (RuntimeError, ValueError) as err:
+        raise IllPosedFit(f"{what}: the fit of a·N^b (no fixed cost) did not converge: {err}") from err
+    covariance = np.zeros((PARAMETERS, PARAMETERS))
+    covariance[1:, 1:] = work_covariance
+    return np.array([0.0, *work]), covariance
 
 
 @dataclass(frozen=True)

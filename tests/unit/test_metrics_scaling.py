@@ -170,3 +170,18 @@ def test_a_cost_that_does_not_grow_is_a_constant_and_its_crossover_is_the_re_sim
     # a b the data leave open (error above MAX_EXPONENT_ERROR) is no growth either
     noisy = fit_cost([1e3, 2e3, 4e3, 8e3, 1.6e4], [7.0, 8.5, 6.9, 9.4, 7.8])
     assert noisy.model == "constant"
+
+
+def test_a_fit_with_its_fixed_cost_on_the_bound_projects_an_interval_that_holds_its_own_estimate():
+    """Costs that barely grow, measured under noise (method A's in the scaling study: 1.9-3.9 s over
+    5 levels): the fit puts the fixed cost on its bound 0, where its covariance (0 ± 8 s) said nothing;
+    sampled from it, with the fixed costs clipped at 0, every draw shifted up and the ±1σ interval lay
+    above the estimate (5.6 s within 6.7-64 s at 2.5 mm)."""
+    counts = np.array([2680.0, 5872.0, 12109.0, 21735.0, 48205.0])
+    wall = np.array([1.89, 3.00, 3.37, 3.43, 3.93])
+    fit = fit_power_law(counts, wall)
+    assert fit.fixed == 0.0 and fit.fixed_error == 0.0  # on its bound, held there: a·N^b alone
+    for n in (counts.max(), 164845.0, 1e6):
+        estimate = project(fit, n, 2000, seed=3)
+        assert estimate.low <= estimate.value <= estimate.high
+        assert estimate.low >= 0.0
