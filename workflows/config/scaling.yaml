@@ -43,8 +43,8 @@ method_c:
 sweeps:
   table: null    # the one-at-a-time sweeps are quick's; here the levels are the sweep
 scaling:
-  levels: [0.01, 0.0075, 0.006, 0.005, 0.00375]   # five: the cost model fixed + a*N^b needs at least four points
-  cluster_levels: [0.0025, 0.0018]   # tables/projected_levels.csv: their cost by the fitted model
+  levels: [0.01, 0.0075, 0.006, 0.005, 0.00375, 0.0025]   # six: the cost model fixed + a*N^b needs at least four points
+  cluster_levels: [0.0018, 0.00125]   # tables/projected_levels.csv: their cost by the fitted model
   speedup_targets: {A: 100, B: 10}
   projection_counts: [1000000, 10000000]
 docs:            # `snakemake --cores all --configfile workflows/config/scaling.yaml docs`: its own page and README block
