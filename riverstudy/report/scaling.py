@@ -120,14 +120,23 @@ def scaling_rows(summaries: pd.DataFrame, versus_finest: pd.DataFrame, particles
 
 
 def convergence_rows(summaries: pd.DataFrame, versus_finest: pd.DataFrame, particles: dict[float, int],
-                     finest: float) -> pd.DataFrame:
-    """Per terrain and level: its ground truth against the finest's, and its seed-to-seed floor."""
+                     finest: float, own: float = np.nan, multiple: float = np.inf) -> pd.DataFrame:
+    """Per terrain and level: its ground truth against the finest's, and its seed-to-seed floor.
+
+    ``within_multiple``: the level's truth lies within ``multiple`` times its own floor of the finest
+    truth on every error (never the finest itself, which has no difference to judge); with
+    ``truth_wall_time_s`` (the level's high-res re-simulation) it says what a converged truth costs.
+    ``is_study_level``: the level at ``own``, the study's own high-res radius.
+    """
     floors = summaries[summaries["is_noise_floor"]].set_index(["terrain", LEVEL_COLUMN])
     truths = versus_finest[versus_finest["method"] == TRUTH].set_index(["terrain", LEVEL_COLUMN])
+    truth_times = summaries.groupby(["terrain", LEVEL_COLUMN])["truth_wall_time_s"].max() \
+        if "truth_wall_time_s" in summaries else pd.Series(dtype=float)
     rows = []
     for (terrain, radius), floor in floors.iterrows():
         row = {"terrain": terrain, LEVEL_COLUMN: radius, "particles": particles.get(radius, np.nan),
-               "is_finest": bool(np.isclose(radius, finest))}
+               "is_finest": bool(np.isclose(radius, finest)), "is_study_level": bool(np.isclose(radius, own)),
+               "truth_wall_time_s": truth_times.get((terrain, radius), np.nan)}
         for stem, column, kind in ERRORS:
             scale = 1000.0 if stem == "chamfer" else 1.0
             name = f"{stem}_mm" if stem == "chamfer" else stem
@@ -136,6 +145,9 @@ def convergence_rows(summaries: pd.DataFrame, versus_finest: pd.DataFrame, parti
             row[f"floor_{name}"] = scale * _error(floor[column], kind)
             row[f"truth_{stem}_x_floor"] = row[f"truth_{name}"] / row[f"floor_{name}"] if row[f"floor_{name}"] > 0 \
                 else np.nan
+        multiples = [row[f"truth_{stem}_x_floor"] for stem, _, _ in ERRORS]
+        row["within_multiple"] = not row["is_finest"] and bool(np.all(np.isfinite(multiples))) \
+            and max(multiples) <= multiple
         rows.append(row)
     return pd.DataFrame(rows).sort_values(["terrain", LEVEL_COLUMN], ascending=[True, False]).reset_index(drop=True)
 
@@ -291,7 +303,7 @@ def run(args: argparse.Namespace) -> None:
     versus[LEVEL_COLUMN] = [level_of(label, own) for label in versus["label"]]
 
     scaling = scaling_rows(summaries, versus, particles, config["terrain"]["channel_width"])
-    convergence = convergence_rows(summaries, versus, particles, finest)
+    convergence = convergence_rows(summaries, versus, particles, finest, own, scaling_config["converged_multiple"])
     orders = order_rows(convergence)
     stages = _stages(args.stage, particles_of)
     draws = scaling_config["bootstrap_draws"]

@@ -97,12 +97,53 @@ def test_convergence_rows_put_each_truth_beside_its_levels_floor():
          "high_radius": 0.005, "chamfer_m": 0.003, "iou_time_averaged": 0.95, "width_ratio_mad": 0.01}])
     versus = pd.DataFrame([{"terrain": "bend", "method": "ground truth", "high_radius": 0.0075, "chamfer_m": 0.006,
                             "iou_time_averaged": 0.8, "width_ratio_mad": 0.03}])
-    rows = convergence_rows(summaries, versus, {0.0075: 6600, 0.005: 22000}, 0.005).set_index("high_radius")
+    summaries["truth_wall_time_s"] = [10.0, 40.0]
+    rows = convergence_rows(summaries, versus, {0.0075: 6600, 0.005: 22000}, 0.005, own=0.0075,
+                            multiple=2.0).set_index("high_radius")
     assert rows.loc[0.0075, "truth_chamfer_mm"] == pytest.approx(6.0)
     assert rows.loc[0.0075, "truth_iou_error_x_floor"] == pytest.approx(0.2 / 0.1)
     assert rows.loc[0.0075, "truth_width_x_floor"] == pytest.approx(1.5)
     assert rows.loc[0.005, "is_finest"] and np.isnan(rows.loc[0.005, "truth_chamfer_mm"])
     assert rows.loc[0.005, "floor_chamfer_mm"] == pytest.approx(3.0)
+    assert rows.loc[0.0075, "is_study_level"] and not rows.loc[0.005, "is_study_level"]
+    assert rows.loc[0.005, "truth_wall_time_s"] == pytest.approx(40.0)
+    # the largest multiple (1 - IoU's 2.0) decides; the finest level has no difference to judge
+    assert rows.loc[0.0075, "within_multiple"] and not rows.loc[0.005, "within_multiple"]
+    stricter = convergence_rows(summaries, versus, {0.0075: 6600, 0.005: 22000}, 0.005, own=0.0075, multiple=1.9)
+    assert not stricter["within_multiple"].any()
+
+
+def _truth_resolution_text(tmp_path, multiples: dict[float, float]) -> str:
+    """The report's converged-resolution paragraph rendered from a convergence table whose levels lie
+    ``multiples[r]`` times their floor from the finest truth (the finest: the last level)."""
+    import shutil
+    from pathlib import Path
+
+    from riverstudy.report.build import ReportContext, render_markdown
+
+    shutil.copy(Path(__file__).resolve().parents[2] / "paper" / "truth-resolution.md.j2", tmp_path)
+    finest = min(multiples)
+    pd.DataFrame([{"terrain": "bend", "high_radius": r, "particles": PARTICLES.get(r, 1000), "is_finest": r == finest,
+                   "is_study_level": r == 0.0075, "truth_wall_time_s": 1e7 * r ** 3 if r != finest else 777.0,
+                   "truth_chamfer_x_floor": 0.9, "truth_iou_error_x_floor": m, "truth_width_x_floor": 1.2,
+                   "within_multiple": r != finest and max(0.9, m, 1.2) <= 2.0}
+                  for r, m in multiples.items()]).to_csv(tmp_path / "convergence.csv", index=False)
+    template = tmp_path / "page.md.j2"
+    template.write_text('{% set level_rows = rows("convergence") %}{% include "truth-resolution.md.j2" %}')
+    config = {"scaling": {"converged_multiple": 2.0}}
+    return render_markdown(template, ReportContext({"convergence": tmp_path / "convergence.csv"}, {},
+                                                   facts={"config": config}))
+
+
+def test_the_report_names_the_coarsest_converged_level_or_says_there_is_none(tmp_path):
+    text = _truth_resolution_text(tmp_path, {0.0075: 18.0, 0.005: 1.8, 0.00375: 1.5, 0.0025: np.nan})
+    assert "At the study's own high-res radius (7.50 mm" in text and "18× its seed-to-seed floor" in text
+    assert "not within 2.0×" in text
+    assert "The coarsest level within 2.0× its floor of the finest truth on every error is 5.00 mm" in text
+    assert f"({PARTICLES[0.005]:,} particles" in text
+    text = _truth_resolution_text(tmp_path, {0.0075: 18.0, 0.005: 7.9, 0.00375: 3.0, 0.0025: np.nan})
+    assert "cannot name a converged resolution" in text and "the finest level run here, 2.50 mm" in text
+    assert "took 777 s here" in text
 
 
 def test_the_figures_draw_from_the_tables(tmp_path):

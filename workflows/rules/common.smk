@@ -76,6 +76,8 @@ def project_file(*parts):
 
 
 REPORT_TEMPLATE = project_file("paper", "study.md.j2")
+# the templates the report's and the README block's templates include: inputs too, so an edit re-renders
+REPORT_PARTIALS = [project_file("paper", "truth-resolution.md.j2")]
 
 
 def report_pdf_wanted():

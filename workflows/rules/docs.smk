@@ -10,6 +10,7 @@ README_BLOCK = config["docs"]["readme_block"]
 rule docs:
     input:
         template=REPORT_TEMPLATE,
+        partials=REPORT_PARTIALS,
         summary_template=project_file(config["docs"]["summary_template"]),
         tables=lambda wc: list(study.report_tables().values()),
         figures=lambda wc: list(study.report_figures().values()),

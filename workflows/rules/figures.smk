@@ -193,6 +193,7 @@ rule figure_stability:
 rule report:
     input:
         template=REPORT_TEMPLATE,
+        partials=REPORT_PARTIALS,
         tables=lambda wc: list(study.report_tables().values()),
         figures=lambda wc: list(study.report_figures().values()),
     output:
