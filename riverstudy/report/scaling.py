@@ -58,6 +58,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="every level's summary ('riverstudy summarize --sweep-point high_radius=r')")
     parser.add_argument("--level-particles", nargs="+", required=True, metavar="RADIUS=DIAGNOSTICS",
                         help="each level's stored reference run's diagnostics CSV (its particle count)")
+    parser.add_argument("--level-reference", nargs="*", default=[], metavar="RADIUS=PARTICLES",
+                        help="each level's stored reference run (HDF5): how many particle layers deep its last "
+                             "frame's water is (scaling.layer_column)")
     parser.add_argument("--versus-finest", nargs="+", required=True, type=INPUT,
                         help="comparison tables of every label (and each level's ground truth) with the finest "
                              "level's ground truth")
@@ -78,6 +81,21 @@ def particle_count(diagnostics_path) -> int:
     if table.empty:
         raise StageError(f"{diagnostics_path}: simulation diagnostics hold no frames")
     return int(table["particles"].max())
+
+
+def reference_layers(path, column: float) -> tuple[float, float]:
+    """Median and 90th percentile of a run's water depth in particle layers over plan-view columns of
+    ``column`` [m], in its last frame (the emitter has filled the channel by then)."""
+    from riverstudy.io.particles import ParticleSequenceReader
+    from riverstudy.metrics.layers import column_layers
+
+    with ParticleSequenceReader(path) as reader:
+        if not len(reader):
+            raise StageError(f"{path}: the run holds no frames")
+        depth = column_layers(reader.positions(len(reader) - 1), reader.particle_radius, column)
+    if not depth.size:
+        raise StageError(f"{path}: the last frame holds no water")
+    return float(np.median(depth)), float(np.percentile(depth, 90))
 
 
 def method_name(label: str) -> str:
@@ -120,13 +138,15 @@ def scaling_rows(summaries: pd.DataFrame, versus_finest: pd.DataFrame, particles
 
 
 def convergence_rows(summaries: pd.DataFrame, versus_finest: pd.DataFrame, particles: dict[float, int],
-                     finest: float, own: float = np.nan, multiple: float = np.inf) -> pd.DataFrame:
+                     finest: float, own: float = np.nan, multiple: float = np.inf,
+                     layers: dict[float, tuple[float, float]] | None = None) -> pd.DataFrame:
     """Per terrain and level: its ground truth against the finest's, and its seed-to-seed floor.
 
     ``within_multiple``: the level's truth lies within ``multiple`` times its own floor of the finest
     truth on every error (never the finest itself, which has no difference to judge); with
     ``truth_wall_time_s`` (the level's high-res re-simulation) it says what a converged truth costs.
-    ``is_study_level``: the level at ``own``, the study's own high-res radius.
+    ``is_study_level``: the level at ``own``, the study's own high-res radius. ``layers``: per level, the
+    median and 90th percentile of its stored reference's depth in particle layers.
     """
     floors = summaries[summaries["is_noise_floor"]].set_index(["terrain", LEVEL_COLUMN])
     truths = versus_finest[versus_finest["method"] == TRUTH].set_index(["terrain", LEVEL_COLUMN])
@@ -137,6 +157,7 @@ def convergence_rows(summaries: pd.DataFrame, versus_finest: pd.DataFrame, parti
         row = {"terrain": terrain, LEVEL_COLUMN: radius, "particles": particles.get(radius, np.nan),
                "is_finest": bool(np.isclose(radius, finest)), "is_study_level": bool(np.isclose(radius, own)),
                "truth_wall_time_s": truth_times.get((terrain, radius), np.nan)}
+        row["layers_median"], row["layers_p90"] = (layers or {}).get(radius, (np.nan, np.nan))
         for stem, column, kind in ERRORS:
             scale = 1000.0 if stem == "chamfer" else 1.0
             name = f"{stem}_mm" if stem == "chamfer" else stem
@@ -303,7 +324,10 @@ def run(args: argparse.Namespace) -> None:
     versus[LEVEL_COLUMN] = [level_of(label, own) for label in versus["label"]]
 
     scaling = scaling_rows(summaries, versus, particles, config["terrain"]["channel_width"])
-    convergence = convergence_rows(summaries, versus, particles, finest, own, scaling_config["converged_multiple"])
+    layers = {float(r): reference_layers(path, scaling_config["layer_column"]) for r, path in
+              named_arguments("--level-reference", args.level_reference, "RADIUS=PARTICLES").items()}
+    convergence = convergence_rows(summaries, versus, particles, finest, own, scaling_config["converged_multiple"],
+                                   layers)
     orders = order_rows(convergence)
     stages = _stages(args.stage, particles_of)
     draws = scaling_config["bootstrap_draws"]

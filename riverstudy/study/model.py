@@ -376,8 +376,9 @@ class Study:
         finest = [str(self.finest_metrics_table(d, stem, r)) for r in self.levels for d, stem in self.finest_comparisons(r)]
         stages = [f"'{kind}|{self.level_name(r)}|{bench}|{run.with_suffix('.csv')}'"
                   for r in self.levels for kind, bench, run in self.level_stages(r)]
-        return " ".join(["--levels", *summaries, "--level-particles", *particles, "--versus-finest", *finest,
-                         "--stage", *stages])
+        references = [f"{self.level_name(r)}={self.level_reference(r)}" for r in self.levels]
+        return " ".join(["--levels", *summaries, "--level-particles", *particles, "--level-reference", *references,
+                         "--versus-finest", *finest, "--stage", *stages])
 
     def scaling_inputs(self) -> dict[str, list[str]]:
         stages = [(bench, run) for r in self.levels for _, bench, run in self.level_stages(r)]
@@ -385,6 +386,7 @@ class Study:
             "summaries": [str(self.level_summary(r)) for r in self.levels],
             "versus_finest": [str(self.finest_metrics_table(d, stem, r)) for r in self.levels
                               for d, stem in self.finest_comparisons(r)],
+            "references": [str(self.level_reference(r)) for r in self.levels],
             "benchmarks": sorted({str(bench) for bench, _ in stages}),
             "diagnostics": sorted({str(run.with_suffix(".csv")) for _, run in stages}
                                   | {str(self.level_reference(r).with_suffix(".csv")) for r in self.levels}),

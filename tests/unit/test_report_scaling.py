@@ -109,6 +109,7 @@ def test_convergence_rows_put_each_truth_beside_its_levels_floor():
     assert rows.loc[0.005, "truth_wall_time_s"] == pytest.approx(40.0)
     # the largest multiple (1 - IoU's 2.0) decides; the finest level has no difference to judge
     assert rows.loc[0.0075, "within_multiple"] and not rows.loc[0.005, "within_multiple"]
+    assert np.isnan(rows.loc[0.005, "layers_median"])  # no reference given
     stricter = convergence_rows(summaries, versus, {0.0075: 6600, 0.005: 22000}, 0.005, own=0.0075, multiple=1.9)
     assert not stricter["within_multiple"].any()
 
@@ -126,7 +127,7 @@ def _truth_resolution_text(tmp_path, multiples: dict[float, float]) -> str:
     pd.DataFrame([{"terrain": "bend", "high_radius": r, "particles": PARTICLES.get(r, 1000), "is_finest": r == finest,
                    "is_study_level": r == 0.0075, "truth_wall_time_s": 1e7 * r ** 3 if r != finest else 777.0,
                    "truth_chamfer_x_floor": 0.9, "truth_iou_error_x_floor": m, "truth_width_x_floor": 1.2,
-                   "within_multiple": r != finest and max(0.9, m, 1.2) <= 2.0}
+                   "within_multiple": r != finest and max(0.9, m, 1.2) <= 2.0, "layers_median": 0.021 / r}
                   for r, m in multiples.items()]).to_csv(tmp_path / "convergence.csv", index=False)
     template = tmp_path / "page.md.j2"
     template.write_text('{% set level_rows = rows("convergence") %}{% include "truth-resolution.md.j2" %}')
@@ -138,6 +139,7 @@ def _truth_resolution_text(tmp_path, multiples: dict[float, float]) -> str:
 def test_the_report_names_the_coarsest_converged_level_or_says_there_is_none(tmp_path):
     text = _truth_resolution_text(tmp_path, {0.0075: 18.0, 0.005: 1.8, 0.00375: 1.5, 0.0025: np.nan})
     assert "At the study's own high-res radius (7.50 mm" in text and "18× its seed-to-seed floor" in text
+    assert "the stored water 2.8 particle layers deep" in text and "4.2 layers deep" in text  # 7.5 and 5 mm
     assert "not within 2.0×" in text
     assert "The coarsest level within 2.0× its floor of the finest truth on every error is 5.00 mm" in text
     assert f"({PARTICLES[0.005]:,} particles" in text

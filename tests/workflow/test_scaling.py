@@ -84,6 +84,8 @@ def test_tiny_scaling_tables_hold_every_level_and_label(tiny_scaling):
     assert convergence.loc[0.0065, "is_finest"] and np.isnan(convergence.loc[0.0065, "truth_chamfer_mm"])
     assert convergence.loc[0.008, "truth_chamfer_mm"] > 0 and convergence.loc[0.008, "truth_iou_error"] > 0
     assert (convergence["floor_chamfer_mm"] > 0).all()
+    # the same river in smaller particles is more layers deep
+    assert convergence.loc[0.0065, "layers_median"] > convergence.loc[0.008, "layers_median"] > 0
     # one coarser level gives no order: refused with the reason, not a number
     orders = pd.read_csv(tables / "convergence_order.csv", comment="#")
     truth = orders[orders["quantity"] == "truth vs finest"]

@@ -1,4 +1,4 @@
-# The scaling study with its cluster levels (scaling.cluster_levels: 2.5 and 1.8 mm), laid over scaling.yaml:
+# The scaling study with its cluster levels (scaling.cluster_levels: 1.8 and 1.25 mm), laid over scaling.yaml:
 #   snakemake --workflow-profile workflows/profiles/slurm \
 #             --configfile workflows/config/scaling.yaml workflows/config/scaling-cluster.yaml
 # (Snakemake merges the files, this one last; every level already run is reused.)

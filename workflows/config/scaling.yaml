@@ -1,10 +1,10 @@
-# The scaling study: quick.yaml's river and its deformation 'bend' with the high-resolution radius at five
-# levels (7.5 mm is quick's own; 3.75 mm is the finest that fits the study's 90 minutes on 2 cores,
-# since a run's cost grows about as r^-4), every method and baseline at each, every level's ground truth
+# The scaling study: quick.yaml's river and its deformation 'bend' with the high-resolution radius at six
+# levels (7.5 mm is quick's own; 2.5 mm, about 8 particle layers deep, is the finest run on 2 cores: its
+# three high-res runs are most of the study's time; benchmarks/README.md, "Whole studies"), every method and baseline at each, every level's ground truth
 # against the finest's, and the cost model fitted to it all (tables/scaling.csv, convergence.csv,
 # cost_fit.csv, crossover.csv; the report's "Scaling" section):
 #   snakemake --cores all --configfile workflows/config/scaling.yaml
-# The finer cluster levels (2.5 mm, about 8 particle layers deep, and 1.8 mm) run through the SLURM profile with the overlay scaling-cluster.yaml:
+# The finer cluster levels (1.8 and 1.25 mm) run through the SLURM profile with the overlay scaling-cluster.yaml:
 #   snakemake --workflow-profile workflows/profiles/slurm \
 #             --configfile workflows/config/scaling.yaml workflows/config/scaling-cluster.yaml
 # Keep the river, deformations and simulation in step with quick.yaml: the 7.5 mm level is quick's

@@ -448,4 +448,5 @@ properties:
         default: [1000000, 10000000]
         description: "particle counts at which every stage's fitted cost is projected"
       converged_multiple: {type: number, minimum: 1, default: 2, description: "a level's ground truth counts as converged when it lies within this many times its own seed-to-seed floor of the finest level's truth on every error (Chamfer, 1 - IoU of the mean flow, width); the report names the coarsest such level and what its high-res run costs"}
+      layer_column: {type: number, exclusiveMinimum: 0, default: 0.03, description: "plan-view column size [m] over which each level's stored water is measured in particle layers deep (the convergence table's layers_median and layers_p90)"}
       bootstrap_draws: {type: integer, minimum: 10, maximum: 1000000, default: 400, description: "parameter sets drawn from each fit's covariance for the ±1σ intervals of projections and crossovers"}
