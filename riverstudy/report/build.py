@@ -71,6 +71,7 @@ figcaption, .caption { font-size: 8.5pt; }
 .table-block { overflow: visible; margin: 6pt 0 10pt; }
 .table-block.keep { break-inside: avoid; }
 table { font-size: 7.5pt; max-width: 100%; }
+td:first-child, th:first-child { white-space: normal; }  /* on paper a long row label wraps, never widens the table past the page */
 thead { display: table-header-group; }
 tr, th, td { break-inside: avoid; }
 th, td { padding: 1.5pt 4pt; }

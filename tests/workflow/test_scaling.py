@@ -18,7 +18,10 @@ TINY_SCALING = [CONFIGS / "tiny.yaml", CONFIGS / "tiny-scaling.yaml"]
 def test_dry_run_of_the_scaling_study_plans_every_level(tmp_path):
     result = run_snakemake_cli("--configfile", str(CONFIGS / "scaling.yaml"), "-n", "--directory", str(tmp_path))
     jobs = planned_jobs(result.stdout + result.stderr)
-    levels, deformations, labels = 5, 1, 9  # 7 methods and 2 baselines
+    from riverstudy.config import load_config
+
+    scaling = load_config(CONFIGS / "scaling.yaml")["scaling"]
+    levels, deformations, labels = len(scaling["levels"]), 1, 9  # 7 methods and 2 baselines
     # per level the reference and two ground-truth seeds per deformation; low and medium once per deformation
     assert jobs["simulate"] == levels * (1 + 2 * deformations) + 2 * deformations
     assert jobs["deform_field"] == levels * deformations * 2 and jobs["deform_pca"] == levels * deformations * 3
@@ -29,7 +32,7 @@ def test_dry_run_of_the_scaling_study_plans_every_level(tmp_path):
     # the cluster level joins when asked for, unchanged otherwise
     result = run_snakemake_cli("--configfile", str(CONFIGS / "scaling.yaml"), str(CONFIGS / "scaling-cluster.yaml"),
                                "-n", "--directory", str(tmp_path))
-    assert planned_jobs(result.stdout + result.stderr)["scaling_level"] == levels + 2
+    assert planned_jobs(result.stdout + result.stderr)["scaling_level"] == levels + len(scaling["cluster_levels"])
 
 
 @pytest.fixture(scope="module")
