@@ -1,6 +1,6 @@
 # The scaling study: quick.yaml's river and its deformation 'bend' with the high-resolution radius at six
-# levels (7.5 mm is quick's own; 2.5 mm, about 8 particle layers deep, is the finest run on 2 cores: its
-# three high-res runs are most of the study's time; benchmarks/README.md, "Whole studies"), every method and baseline at each, every level's ground truth
+# levels (7.5 mm is quick's own; 2.5 mm is the finest run on 2 cores: its three high-res runs and the
+# comparisons with its truth are most of the study's time), every method and baseline at each, every level's ground truth
 # against the finest's, and the cost model fitted to it all (tables/scaling.csv, convergence.csv,
 # cost_fit.csv, crossover.csv; the report's "Scaling" section):
 #   snakemake --cores all --configfile workflows/config/scaling.yaml
