@@ -58,7 +58,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="every level's summary ('riverstudy summarize --sweep-point high_radius=r')")
     parser.add_argument("--level-particles", nargs="+", required=True, metavar="RADIUS=DIAGNOSTICS",
                         help="each level's stored reference run's diagnostics CSV (its particle count)")
-    parser.add_argument("--level-reference", nargs="*", default=[], metavar="RADIUS=PARTICLES",
+    parser.add_argument("--level-reference", nargs="*", default=[], metavar="RADIUS=RUN",
                         help="each level's stored reference run (HDF5): how many particle layers deep its last "
                              "frame's water is (scaling.layer_column)")
     parser.add_argument("--versus-finest", nargs="+", required=True, type=INPUT,
@@ -325,7 +325,7 @@ def run(args: argparse.Namespace) -> None:
 
     scaling = scaling_rows(summaries, versus, particles, config["terrain"]["channel_width"])
     layers = {float(r): reference_layers(path, scaling_config["layer_column"]) for r, path in
-              named_arguments("--level-reference", args.level_reference, "RADIUS=PARTICLES").items()}
+              named_arguments("--level-reference", args.level_reference, "RADIUS=RUN").items()}
     convergence = convergence_rows(summaries, versus, particles, finest, own, scaling_config["converged_multiple"],
                                    layers)
     orders = order_rows(convergence)
