@@ -121,15 +121,6 @@ def occupancy_support_radius(particle_radii, voxel_size: float, support_voxels: 
 
 
 @njit(cache=True)
-def _stencil_weight(dx, dy, dz, inv_support_sq):
-    q2 = (dx * dx + dy * dy + dz * dz) * inv_support_sq
-    if q2 >= 1.0:
-        return 0.0
-    t = 1.0 - q2
-    return t * t * t
-
-
-@njit(cache=True)
 def _deposit_volume(positions, values, volume_per_cell, support_radius, origin, voxel_size, field):
     # Serial on purpose: a parallel scatter into one grid would race; one frame is ~10^7 cheap
     # stencil evaluations. Weights are normalised over the particle's whole stencil, including
@@ -138,9 +129,17 @@ def _deposit_volume(positions, values, volume_per_cell, support_radius, origin, 
     # the volume fraction itself; velocities: the volume-weighted momentum), one stencil for all.
     # Channel first: the volume fraction is one contiguous grid, so the whole-grid passes over it
     # (sums, thresholds, time averages) read it alone, not the momentum beside every voxel.
+    # Each particle's stencil weights are evaluated once, from per-axis squared offsets, into a
+    # buffer that the normalisation and the scatter both read (the same sums in the same order as
+    # evaluating the kernel twice: the field is bit for bit that of the plain stencil sum).
     channels, nx, ny, nz = field.shape
     reach = support_radius / voxel_size
     inv_support_sq = 1.0 / (support_radius * support_radius)
+    width = int(np.floor(2.0 * reach)) + 2  # the most voxel centres a stencil spans along an axis
+    offset_x = np.empty(width)
+    offset_y = np.empty(width)
+    offset_z = np.empty(width)
+    weights = np.empty(width * width * width)
     for p in range(positions.shape[0]):
         cx = (positions[p, 0] - origin[0]) / voxel_size - 0.5
         cy = (positions[p, 1] - origin[1]) / voxel_size - 0.5
@@ -151,20 +150,39 @@ def _deposit_volume(positions, values, volume_per_cell, support_radius, origin, 
         j1 = int(np.floor(cy + reach))
         k0 = int(np.ceil(cz - reach))
         k1 = int(np.floor(cz + reach))
+        ni, nj, nk = i1 - i0 + 1, j1 - j0 + 1, k1 - k0 + 1
+        if ni <= 0 or nj <= 0 or nk <= 0:
+            continue
+        for a in range(ni):
+            d = (i0 + a - cx) * voxel_size
+            offset_x[a] = d * d
+        for a in range(nj):
+            d = (j0 + a - cy) * voxel_size
+            offset_y[a] = d * d
+        for a in range(nk):
+            d = (k0 + a - cz) * voxel_size
+            offset_z[a] = d * d
         total = 0.0
-        for i in range(i0, i1 + 1):
-            for j in range(j0, j1 + 1):
-                for k in range(k0, k1 + 1):
-                    total += _stencil_weight((i - cx) * voxel_size, (j - cy) * voxel_size, (k - cz) * voxel_size,
-                                             inv_support_sq)
+        n = 0
+        for a in range(ni):
+            for b in range(nj):
+                for c in range(nk):
+                    q2 = (offset_x[a] + offset_y[b] + offset_z[c]) * inv_support_sq
+                    w = 0.0
+                    if q2 < 1.0:
+                        t = 1.0 - q2
+                        w = t * t * t
+                    weights[n] = w
+                    total += w
+                    n += 1
         if total <= 0.0:
             continue
         scale = volume_per_cell / total
         for i in range(max(i0, 0), min(i1, nx - 1) + 1):
             for j in range(max(j0, 0), min(j1, ny - 1) + 1):
+                row = ((i - i0) * nj + (j - j0)) * nk - k0
                 for k in range(max(k0, 0), min(k1, nz - 1) + 1):
-                    w = _stencil_weight((i - cx) * voxel_size, (j - cy) * voxel_size, (k - cz) * voxel_size,
-                                        inv_support_sq)
+                    w = weights[row + k]
                     if w > 0.0:
                         for c in range(channels):
                             field[c, i, j, k] += scale * w * values[p, c]
