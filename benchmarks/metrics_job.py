@@ -11,8 +11,11 @@ compared with the study's own (pandas, provenance comment lines ignored, exact e
     PYTHONPATH=. nice -n 19 python benchmarks/metrics_job.py --root /work/main --baseline main \\
         [--targets results/quick/metrics/bend/A.csv ...] [--repeats 5]
 
-``--baseline`` is a git revision of this repository; its ``riverstudy`` package is extracted to a
-scratch folder (``git archive``) and run from there.
+``--baseline`` is a git revision of this repository; its ``riverstudy`` package and workflow are
+extracted to a scratch folder (``git archive``) and run from there. Each tree runs the command its
+own Snakefile gives the target (rules ``metrics`` and ``metrics_finest``), so a rule that asks for
+fewer metrics is measured as it runs; a table with fewer rows than the study's is compared on the
+rows it has.
 """
 
 from __future__ import annotations
@@ -44,18 +47,20 @@ TARGETS = ["results/quick/metrics/bend/A.csv", "results/quick/metrics/bend/B.csv
 
 
 def extract_package(revision: str, into: Path) -> Path:
-    """The ``riverstudy`` package of ``revision`` (git archive; with the config schema it links to), as a
+    """The ``riverstudy`` package and workflow of ``revision`` (git archive: its Snakefile gives its commands), as a
     tree to put on PYTHONPATH."""
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision, "riverstudy", "workflows/schemas"],
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision, "riverstudy", "workflows", "Snakefile"],
                              capture_output=True, check=True).stdout
     with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
         tar.extractall(into, filter="data")
     return into
 
 
-def metrics_commands(targets: list[str], config: str, cwd: Path, env: dict) -> dict[str, list[str]]:
-    """The ``riverstudy metrics`` command of each target (a dry run with the rule forced), log redirect dropped."""
-    out = snakemake(["-n", "-p", "--forcerun", "metrics", "--configfile", config, "--", *targets], cwd, env)
+def metrics_commands(targets: list[str], config: str, cwd: Path, env: dict, snakefile: Path) -> dict[str, list[str]]:
+    """The ``riverstudy metrics`` command of each target in ``snakefile``'s workflow (a dry run with the
+    rules forced), log redirect dropped."""
+    out = snakemake(["-n", "-p", "--forcerun", "metrics", "metrics_finest", "--configfile", config, "--", *targets],
+                    cwd, env, snakefile)
     commands = {}
     for line in out.splitlines():
         line = line.strip().removeprefix("Shell command: ")
@@ -94,11 +99,19 @@ def table_difference(path: Path, reference: Path) -> str:
     import pandas as pd
 
     table, expected = pd.read_csv(path, comment="#"), pd.read_csv(reference, comment="#")
+    subset = ""
+    if len(table) < len(expected) and list(table.columns) == list(expected.columns):
+        # a lean job (e.g. metrics_finest's --no-motion): the study's rows of the metrics it computes
+        keys = [c for c in ("label", "terrain", "frame", "s_bin", "metric", "unit") if c in table.columns]
+        expected = expected[expected["metric"].isin(set(table["metric"]))]
+        table, expected = (t.sort_values(keys).reset_index(drop=True) for t in (table, expected))
+        subset = f" on its metrics, {len(set(pd.read_csv(reference, comment='#')['metric']) - set(table['metric']))} " \
+                 "of the study's left out"
     try:
         pd.testing.assert_frame_equal(table, expected, check_exact=True)
     except AssertionError as err:
         return f"DIFFERENT: {str(err).splitlines()[0:6]}"
-    return f"identical ({table.shape[0]} x {table.shape[1]})"
+    return f"identical ({table.shape[0]} x {table.shape[1]}){subset}"
 
 
 def main(argv=None) -> int:
@@ -119,8 +132,10 @@ def main(argv=None) -> int:
     env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
     env.setdefault("NUMBA_NUM_THREADS", "1")
     envs = {code: env | {"PYTHONPATH": str(tree)} for code, tree in trees.items()}
-    commands = metrics_commands(args.targets, args.config, scratch, envs["this"])
-    runs = {code: {target: redirected(command, scratch / code) for target, command in commands.items()}
+    per_tree = {code: metrics_commands(args.targets, args.config, scratch, envs[code], tree / "Snakefile")
+                for code, tree in trees.items()}
+    commands = per_tree["this"]
+    runs = {code: {target: redirected(command, scratch / code) for target, command in per_tree[code].items()}
             for code in trees}
     for code in trees:
         (scratch / code).mkdir(exist_ok=True)  # outputs beside the extracted package

@@ -39,6 +39,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method-diagnostics", type=INPUT,
                         help="the method's diagnostics JSON; its 'volume_change' entry is reported")
     parser.add_argument("--no-density", action="store_true", help="skip the SPH density statistics")
+    parser.add_argument("--no-motion", action="store_true",
+                        help="skip the motion, mass and flicker metrics (metrics.motion: velocity, kinetic energy, "
+                             "volume along the river, sliced Wasserstein, flicker) and the momentum deposit they need; "
+                             "the shape, occupancy and width rows are unchanged")
 
 
 def _volume_change(path: str | None) -> dict[str, float] | None:
@@ -69,10 +73,12 @@ def run(args: argparse.Namespace) -> None:
         if not args.no_density:
             density = CandidateDensity.from_config(terrain, candidate.particle_radius, config)
         comparison = compare_sequences(candidate, truth, terrain, settings, label, terrain_name,
-                                       density=density, volume_change=volume_change)
+                                       density=density, volume_change=volume_change,
+                                       motion_metrics=not args.no_motion)
     provenance = dict(stage="metrics", label=label, terrain_name=terrain_name, candidate=str(args.candidate),
                       truth=str(args.truth), terrain=str(args.terrain), config_file=str(args.config),
-                      method_diagnostics=str(args.method_diagnostics or ""), spacing_m=comparison.spacing)
+                      method_diagnostics=str(args.method_diagnostics or ""), spacing_m=comparison.spacing,
+                      density_metrics=not args.no_density, motion_metrics=not args.no_motion)
     with atomic_outputs(args.out, profile_path) as (out, profile):
         write_table(out, comparison.table, config, table_kind="comparison", **provenance)
         write_table(profile, comparison.profile, config, table_kind="width_profile", **provenance)

@@ -181,11 +181,13 @@ def _masked(profile: width.WidthProfile, valid: np.ndarray) -> width.WidthProfil
 def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequenceReader, terrain: RiverTerrain,
                       settings: MetricSettings, label: str, terrain_name: str = "",
                       density: DensityFunction | None = None,
-                      volume_change: dict[str, float] | None = None) -> Comparison:
+                      volume_change: dict[str, float] | None = None, motion_metrics: bool = True) -> Comparison:
     """All metrics of ``candidate`` against ``truth`` on ``terrain``, frame by frame.
 
     ``density(positions) -> {name: value}`` gives the candidate's compressibility statistics
     (names of ``DENSITY_METRICS``); ``volume_change`` the method's own volume-change statistics.
+    ``motion_metrics=False`` leaves out the rows and profile columns of ``motion.METRICS`` (and the
+    momentum deposit they need): the shape, occupancy and width rows are the same either way.
     """
     check_paired(candidate, truth)
     spacing = metric_spacing(candidate, truth)
@@ -204,7 +206,8 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
     averaged = {"candidate": shape.TimeAveragedField(grid), "truth": shape.TimeAveragedField(grid)}
     profiles = {"candidate": width.ProfileAverage(s_edges), "truth": width.ProfileAverage(s_edges)}
     readers = {"candidate": candidate, "truth": truth}
-    motions = motion.MotionComparison(terrain, s_edges, settings.motion, truth.frame_rate, truth.particle_radius)
+    motions = (motion.MotionComparison(terrain, s_edges, settings.motion, truth.frame_rate, truth.particle_radius)
+               if motion_metrics else None)
     time_tolerance = 0.5 / truth.frame_rate
     empty_frames = 0
 
@@ -229,8 +232,12 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
         for role, points in positions.items():
             radius = readers[role].particle_radius
             if len(points):
-                fields[role], moving[role].momentum = shape.volume_and_momentum(grid, points, frames[role].velocities,
-                                                                                radius, support)
+                if motions is None:
+                    fields[role] = shape.volume_fraction(grid, points, radius, support)
+                else:
+                    fields[role], moving[role].momentum = shape.volume_and_momentum(grid, points,
+                                                                                    frames[role].velocities,
+                                                                                    radius, support)
                 moving[role].fraction = fields[role]
                 outside = max(outside, shape.volume_outside(grid, fields[role], len(points), radius))
                 s, n, height = channel(points)
@@ -280,7 +287,8 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
         rows.add(index, time, "width_bins_missing", nan if empty else np.count_nonzero(has_truth & ~has_candidate),
                  COUNT)
 
-        motions.frame(rows.add, index, time, moving)
+        if motions is not None:
+            motions.frame(rows.add, index, time, moving)
 
         if density is not None:
             stats = density(positions["candidate"]) if len(positions["candidate"]) else dict.fromkeys(DENSITY_METRICS, nan)
@@ -288,8 +296,10 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
                 rows.add(index, time, name, stats[name], RATIO)
 
     _sequence_rows(rows, averaged, profiles, settings, support, empty_frames, volume_change)
-    motions.sequence(rows.add)
-    profile_table = _profile_table(label, terrain_name, spacing, profiles, motions.profile_columns())
+    if motions is not None:
+        motions.sequence(rows.add)
+    profile_table = _profile_table(label, terrain_name, spacing, profiles,
+                                   {} if motions is None else motions.profile_columns())
     return Comparison(rows.frame(), profile_table, spacing)
 
 

@@ -268,3 +268,34 @@ def test_cli_metrics_limits_blas_threads_to_its_own(setup, tmp_path, monkeypatch
                  "--out", str(tmp_path / "same.csv")]) == 0
     assert seen and seen[0] and all(count == 1 for count in seen[0])
     assert [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"] == before  # restored
+
+
+def test_no_motion_leaves_out_the_motion_rows_and_keeps_every_other_row(setup, tmp_path):
+    # the lean comparison the scaling study runs against the finest truth: what it keeps must be exactly the
+    # full comparison's (same deposit, same grid), what it drops exactly motion.METRICS and its profile columns
+    from riverstudy.metrics import motion
+
+    config, terrain, folder, terrain_path = setup
+    radius = config["simulation"]["resolutions"]["high"]
+    rng = np.random.default_rng(3)
+    frames = [_slab(terrain, radius) + rng.normal(scale=0.2 * radius, size=(1, 3)) for _ in range(FRAMES)]
+    truth = _write(tmp_path / "gt.h5", frames, radius)
+    candidate = _write(tmp_path / "c.h5", [_slab(terrain, 1.5 * radius, slab_width=0.12)] * FRAMES, 1.5 * radius)
+    common = ["metrics", "--config", CONFIG_PATH, "--threads", "1", "--no-density", "--truth", str(truth),
+              "--terrain", str(terrain_path), "--candidate", str(candidate), "--label", "bend/c"]
+    assert main([*common, "--out", str(tmp_path / "full.csv")]) == 0
+    assert main([*common, "--no-motion", "--out", str(tmp_path / "lean.csv")]) == 0
+    full, lean = (read_table(tmp_path / f"{name}.csv", COMPARISON_COLUMNS) for name in ("full", "lean"))
+    dropped = set(full.metric) - set(lean.metric)
+    assert dropped == set(motion.METRICS) & set(full.metric) and dropped
+    assert set(lean.metric) < set(full.metric)
+    keys = ["frame", "metric", "unit"]
+    kept = full[full.metric.isin(set(lean.metric))].sort_values(keys).reset_index(drop=True)
+    pd.testing.assert_frame_equal(lean.sort_values(keys).reset_index(drop=True), kept, check_exact=True)
+    assert "motion_metrics: False" in (tmp_path / "lean.csv").read_text()
+    profiles = {name: read_table(tmp_path / f"{name}_profile.csv", PROFILE_COLUMNS) for name in ("full", "lean")}
+    assert set(profiles["full"].metric) - set(profiles["lean"].metric) == set(motion.PROFILE_METRICS)
+    kept = profiles["full"][profiles["full"].metric.isin(set(profiles["lean"].metric))]
+    keys = ["s_bin", "metric", "unit"]
+    pd.testing.assert_frame_equal(profiles["lean"].sort_values(keys).reset_index(drop=True),
+                                  kept.sort_values(keys).reset_index(drop=True), check_exact=True)

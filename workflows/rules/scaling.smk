@@ -58,8 +58,10 @@ rule metrics_finest:
         mem_mb=4000,
     conda:
         ENV
+    # the scaling table reads the shape, occupancy and width errors of these comparisons: the candidate's
+    # density and the motion metrics are the level's own comparison's (rule metrics), not computed again
     shell:
-        "riverstudy metrics --config {params.config} --threads {threads} "
+        "riverstudy metrics --config {params.config} --threads {threads} --no-density --no-motion "
         "--candidate {input.candidate} --truth {input.truth} --terrain {input.terrain} "
         "--label '{params.label}' --terrain-name '{params.terrain}' {params.diagnostics} "
         "--out {output.table} --profile {output.profile} > {log} 2>&1"
