@@ -35,7 +35,8 @@ from riverstudy.metrics.columns import COMPARISON_COLUMNS
 from riverstudy.metrics.scaling import IllPosedFit, crossover, fit_cost, observed_order, project
 from riverstudy.metrics.summary import label_metrics, read_summary
 from riverstudy.metrics.timing import read_benchmark
-from riverstudy.stage import INPUT, OUTPUT, StageError, add_config_argument, load_stage_config, named_arguments
+from riverstudy.stage import (INPUT, NAMED_INPUT, OUTPUT, StageError, add_config_argument, load_stage_config,
+                              named_arguments, split_assignment)
 
 log = logging.getLogger(__name__)
 
@@ -61,9 +62,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--level-reference", nargs="*", default=[], metavar="RADIUS=RUN",
                         help="each level's stored reference run (HDF5): how many particle layers deep its last "
                              "frame's water is (scaling.layer_column)")
-    parser.add_argument("--versus-finest", nargs="+", required=True, type=INPUT,
-                        help="comparison tables of every label (and each level's ground truth) with the finest "
-                             "level's ground truth")
+    parser.add_argument("--versus-finest", nargs="+", required=True, type=NAMED_INPUT, metavar="RADIUS=TABLE",
+                        help="per level, the comparison table of each label (and of the level's ground truth) with "
+                             "the finest level's ground truth; a table may stand for several levels (a baseline's run "
+                             "is the same at every level)")
     parser.add_argument("--stage", nargs="*", default=[], metavar="KIND|RADIUS|BENCHMARK|DIAGNOSTICS",
                         help="a stage's Snakemake benchmark and the diagnostics of the run its particle count is read from")
     parser.add_argument("--out-scaling", required=True, type=OUTPUT, help="per level and label (CSV)")
@@ -98,15 +100,26 @@ def reference_layers(path, column: float) -> tuple[float, float]:
     return float(np.median(depth)), float(np.percentile(depth, 90))
 
 
+def versus_finest_rows(entries: list[str]) -> pd.DataFrame:
+    """One row of summary values per ``RADIUS=TABLE`` entry of ``--versus-finest`` (each table read once),
+    its level the entry's radius, its method the table's label without terrain and level."""
+    tables: dict[str, dict] = {}
+    rows = []
+    for entry in entries:
+        radius, path = split_assignment("--versus-finest", entry, "RADIUS=TABLE")
+        try:
+            level = float(radius)
+        except ValueError:
+            raise StageError(f"--versus-finest {entry!r}: {radius!r} is not a radius in metres") from None
+        if path not in tables:
+            tables[path] = label_metrics(read_table(path, COMPARISON_COLUMNS))
+        rows.append(tables[path] | {"method": method_name(tables[path]["label"]), LEVEL_COLUMN: level})
+    return pd.DataFrame(rows)
+
+
 def method_name(label: str) -> str:
     """'bend/A+@high_radius~0.005' -> 'A+' (the method or baseline, without terrain and level)."""
     return _LEVEL_PART.sub("", str(label).split("/", 1)[-1])
-
-
-def level_of(label: str, own_radius: float) -> float:
-    """The level a label was made at ('@high_radius~r'; none: the study's own radius)."""
-    match = _LEVEL_PART.search(str(label))
-    return float(match.group(1)) if match else float(own_radius)
 
 
 def _error(value: float, kind: str) -> float:
@@ -319,9 +332,7 @@ def run(args: argparse.Namespace) -> None:
     if unknown:
         raise StageError(f"--levels: summaries of level(s) {unknown} have no --level-particles entry")
     finest = min(particles)
-    versus = pd.DataFrame([label_metrics(read_table(path, COMPARISON_COLUMNS)) for path in args.versus_finest])
-    versus["method"] = versus["label"].map(method_name)
-    versus[LEVEL_COLUMN] = [level_of(label, own) for label in versus["label"]]
+    versus = versus_finest_rows(args.versus_finest)
 
     scaling = scaling_rows(summaries, versus, particles, config["terrain"]["channel_width"])
     layers = {float(r): reference_layers(path, scaling_config["layer_column"]) for r, path in

@@ -367,13 +367,23 @@ class Study:
                 stages.append(("metrics", self.benchmark_path("metrics", f"{d}/{stem}"), self.truth_run(d, stem=stem)))
         return stages
 
+    def versus_finest(self) -> list[tuple[float, Path]]:
+        """(level, table) of every label of every level (and each coarser level's ground truth) against
+        the finest ground truth. A label whose run is the same at every level (the low- and medium-res
+        baselines: their runs do not depend on the high-res radius) is compared once, by the finest
+        level's own comparison, which every level's entry then names."""
+        finest = {(d, self.candidate_run(d, stem)): self.metrics_table(d, stem)
+                  for d, stem in self.level_comparisons(self.finest_level)}
+        return [(r, finest.get((d, self.candidate_run(d, stem))) or self.finest_metrics_table(d, stem, r))
+                for r in self.levels for d, stem in self.finest_comparisons(r)]
+
     def scaling_arguments(self) -> str:
         """The options of ``riverstudy scaling-table``: every level's summary, its stored reference's
         diagnostics (its particle count), its comparisons with the finest ground truth and its stages'
         benchmarks with the run each is fitted against ('KIND|LEVEL|BENCHMARK|DIAGNOSTICS')."""
         summaries = [str(self.level_summary(r)) for r in self.levels]
         particles = [f"{self.level_name(r)}={self.level_reference(r).with_suffix('.csv')}" for r in self.levels]
-        finest = [str(self.finest_metrics_table(d, stem, r)) for r in self.levels for d, stem in self.finest_comparisons(r)]
+        finest = [f"{self.level_name(r)}={table}" for r, table in self.versus_finest()]
         stages = [f"'{kind}|{self.level_name(r)}|{bench}|{run.with_suffix('.csv')}'"
                   for r in self.levels for kind, bench, run in self.level_stages(r)]
         references = [f"{self.level_name(r)}={self.level_reference(r)}" for r in self.levels]
@@ -384,8 +394,7 @@ class Study:
         stages = [(bench, run) for r in self.levels for _, bench, run in self.level_stages(r)]
         return {
             "summaries": [str(self.level_summary(r)) for r in self.levels],
-            "versus_finest": [str(self.finest_metrics_table(d, stem, r)) for r in self.levels
-                              for d, stem in self.finest_comparisons(r)],
+            "versus_finest": list(dict.fromkeys(str(table) for _, table in self.versus_finest())),
             "references": [str(self.level_reference(r)) for r in self.levels],
             "benchmarks": sorted({str(bench) for bench, _ in stages}),
             "diagnostics": sorted({str(run.with_suffix(".csv")) for _, run in stages}

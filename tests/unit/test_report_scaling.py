@@ -8,7 +8,8 @@ import pytest
 from scipy.optimize import brentq
 
 from riverstudy.report.scaling import (RESIMULATION, convergence_rows, cost_rows, crossover_rows, method_name,
-                                       order_rows, projected_level_rows, level_of)
+                                       order_rows, projected_level_rows, versus_finest_rows)
+from riverstudy.stage import StageError
 
 LEVELS = [0.0075, 0.005, 0.00375, 0.0025]
 PARTICLES = {r: int(6600 * (0.0075 / r) ** 3) for r in LEVELS}
@@ -35,9 +36,31 @@ def scaling_table(noise=0.0, seed=0) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def test_labels_name_their_method_and_level():
+def test_labels_name_their_method():
     assert method_name("bend/A+@high_radius~0.005") == "A+" and method_name("bend/ground truth") == "ground truth"
-    assert level_of("bend/B@high_radius~0.005", 0.0075) == 0.005 and level_of("bend/B", 0.0075) == 0.0075
+
+
+def _comparison(path, label, chamfer):
+    rows = [(label, "bend", frame, 1.0 + frame / 30, "chamfer", chamfer, "m") for frame in range(3)]
+    rows.append((label, "bend", -1, float("nan"), "iou_time_averaged", 0.9, "1"))
+    pd.DataFrame(rows, columns=["label", "terrain", "frame", "time", "metric", "value", "unit"]).to_csv(path, index=False)
+    return path
+
+
+def test_versus_finest_entries_give_each_level_its_row_and_a_shared_table_stands_for_several(tmp_path):
+    # the low-res baseline's run is the same at every level: one comparison (the finest level's own,
+    # labelled with that level) stands for every level; a method's comparison belongs to its entry's level
+    low = _comparison(tmp_path / "low.csv", "bend/low-res@high_radius~0.0025", 0.004)
+    method = _comparison(tmp_path / "a.csv", "bend/A@high_radius~0.005", 0.002)
+    rows = versus_finest_rows([f"0.005={method}", f"0.005={low}", f"0.0075={low}", f"0.0025={low}"])
+    assert list(zip(rows["method"], rows["high_radius"])) == [("A", 0.005), ("low-res", 0.005), ("low-res", 0.0075),
+                                                              ("low-res", 0.0025)]
+    assert rows.loc[rows.method == "low-res", "chamfer_m"].tolist() == pytest.approx([0.004] * 3)
+    assert rows.loc[rows.method == "A", "chamfer_m"].item() == pytest.approx(0.002)
+    with pytest.raises(StageError, match="'fine' is not a radius"):
+        versus_finest_rows([f"fine={low}"])
+    with pytest.raises(StageError, match="RADIUS=TABLE"):
+        versus_finest_rows([str(low)])
 
 
 def test_result_fits_recover_the_laws_and_the_crossover_matches_brute_force():

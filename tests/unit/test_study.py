@@ -416,6 +416,18 @@ def test_every_label_and_each_coarser_truth_is_compared_with_the_finest_truth(sc
         "metrics/bend/A@high_radius=0.005.csv"]
     inputs = s.scaling_inputs()
     assert len(inputs["summaries"]) == 3 and all("metrics" in p for p in inputs["versus_finest"])
+    # the baselines' runs do not depend on the level: each coarser level's entry is the finest level's own
+    # comparison, and no job compares the same run with the finest truth again
+    entries = s.versus_finest()
+    assert len(entries) == sum(len(s.finest_comparisons(r)) for r in s.levels)
+    for base in s.baselines:
+        tables = {r: t for r, t in entries if t.stem.startswith(base) and t.parent.name == d}
+        assert set(tables) == set(s.levels)
+        assert relative(s, set(tables.values())) == [f"metrics/bend/{base}@high_radius=0.005.csv"]
+    assert not any(f"metrics-finest/{dd}/{base}" in p for dd in s.deformations for base in s.baselines
+                   for p in inputs["versus_finest"])
+    assert len(inputs["versus_finest"]) == len(entries) - len(s.deformations) * len(s.baselines) * (len(s.levels) - 1)
+    assert f"0.008={s.results / 'metrics/bend/low@high_radius=0.005.csv'}" in s.scaling_arguments()
     kinds = {kind for r in s.levels for kind, _, _ in s.level_stages(r)}
     assert kinds == {"simulate-high", "field-A", "field-A+", "pca-B", "pca-B-flow", "pca-B+", "transfer-C",
                      "corr-C+", "metrics"}
