@@ -27,7 +27,9 @@ def test_dry_run_of_the_scaling_study_plans_every_level(tmp_path):
     assert jobs["deform_field"] == levels * deformations * 2 and jobs["deform_pca"] == levels * deformations * 3
     assert jobs["deform_transfer"] == jobs["correct_transfer"] == levels * deformations  # C, and C+ from C's output
     assert jobs["metrics"] == levels * deformations * (labels + 1)  # and the noise floor
-    assert jobs["metrics_finest"] == (levels - 1) * deformations * (labels + 1)  # and the level's own truth
+    # the 7 methods and the level's own truth; the baselines' runs are the same at every level, so their
+    # comparison with the finest truth is the finest level's own
+    assert jobs["metrics_finest"] == (levels - 1) * deformations * (labels - 2 + 1)
     assert jobs["scaling_level"] == levels and jobs["scaling_table"] == jobs["figure_scaling"] == 1
     # the cluster level joins when asked for, unchanged otherwise
     result = run_snakemake_cli("--configfile", str(CONFIGS / "scaling.yaml"), str(CONFIGS / "scaling-cluster.yaml"),
