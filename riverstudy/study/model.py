@@ -372,6 +372,8 @@ class Study:
         the finest ground truth. A label whose run is the same at every level (the low- and medium-res
         baselines: their runs do not depend on the high-res radius) is compared once, by the finest
         level's own comparison, which every level's entry then names."""
+        if not self.levels:
+            return []
         finest = {(d, self.candidate_run(d, stem)): self.metrics_table(d, stem)
                   for d, stem in self.level_comparisons(self.finest_level)}
         return [(r, finest.get((d, self.candidate_run(d, stem))) or self.finest_metrics_table(d, stem, r))
