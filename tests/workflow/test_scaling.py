@@ -56,7 +56,8 @@ def test_the_second_level_reuses_the_tiny_study_and_runs_only_what_it_adds(tiny_
     assert jobs["simulate"] == 3  # the finer level's reference and two ground-truth seeds; low, medium, 8 mm reused
     assert jobs["deform_field"] == 2 and jobs["deform_pca"] == 3
     assert jobs["deform_transfer"] == jobs["correct_transfer"] == 1
-    assert jobs["metrics"] == 10 and jobs["metrics_finest"] == 10 and jobs["scaling_level"] == 2
+    # metrics_finest: the coarser level's 7 methods and its truth (the baselines' comparison is the finer level's own)
+    assert jobs["metrics"] == 10 and jobs["metrics_finest"] == 8 and jobs["scaling_level"] == 2
     assert "terrain" not in jobs
 
 
