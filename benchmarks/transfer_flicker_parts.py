@@ -27,7 +27,7 @@ from riverstudy.deform.transfer.method import TimeKernel, TransferSettings, fram
 from riverstudy.deform.transfer.sequence import sequence_lattice
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.provenance import cpu_model
-from riverstudy.metrics.temporal import IdIndex, common_rows
+from riverstudy.io.ids import IdIndex, common_rows
 
 
 def plan_fields(args, settings) -> tuple[np.ndarray, Lattice]:

@@ -55,7 +55,7 @@ from riverstudy.budget import check_memory
 from riverstudy.deform.field.laplace import solve_laplace
 from riverstudy.deform.field.lattice import Lattice
 from riverstudy.deform.field.method import assign_correspondences, corner_weights, deform_frame, interpolate
-from riverstudy.metrics.temporal import IdIndex  # a frame's ids sorted once, searched by the other frames
+from riverstudy.io.ids import IdIndex  # a frame's ids sorted once, searched by the other frames
 from riverstudy.sph.kernels import fluid_volume_of, spacing_of
 
 SOLVERS = ("exact", "entropic")
