@@ -98,8 +98,9 @@ def _log_tail(workdir: Path) -> str:
     return (workdir / "snakemake.log").read_text()[-4000:]
 
 
-def _wait_for_first_frame(process: subprocess.Popen, workdir: Path, old: set[str] = frozenset()) -> None:
-    """Until the reference simulation has written its first frame (a new temporary file, the frame logged)."""
+def _wait_for_first_frame(process: subprocess.Popen, workdir: Path, old: set[str] = frozenset()) -> bool:
+    """Until the reference simulation has written its first frame (a new temporary file, the frame logged):
+    True then; False if the workflow ran to its end before this saw the frame (a starved poll)."""
     folder, log = workdir / REFERENCE.parent, workdir / REFERENCE_LOG
     deadline = time.monotonic() + WAIT
     while time.monotonic() < deadline:
@@ -107,7 +108,9 @@ def _wait_for_first_frame(process: subprocess.Popen, workdir: Path, old: set[str
         # the job's log is truncated when it starts, so once this run's temporary file exists the
         # line is this run's
         if started and log.exists() and "frame 1/" in log.read_text():
-            return
+            return True
+        if process.poll() == 0 and (workdir / REFERENCE).exists():
+            return False
         assert process.poll() is None, f"snakemake exited with {process.returncode} before the simulation wrote"
         time.sleep(0.05)
     raise AssertionError("the reference simulation never started writing")
@@ -122,36 +125,54 @@ def _gone(processes: list[psutil.Process], timeout: float = 30.0) -> list[psutil
     return alive
 
 
-@pytest.mark.slow
-def test_interrupted_workflow_resumes_to_the_same_results(tiny_study, tmp_path):
-    workdir = tmp_path / "interrupted"
-    workdir.mkdir()
+ATTEMPTS = 3  # the tiny reference takes seconds: on a loaded machine it can finish before the signal lands
+
+
+def _interrupt_twice(workdir: Path) -> bool:
+    """Ctrl-C, then a crash, each while the reference simulation writes; False if the simulation
+    finished before a signal reached it (nothing was interrupted: the caller tries again)."""
     sim_folder = workdir / REFERENCE.parent
 
     # 1. Ctrl-C while the reference simulation writes (after its first frame): its writer removes
     #    the temporary file.
     process = _snakemake(workdir, *TARGETS)
-    _wait_for_first_frame(process, workdir)
+    if not _wait_for_first_frame(process, workdir):
+        return False
     jobs = _descendants(process)
     os.killpg(process.pid, signal.SIGINT)  # the group of the session started above
-    assert process.wait(timeout=WAIT) != 0
+    returncode = process.wait(timeout=WAIT)
     orphans = _gone(jobs)
     for orphan in orphans:  # clean up before failing: only processes this test started
         orphan.kill()
     assert not orphans, f"jobs kept running after Snakemake was interrupted: {orphans}"
-    assert not (workdir / REFERENCE).exists()
+    if (workdir / REFERENCE).exists():
+        return False
+    assert returncode != 0
     assert not _temporaries(sim_folder), "an interrupted writer left its temporary file"
 
     # 2. The re-run is killed outright (Snakemake and every job: a crash or a lost node).
     leftovers = {path.name for path in _temporaries(sim_folder)}
     process = _snakemake(workdir, "--rerun-incomplete", *TARGETS)
-    _wait_for_first_frame(process, workdir, leftovers)
+    if not _wait_for_first_frame(process, workdir, leftovers):
+        return False
     jobs = _descendants(process)
     for victim in [psutil.Process(process.pid), *jobs]:
         victim.kill()
     process.wait()
     assert not _gone(jobs)
-    assert not (workdir / REFERENCE).exists()
+    return not (workdir / REFERENCE).exists()
+
+
+@pytest.mark.slow
+def test_interrupted_workflow_resumes_to_the_same_results(tiny_study, tmp_path):
+    for attempt in range(ATTEMPTS):
+        workdir = tmp_path / f"interrupted-{attempt}"
+        workdir.mkdir()
+        if _interrupt_twice(workdir):
+            break
+    else:
+        pytest.fail(f"the reference simulation finished before the interrupt in all {ATTEMPTS} attempts:\n"
+                    + _log_tail(workdir))
 
     # 3. Recover as documented: unlock, re-run with --rerun-incomplete.
     assert _snakemake(workdir, "--unlock").wait(timeout=WAIT) == 0
