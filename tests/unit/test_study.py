@@ -368,6 +368,8 @@ def test_levels_run_coarsest_first_and_the_cluster_levels_only_when_asked(scalin
     with_cluster["scaling"]["run_cluster_levels"] = True
     assert Study(with_cluster, "r").levels == [0.008, 0.006, 0.005, 0.004]
     assert not Study(config, "r").has_scaling
+    # a study without levels still parses the scaling rules: nothing to compare with a finest truth
+    assert Study(config, "r").versus_finest() == [] and Study(config, "r").scaling_inputs()["versus_finest"] == []
 
 
 def test_a_level_deforms_its_own_reference_and_compares_with_its_own_truth(scaling_study):
