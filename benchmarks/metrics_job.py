@@ -103,10 +103,10 @@ def table_difference(path: Path, reference: Path) -> str:
     if len(table) < len(expected) and list(table.columns) == list(expected.columns):
         # a lean job (e.g. metrics_finest's --no-motion): the study's rows of the metrics it computes
         keys = [c for c in ("label", "terrain", "frame", "s_bin", "metric", "unit") if c in table.columns]
-        expected = expected[expected["metric"].isin(set(table["metric"]))]
+        kept = set(table["metric"])
+        subset = f" on its metrics, {len(set(expected['metric']) - kept)} of the study's left out"
+        expected = expected[expected["metric"].isin(kept)]
         table, expected = (t.sort_values(keys).reset_index(drop=True) for t in (table, expected))
-        subset = f" on its metrics, {len(set(pd.read_csv(reference, comment='#')['metric']) - set(table['metric']))} " \
-                 "of the study's left out"
     try:
         pd.testing.assert_frame_equal(table, expected, check_exact=True)
     except AssertionError as err:

@@ -151,8 +151,6 @@ def _deposit_volume(positions, values, volume_per_cell, support_radius, origin, 
         k0 = int(np.ceil(cz - reach))
         k1 = int(np.floor(cz + reach))
         ni, nj, nk = i1 - i0 + 1, j1 - j0 + 1, k1 - k0 + 1
-        if ni <= 0 or nj <= 0 or nk <= 0:
-            continue
         for a in range(ni):
             d = (i0 + a - cx) * voxel_size
             offset_x[a] = d * d
