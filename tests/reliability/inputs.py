@@ -8,6 +8,7 @@ test can assert that none of them exists after a failure.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import signal
@@ -185,25 +186,44 @@ def default_interrupt() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+LOG_PIPE_BYTES = 4096  # the smallest pipe Linux allows (one page)
+LOG_READ_BYTES = 512
+
+
 def start_stage(argv: list[str]) -> subprocess.Popen:
-    """``python -m riverstudy.cli -v ARGV`` started in a real process, its log on ``stderr`` (a pipe)."""
+    """``python -m riverstudy.cli -v ARGV`` started in a real process, its log on ``stderr`` (a pipe).
+
+    The pipe holds one page: a stage can log at most ``LOG_PIPE_BYTES`` that the test has not read
+    before its next log line blocks it. A test that stops reading at a marker therefore finds the
+    stage still running, however late the test gets the processor (with the default 64 kB pipe, a
+    starved test read "frame 1" after the stage had finished all its frames, and the signal missed).
+    """
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return subprocess.Popen([sys.executable, "-m", "riverstudy.cli", "-v", *argv], stderr=subprocess.PIPE,
-                            stdout=subprocess.DEVNULL, text=True, env=env, cwd=ROOT, preexec_fn=default_interrupt)
+    process = subprocess.Popen([sys.executable, "-m", "riverstudy.cli", "-v", *argv], stderr=subprocess.PIPE,
+                               stdout=subprocess.DEVNULL, text=True, env=env, cwd=ROOT, preexec_fn=default_interrupt)
+    fcntl.fcntl(process.stderr.fileno(), fcntl.F_SETPIPE_SZ, LOG_PIPE_BYTES)
+    return process
 
 
 def lines_until(process: subprocess.Popen, marker: str, wait: float = 300) -> list[str]:
-    """The lines ``process`` logs up to the first containing ``marker`` (within ``wait`` seconds)."""
-    lines = []
+    """The lines ``process`` logs up to the first containing ``marker`` (within ``wait`` seconds).
+
+    Reads the pipe in small pieces, not through the file object's 8 kB buffer, so that what the
+    stage has logged beyond the marker stays bounded (``start_stage``); ``process.stderr`` can be
+    read on afterwards (its buffer is still empty)."""
+    descriptor = process.stderr.fileno()
     deadline = time.monotonic() + wait
-    for line in process.stderr:
-        lines.append(line)
-        if marker in line:
+    received = b""
+    while marker.encode() not in received or not received.endswith(b"\n"):  # whole lines: no split character
+        assert time.monotonic() < deadline, received.decode(errors="replace")[-3000:]
+        piece = os.read(descriptor, LOG_READ_BYTES)
+        if not piece:
             break
-        assert time.monotonic() < deadline, "".join(lines[-20:])
-    assert any(marker in line for line in lines), "".join(lines[-20:])
-    return lines
+        received += piece
+    text = received.decode(errors="replace")
+    assert marker in text, text[-3000:]
+    return text.splitlines(keepends=True)
 
 
 def copy(path: Path, destination: Path) -> Path:

@@ -202,6 +202,22 @@ def test_a_signal_ends_a_stage_with_one_line_and_no_temporary_file(inputs, tmp_p
     assert_nothing_written(outputs)
 
 
+def test_a_stage_whose_log_is_not_read_waits_so_a_late_signal_still_lands(inputs, tmp_path):
+    """CI's failure: the test, starved of the processor, read method A's "frame 1" after the stage had
+    run all its frames, and the signal found it finished (exit 0). The log pipe of ``start_stage`` is
+    one page, so a stage that logs more than that unread waits for the reader; here the reader sleeps
+    for longer than the whole run takes (about 1.2 s) before it looks."""
+    config = write_config(tmp_path / "fast.yaml", method_a=FAST_A)
+    reference = write_water(tmp_path / "long.h5", load_terrain(inputs.base), 0.008, count=2000, frames=150, seed=3)
+    argv, outputs = field_argv(inputs, tmp_path / "out", config=config, reference=reference)
+    process = start_stage(argv)
+    time.sleep(5.0)
+    stderr = _signal_after_line(process, "method A frame 1/", signal.SIGTERM)
+    assert process.returncode == 128 + signal.SIGTERM, stderr[-3000:]
+    assert "interrupted by SIGTERM" in _one_error_line(stderr, "deform-field")
+    assert_nothing_written(outputs)
+
+
 def test_a_signal_inside_an_hdf5_write_waits_for_its_end(tmp_path):
     """SIGTERM arriving while HDF5 calls back into Python (the guarded writer) is raised after the
     HDF5 call, not inside it (HDF5 would take it for a failed write and crash)."""
