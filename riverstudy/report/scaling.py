@@ -100,6 +100,28 @@ def reference_layers(path, column: float) -> tuple[float, float]:
     return float(np.median(depth)), float(np.percentile(depth, 90))
 
 
+def level_radius(option: str, entry: str, text: str) -> float:
+    """The level radius ``text`` of ``option``'s argument ``entry``: a positive, finite number of metres."""
+    try:
+        radius = float(text)
+    except ValueError:
+        radius = float("nan")
+    if not (np.isfinite(radius) and radius > 0.0):
+        raise StageError(f"{option} {entry!r}: {text!r} is not a radius in metres (a positive number)")
+    return radius
+
+
+def level_arguments(option: str, items: list[str], form: str) -> dict[float, str]:
+    """The ``RADIUS=VALUE`` arguments of ``option`` by level radius; a radius given twice is an error."""
+    named: dict[float, str] = {}
+    for name, value in named_arguments(option, items, form).items():
+        radius = level_radius(option, f"{name}={value}", name)
+        if radius in named:
+            raise StageError(f"{option}: the level {radius:g} m is given twice")
+        named[radius] = value
+    return named
+
+
 def versus_finest_rows(entries: list[str]) -> pd.DataFrame:
     """One row of summary values per ``RADIUS=TABLE`` entry of ``--versus-finest`` (each table read once),
     its level the entry's radius, its method the table's label without terrain and level."""
@@ -107,10 +129,7 @@ def versus_finest_rows(entries: list[str]) -> pd.DataFrame:
     rows = []
     for entry in entries:
         radius, path = split_assignment("--versus-finest", entry, "RADIUS=TABLE")
-        try:
-            level = float(radius)
-        except ValueError:
-            raise StageError(f"--versus-finest {entry!r}: {radius!r} is not a radius in metres") from None
+        level = level_radius("--versus-finest", entry, radius)
         if path not in tables:
             tables[path] = label_metrics(read_table(path, COMPARISON_COLUMNS))
         rows.append(tables[path] | {"method": method_name(tables[path]["label"]), LEVEL_COLUMN: level})
@@ -307,8 +326,9 @@ def _stages(specs: list[str], particles_of) -> pd.DataFrame:
         if len(parts) != 4 or not all(parts):
             raise StageError(f"--stage {spec!r}: expected KIND|RADIUS|BENCHMARK|DIAGNOSTICS")
         kind, radius, benchmark, diagnostics = parts
+        level = level_radius("--stage", spec, radius)
         cost = read_benchmark(benchmark)
-        rows.append({"kind": kind, LEVEL_COLUMN: float(radius), "particles": particles_of(diagnostics),
+        rows.append({"kind": kind, LEVEL_COLUMN: level, "particles": particles_of(diagnostics),
                      "wall_time_s": cost.wall_time, "max_rss_mb": cost.max_rss, "benchmark": benchmark})
     return pd.DataFrame(rows, columns=["kind", LEVEL_COLUMN, "particles", "wall_time_s", "max_rss_mb", "benchmark"])
 
@@ -324,8 +344,8 @@ def run(args: argparse.Namespace) -> None:
             counts[path] = particle_count(path)
         return counts[path]
 
-    particles = {float(r): particles_of(path) for r, path in
-                 named_arguments("--level-particles", args.level_particles, "RADIUS=DIAGNOSTICS").items()}
+    particles = {r: particles_of(path) for r, path in
+                 level_arguments("--level-particles", args.level_particles, "RADIUS=DIAGNOSTICS").items()}
     summaries = pd.concat([read_summary(path, LEVEL_SUMMARY_COLUMNS) for path in args.levels], ignore_index=True)
     summaries[LEVEL_COLUMN] = summaries[LEVEL_COLUMN].astype(float)
     unknown = sorted(set(summaries[LEVEL_COLUMN]) - set(particles))
@@ -335,8 +355,8 @@ def run(args: argparse.Namespace) -> None:
     versus = versus_finest_rows(args.versus_finest)
 
     scaling = scaling_rows(summaries, versus, particles, config["terrain"]["channel_width"])
-    layers = {float(r): reference_layers(path, scaling_config["layer_column"]) for r, path in
-              named_arguments("--level-reference", args.level_reference, "RADIUS=RUN").items()}
+    layers = {r: reference_layers(path, scaling_config["layer_column"]) for r, path in
+              level_arguments("--level-reference", args.level_reference, "RADIUS=RUN").items()}
     convergence = convergence_rows(summaries, versus, particles, finest, own, scaling_config["converged_multiple"],
                                    layers)
     orders = order_rows(convergence)

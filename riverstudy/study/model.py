@@ -3,6 +3,8 @@ and what each label costs, from the validated config (the workflow's rules call 
 
 from __future__ import annotations
 
+import functools
+
 import json
 from pathlib import Path
 
@@ -367,6 +369,7 @@ class Study:
                 stages.append(("metrics", self.benchmark_path("metrics", f"{d}/{stem}"), self.truth_run(d, stem=stem)))
         return stages
 
+    @functools.cached_property
     def versus_finest(self) -> list[tuple[float, Path]]:
         """(level, table) of every label of every level (and each coarser level's ground truth) against
         the finest ground truth. A label whose run is the same at every level (the low- and medium-res
@@ -385,7 +388,7 @@ class Study:
         benchmarks with the run each is fitted against ('KIND|LEVEL|BENCHMARK|DIAGNOSTICS')."""
         summaries = [str(self.level_summary(r)) for r in self.levels]
         particles = [f"{self.level_name(r)}={self.level_reference(r).with_suffix('.csv')}" for r in self.levels]
-        finest = [f"{self.level_name(r)}={table}" for r, table in self.versus_finest()]
+        finest = [f"{self.level_name(r)}={table}" for r, table in self.versus_finest]
         stages = [f"'{kind}|{self.level_name(r)}|{bench}|{run.with_suffix('.csv')}'"
                   for r in self.levels for kind, bench, run in self.level_stages(r)]
         references = [f"{self.level_name(r)}={self.level_reference(r)}" for r in self.levels]
@@ -396,7 +399,7 @@ class Study:
         stages = [(bench, run) for r in self.levels for _, bench, run in self.level_stages(r)]
         return {
             "summaries": [str(self.level_summary(r)) for r in self.levels],
-            "versus_finest": list(dict.fromkeys(str(table) for _, table in self.versus_finest())),
+            "versus_finest": list(dict.fromkeys(str(table) for _, table in self.versus_finest)),
             "references": [str(self.level_reference(r)) for r in self.levels],
             "benchmarks": sorted({str(bench) for bench, _ in stages}),
             "diagnostics": sorted({str(run.with_suffix(".csv")) for _, run in stages}

@@ -8,7 +8,7 @@ import pytest
 from scipy.optimize import brentq
 
 from riverstudy.report.scaling import (RESIMULATION, convergence_rows, cost_rows, crossover_rows, method_name,
-                                       order_rows, projected_level_rows, versus_finest_rows)
+                                       level_arguments, order_rows, projected_level_rows, versus_finest_rows)
 from riverstudy.stage import StageError
 
 LEVELS = [0.0075, 0.005, 0.00375, 0.0025]
@@ -61,6 +61,22 @@ def test_versus_finest_entries_give_each_level_its_row_and_a_shared_table_stands
         versus_finest_rows([f"fine={low}"])
     with pytest.raises(StageError, match="RADIUS=TABLE"):
         versus_finest_rows([str(low)])
+
+
+@pytest.mark.parametrize("text", ["fine", "-0.005", "0", "nan", "inf"])
+def test_a_level_that_is_not_a_positive_radius_is_refused_naming_the_option_and_the_value(tmp_path, text):
+    low = _comparison(tmp_path / "low.csv", "bend/low-res@high_radius~0.0025", 0.004)
+    with pytest.raises(StageError, match=f"--versus-finest '{text}=.*': '{text}' is not a radius in metres"):
+        versus_finest_rows([f"{text}={low}"])
+    with pytest.raises(StageError, match=f"--level-particles '{text}=run.csv': '{text}' is not a radius"):
+        level_arguments("--level-particles", [f"{text}=run.csv"], "RADIUS=DIAGNOSTICS")
+
+
+def test_level_arguments_are_keyed_by_radius_and_one_level_twice_is_refused():
+    assert level_arguments("--level-reference", ["0.005=a.h5", "0.0025=b.h5"], "RADIUS=RUN") == {0.005: "a.h5",
+                                                                                                 0.0025: "b.h5"}
+    with pytest.raises(StageError, match="the level 0.005 m is given twice"):
+        level_arguments("--level-reference", ["0.005=a.h5", "5e-3=b.h5"], "RADIUS=RUN")
 
 
 def test_result_fits_recover_the_laws_and_the_crossover_matches_brute_force():

@@ -369,7 +369,7 @@ def test_levels_run_coarsest_first_and_the_cluster_levels_only_when_asked(scalin
     assert Study(with_cluster, "r").levels == [0.008, 0.006, 0.005, 0.004]
     assert not Study(config, "r").has_scaling
     # a study without levels still parses the scaling rules: nothing to compare with a finest truth
-    assert Study(config, "r").versus_finest() == [] and Study(config, "r").scaling_inputs()["versus_finest"] == []
+    assert Study(config, "r").versus_finest == [] and Study(config, "r").scaling_inputs()["versus_finest"] == []
 
 
 def test_a_level_deforms_its_own_reference_and_compares_with_its_own_truth(scaling_study):
@@ -420,7 +420,7 @@ def test_every_label_and_each_coarser_truth_is_compared_with_the_finest_truth(sc
     assert len(inputs["summaries"]) == 3 and all("metrics" in p for p in inputs["versus_finest"])
     # the baselines' runs do not depend on the level: each coarser level's entry is the finest level's own
     # comparison, and no job compares the same run with the finest truth again
-    entries = s.versus_finest()
+    entries = s.versus_finest
     assert len(entries) == sum(len(s.finest_comparisons(r)) for r in s.levels)
     for base in s.baselines:
         tables = {r: t for r, t in entries if t.stem.startswith(base) and t.parent.name == d}
