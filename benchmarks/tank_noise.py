@@ -4,9 +4,9 @@ Settles ``simulation.scenes.tank`` once with the default settings (``tank_scene`
 pickle in ``--cache``, the settling is the slow part), then runs each variant for
 ``--duration`` s from that same settled water, so the variants differ only in the solver.
 ``--set key=value`` overrides ``simulation.key`` for the run (not the settling);
-``--warm-start-everywhere`` replaces ``riverstudy.sph.dfsph.jacobi_solve`` by a copy whose
-warm start applies the stored stiffness to every particle, not only to those compressed at
-the start of the solve (an experiment, not a setting). After every step it records the RMS
+``--warm-start-everywhere`` is ``--set warm_start_compressed_only=false``: the warm start
+applies the stored stiffness to every particle, not only to those compressed at the start of
+the solve. After every step it records the RMS
 speed in per cent of sqrt(2 g d) of all particles and of three groups, fixed by their
 settled positions (the water barely moves): ``top`` (within one spacing of the top particle),
 ``wall`` (the layer next to a wall or the floor, below the top) and ``interior`` (the rest),
@@ -59,40 +59,6 @@ def settled_tank(cache: Path, simulation: dict):
     return scene
 
 
-def warm_start_everywhere() -> None:
-    """Patch the solver's Jacobi solve: the warm start for every particle (the experiment)."""
-    import riverstudy.sph.solver as solver
-    from riverstudy.sph import dfsph
-
-    def jacobi_solve(mode, velocities, density, alpha, pair_gradients, boundary_gradient, fluid_offsets,
-                     fluid_indices, neighbour_counts, min_neighbours, dt, tolerance, min_iterations,
-                     max_iterations, kappa_total, warm_start):
-        n = velocities.shape[0]
-        kappa = np.empty(n)
-        store = dt * dt if mode == dfsph.DENSITY else dt
-        previous = kappa_total / store
-        kappa_total[:] = 0.0
-        error, largest = dfsph.solver_error(velocities, density, alpha, pair_gradients, boundary_gradient,
-                                            fluid_offsets, fluid_indices, neighbour_counts, min_neighbours, dt,
-                                            mode, kappa)
-        if warm_start > 0.0:
-            limit = (dfsph.WARM_START_LIMIT_DENSITY / (dt * dt) if mode == dfsph.DENSITY
-                     else dfsph.WARM_START_LIMIT_DIVERGENCE / dt)
-            kappa = warm_start * np.minimum(previous, limit)  # the only change: no "still compressed" mask
-        iterations = 0
-        while (error > tolerance or iterations < min_iterations) and iterations < max_iterations:
-            dfsph.apply_pressure(velocities, kappa, kappa_total, pair_gradients, boundary_gradient, fluid_offsets,
-                                 fluid_indices, dt)
-            error, largest = dfsph.solver_error(velocities, density, alpha, pair_gradients, boundary_gradient,
-                                                fluid_offsets, fluid_indices, neighbour_counts, min_neighbours, dt,
-                                                mode, kappa)
-            iterations += 1
-        kappa_total *= store
-        return dfsph.SolveResult(iterations, float(error), float(largest), bool(error <= tolerance))
-
-    solver.jacobi_solve = jacobi_solve
-
-
 def count_masked_warm_starts(run, groups: dict[str, np.ndarray], counts: list) -> None:
     """Wrap the solver's Jacobi solve: before each constant-density solve, append the fraction of
     particles (all and per group) that hold a stored stiffness but are not compressed at the
@@ -109,7 +75,7 @@ def count_masked_warm_starts(run, groups: dict[str, np.ndarray], counts: list) -
             dfsph.solver_error(velocities, density, alpha, pair_gradients, boundary_gradient, fluid_offsets,
                                fluid_indices, neighbour_counts, min_neighbours, dt, mode, kappa)
             masked = np.empty(len(velocities), dtype=bool)
-            masked[run.ids] = (kappa <= 0.0) & (rest[-2] > 0.0)  # rest[-2]: the stored stiffness
+            masked[run.ids] = (kappa <= 0.0) & (rest[3] > 0.0)  # rest[3]: the stored stiffness (after tolerance, min and max iterations)
             counts.append([run.time, masked.mean(), *(masked[g].mean() for g in groups.values())])
         return solve(mode, velocities, density, alpha, pair_gradients, boundary_gradient, fluid_offsets,
                      fluid_indices, neighbour_counts, min_neighbours, dt, *rest)
@@ -139,12 +105,11 @@ def main() -> None:
     from riverstudy.sph.kernels import spacing_of
     from riverstudy.sph.solver import Simulation, SolverSettings
 
-    simulation = simulation_config(args.set, args.duration, 10.0)
+    overrides = args.set + (["warm_start_compressed_only=false"] if args.warm_start_everywhere else [])
+    simulation = simulation_config(overrides, args.duration, 10.0)
     tank = simulation["scenes"]["tank"]
     scene = settled_tank(Path(args.cache), simulation_config([], args.duration, 10.0))
     scene = dataclasses.replace(scene, frames=tank["frames"], frame_rate=tank["frame_rate"])
-    if args.warm_start_everywhere:
-        warm_start_everywhere()
     run = Simulation(scene, SolverSettings.from_config(simulation))
     groups = particle_groups(scene.fluid_positions, tank["box"], tank["particle_radius"],
                              spacing_of(tank["particle_radius"]))

@@ -219,13 +219,15 @@ class SolveResult:
 
 def jacobi_solve(mode: int, velocities, density, alpha, pair_gradients, boundary_gradient, fluid_offsets,
                  fluid_indices, neighbour_counts, min_neighbours: int, dt: float, tolerance: float,
-                 min_iterations: int, max_iterations: int, kappa_total, warm_start: float) -> SolveResult:
+                 min_iterations: int, max_iterations: int, kappa_total, warm_start: float,
+                 warm_start_compressed_only: bool = True) -> SolveResult:
     """One DFSPH solve (constant density or divergence-free) on ``velocities`` in place.
 
     ``kappa_total`` carries the summed stiffness between steps, stored time-step free
     (kappa dt^2 for the density solve, kappa dt for the divergence solve, as in SPlisHSPlasH);
     on entry it holds the previous step's value, a ``warm_start`` fraction of which is the
-    first Jacobi iterate where the particle is still compressed; on exit it holds this
+    first Jacobi iterate where the particle is still compressed (everywhere without
+    ``warm_start_compressed_only``, the experiment of benchmarks/tank_noise.py); on exit it holds this
     step's total. Iterations count pressure applications (one neighbour pass each for the
     pressure update and the error).
     """
@@ -240,7 +242,8 @@ def jacobi_solve(mode: int, velocities, density, alpha, pair_gradients, boundary
         # Stiffness never falls within a solve, so a warm start left over from a violent
         # step would stay applied: cap it as SPlisHSPlasH does (its limits, in its units).
         limit = WARM_START_LIMIT_DENSITY / (dt * dt) if mode == DENSITY else WARM_START_LIMIT_DIVERGENCE / dt
-        kappa = np.where(kappa > 0.0, warm_start * np.minimum(previous, limit), 0.0)
+        start = warm_start * np.minimum(previous, limit)
+        kappa = np.where(kappa > 0.0, start, 0.0) if warm_start_compressed_only else start
     iterations = 0
     while (error > tolerance or iterations < min_iterations) and iterations < max_iterations:
         apply_pressure(velocities, kappa, kappa_total, pair_gradients, boundary_gradient, fluid_offsets,

@@ -64,6 +64,7 @@ class SolverSettings:
     divergence_max_iterations: int
     divergence_min_neighbours: int
     warm_start: float
+    warm_start_compressed_only: bool
     cfl: float
     dt_min: float
     dt_max: float
@@ -88,6 +89,7 @@ class SolverSettings:
             divergence_min_iterations=int(s["divergence_min_iterations"]),
             divergence_max_iterations=int(s["divergence_max_iterations"]),
             divergence_min_neighbours=int(s["divergence_min_neighbours"]), warm_start=float(s["warm_start"]),
+            warm_start_compressed_only=bool(s["warm_start_compressed_only"]),
             cfl=float(s["cfl"]), dt_min=float(s["dt_min"]), dt_max=float(s["dt_max"]),
             viscosity=float(s["viscosity"]), max_speed=float(s["max_speed"]),
             max_unconverged_steps=int(s["max_unconverged_steps"]), reorder_every=int(s["reorder_every"]),
@@ -273,11 +275,12 @@ class Simulation:
             return jacobi_solve(DENSITY, self.velocities, self.density, self.alpha, self.pair_gradients,
                                 self.boundary_gradient, self.fluid_offsets, self.fluid_indices, self.neighbour_counts,
                                 0, dt, s.density_tolerance, s.min_iterations, s.max_iterations, self.kappa_density,
-                                s.warm_start)
+                                s.warm_start, s.warm_start_compressed_only)
         return jacobi_solve(DIVERGENCE, self.velocities, self.density, self.alpha, self.pair_gradients,
                             self.boundary_gradient, self.fluid_offsets, self.fluid_indices, self.neighbour_counts,
                             s.divergence_min_neighbours, dt, s.divergence_tolerance, s.divergence_min_iterations,
-                            s.divergence_max_iterations, self.kappa_divergence, s.warm_start)
+                            s.divergence_max_iterations, self.kappa_divergence, s.warm_start,
+                            s.warm_start_compressed_only)
 
     def _step_size(self, until: float) -> float:
         s = self.settings

@@ -57,3 +57,23 @@ def test_fused_density_factor_equals_brute_force_and_the_shared_density():
     np.testing.assert_allclose(alpha, expected_alpha, rtol=1e-9)
     assert np.all(pairs[fo[0]:fo[1]][fi[fo[0]:fo[1]] == 1] == 0.0)  # the coincident pair
     assert (alpha > 0).mean() > 0.5
+
+
+def test_the_warm_start_goes_to_compressed_particles_only_unless_asked_for_everywhere():
+    """Two lone particles (no neighbours) with a stored stiffness: one compressed (density 1.01), one
+    at rest density. One Jacobi iteration applies the first iterate, so what the solve returns as
+    this step's stiffness is that iterate: the stored one times ``warm_start`` where the particle is
+    compressed, and, without ``warm_start_compressed_only``, also where it is not."""
+    from riverstudy.sph.dfsph import DENSITY, jacobi_solve
+
+    dt, warm_start = 0.004, 0.5
+    stored = np.array([2e-6, 3e-6])  # kappa dt^2, below SPlisHSPlasH's cap
+    returned = {}
+    for compressed_only in (True, False):
+        kappa_total = stored.copy()
+        jacobi_solve(DENSITY, np.zeros((2, 3)), np.array([1.01, 1.0]), np.ones(2), np.empty((0, 3)),
+                     np.zeros((2, 3)), np.zeros(3, dtype=np.int64), np.empty(0, dtype=np.int32),
+                     np.zeros(2, dtype=np.int64), 0, dt, 1.0, 1, 1, kappa_total, warm_start, compressed_only)
+        returned[compressed_only] = kappa_total
+    np.testing.assert_allclose(returned[True], [warm_start * stored[0], 0.0], rtol=1e-12)
+    np.testing.assert_allclose(returned[False], warm_start * stored, rtol=1e-12)

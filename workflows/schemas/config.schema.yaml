@@ -197,6 +197,7 @@ properties:
       divergence_max_iterations: {type: integer, minimum: 1, maximum: 100000, default: 100}
       divergence_min_neighbours: {type: integer, minimum: 0, maximum: 100000, default: 20, description: "particles with fewer fluid+boundary neighbours are left out of the divergence solve (free surface)"}
       warm_start: {type: number, minimum: 0, maximum: 1, default: 0.5, description: "fraction of the previous step's stiffness used as the first Jacobi iterate (0 = cold start)"}
+      warm_start_compressed_only: {type: boolean, default: true, description: "the warm start only where a particle is compressed at the start of the solve, as SPlisHSPlasH does; false: everywhere (benchmarks/tank_noise.py: lowers the resting tank's noise, costs pressure iterations, and the solve stops converging at density_tolerance 1e-4)"}
       max_step_displacement: {type: number, exclusiveMinimum: 0, default: 1.0, description: "a particle moving farther than this many particle spacings in one step stops the run as unstable (time step far too large)"}
       max_escape_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.02, description: "more than this fraction of the particles leaving the domain in one step stops the run as unstable (water tunnelling through walls)"}
       max_unconverged_steps: {type: integer, minimum: 1, maximum: 1000000, default: 20, description: "a pressure solve missing its tolerance this many steps in a row stops the run as unstable"}
