@@ -343,3 +343,58 @@ def test_coarser_transport_bins_still_give_back_an_identical_target_exactly(cell
     assert not field.any()
     np.testing.assert_array_equal(carried.positions, positions)
     np.testing.assert_array_equal(carried.velocities, velocities)
+
+
+def trapezoid_water(radius: float, half_bottom: float, bank_slope: float, depth: float = 0.06,
+                    length: float = 0.8) -> np.ndarray:
+    """Water in a straight channel with sloping banks: |y| < half_bottom + bank_slope z, on the
+    cubic lattice of spacing 2 r (thin water at the edges, as over a river's banks)."""
+    points = block_lattice(np.array([0.0, -0.5, 0.0]), np.array([length, 0.5, depth]), radius)
+    return points[np.abs(points[:, 1]) < half_bottom + bank_slope * points[:, 2]]
+
+
+def lateral_extent(points: np.ndarray) -> float:
+    return float(np.percentile(points[:, 1], 97.5) - np.percentile(points[:, 1], 2.5))
+
+
+def test_further_passes_take_back_the_narrowing_of_a_barycentric_map_at_shallow_edges():
+    """The reference's channel is narrow with steep banks, the target's wide with shallow ones (the
+    water at its edges a wedge a few particles thick). One plan's barycentric map pulls the split
+    edge bins in: the carried water is narrower than the target's shape sampled at the reference's
+    resolution; carrying it onto the target twice more takes back at least 40 % of the gap."""
+    high, low = 0.005, 0.01
+    reference = trapezoid_water(high, 0.06, 1.5)
+    target = trapezoid_water(low, 0.05, 3.0)
+    ideal = lateral_extent(trapezoid_water(high, 0.05, 3.0))
+    gaps, stats = {}, {}
+    for passes in (1, 3):
+        carried, _, stats[passes] = transfer(reference, np.zeros_like(reference), high, target, np.zeros_like(target),
+                                             low, settings(passes=passes, cell=1.5, map_cells=1))
+        gaps[passes] = 1.0 - lateral_extent(carried.positions) / ideal
+    assert gaps[1] > 0.03, gaps
+    assert 0.0 <= gaps[3] < 0.6 * gaps[1], gaps
+    assert "passes" not in stats[1] and len(stats[3]["passes"]) == 2
+    assert all(p["bins"][1] == stats[3]["bins"][1] for p in stats[3]["passes"])  # the same target every pass
+
+
+def test_several_passes_give_back_an_identical_target_exactly_and_still_recover_a_rigid_motion():
+    rng = np.random.default_rng(4)
+    reference = water(HIGH, jitter=0.002, rng=rng)
+    velocities = flow(reference)
+    same, field, _ = transfer(reference, velocities, HIGH, reference, velocities, HIGH, settings(passes=3))
+    assert not np.any(field)
+    np.testing.assert_array_equal(same.positions, reference)
+    np.testing.assert_array_equal(same.velocities, velocities)
+
+    reference = water(HIGH)
+    centre = reference.mean(axis=0)
+    rotation, shift = rotation_z(np.radians(4.0)), np.array([0.06, 0.05, 0.01])
+
+    def rigid(points):
+        return (points - centre) @ rotation.T + centre + shift
+
+    target = rigid(water(LOW))
+    carried, _, _ = transfer(reference, flow(reference), HIGH, target, np.zeros_like(target), LOW, settings(passes=3))
+    distance = np.linalg.norm(carried.positions - rigid(reference), axis=1)
+    assert np.median(distance) < 0.35 * spacing_of(LOW), np.median(distance)
+    assert np.percentile(distance, 90) < 0.6 * spacing_of(LOW), np.percentile(distance, 90)

@@ -78,6 +78,7 @@ class TransferSettings:
     max_iterations: int  # entropic only: Sinkhorn iterations at most
     tolerance: float  # entropic only: Sinkhorn stop threshold
     plan_stride: int  # a plan every this many frames (and the last)
+    passes: int  # transports per plan frame: the carried water carried onto the target again, passes - 1 times
     time_sigma: float  # Gaussian width of the local-linear fit in time over the plans' fields, in frames
     space_sigma: float  # Gaussian width of each plan's field's smoothing, in map lattice nodes
     path_sigma: float  # Gaussian width of the local-linear fit of each particle's displacement along its path, in frames
@@ -97,7 +98,7 @@ class TransferSettings:
             cell=float(m["cell"]), map_cells=int(m["map_cells"]), lattice_padding=float(m["lattice_padding"]), solver=m["solver"],
             blur=float(m["blur"]), mass_relaxation=None if relaxation is None else float(relaxation),
             max_iterations=int(m["max_iterations"]), tolerance=float(m["tolerance"]),
-            plan_stride=int(m["plan_stride"]), time_sigma=float(m["time_sigma"]),
+            plan_stride=int(m["plan_stride"]), passes=int(m["passes"]), time_sigma=float(m["time_sigma"]),
             space_sigma=float(m["space_sigma"]), path_sigma=float(m["path_sigma"]), velocity_split=float(m["velocity_split"]),
             map_tolerance=None if m["map_tolerance"] is None else float(m["map_tolerance"]),
             laplace_solver=method_a["solver"], cg_preconditioner=method_a["cg_preconditioner"],
@@ -265,7 +266,36 @@ def frame_field(lattice: Lattice, reference_positions: np.ndarray, reference_rad
                  len(reference) * len(target) * PLAN_PAIR_BYTES, memory_budget_mb, "raise method_c.cell")
     displacement, stats = bin_displacements(reference, target, bins_lattice.spacing, settings)
     field, laplace_stats = displacement_field(lattice, reference, displacement, settings)
+    if settings.passes > 1:
+        field, laplace_stats, stats["passes"] = further_passes(lattice, bins_lattice, reference, field,
+                                                               reference_positions, reference_radius, target, settings)
     return smooth_in_space(field, settings.space_sigma), dict(stats, laplace=laplace_stats)
+
+
+def further_passes(lattice: Lattice, bins_lattice: Lattice, reference: Bins, field: np.ndarray,
+                   reference_positions: np.ndarray, reference_radius: float, target: Bins,
+                   settings: TransferSettings) -> tuple[np.ndarray, dict, list[dict]]:
+    """Passes 2 to ``settings.passes`` of one plan frame: the water the first pass's ``field`` carried
+    is binned and carried onto ``target`` again, each time by a new plan and map. A barycentric map
+    pulls a bin whose water the plan splits between several target bins to the mean of them, which
+    narrows the water where the plan splits most, at its shallow edges (benchmarks/README.md, "Why
+    method C's water is narrower"); each pass takes back part of what the one before pulled in. The
+    result is one field again: the reference bins followed through every pass (each moved by each
+    pass's field at its position), their summed displacements the constraints of one map on
+    ``lattice``, so the fit in time and along the paths works on it as on a single pass's field.
+    Returns the field, its map's statistics and each further pass's plan statistics."""
+    positions = np.asarray(reference_positions, dtype=np.float64) + interpolate(field, lattice, reference_positions)[0]
+    followed = reference.centroids + interpolate(field, lattice, reference.centroids)[0]
+    passes = []
+    for _ in range(settings.passes - 1):
+        carried = bin_particles(bins_lattice, positions, reference_radius)
+        displacement, stats = bin_displacements(carried, target, bins_lattice.spacing, settings)
+        step, _ = displacement_field(lattice, carried, displacement, settings)
+        positions = positions + interpolate(step, lattice, positions)[0]
+        followed = followed + interpolate(step, lattice, followed)[0]
+        passes.append({key: stats[key] for key in ("cost", "bins") if key in stats})
+    field, laplace_stats = displacement_field(lattice, reference, followed - reference.centroids, settings)
+    return field, laplace_stats, passes
 
 
 # the spatial Gaussian is cut at this many sigma (scipy's default)
