@@ -11,7 +11,6 @@ from __future__ import annotations
 import fcntl
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -26,6 +25,7 @@ from riverstudy.config import load_config
 from riverstudy.io.particles import ParticleSequenceWriter
 from riverstudy.terrain.from_config import terrain_from_config
 from riverstudy.terrain.generate import RiverTerrain
+from tests.workflow.helpers import default_interrupt
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "workflows" / "config" / "tiny.yaml"
@@ -177,13 +177,6 @@ def run_cli(argv: list[str], timeout: float = 300) -> subprocess.CompletedProces
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     return subprocess.run([sys.executable, "-m", "riverstudy.cli", *argv], capture_output=True, text=True,
                           env=env, timeout=timeout, cwd=ROOT)
-
-
-def default_interrupt() -> None:
-    """A child's SIGINT back at its default (``preexec_fn``): a test run started in the background
-    (``.ci/run &``, ``nohup``) inherits SIGINT ignored, and a stage keeps an ignored SIGINT ignored,
-    as a background job should, so the signal tests would find Ctrl-C ignored."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 LOG_PIPE_BYTES = 4096  # the smallest pipe Linux allows (one page)

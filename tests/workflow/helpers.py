@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -12,6 +13,14 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[2]
 SNAKEFILE = ROOT / "Snakefile"
+
+
+def default_interrupt() -> None:
+    """A child's SIGINT back at its default (``preexec_fn``): a test run started in the background
+    (``.ci/run &``, ``nohup``) inherits SIGINT ignored, and a stage or Snakemake keeps an ignored SIGINT
+    ignored, as a background job should, so a test's Ctrl-C would be ignored (the SLURM test's
+    Snakemake then never stopped)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def snakemake_env(**extra: str) -> dict:

@@ -47,7 +47,7 @@ from pathlib import Path
 import pytest
 
 from riverstudy.config import load_config
-from tests.workflow.helpers import ROOT, SNAKEFILE, assert_same_tables, snakemake_env
+from tests.workflow.helpers import ROOT, SNAKEFILE, assert_same_tables, default_interrupt, snakemake_env
 
 pytestmark = [pytest.mark.slurm, pytest.mark.slow]
 
@@ -210,9 +210,10 @@ class Snakemake:
         env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
         log_path = workdir / f"snakemake-{len(list(workdir.glob('snakemake-*.log'))) + 1}.log"
         with open(log_path, "w") as log:
-            # its own session, as in a terminal: Ctrl-C (SIGINT to the group) reaches Snakemake only
+            # its own session, as in a terminal: Ctrl-C (SIGINT to the group) reaches Snakemake only;
+            # SIGINT at its default, whether or not this test run was started in the background
             process = subprocess.Popen(command, cwd=workdir, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                       start_new_session=True)
+                                       start_new_session=True, preexec_fn=default_interrupt)
         return cls(process, log_path)
 
     def log(self) -> str:
