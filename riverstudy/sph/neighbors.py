@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange  # get_num_threads: called from Python (a kernel calling it cannot be cached)
 
 
 @dataclass(frozen=True)
@@ -227,34 +227,46 @@ class NeighbourSearch:
                 break
             self.capacity = int(largest * 1.25) + 8
         if mirrored:
-            return _mirror(self._table, counts)
+            return _mirror(self._table, counts, get_num_threads())
         np.cumsum(counts, out=offsets[1:])
         return offsets, _compact(self._table, counts, offsets)
 
 
-@njit(cache=True)
-def _mirror(table, upper_counts):
+@njit(cache=True, parallel=True)
+def _mirror(table, upper_counts, threads):
     # Full CSR lists from each point's neighbours of higher index (table rows, increasing):
-    # point i's list is its lower neighbours j < i, then its upper ones. Serial, so the lower
-    # parts fill in increasing order (and the same for any thread count).
+    # point i's list is its lower neighbours j < i, then its upper ones. The rows are split into
+    # one block per thread; each block counts, then writes, the lower entries it gives every point
+    # into that point's own slice of its lower part, the blocks' slices in block order, so every
+    # lower part comes out in increasing order: the lists of a serial mirror, for any thread count.
     n = upper_counts.shape[0]
+    blocks = max(min(threads, n), 1)
+    first = np.empty(blocks + 1, dtype=np.int64)
+    for b in range(blocks + 1):
+        first[b] = (n * b) // blocks
+    cursor = np.zeros((blocks, n), dtype=np.int64)  # per block: lower entries it gives each point
+    for b in prange(blocks):
+        for i in range(first[b], first[b + 1]):
+            for t in range(upper_counts[i]):
+                cursor[b, table[i, t]] += 1
     lower_counts = np.zeros(n, dtype=np.int64)
-    for i in range(n):
-        for t in range(upper_counts[i]):
-            lower_counts[table[i, t]] += 1
     offsets = np.empty(n + 1, dtype=np.int64)
     offsets[0] = 0
-    for i in range(n):
-        offsets[i + 1] = offsets[i] + lower_counts[i] + upper_counts[i]
+    for j in range(n):
+        for b in range(blocks):  # each block's count becomes where its slice starts
+            count = cursor[b, j]
+            cursor[b, j] = lower_counts[j]
+            lower_counts[j] += count
+        offsets[j + 1] = offsets[j] + lower_counts[j] + upper_counts[j]
     indices = np.empty(offsets[n], dtype=np.int32)
-    cursor = offsets[:n].copy()  # next free slot of each lower part
-    for i in range(n):
-        upper = offsets[i] + lower_counts[i]
-        for t in range(upper_counts[i]):
-            j = table[i, t]
-            indices[upper + t] = j
-            indices[cursor[j]] = i
-            cursor[j] += 1
+    for b in prange(blocks):
+        for i in range(first[b], first[b + 1]):
+            upper = offsets[i] + lower_counts[i]
+            for t in range(upper_counts[i]):
+                j = table[i, t]
+                indices[upper + t] = j
+                indices[offsets[j] + cursor[b, j]] = i
+                cursor[b, j] += 1
     return offsets, indices
 
 

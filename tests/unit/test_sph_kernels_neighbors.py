@@ -167,3 +167,37 @@ def test_cell_ordered_search_equals_brute_force_with_points_outside_the_grid(cel
     offsets, indices = stored.neighbours(ordered, SUPPORT, search)
     assert [set(stored.order[sorted(lst)].tolist()) for lst in _lists(offsets, indices)] == \
         _brute(ordered, samples, SUPPORT, False)
+
+
+def test_the_mirror_builds_the_same_full_lists_on_one_thread_and_on_several():
+    """``_mirror`` splits the rows into one block per thread; every list must still be each point's
+    lower neighbours, then its upper ones, each part in increasing order, whatever the thread count
+    (the serial mirror's lists, built here in Python)."""
+    import numba
+
+    from riverstudy.sph.neighbors import _mirror
+
+    rng = np.random.default_rng(12)
+    n = 1501  # not a multiple of the thread count
+    counts = rng.integers(0, 6, n)
+    counts[-1] = 0  # the last point has no neighbour of higher index
+    table = np.zeros((n, 7), dtype=np.int32)
+    upper = []
+    for i in range(n):
+        choice = np.sort(rng.choice(np.arange(i + 1, n), size=min(counts[i], n - i - 1), replace=False)) if i < n - 1 else []
+        counts[i] = len(choice)
+        table[i, :len(choice)] = choice
+        upper.append(list(choice))
+    lower = [[] for _ in range(n)]
+    for i in range(n):
+        for j in upper[i]:
+            lower[j].append(i)
+    expected = [lower[i] + upper[i] for i in range(n)]
+    previous = numba.get_num_threads()
+    try:
+        for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS), numba.config.NUMBA_NUM_THREADS}):
+            numba.set_num_threads(threads)
+            offsets, indices = _mirror(table, counts.astype(np.int64), numba.get_num_threads())
+            assert [indices[offsets[i]:offsets[i + 1]].tolist() for i in range(n)] == expected, threads
+    finally:
+        numba.set_num_threads(previous)
