@@ -4,7 +4,6 @@ and what each label costs, from the validated config (the workflow's rules call 
 from __future__ import annotations
 
 import functools
-
 import json
 from pathlib import Path
 

@@ -29,9 +29,9 @@ import pytest
 from riverstudy.cli import main
 from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.terrain.generate import load_terrain
-from tests.reliability.inputs import (TINY, default_interrupt, field_argv, lines_until, simulate_argv, start_stage,
-                                      write_config, write_water)
-from tests.workflow.helpers import SNAKEFILE, snakemake_env
+from tests.reliability.inputs import (TINY, field_argv, lines_until, simulate_argv, start_stage, write_config,
+                                      write_water)
+from tests.workflow.helpers import SNAKEFILE, default_interrupt, snakemake_env
 
 WAIT = 300  # seconds: generous, the machine is shared
 
