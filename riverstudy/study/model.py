@@ -12,7 +12,7 @@ from riverstudy.study.names import (METHOD_STEMS, core_stem, display, floor_pair
                                     label_of, method_of, method_stem, replicate_stem, split_replicate, split_variant,
                                     variant)
 from riverstudy.study.sweeps import LEVEL_KEY as HIGH_RADIUS
-from riverstudy.study.sweeps import point_deformation, variant_values
+from riverstudy.study.sweeps import SWEPT_KEYS, point_deformation, variant_values
 
 # Benchmarks of the stages a label's cost is made of: rule name -> prefix of its readable name
 SIMULATE, FIELD, PCA, TRANSFER = "simulate", "deform_field", "deform_pca", "deform_transfer"
@@ -119,6 +119,21 @@ class Study:
         """A method stage depends on its section; its corrected variant also on what the correction reads."""
         extra = ("simulation", "correction", "metrics") if is_corrected(stem) else ()
         return self.config_hash("study", section, *extra)
+
+    def simulation_priority(self, resolution: str) -> float:
+        """Snakemake priority of a simulation: its expected cost relative to a run at the coarsest radius.
+
+        A run's cost grows as N x steps ~ r^-4, so the finest runs get the highest priority and
+        start first (longest job first). With one thread per job and several jobs side by side
+        (the scaling study) this keeps the longest runs off the end of the study, where they
+        would run alone on one core. ``resolution`` is the rule's wildcard ('low', 'high',
+        'high@high_radius=0.0025', 'low@target_radius=0.03').
+        """
+        base, values = split_variant(resolution)
+        radii = self.config["simulation"]["resolutions"]
+        key = next((swept.name for swept in SWEPT_KEYS if swept.config_key == f"simulation.resolutions.{base}"), None)
+        radius = float(values.get(key, radii[base]))
+        return (max(radii.values()) / radius) ** 4
 
     def log_path(self, rule: str, pattern: str) -> str:
         return str(self.results / "logs" / rule / f"{pattern}.log")

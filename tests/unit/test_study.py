@@ -435,6 +435,20 @@ def test_every_label_and_each_coarser_truth_is_compared_with_the_finest_truth(sc
                      "corr-C+", "metrics"}
 
 
+def test_simulations_are_prioritised_by_their_expected_cost(scaling_study):
+    """Finest first, by r^-4 (particles x steps), at the radius the wildcard's variant sets."""
+    s = scaling_study
+    radii = s.config["simulation"]["resolutions"]
+    coarsest = max(radii.values())
+    assert s.simulation_priority("low") == pytest.approx((coarsest / radii["low"]) ** 4, rel=1e-3)
+    assert s.simulation_priority("high") == pytest.approx((coarsest / radii["high"]) ** 4, rel=1e-3)
+    assert s.simulation_priority("high@high_radius=0.005") == pytest.approx((coarsest / 0.005) ** 4, rel=1e-3)
+    assert s.simulation_priority("low@target_radius=0.03") == pytest.approx((coarsest / 0.03) ** 4, rel=1e-3)
+    ranked = sorted(["low", "medium", "high", "high@high_radius=0.006", "high@high_radius=0.005"],
+                    key=s.simulation_priority, reverse=True)
+    assert ranked == ["high@high_radius=0.005", "high@high_radius=0.006", "high", "medium", "low"]
+
+
 @pytest.mark.parametrize("scaling, message", [
     ({"levels": [0.008]}, "at least two radii"),
     ({"levels": [0.006, 0.005]}, "one of them 'simulation.resolutions.high'"),

@@ -12,7 +12,8 @@
 study:
   name: scaling
   seed: 1
-  threads: 2
+  threads: 1     # one thread per job, two jobs side by side: 1.25-1.27x the river runs per hour of one 2-thread run
+                 # at a time (benchmarks/README.md, "One run per core"); every job's times are then 1-thread times
 terrain:
   length: 3.0
   width: 2.4

@@ -22,6 +22,9 @@ rule simulate:
     benchmark:
         study.benchmark_path("simulate", "{terrain}/{resolution}-seed{seed}")
     threads: THREADS
+    # the costliest runs first: beside other jobs (study.threads below the core count) the finest
+    # level's runs would otherwise be left for the end and run alone
+    priority: lambda wc: study.simulation_priority(wc.resolution)
     resources:
         mem_mb=4000,
     conda:
