@@ -33,7 +33,7 @@ from threadpoolctl import threadpool_limits  # noqa: E402
 from riverstudy.config import load_config  # noqa: E402
 from riverstudy.io import particles  # noqa: E402
 from riverstudy.metrics import density, distribution, mass, motion, shape, temporal, velocity, width  # noqa: E402
-from riverstudy.metrics.compare import MetricSettings, _occupancy_grid, compare_sequences  # noqa: E402
+from riverstudy.metrics.compare import MetricSettings, occupancy_grid, compare_sequences  # noqa: E402
 from riverstudy.terrain.generate import load_terrain  # noqa: E402
 
 IMPORTS = time.process_time() - started
@@ -63,7 +63,7 @@ def timing(spent: dict, owner, name: str) -> None:
 
 def truth_only(truth, terrain, settings: MetricSettings, support: float) -> dict[str, float]:
     """CPU time of the truth's own per-frame work over its sequence (a warm-up frame first)."""
-    grid = _occupancy_grid(terrain, settings, support)
+    grid = occupancy_grid(terrain, settings, support)
     channel = width.ChannelCoordinates(terrain)
     edges = width.s_bin_edges(terrain, settings.s_bins)
     radius = truth.particle_radius

@@ -27,6 +27,7 @@ STAGES = [
     ("deform-transfer", "riverstudy.deform.transfer.cli",
      "method C: carry the reference onto the low-res target mass for mass (optimal transport, smooth map)"),
     ("correct", "riverstudy.deform.correction.cli", "incompressibility correction of a deformed sequence (A+, B+)"),
+    ("digest-truth", "riverstudy.metrics.cli_digest", "a ground truth's own per-frame measures, read by all its comparisons"),
     ("metrics", "riverstudy.metrics.cli", "compare a particle sequence with the ground truth (tidy CSV)"),
     ("summarize", "riverstudy.metrics.cli_summarize", "summarise comparisons, noise floors and costs of a study"),
     ("sweep-table", "riverstudy.report.sweep", "collect sweep-point summaries into one table with breakdown reasons"),

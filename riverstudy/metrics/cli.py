@@ -9,6 +9,7 @@ unit; sequence-level rows have frame -1) and the frame-averaged width/depth prof
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from riverstudy.io.particles import ParticleSequenceReader
 from riverstudy.io.tables import check_name, write_table
 from riverstudy.metrics.compare import MetricSettings, compare_sequences, volume_change_stats
 from riverstudy.metrics.density import CandidateDensity
+from riverstudy.metrics.truth_digest import TruthDigest
 from riverstudy.stage import INPUT, OUTPUT, add_config_argument, load_stage_config
 from riverstudy.terrain.generate import load_terrain, stored_terrain_name
 
@@ -38,6 +40,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="width profile table (CSV); default <out stem>_profile.csv")
     parser.add_argument("--method-diagnostics", type=INPUT,
                         help="the method's diagnostics JSON; its 'volume_change' entry is reported")
+    parser.add_argument("--truth-digest", type=INPUT,
+                        help="the truth's digest (riverstudy digest-truth): its own measures are read, not computed "
+                             "again (with --no-motion)")
     parser.add_argument("--no-density", action="store_true", help="skip the SPH density statistics")
     parser.add_argument("--no-motion", action="store_true",
                         help="skip the motion, mass and flicker metrics (metrics.motion: velocity, kinetic energy, "
@@ -57,6 +62,9 @@ def default_profile_path(out: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> None:
+    if args.truth_digest and not args.no_motion:
+        raise ValueError(f"--truth-digest {args.truth_digest}: a digest holds none of the motion metrics' inputs; "
+                         "give --no-motion with it, or leave it out")
     config = load_stage_config(args)
     label = check_name("--label", args.label)
     terrain = load_terrain(args.terrain)
@@ -72,13 +80,16 @@ def run(args: argparse.Namespace) -> None:
         density = None
         if not args.no_density:
             density = CandidateDensity.from_config(terrain, candidate.particle_radius, config)
-        comparison = compare_sequences(candidate, truth, terrain, settings, label, terrain_name,
-                                       density=density, volume_change=volume_change,
-                                       motion_metrics=not args.no_motion)
+        with contextlib.ExitStack() as stack:
+            digest = stack.enter_context(TruthDigest(args.truth_digest)) if args.truth_digest else None
+            comparison = compare_sequences(candidate, truth, terrain, settings, label, terrain_name,
+                                           density=density, volume_change=volume_change,
+                                           motion_metrics=not args.no_motion, truth_digest=digest)
     provenance = dict(stage="metrics", label=label, terrain_name=terrain_name, candidate=str(args.candidate),
                       truth=str(args.truth), terrain=str(args.terrain), config_file=str(args.config),
                       method_diagnostics=str(args.method_diagnostics or ""), spacing_m=comparison.spacing,
-                      density_metrics=not args.no_density, motion_metrics=not args.no_motion)
+                      density_metrics=not args.no_density, motion_metrics=not args.no_motion,
+                      truth_digest=str(args.truth_digest or ""))
     with atomic_outputs(args.out, profile_path) as (out, profile):
         write_table(out, comparison.table, config, table_kind="comparison", **provenance)
         write_table(profile, comparison.profile, config, table_kind="width_profile", **provenance)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 import pandas as pd
@@ -31,6 +31,9 @@ from riverstudy.metrics.columns import COMPARISON_COLUMNS, PROFILE_COLUMNS  # no
 from riverstudy.sph.density import DENSITY_METRICS
 from riverstudy.sph.kernels import spacing_of
 from riverstudy.terrain.generate import RiverTerrain
+
+if TYPE_CHECKING:
+    from riverstudy.metrics.truth_digest import TruthDigest
 
 log = logging.getLogger(__name__)
 
@@ -144,7 +147,7 @@ class _Rows:
         return pd.DataFrame(self.rows, columns=columns)
 
 
-def _occupancy_grid(terrain: RiverTerrain, settings: MetricSettings, support_radius: float) -> shape.VoxelGrid:
+def occupancy_grid(terrain: RiverTerrain, settings: MetricSettings, support_radius: float) -> shape.VoxelGrid:
     # Fixed for the whole sequence (the time average needs one grid) and independent of the
     # particles: the terrain's box, grown by a kernel reach so the surface of water at the domain
     # edges and over the highest bank is still resolved.
@@ -168,6 +171,42 @@ def metric_spacing(candidate: ParticleSequenceReader, truth: ParticleSequenceRea
     return spacing_of(truth.particle_radius)
 
 
+def comparison_support(candidate_radius: float, truth_radius: float, settings: MetricSettings) -> float:
+    """The deposit reach of a comparison (``shape.occupancy_support_radius`` of both sets)."""
+    return shape.occupancy_support_radius([candidate_radius, truth_radius], settings.voxel_size,
+                                          settings.occupancy_support_voxels)
+
+
+@dataclass
+class SetMeasures:
+    """What the comparison measures of one set in one frame, before it compares the two."""
+
+    fraction: np.ndarray | None  # volume fraction on the grid (None: empty frame)
+    momentum: np.ndarray | None  # volume-weighted velocity sum (only with_momentum)
+    outside: float  # share of the set's volume outside the grid
+    s: np.ndarray | None  # channel coordinate per particle
+    profile: width.WidthProfile
+    occupied: np.ndarray | None = None  # fraction >= threshold, where a digest stored it instead of the fraction
+
+
+def measure_set(points: np.ndarray, velocities: np.ndarray, radius: float, grid: shape.VoxelGrid, support: float,
+                channel: width.ChannelCoordinates, s_edges: np.ndarray, settings: MetricSettings,
+                with_momentum: bool) -> SetMeasures:
+    """One set's volume fraction (and momentum), share outside the grid, channel coordinates and width profile."""
+    if not len(points):
+        return SetMeasures(None, None, 0.0, None, width.WidthProfile.empty(s_edges))
+    momentum = None
+    if with_momentum:
+        fraction, momentum = shape.volume_and_momentum(grid, points, velocities, radius, support)
+    else:
+        fraction = shape.volume_fraction(grid, points, radius, support)
+    outside = shape.volume_outside(grid, fraction, len(points), radius)
+    s, n, height = channel(points)
+    profile = width.width_profile(s, n, height, radius, s_edges, settings.width_percentiles,
+                                  settings.width_min_particles)
+    return SetMeasures(fraction, momentum, outside, s, profile)
+
+
 def _check_not_empty(reader: ParticleSequenceReader) -> None:
     if all(reader.frame_size(index) == 0 for index in range(len(reader))):
         raise ValueError(f"{reader.path}: every frame of the sequence is empty (no particles): nothing to compare")
@@ -181,29 +220,38 @@ def _masked(profile: width.WidthProfile, valid: np.ndarray) -> width.WidthProfil
 def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequenceReader, terrain: RiverTerrain,
                       settings: MetricSettings, label: str, terrain_name: str = "",
                       density: DensityFunction | None = None,
-                      volume_change: dict[str, float] | None = None, motion_metrics: bool = True) -> Comparison:
+                      volume_change: dict[str, float] | None = None, motion_metrics: bool = True,
+                      truth_digest: "TruthDigest | None" = None) -> Comparison:
     """All metrics of ``candidate`` against ``truth`` on ``terrain``, frame by frame.
 
     ``density(positions) -> {name: value}`` gives the candidate's compressibility statistics
     (names of ``DENSITY_METRICS``); ``volume_change`` the method's own volume-change statistics.
     ``motion_metrics=False`` leaves out the rows and profile columns of ``motion.METRICS`` (and the
     momentum deposit they need): the shape, occupancy and width rows are the same either way.
+    ``truth_digest`` (``riverstudy.metrics.truth_digest``, motion metrics off) holds the truth's own
+    per-frame measures, computed once for every comparison with it: the same rows, value for value.
     """
     check_paired(candidate, truth)
     spacing = metric_spacing(candidate, truth)
     _check_not_empty(candidate)
     _check_not_empty(truth)
     rows = _Rows(label, terrain_name, spacing)
-    support = shape.occupancy_support_radius([candidate.particle_radius, truth.particle_radius],
-                                             settings.voxel_size, settings.occupancy_support_voxels)
-    grid = _occupancy_grid(terrain, settings, support)
+    support = comparison_support(candidate.particle_radius, truth.particle_radius, settings)
+    grid = occupancy_grid(terrain, settings, support)
+    digest = None
+    if truth_digest is not None:
+        if motion_metrics:
+            raise ValueError("a truth digest holds no momentum or channel coordinates per particle: "
+                             "it serves comparisons without the motion metrics only")
+        digest = truth_digest.for_comparison(truth, grid, support, settings)
     check_memory(f"the metrics' occupancy grid of {grid.shape} voxels", np.prod(grid.shape, dtype=float) * VOXEL_BYTES,
                  settings.memory_budget_mb, "raise metrics.voxel_size")
     log.info("%s: %d frames, occupancy grid %s voxels of %.4g m, deposit reach %.4g m",
              label, len(truth), grid.shape, grid.voxel_size, support)
     channel = width.ChannelCoordinates(terrain)
     s_edges = width.s_bin_edges(terrain, settings.s_bins)
-    averaged = {"candidate": shape.TimeAveragedField(grid), "truth": shape.TimeAveragedField(grid)}
+    averaged = {"candidate": shape.TimeAveragedField(grid),
+                "truth": shape.TimeAveragedField(grid) if digest is None else digest.averaged}
     profiles = {"candidate": width.ProfileAverage(s_edges), "truth": width.ProfileAverage(s_edges)}
     readers = {"candidate": candidate, "truth": truth}
     motions = (motion.MotionComparison(terrain, s_edges, settings.motion, truth.frame_rate, truth.particle_radius)
@@ -226,28 +274,21 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
         rows.add(index, time, "particles_truth", len(positions["truth"]), COUNT)
         rows.add(index, time, "empty_frame", float(empty), ("flag",))
 
-        fields, frame_profiles, outside = {}, {}, 0.0
+        frame_profiles, outside = {}, 0.0
         moving = {role: motion.RoleFrame(frame.positions, frame.velocities, frame.ids, readers[role].particle_radius)
                   for role, frame in frames.items()}
         for role, points in positions.items():
-            radius = readers[role].particle_radius
-            if len(points):
-                if motions is None:
-                    fields[role] = shape.volume_fraction(grid, points, radius, support)
-                else:
-                    fields[role], moving[role].momentum = shape.volume_and_momentum(grid, points,
-                                                                                    frames[role].velocities,
-                                                                                    radius, support)
-                moving[role].fraction = fields[role]
-                outside = max(outside, shape.volume_outside(grid, fields[role], len(points), radius))
-                s, n, height = channel(points)
-                moving[role].s = s
-                frame_profiles[role] = width.width_profile(s, n, height, radius, s_edges, settings.width_percentiles,
-                                                           settings.width_min_particles)
+            if role == "truth" and digest is not None:
+                measured = digest.frame(index)
+                moving[role].occupied = measured.occupied
             else:
-                fields[role] = None
-                frame_profiles[role] = width.WidthProfile.empty(s_edges)
-            averaged[role].add(fields[role])
+                measured = measure_set(points, frames[role].velocities, readers[role].particle_radius, grid, support,
+                                       channel, s_edges, settings, with_momentum=motions is not None)
+                moving[role].fraction, moving[role].momentum = measured.fraction, measured.momentum
+                averaged[role].add(measured.fraction)
+            moving[role].s = measured.s
+            outside = max(outside, measured.outside)
+            frame_profiles[role] = measured.profile
         if outside > 1e-6:
             log.warning("%s frame %d: %.2g of the particle volume lies outside the occupancy grid", label, index, outside)
 
@@ -258,7 +299,7 @@ def compare_sequences(candidate: ParticleSequenceReader, truth: ParticleSequence
         else:
             distances = shape.shape_distances(positions["candidate"], positions["truth"],
                                               settings.hausdorff_percentile, settings.workers)
-            occupied = {role: moving[role].occupied_cells(settings.occupancy_threshold) for role in fields}
+            occupied = {role: moving[role].occupied_cells(settings.occupancy_threshold) for role in moving}
             frame_iou = shape.iou(occupied["candidate"], occupied["truth"])
             truth_volume = np.count_nonzero(occupied["truth"])
             volume_ratio = np.count_nonzero(occupied["candidate"]) / truth_volume if truth_volume else nan

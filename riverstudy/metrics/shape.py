@@ -272,6 +272,18 @@ class RunningMean:
             raise ValueError(f"{type(self).__name__}.mean: no frames added")
         return self._sum / self.frames
 
+    @property
+    def sum(self) -> np.ndarray:
+        """The sum of the values added (``restore`` takes it back with the frame count)."""
+        return self._sum
+
+    def restore(self, total: np.ndarray, frames: int) -> None:
+        """Continue from a stored ``sum`` over ``frames`` frames (e.g. a truth digest's)."""
+        if total.shape != self._sum.shape:
+            raise ValueError(f"{type(self).__name__}.restore: a sum of shape {total.shape}, expected {self._sum.shape}")
+        self._sum = np.array(total, dtype=np.float64)
+        self.frames = int(frames)
+
 
 class TimeAveragedField(RunningMean):
     """Running mean of per-frame volume-fraction fields (the mean flow shape), one frame at a time."""

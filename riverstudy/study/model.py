@@ -353,6 +353,10 @@ class Study:
     def finest_truth(self, deformation: str) -> Path:
         return self.truth_run(deformation, stem=self._carrying("truth", self.level_values(self.finest_level)))
 
+    def finest_truth_digest(self, deformation: str) -> Path:
+        """The finest truth's own per-frame measures, read by every comparison with it (rule truth_digest)."""
+        return self.results / "metrics-finest" / deformation / "truth-digest.h5"
+
     def finest_metrics_table(self, deformation: str, stem: str, radius: float) -> Path:
         """A label against the finest ground truth: at the finest level its ordinary comparison."""
         if radius == self.finest_level:

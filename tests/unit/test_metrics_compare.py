@@ -299,3 +299,80 @@ def test_no_motion_leaves_out_the_motion_rows_and_keeps_every_other_row(setup, t
     keys = ["s_bin", "metric", "unit"]
     pd.testing.assert_frame_equal(profiles["lean"].sort_values(keys).reset_index(drop=True),
                                   kept.sort_values(keys).reset_index(drop=True), check_exact=True)
+
+
+def _digest_inputs(setup, tmp_path):
+    config, terrain, _, terrain_path = setup
+    radius = config["simulation"]["resolutions"]["high"]
+    rng = np.random.default_rng(5)
+    # frames that differ (the time average must be the digest's, not one frame's), one of them empty
+    frames = [_slab(terrain, radius) + rng.normal(scale=0.3 * radius, size=(1, 3)) for _ in range(FRAMES)]
+    frames[1] = np.zeros((0, 3))
+    truth = _write(tmp_path / "gt.h5", frames, radius)
+    candidates = {
+        "coarse": _write(tmp_path / "coarse.h5", [_slab(terrain, 1.5 * radius, slab_width=0.12)] * FRAMES, 1.5 * radius),
+        "fine": _write(tmp_path / "fine.h5", [_slab(terrain, radius, shift=(0.0, 0.02, 0.0))] * FRAMES, radius),
+    }
+    return config, terrain_path, truth, candidates
+
+
+def test_a_truth_digest_gives_every_row_of_the_comparison_that_measures_the_truth(setup, tmp_path):
+    # the scaling study's comparisons with the finest truth read its digest: the tables must be the same, value
+    # for value, for every candidate whose deposit reach is the digest's (here both: tiny's reach is its voxels')
+    config, terrain_path, truth, candidates = _digest_inputs(setup, tmp_path)
+    digest = tmp_path / "digest.h5"
+    assert main(["digest-truth", "--config", CONFIG_PATH, "--truth", str(truth), "--terrain", str(terrain_path),
+                 "--out", str(digest)]) == 0
+    for name, candidate in candidates.items():
+        common = ["metrics", "--config", CONFIG_PATH, "--threads", "1", "--no-density", "--no-motion",
+                  "--truth", str(truth), "--terrain", str(terrain_path), "--candidate", str(candidate),
+                  "--label", f"bend/{name}"]
+        assert main([*common, "--out", str(tmp_path / f"{name}-measured.csv")]) == 0
+        assert main([*common, "--truth-digest", str(digest), "--out", str(tmp_path / f"{name}-digest.csv")]) == 0
+        for suffix, columns in (("", COMPARISON_COLUMNS), ("_profile", PROFILE_COLUMNS)):
+            measured, read = (read_table(tmp_path / f"{name}-{kind}{suffix}.csv", columns) for kind in ("measured", "digest"))
+            pd.testing.assert_frame_equal(read, measured, check_exact=True)
+        assert np.isfinite(_values(read_table(tmp_path / f"{name}-digest.csv", COMPARISON_COLUMNS),
+                                   "iou_time_averaged", "1")).all()
+
+
+def test_a_digest_of_another_truth_or_for_other_settings_is_refused_and_another_reach_is_measured(setup, tmp_path,
+                                                                                                  caplog):
+    from riverstudy.metrics.truth_digest import TruthDigest, write_truth_digest
+    from riverstudy.terrain.generate import load_terrain
+
+    config, terrain_path, truth, candidates = _digest_inputs(setup, tmp_path)
+    terrain = load_terrain(terrain_path)
+    settings = MetricSettings.from_config(config)
+    digest = tmp_path / "digest.h5"
+    import h5py
+
+    with ParticleSequenceReader(truth) as reader, h5py.File(digest, "w") as handle:
+        write_truth_digest(handle, reader, terrain, settings, config["simulation"]["resolutions"]["low"])
+    other = _write(tmp_path / "other.h5", [_slab(terrain, config["simulation"]["resolutions"]["high"])] * FRAMES,
+                   config["simulation"]["resolutions"]["high"])
+    with ParticleSequenceReader(candidates["fine"]) as candidate, TruthDigest(digest) as read:
+        with ParticleSequenceReader(other) as wrong, pytest.raises(ValueError, match="not a digest of"):
+            compare_sequences(candidate, wrong, terrain, settings, "bend/fine", motion_metrics=False,
+                              truth_digest=read)
+        coarser = MetricSettings(**{**settings.__dict__, "width_min_particles": settings.width_min_particles + 1})
+        with ParticleSequenceReader(truth) as reader, pytest.raises(ValueError, match="metrics settings"):
+            compare_sequences(candidate, reader, terrain, coarser, "bend/fine", motion_metrics=False,
+                              truth_digest=read)
+        with ParticleSequenceReader(truth) as reader, pytest.raises(ValueError, match="motion"):
+            compare_sequences(candidate, reader, terrain, settings, "bend/fine", truth_digest=read)
+        # a wider deposit reach than the digest's (more voxels of support): the truth is measured, with a warning
+        wider = MetricSettings(**{**settings.__dict__,
+                                  "occupancy_support_voxels": settings.occupancy_support_voxels + 1})
+        with ParticleSequenceReader(truth) as reader:
+            measured = compare_sequences(candidate, reader, terrain, wider, "bend/fine", motion_metrics=False)
+            with caplog.at_level("WARNING"):
+                read_again = compare_sequences(candidate, reader, terrain, wider, "bend/fine", motion_metrics=False,
+                                               truth_digest=read)
+    assert "measured again" in caplog.text
+    pd.testing.assert_frame_equal(read_again.table, measured.table, check_exact=True)
+    # the CLI refuses a digest with the motion metrics on before any compute
+    assert main(["metrics", "--config", CONFIG_PATH, "--truth", str(truth), "--terrain", str(terrain_path),
+                 "--candidate", str(candidates["fine"]), "--label", "bend/fine", "--truth-digest", str(digest),
+                 "--out", str(tmp_path / "x.csv")]) != 0
+    assert not (tmp_path / "x.csv").exists()

@@ -31,10 +31,38 @@ rule scaling_level:
         "--out {output.summary} > {log} 2>&1"
 
 
+rule truth_digest:
+    input:
+        truth=lambda wc: study.finest_truth(wc.deformation),
+        terrain=RESULTS / "terrain" / "{deformation}.h5",
+    output:
+        digest=RESULTS / "metrics-finest" / "{deformation}" / "truth-digest.h5",
+    params:
+        config=STUDY_CONFIG,
+        code=stage_code_digest("digest-truth"),
+        fingerprint=study.config_hash("study", "simulation", "metrics"),
+        finest_level=lambda wc: study.finest_level,
+    log:
+        study.log_path("truth_digest", "{deformation}"),
+    benchmark:
+        study.benchmark_path("truth_digest", "{deformation}")
+    threads: 1
+    resources:
+        mem_mb=4000,
+    conda:
+        ENV
+    # the finest truth's own measures, once: each of its comparisons below reads them (benchmarks/README.md,
+    # "The finest truth's digest")
+    shell:
+        "riverstudy digest-truth --config {params.config} --truth {input.truth} --terrain {input.terrain} "
+        "--out {output.digest} > {log} 2>&1"
+
+
 rule metrics_finest:
     input:
         candidate=lambda wc: study.candidate_run(wc.deformation, wc.label),
         truth=lambda wc: study.finest_truth(wc.deformation),
+        digest=lambda wc: study.finest_truth_digest(wc.deformation),
         terrain=RESULTS / "terrain" / "{deformation}.h5",
         diagnostics=lambda wc: study.method_diagnostics(wc.deformation, wc.label),
     output:
@@ -62,7 +90,7 @@ rule metrics_finest:
     # density and the motion metrics are the level's own comparison's (rule metrics), not computed again
     shell:
         "riverstudy metrics --config {params.config} --threads {threads} --no-density --no-motion "
-        "--candidate {input.candidate} --truth {input.truth} --terrain {input.terrain} "
+        "--candidate {input.candidate} --truth {input.truth} --truth-digest {input.digest} --terrain {input.terrain} "
         "--label '{params.label}' --terrain-name '{params.terrain}' {params.diagnostics} "
         "--out {output.table} --profile {output.profile} > {log} 2>&1"
 
