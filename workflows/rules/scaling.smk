@@ -42,6 +42,10 @@ rule truth_digest:
         code=stage_code_digest("digest-truth"),
         fingerprint=study.config_hash("study", "simulation", "metrics"),
         finest_level=lambda wc: study.finest_level,
+        # every comparison with the finest truth is of a coarser level's run (the baselines' are the finest
+        # level's own): made for the coarsest level's deposit reach, which the finer levels share while
+        # 4 r stays below metrics.occupancy_support_voxels voxels (a level with another reach measures the truth)
+        candidate_radius=lambda wc: study.levels[0],
     log:
         study.log_path("truth_digest", "{deformation}"),
     benchmark:
@@ -55,7 +59,7 @@ rule truth_digest:
     # "The finest truth's digest")
     shell:
         "riverstudy digest-truth --config {params.config} --truth {input.truth} --terrain {input.terrain} "
-        "--out {output.digest} > {log} 2>&1"
+        "--candidate-radius {params.candidate_radius} --out {output.digest} > {log} 2>&1"
 
 
 rule metrics_finest:
