@@ -207,8 +207,11 @@ def lines_until(process: subprocess.Popen, marker: str, wait: float = 300) -> li
     read on afterwards (its buffer is still empty)."""
     descriptor = process.stderr.fileno()
     deadline = time.monotonic() + wait
-    received = b""
-    while marker.encode() not in received or not received.endswith(b"\n"):  # whole lines: no split character
+    received, wanted = b"", marker.encode()
+    # until the marker's own line is whole, not until a read happens to end at a line end: a full pipe
+    # gives pieces that end mid-line, and waiting for one that ends at a newline kept draining the pipe
+    # (letting the stage run on) until the stage had finished (exit 0 instead of the signal's, once)
+    while (found := received.find(wanted)) < 0 or b"\n" not in received[found:]:
         assert time.monotonic() < deadline, received.decode(errors="replace")[-3000:]
         piece = os.read(descriptor, LOG_READ_BYTES)
         if not piece:
