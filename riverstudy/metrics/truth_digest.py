@@ -10,8 +10,9 @@ voxels, its share outside the grid and its width profile, plus the sum of its vo
 over the frames (the time-averaged field). ``compare_sequences(..., truth_digest=...)`` reads them
 instead of measuring the truth and gives the same rows, value for value.
 
-A digest is made for one deposit reach and grid (those of the coarsest candidate the study
-compares, ``simulation.resolutions.low``): a comparison whose reach differs measures the truth
+A digest is made for one deposit reach and grid, those of a candidate of a given radius (the
+rule ``truth_digest`` passes the scaling study's coarsest level, whose reach every comparison with
+the finest truth shares in ``scaling.yaml``): a comparison whose reach differs measures the truth
 itself, with a warning. It holds nothing of the motion metrics (momentum, per-particle channel
 coordinates), so it serves comparisons without them (``metrics --no-motion``).
 """
