@@ -25,7 +25,10 @@ log = logging.getLogger(__name__)
 
 
 def positive_radius(text: str) -> float:
-    value = float(text)
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"a particle radius must be a positive number of metres, got {text!r}")
     return value
